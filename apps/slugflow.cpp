@@ -1,0 +1,137 @@
+// slugflow: the command.
+//   slugflow run   [SCENE.toml] [--out DIR] [--threads N] [--set key=value]...
+//   slugflow check [SCENE.toml] [--set key=value]...
+//   slugflow scenes
+// Exit status: 0 success, 1 bad input (scene or command line), 2 I/O failure,
+// 3 the run stopped on a stability check (outputs of the last good state kept).
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+#include "engine/contact_model.hpp"
+#include "engine/output.hpp"
+#include "engine/run.hpp"
+#include "engine/scene.hpp"
+
+namespace {
+
+using namespace slugflow;
+
+constexpr int exit_bad_input = 1;
+constexpr int exit_io = 2;
+constexpr int exit_unstable = 3;
+
+void print_check(const Scene& s) {
+  const Material& m = s.material;
+  const double mass = particle_mass(m);
+  const double vp = mass / m.density;
+  const double t_ray = rayleigh_time_step(m);
+  const ContactParams cp = derive_contact_params(m, s.dt);
+  const double r = 0.5 * m.diameter;
+  const HertzImpact pp = hertz_impact(cp.e_star, 0.5 * r, 0.5 * mass, s.check_impact_speed);
+  const HertzImpact pw = hertz_impact(cp.e_star, r, mass, s.check_impact_speed);
+  double volume = 1;
+  for (double l : s.domain_length) volume *= l;
+  const auto n = s.particle_count();
+  const double cutoff = m.diameter + s.skin;
+  int cells[3];
+  for (int a = 0; a < 3; ++a) cells[a] = std::max(1, static_cast<int>(std::floor(s.domain_length[a] / cutoff)));
+
+  fmt::print("scene            {} ({})\n", s.name, s.source);
+  fmt::print("domain           {:g} x {:g} x {:g} m, periodic x:{} y:{} z:{}, {} wall(s)\n", s.domain_length[0],
+             s.domain_length[1], s.domain_length[2], s.periodic[0], s.periodic[1], s.periodic[2], s.walls.size());
+  fmt::print("particles        {} of d = {:g} m, rho = {:g} kg/m^3\n", n, m.diameter, m.density);
+  fmt::print("particle mass    {:.4g} kg, volume {:.4g} m^3\n", mass, vp);
+  fmt::print("solid fraction   {:.4f} of the domain (V_domain / V_p = {:.0f})\n", n * vp / volume, volume / vp);
+  fmt::print("E*               {:.4g} Pa, slip ratio dt_max/dn = {:.4g}\n", cp.e_star, cp.slip_ratio);
+  fmt::print("damping gamma    {:.6g}{} -> restitution {:.4f} (paper's damping law)\n", m.damping,
+             s.restitution_given ? fmt::format(" (from restitution {:g})", s.restitution) : std::string(),
+             restitution_from_damping(m.damping));
+  fmt::print("Rayleigh step    {:.4g} s\n", t_ray);
+  fmt::print("Hertz contact    particle-particle {:.4g} s, max overlap {:.3g} d; particle-wall {:.4g} s (at {:g} m/s)\n",
+             pp.contact_time, pp.max_overlap / m.diameter, pw.contact_time, s.check_impact_speed);
+  fmt::print("time step        {:.4g} s = {:.2f} % of Rayleigh, 1/{:.0f} of the p-p contact time (limit {:.0f} % of Rayleigh{})\n",
+             s.dt, 100 * s.dt / t_ray, pp.contact_time / s.dt, 100 * s.max_rayleigh_fraction,
+             s.allow_unsafe_dt ? ", overridden" : "");
+  fmt::print("steps            {} to t = {:g} s\n", std::llround(s.end_time / s.dt), s.end_time);
+  fmt::print("neighbour cells  {} x {} x {} = {} (cutoff d + skin = {:g} m, skin {:g} m = {:.2f} d)\n", cells[0],
+             cells[1], cells[2], cells[0] * cells[1] * cells[2], cutoff, s.skin, s.skin / m.diameter);
+  fmt::print("physics          gravity:{} rolling_friction:{} tangential_history:{}\n", s.gravity, s.rolling_friction,
+             s.tangential_history);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"slugflow: CFD-DEM of dense-phase pneumatic conveying"};
+  app.require_subcommand(1);
+
+  std::string scene_path;
+  std::vector<std::string> overrides;
+  std::string out_dir;
+  int threads = 0;
+
+  auto* run = app.add_subcommand("run", "run a scene (the built-in default when none is given)");
+  run->add_option("scene", scene_path, "scene file (.toml) or builtin:NAME");
+  run->add_option("--out", out_dir, "output directory (default out/<scene name>)");
+  run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
+  run->add_option("--set", overrides, "override a scene key, e.g. --set time.dt=1e-5")->take_all();
+
+  auto* check = app.add_subcommand("check", "validate a scene and print what it derives");
+  check->add_option("scene", scene_path, "scene file (.toml) or builtin:NAME");
+  check->add_option("--set", overrides, "override a scene key")->take_all();
+
+  auto* scenes = app.add_subcommand("scenes", "list the built-in scenes");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : exit_bad_input;
+  }
+
+  if (*scenes) {
+    for (const auto& n : builtin_scene_names()) fmt::print("{}\n", n);
+    return 0;
+  }
+  try {
+    const Scene scene = load_scene(scene_path, overrides);
+    if (*check) {
+      print_check(scene);
+      return 0;
+    }
+    RunOptions opt;
+    opt.out_dir = out_dir.empty() ? std::filesystem::path("out") / scene.name : std::filesystem::path(out_dir);
+    opt.threads = threads;
+    opt.progress = true;
+    const bool tty = ::isatty(STDOUT_FILENO);
+    if (tty) fmt::print("slugflow: running {} ({} particles) into {}\n", scene.name, scene.particle_count(), opt.out_dir.string());
+    const RunReport rep = run_scene(scene, opt);
+    fmt::print("{}: {} steps, {:.4g} s simulated, {:.3f} s wall ({:.1f} ns per particle-step), outputs in {}\n",
+               rep.status, rep.steps, rep.simulated_time, rep.wall_time, rep.ns_per_particle_step, opt.out_dir.string());
+    const PhaseTimes& ph = rep.phases;
+    const double total = ph.total();
+    const double ps = static_cast<double>(rep.steps) * static_cast<double>(rep.particles);
+    const std::pair<const char*, double> rows[] = {{"neighbor", ph.neighbor}, {"contacts", ph.contacts},
+                                                   {"walls", ph.walls},       {"integration", ph.integration},
+                                                   {"output", ph.output},     {"other", ph.other}};
+    fmt::print("  {:<12} {:>10} {:>7} {:>12}\n", "phase", "seconds", "%", "ns/p-step");
+    for (const auto& [name, t] : rows)
+      fmt::print("  {:<12} {:>10.3f} {:>7.1f} {:>12.2f}\n", name, t, total > 0 ? 100 * t / total : 0.0,
+                 ps > 0 ? 1e9 * t / ps : 0.0);
+    if (rep.status != "completed") {
+      std::fprintf(stderr, "slugflow: run stopped: %s\n", rep.error.c_str());
+      return exit_unstable;
+    }
+    return 0;
+  } catch (const SceneError& e) {
+    std::fprintf(stderr, "slugflow: %s\n", e.what());
+    return exit_bad_input;
+  } catch (const IoError& e) {
+    std::fprintf(stderr, "slugflow: %s\n", e.what());
+    return exit_io;
+  }
+}

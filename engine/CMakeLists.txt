@@ -1,0 +1,17 @@
+include(${PROJECT_SOURCE_DIR}/cmake/EmbedScenes.cmake)
+slugflow_embed_scenes(${CMAKE_CURRENT_BINARY_DIR}/generated/engine/builtin_scenes.hpp pile)
+
+add_library(slugflow_engine STATIC
+  contact_model.cpp
+  dem.cpp
+  insertion.cpp
+  neighbor.cpp
+  output.cpp
+  particles.cpp
+  run.cpp
+  scene.cpp
+)
+target_include_directories(slugflow_engine PUBLIC ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_link_libraries(slugflow_engine PUBLIC slugflow_kernels TBB::tbb tomlplusplus::tomlplusplus fmt::fmt
+                      nlohmann_json::nlohmann_json)
+add_subdirectory(gas)

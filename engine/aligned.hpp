@@ -1,0 +1,28 @@
+#pragma once
+// 64-byte aligned storage for SoA fields: one cache line, one AVX-512 register.
+#include <cstddef>
+#include <new>
+#include <vector>
+
+namespace slugflow {
+
+inline constexpr std::size_t simd_alignment = 64;
+
+template <class T>
+struct AlignedAllocator {
+  using value_type = T;
+  AlignedAllocator() noexcept = default;
+  template <class U>
+  AlignedAllocator(const AlignedAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) {
+    return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t{simd_alignment}));
+  }
+  void deallocate(T* p, std::size_t) noexcept { ::operator delete(p, std::align_val_t{simd_alignment}); }
+  template <class U>
+  bool operator==(const AlignedAllocator<U>&) const noexcept { return true; }
+};
+
+template <class T>
+using aligned_vector = std::vector<T, AlignedAllocator<T>>;
+
+}  // namespace slugflow

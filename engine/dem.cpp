@@ -1,0 +1,210 @@
+#include "engine/dem.hpp"
+
+#include <fmt/format.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <array>
+#include <cmath>
+
+#include "engine/insertion.hpp"
+
+namespace slugflow {
+
+namespace {
+
+constexpr std::size_t grain = 256;  // particles per task: ~10 µs of contact work
+
+// ---- the registry: every combination of policies, generated -----------------
+template <class... Ts>
+struct Policies {};
+// Index 0 is "on" for each switch.
+using TangentialPolicies = Policies<MindlinTangential, NoHistoryTangential>;
+using RollingPolicies = Policies<ConstantTorqueRolling, NoRolling>;
+
+template <class T, class... R>
+constexpr auto pair_row(Policies<R...>) {
+  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces<T, R>...};
+}
+template <class T, class... R>
+constexpr auto wall_row(Policies<R...>) {
+  return std::array<WallKernelFn, sizeof...(R)>{&wall_contact_forces<T, R>...};
+}
+template <class... T>
+constexpr auto pair_table(Policies<T...>) {
+  return std::array{pair_row<T>(RollingPolicies{})...};
+}
+template <class... T>
+constexpr auto wall_table(Policies<T...>) {
+  return std::array{wall_row<T>(RollingPolicies{})...};
+}
+constexpr auto pair_kernels = pair_table(TangentialPolicies{});
+constexpr auto wall_kernels = wall_table(TangentialPolicies{});
+
+void kick_with_gravity(ParticleView p, double h, const Gravity& g, std::size_t b, std::size_t e) {
+  half_kick(p, h, g, b, e);
+}
+void kick_without_gravity(ParticleView p, double h, const Gravity&, std::size_t b, std::size_t e) {
+  half_kick(p, h, NoGravity{}, b, e);
+}
+
+template <class F>
+void for_blocks(std::size_t n, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain),
+                    [&](const tbb::blocked_range<std::size_t>& r) { f(r.begin(), r.end()); });
+}
+
+Box box_of(const Scene& s) {
+  const double lo[3] = {s.domain_lo[0], s.domain_lo[1], s.domain_lo[2]};
+  const double len[3] = {s.domain_length[0], s.domain_length[1], s.domain_length[2]};
+  const bool per[3] = {s.periodic[0], s.periodic[1], s.periodic[2]};
+  return make_box(lo, len, per);
+}
+
+}  // namespace
+
+DemKernels select_kernels(bool tangential_history, bool rolling_friction, bool gravity) {
+  const std::size_t t = tangential_history ? 0 : 1, r = rolling_friction ? 0 : 1;
+  return {pair_kernels[t][r], wall_kernels[t][r], gravity ? &kick_with_gravity : &kick_without_gravity};
+}
+
+DemSystem::DemSystem(const Scene& scene) : DemSystem(scene, insert_particles(scene)) {}
+
+DemSystem::DemSystem(const Scene& scene, ParticleStore particles) : scene_(scene), particles_(std::move(particles)) {
+  init();
+}
+
+void DemSystem::init() {
+  box_ = box_of(scene_);
+  walls_ = scene_.walls;
+  if (particles_.wall_count() != walls_.size()) particles_.set_wall_count(walls_.size());
+  params_ = derive_contact_params(scene_.material, scene_.dt);
+  gravity_ = {scene_.gravity_vector[0], scene_.gravity_vector[1], scene_.gravity_vector[2]};
+  kernels_ = select_kernels(scene_.tangential_history, scene_.rolling_friction, scene_.gravity);
+  double rmax = 0;
+  for (double r : particles_.radius) rmax = std::max(rmax, r);
+  if (rmax == 0) rmax = 0.5 * scene_.material.diameter;
+  builder_ = NeighborBuilder(box_, rmax, scene_.skin, scene_.sort_interval);
+  const std::size_t n = particles_.size();
+  pair_contacts_.assign(n, 0);
+  wall_contacts_.assign(n, 0);
+  pair_overlap_.assign(n, 0.0);
+  wall_overlap_.assign(n, 0.0);
+  rebuild_neighbors();
+  refresh_forces();
+}
+
+void DemSystem::rebuild_neighbors() {
+  ScopedPhase t(phases_.neighbor);
+  builder_.build(particles_, list_);
+  wall_history_ptrs_.clear();
+  for (auto& h : particles_.wall_history) wall_history_ptrs_.push_back(h.data());
+}
+
+void DemSystem::refresh_forces() { compute_forces(); }
+
+void DemSystem::compute_forces() {
+  ParticleView v = particles_.view();
+  const std::size_t n = particles_.size();
+  {
+    ScopedPhase t(phases_.contacts);
+    const NeighborView nl = list_.view();
+    const ContactDiagnosticsView diag{pair_contacts_.data(), pair_overlap_.data()};
+    for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); });
+  }
+  if (!walls_.empty()) {
+    ScopedPhase t(phases_.walls);
+    const ContactDiagnosticsView diag{wall_contacts_.data(), wall_overlap_.data()};
+    for_blocks(n, [&](std::size_t b, std::size_t e) {
+      kernels_.walls(v, walls_.data(), walls_.size(), wall_history_ptrs_.data(), params_, b, e, diag);
+    });
+  }
+}
+
+void DemSystem::step() {
+  ParticleView v = particles_.view();
+  const std::size_t n = particles_.size();
+  const double dt = scene_.dt, half = 0.5 * dt;
+  double max_disp2;
+  {
+    ScopedPhase t(phases_.integration);
+    max_disp2 = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, n, grain), 0.0,
+        [&](const tbb::blocked_range<std::size_t>& r, double acc) {
+          kernels_.kick(v, half, gravity_, r.begin(), r.end());
+          const double d = drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(),
+                                 dt, r.begin(), r.end());
+          return std::max(acc, d);
+        },
+        [](double a, double b) { return std::max(a, b); });
+  }
+  if (builder_.displacement_exceeds_half_skin(max_disp2)) rebuild_neighbors();
+  compute_forces();
+  {
+    ScopedPhase t(phases_.integration);
+    ParticleView v2 = particles_.view();  // the rebuild may have permuted the store
+    for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.kick(v2, half, gravity_, b, e); });
+  }
+  ++steps_;
+  time_ = static_cast<double>(steps_) * dt;
+  if (steps_ % scene_.check_interval == 0) {
+    ScopedPhase t(phases_.other);
+    check_stability();
+  }
+}
+
+void DemSystem::check_stability() const {
+  const ParticleStore& p = particles_;
+  const double vmax2 = scene_.max_speed * scene_.max_speed;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const double pos[3] = {p.x[i], p.y[i], p.z[i]};
+    const double vel2 = p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i];
+    const double w2 = p.wx[i] * p.wx[i] + p.wy[i] * p.wy[i] + p.wz[i] * p.wz[i];
+    auto where = [&] { return fmt::format("at step {} (t = {:.6g} s), particle id {}", steps_, time_, p.id[i]); };
+    if (!std::isfinite(pos[0] + pos[1] + pos[2] + vel2 + w2))
+      throw StabilityError(fmt::format("non-finite position or velocity {}", where()));
+    if (vel2 > vmax2)
+      throw StabilityError(fmt::format("speed {:.4g} m/s {} exceeds stability.max_speed = {:g} m/s", std::sqrt(vel2),
+                                       where(), scene_.max_speed));
+    const double ov = std::max(pair_overlap_[i], wall_overlap_[i]) / p.radius[i];
+    if (ov > scene_.max_overlap_over_radius)
+      throw StabilityError(fmt::format("overlap {:.4g} r {} exceeds stability.max_overlap = {:g} r (time step too "
+                                       "large for the impact speeds, or a heavy initial overlap)",
+                                       ov, where(), scene_.max_overlap_over_radius));
+    for (int a = 0; a < 3; ++a) {
+      if (box_.periodic[a]) continue;
+      const double d = p.radius[i] * 2.0;
+      if (pos[a] < box_.lo[a] - d || pos[a] > box_.lo[a] + box_.len[a] + d)
+        throw StabilityError(fmt::format("{} left the domain along {} ({} = {:.6g} m, domain [{:g}, {:g}])", where(),
+                                         "xyz"[a], "xyz"[a], pos[a], box_.lo[a], box_.lo[a] + box_.len[a]));
+    }
+  }
+}
+
+DemSnapshot DemSystem::snapshot() const {
+  const ParticleStore& p = particles_;
+  DemSnapshot s;
+  double max_ov = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.inv_mass[i] == 0.0) continue;  // fixed particles carry no energy
+    const double v2 = p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i];
+    const double w2 = p.wx[i] * p.wx[i] + p.wy[i] * p.wy[i] + p.wz[i] * p.wz[i];
+    s.kinetic_energy += 0.5 * p.mass[i] * v2;
+    s.rotational_energy += 0.5 * w2 / p.inv_inertia[i];
+    if (scene_.gravity)
+      s.potential_energy -= p.mass[i] * (gravity_.gx * p.x[i] + gravity_.gy * p.y[i] + gravity_.gz * p.z[i]);
+    s.momentum[0] += p.mass[i] * p.vx[i];
+    s.momentum[1] += p.mass[i] * p.vy[i];
+    s.momentum[2] += p.mass[i] * p.vz[i];
+    s.pair_contacts += pair_contacts_[i];
+    s.wall_contacts += wall_contacts_[i];
+    max_ov = std::max({max_ov, pair_overlap_[i], wall_overlap_[i]});
+    s.max_speed = std::max(s.max_speed, std::sqrt(v2));
+  }
+  s.pair_contacts /= 2;  // the full list sees each pair from both sides
+  s.max_overlap_over_d = max_ov / scene_.material.diameter;
+  return s;
+}
+
+}  // namespace slugflow

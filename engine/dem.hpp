@@ -1,0 +1,101 @@
+#pragma once
+// The DEM system: particles, walls, neighbour list and the compiled kernels a
+// scene selected, advanced by velocity Verlet (kernels/integrate.hpp).
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/neighbor.hpp"
+#include "engine/particles.hpp"
+#include "engine/phase_timer.hpp"
+#include "engine/scene.hpp"
+#include "kernels/contact_forces.hpp"
+#include "kernels/integrate.hpp"
+
+namespace slugflow {
+
+// A blow-up or another state the run must not continue from.
+struct StabilityError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+using PairKernelFn = void (*)(ParticleView, NeighborView, const Box&, const ContactParams&, std::size_t, std::size_t,
+                              ContactDiagnosticsView);
+using WallKernelFn = void (*)(ParticleView, const Wall*, std::size_t, double* const*, const ContactParams&,
+                              std::size_t, std::size_t, ContactDiagnosticsView);
+using KickFn = void (*)(ParticleView, double, const Gravity&, std::size_t, std::size_t);
+
+// The kernels one scene runs, chosen once at load from the physics switches.
+struct DemKernels {
+  PairKernelFn pairs;
+  WallKernelFn walls;
+  KickFn kick;
+};
+DemKernels select_kernels(bool tangential_history, bool rolling_friction, bool gravity);
+
+struct DemSnapshot {  // reductions for series.csv, summed in index order
+  double kinetic_energy = 0;     // Σ ½ m v²  [J]
+  double rotational_energy = 0;  // Σ ½ I ω²  [J]
+  double potential_energy = 0;   // −Σ m g·x  [J] (0 without gravity)
+  std::int64_t pair_contacts = 0;
+  std::int64_t wall_contacts = 0;
+  double max_overlap_over_d = 0;
+  double max_speed = 0;
+  double momentum[3] = {0, 0, 0};
+};
+
+class DemSystem {
+ public:
+  // Builds particles from the scene's insertion regions.
+  explicit DemSystem(const Scene& scene);
+  // Uses the given particles instead (tests): walls, material and switches from the scene.
+  DemSystem(const Scene& scene, ParticleStore particles);
+
+  void step();
+  void run_steps(std::int64_t n) {
+    for (std::int64_t i = 0; i < n; ++i) step();
+  }
+
+  // Throws StabilityError naming the particle, the quantity and the bound.
+  void check_stability() const;
+  DemSnapshot snapshot() const;
+
+  ParticleStore& particles() { return particles_; }
+  const ParticleStore& particles() const { return particles_; }
+  NeighborList& neighbor_list() { return list_; }
+  const NeighborBuilder& neighbor_builder() const { return builder_; }
+  std::int64_t neighbor_builds() const { return builder_.stats().builds; }
+  const ContactParams& contact_params() const { return params_; }
+  const Box& box() const { return box_; }
+  const std::vector<Wall>& walls() const { return walls_; }
+  double time() const { return time_; }
+  std::int64_t step_count() const { return steps_; }
+  const PhaseTimes& phase_times() const { return phases_; }
+  PhaseTimes& phase_times() { return phases_; }
+  // Forces a rebuild (and re-sort if due) before the next force evaluation.
+  void rebuild_neighbors();
+  // Recomputes forces at the current state (after particles were edited).
+  void refresh_forces();
+
+ private:
+  void init();
+  void compute_forces();
+
+  Scene scene_;
+  ParticleStore particles_;
+  Box box_;
+  std::vector<Wall> walls_;
+  ContactParams params_;
+  Gravity gravity_;
+  DemKernels kernels_;
+  NeighborBuilder builder_;
+  NeighborList list_;
+  std::vector<std::int32_t> pair_contacts_, wall_contacts_;
+  std::vector<double> pair_overlap_, wall_overlap_;
+  std::vector<double*> wall_history_ptrs_;
+  double time_ = 0;
+  std::int64_t steps_ = 0;
+  PhaseTimes phases_;
+};
+
+}  // namespace slugflow

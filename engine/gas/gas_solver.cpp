@@ -1,0 +1,561 @@
+#include "engine/gas/gas_solver.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <sstream>
+#include <stdexcept>
+
+namespace slugflow::gas {
+
+namespace {
+[[noreturn]] void fail(const std::string& key, double value, const std::string& range) {
+  std::ostringstream o;
+  o << key << " = " << value << " is outside " << range;
+  throw std::invalid_argument(o.str());
+}
+}  // namespace
+
+void GasParams::validate() const {
+  if (!(rho > 0) || !std::isfinite(rho)) fail("gas.rho", rho, "(0, inf) kg/m^3");
+  if (!(mu > 0) || !std::isfinite(mu)) fail("gas.mu", mu, "(0, inf) Pa s");
+  if (!(alpha_u > 0 && alpha_u <= 1)) fail("gas.alpha_u", alpha_u, "(0, 1]");
+  if (!(alpha_p > 0 && alpha_p <= 1)) fail("gas.alpha_p", alpha_p, "(0, 1]");
+  if (max_iterations < 1) fail("gas.max_iterations", max_iterations, "[1, inf)");
+  if (!(tolerance > 0)) fail("gas.tolerance", tolerance, "(0, inf)");
+  if (!(velocity_scale > 0)) fail("gas.velocity_scale", velocity_scale, "(0, inf) m/s");
+  if (!(sip.alpha >= 0 && sip.alpha < 1)) fail("gas.sip.alpha", sip.alpha, "[0, 1)");
+  if (!std::isfinite(mass_flow)) fail("gas.mass_flow", mass_flow, "(-inf, inf) kg/s");
+}
+
+void GasState::resize(const Grid& g) {
+  const std::size_t n = g.cells();
+  for (auto* f : {&u, &v, &w, &p, &u_old, &v_old, &w_old}) f->assign(n, 0.0);
+  eps.assign(n, 1.0);
+  eps_old.assign(n, 1.0);
+  flux[0].assign(static_cast<std::size_t>(g.nx + 1) * g.ny * g.nz, 0.0);
+  flux[1].assign(g.has_y() ? static_cast<std::size_t>(g.nx) * (g.ny + 1) * g.nz : 0u, 0.0);
+  flux[2].assign(static_cast<std::size_t>(g.nx) * g.ny * (g.nz + 1), 0.0);
+}
+
+GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
+    : g_(g), bc_(bc), prm_(prm), sip_mom_(prm.sip), sip_p_(prm.sip) {
+  g_.validate();
+  bc_.validate(g_);
+  prm_.validate();
+  s_.resize(g_);
+  nactive_ = 0;
+  active_[nactive_++] = 0;
+  if (g_.has_y()) active_[nactive_++] = 1;
+  active_[nactive_++] = 2;
+  const bool per = bc_.periodic_x();
+  mom_.resize(g_, per);
+  pc_.resize(g_, per);
+  const std::size_t n = g_.cells();
+  for (int d = 0; d < 3; ++d) {
+    const bool act = (d != 1) || g_.has_y();
+    dcoef_[d].assign(act ? n : 0, 0.0);
+    gradp_[d].assign(act ? n : 0, 0.0);
+    pcoef_[d].assign(s_.flux[d].size(), 0.0);
+  }
+  for (auto* f : {&b0_, &b1_, &pp0_, &pp1_, &prev_}) f->assign(n, 0.0);
+}
+
+std::size_t GasSolver::face_index(int d, int i, int j, int k) const {
+  const auto nx = static_cast<std::size_t>(g_.nx), ny = static_cast<std::size_t>(g_.ny);
+  const auto I = static_cast<std::size_t>(i), J = static_cast<std::size_t>(j), K = static_cast<std::size_t>(k);
+  if (d == 0) return I + (nx + 1) * (J + ny * K);
+  if (d == 1) return I + nx * (J + (ny + 1) * K);
+  return I + nx * (J + ny * K);
+}
+
+double GasSolver::kappa(std::size_t c) const {
+  return prm_.pressure_form == PressureForm::GradP ? 1.0 : s_.eps[c];
+}
+
+// Neighbour of cell (p) across its side s (0 = low, 1 = high) in direction d.
+// interior = true for an ordinary or periodic neighbour.
+namespace {
+struct Side {
+  bool interior;
+  std::size_t nb;
+};
+inline Side side_of(const Grid& g, bool periodic_x, int d, int s, const int p[3], std::size_t c) {
+  const auto n = g.n();
+  const int q = p[d] + (s ? 1 : -1);
+  const std::size_t st = g.stride(d);
+  if (q >= 0 && q < n[d]) return {true, s ? c + st : c - st};
+  if (d == 0 && periodic_x) return {true, s ? c - st * (n[0] - 1) : c + st * (n[0] - 1)};
+  return {false, c};
+}
+}  // namespace
+
+void GasSolver::reset_fluxes() {
+  const double rho = prm_.rho;
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    const double A = g_.area(d);
+    const std::vector<double>& vel = d == 0 ? s_.u : d == 1 ? s_.v : s_.w;
+    std::fill(s_.flux[d].begin(), s_.flux[d].end(), 0.0);
+    for (int k = 0; k < g_.nz; ++k)
+      for (int j = 0; j < g_.ny; ++j)
+        for (int i = 0; i < g_.nx; ++i) {
+          const int p[3] = {i, j, k};
+          const std::size_t c = g_.index(i, j, k);
+          for (int s = 0; s < 2; ++s) {
+            const Side sd = side_of(g_, bc_.periodic_x(), d, s, p, c);
+            int f[3] = {i, j, k};
+            f[d] += s;
+            const std::size_t fi = face_index(d, f[0], f[1], f[2]);
+            if (sd.interior) {
+              if (s == 1) s_.flux[d][fi] = rho * 0.5 * (s_.eps[c] + s_.eps[sd.nb]) * 0.5 * (vel[c] + vel[sd.nb]) * A;
+              if (s == 0 && p[d] == 0) {  // periodic wrap face, stored twice
+                s_.flux[d][fi] = rho * 0.5 * (s_.eps[c] + s_.eps[sd.nb]) * 0.5 * (vel[c] + vel[sd.nb]) * A;
+              }
+            } else {
+              const FaceBc& b = bc_.faces[d][s];
+              if (b.type == BcType::Inlet) s_.flux[d][fi] = rho * s_.eps[c] * b.velocity[d] * A;
+              else if (b.type == BcType::Outlet) s_.flux[d][fi] = rho * s_.eps[c] * vel[c] * A;
+            }
+          }
+        }
+  }
+}
+
+// Cell-centre gradient (∂p/∂x_d)_P = (p_hi − p_lo)/h with face values
+//   interior/periodic: p_f = (p_P + p_N)/2
+//   outlet:            p_f = p_out (0 for the correction p')
+//   wall/symm/inlet:   p_f = p_P + (p_P − p_opp)/2, linear extrapolation from
+//                      the opposite neighbour (exact for a hydrostatic p, so
+//                      gravity leaves no spurious velocity next to a wall).
+void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
+                              std::array<std::vector<double>, 3>& gp) const {
+  const auto h = g_.h();
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    for (int k = 0; k < g_.nz; ++k)
+      for (int j = 0; j < g_.ny; ++j)
+        for (int i = 0; i < g_.nx; ++i) {
+          const int q[3] = {i, j, k};
+          const std::size_t c = g_.index(i, j, k);
+          const Side lo = side_of(g_, bc_.periodic_x(), d, 0, q, c);
+          const Side hi = side_of(g_, bc_.periodic_x(), d, 1, q, c);
+          auto face_value = [&](const Side& sd, const Side& opp, int s) {
+            if (sd.interior) return 0.5 * (p[c] + p[sd.nb]);
+            const FaceBc& b = bc_.faces[d][s];
+            if (b.type == BcType::Outlet) return correction ? 0.0 : b.pressure;
+            return opp.interior ? p[c] + 0.5 * (p[c] - p[opp.nb]) : p[c];
+          };
+          gp[d][c] = (face_value(hi, lo, 1) - face_value(lo, hi, 0)) / h[d];
+        }
+  }
+}
+
+// Momentum for component m (0 = u, 1 = v, 2 = w). Implicit Euler, the
+// non-conservative form obtained by subtracting φ_P × continuity:
+//   ρ ε⁰_P V (φ_P − φ⁰_P)/dt + Σ_f F_f (φ_f − φ_P) − Σ_f D_f (φ_N − φ_P) = S_P
+// Upwind φ_f gives a_N = D_f + max(−F_f, 0), a_P = Σ a_N + ρ ε⁰ V/dt (+ β V);
+// QUICK enters as the deferred source −Σ_f F_f (φ_f^QUICK − φ_f^UD) built
+// from the previous iterate (deferred_quick). D_f = μ ε_f A_f / h.
+// Sources: −V κ_P ∂p/∂x_m (+ V κ_P G for m = x, periodic), ρ ε_P g_m V,
+// −F_pf,m V. Under-relaxation (Patankar): a_P ← a_P/α, b += (1−α) a_P φ_prev.
+void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
+  StencilMatrix& M = mom_;
+  const auto h = g_.h();
+  const double V = g_.volume(), rho = prm_.rho, mu = prm_.mu;
+  const std::vector<double>& phi = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
+  const std::vector<double>& phi0 = m == 0 ? s_.u_old : m == 1 ? s_.v_old : s_.w_old;
+  std::span<const double> force = m == 0 ? fpf.x : m == 1 ? fpf.y : fpf.z;
+  const bool per = bc_.periodic_x();
+  std::vector<double>* lo_arr[3] = {&M.aW, &M.aS, &M.aB};
+  std::vector<double>* hi_arr[3] = {&M.aE, &M.aN, &M.aT};
+  const double G = s_.mean_pressure_gradient;
+  for (int k = 0; k < g_.nz; ++k)
+    for (int j = 0; j < g_.ny; ++j)
+      for (int i = 0; i < g_.nx; ++i) {
+        const int q[3] = {i, j, k};
+        const std::size_t c = g_.index(i, j, k);
+        const double a0 = rho * s_.eps_old[c] * V / dt;
+        double aP = a0;
+        double b = a0 * phi0[c];
+        for (int a = 0; a < nactive_; ++a) {
+          const int d = active_[a];
+          const double A = g_.area(d);
+          for (int s = 0; s < 2; ++s) {
+            const Side sd = side_of(g_, per, d, s, q, c);
+            int f[3] = {i, j, k};
+            f[d] += s;
+            const double Fout = (s ? 1.0 : -1.0) * s_.flux[d][face_index(d, f[0], f[1], f[2])];
+            std::vector<double>& coef = s ? *hi_arr[d] : *lo_arr[d];
+            if (sd.interior) {
+              const double D = mu * 0.5 * (s_.eps[c] + s_.eps[sd.nb]) * A / h[d];
+              const double anb = D + std::max(-Fout, 0.0);
+              coef[c] = anb;
+              aP += anb;
+              continue;
+            }
+            coef[c] = 0.0;
+            const FaceBc& bcf = bc_.faces[d][s];
+            const double Db = mu * s_.eps[c] * A / (0.5 * h[d]);
+            switch (bcf.type) {
+              case BcType::Wall:  // no slip: φ_b = wall velocity (normal part 0)
+                aP += Db;
+                b += Db * (m == d ? 0.0 : bcf.velocity[m]);
+                break;
+              case BcType::Symmetry:  // normal component 0, tangential zero gradient
+                if (m == d) aP += Db;
+                break;
+              case BcType::Inlet: {  // φ_b given, inflow F_out < 0
+                const double ab = Db + std::max(-Fout, 0.0);
+                aP += ab;
+                b += ab * bcf.velocity[m];
+                break;
+              }
+              case BcType::Outlet:  // zero gradient: no diffusion, F_out (φ_P − φ_P) = 0
+              case BcType::Periodic:
+                break;
+            }
+          }
+        }
+        const double kap = kappa(c);
+        b -= V * kap * gradp_[m][c];
+        if (m == 0 && per) b += V * kap * G;
+        b += rho * s_.eps[c] * prm_.gravity[m] * V;
+        if (!force.empty()) b -= force[c] * V;
+        if (!fpf.drag_coefficient.empty()) aP += fpf.drag_coefficient[c] * V;
+        aP /= prm_.alpha_u;
+        b += (1.0 - prm_.alpha_u) * aP * phi[c];
+        M.aP[c] = aP;
+        M.b[c] = b;
+        dcoef_[m][c] = V * kap / aP;
+      }
+}
+
+// QUICK (Leonard 1979) on a uniform grid, flux F ≥ 0 from U to D:
+//   φ_f = 6/8 φ_U + 3/8 φ_D − 1/8 φ_UU
+// Where φ_UU does not exist (next to a wall or an inlet) the face value falls
+// back to central differencing, ½(φ_U + φ_D), still second order. Added as a
+// deferred correction: C_f = F (φ_f^QUICK − φ_U), b_lo −= C_f, b_hi += C_f.
+void GasSolver::deferred_quick(int m) {
+  const std::vector<double>& phi = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
+  const bool per = bc_.periodic_x();
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    for (int k = 0; k < g_.nz; ++k)
+      for (int j = 0; j < g_.ny; ++j)
+        for (int i = 0; i < g_.nx; ++i) {
+          const int q[3] = {i, j, k};
+          const std::size_t c = g_.index(i, j, k);  // low cell of the face
+          const Side hi = side_of(g_, per, d, 1, q, c);
+          if (!hi.interior) continue;
+          int f[3] = {i, j, k};
+          f[d] += 1;
+          const double F = s_.flux[d][face_index(d, f[0], f[1], f[2])];
+          std::size_t U, D;
+          Side uu{false, 0};
+          if (F >= 0.0) {
+            U = c;
+            D = hi.nb;
+            uu = side_of(g_, per, d, 0, q, c);
+          } else {
+            U = hi.nb;
+            D = c;
+            int qh[3] = {i, j, k};
+            qh[d] = (q[d] + 1) % g_.n()[d];
+            uu = side_of(g_, per, d, 1, qh, hi.nb);
+          }
+          const double phif = uu.interior ? 0.75 * phi[U] + 0.375 * phi[D] - 0.125 * phi[uu.nb]
+                                          : 0.5 * (phi[U] + phi[D]);
+          const double C = F * (phif - phi[U]);
+          mom_.b[c] -= C;
+          mom_.b[hi.nb] += C;
+        }
+  }
+}
+
+// Rhie–Chow (momentum-interpolated) face velocity between L and H:
+//   u_f = ½(u_L + u_H) − d̄_f [ (p_H − p_L)/h − ½((∂p/∂x)_L + (∂p/∂x)_H) ],
+//   d̄_f = ½(d_L + d_H), d = V κ / a_P.
+// The bracket is a third difference of p; it is what couples neighbouring
+// pressures and removes the checkerboard of a collocated grid. The uniform
+// periodic gradient G drops out of the bracket. Outlet faces use the one-sided
+// version with p_b; wall/symmetry faces carry no flux, inlet faces the given one.
+// F_f = ρ ε_f A u_f with ε_f = ½(ε_L + ε_H).
+void GasSolver::rhie_chow_fluxes() {
+  const auto h = g_.h();
+  const double rho = prm_.rho;
+  const bool per = bc_.periodic_x();
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    const double A = g_.area(d);
+    const std::vector<double>& vel = d == 0 ? s_.u : d == 1 ? s_.v : s_.w;
+    const std::vector<double>& dc = dcoef_[d];
+    const std::vector<double>& gp = gradp_[d];
+    for (int k = 0; k < g_.nz; ++k)
+      for (int j = 0; j < g_.ny; ++j)
+        for (int i = 0; i < g_.nx; ++i) {
+          const int q[3] = {i, j, k};
+          const std::size_t c = g_.index(i, j, k);
+          for (int s = 0; s < 2; ++s) {
+            const Side sd = side_of(g_, per, d, s, q, c);
+            int f[3] = {i, j, k};
+            f[d] += s;
+            const std::size_t fi = face_index(d, f[0], f[1], f[2]);
+            if (sd.interior) {
+              if (s == 0 && q[d] != 0) continue;  // each interior face once, from its low cell
+              const std::size_t L = s ? c : sd.nb, H = s ? sd.nb : c;
+              const double dbar = 0.5 * (dc[L] + dc[H]);
+              const double uf = 0.5 * (vel[L] + vel[H]) - dbar * ((s_.p[H] - s_.p[L]) / h[d] - 0.5 * (gp[L] + gp[H]));
+              const double F = rho * 0.5 * (s_.eps[L] + s_.eps[H]) * A * uf;
+              const double coefp = rho * 0.5 * (s_.eps[L] + s_.eps[H]) * A * dbar / h[d];
+              s_.flux[d][fi] = F;
+              pcoef_[d][fi] = coefp;
+              if (d == 0 && per) {  // the wrap face is stored at both 0 and nx
+                const std::size_t other = face_index(0, s ? 0 : g_.nx, j, k);
+                s_.flux[0][other] = F;
+                pcoef_[0][other] = coefp;
+              }
+              continue;
+            }
+            const FaceBc& b = bc_.faces[d][s];
+            if (b.type == BcType::Outlet) {
+              const double sign = s ? 1.0 : -1.0;  // outward direction
+              const double gface = sign * (b.pressure - s_.p[c]) / (0.5 * h[d]);
+              const double uf = vel[c] - dc[c] * (gface - gp[c]);
+              s_.flux[d][fi] = rho * s_.eps[c] * A * uf;
+              pcoef_[d][fi] = rho * s_.eps[c] * A * dc[c] / (0.5 * h[d]);
+            } else if (b.type == BcType::Inlet) {
+              s_.flux[d][fi] = rho * s_.eps[c] * b.velocity[d] * A;
+              pcoef_[d][fi] = 0.0;
+            } else {
+              s_.flux[d][fi] = 0.0;
+              pcoef_[d][fi] = 0.0;
+            }
+          }
+        }
+  }
+}
+
+// Pressure correction. With F_f = F*_f + c_f (p'_L − p'_H) [+ c_f h_x G' on x
+// faces of a periodic channel], c_f = ρ ε_f A d̄_f / h, continuity in every cell
+//   (ρε_P − ρε⁰_P) V/dt + Σ_f F_out,f = 0
+// becomes a_P p'_P = Σ a_N p'_N + b0 + G' b1 with a_N = c_f, a_P = Σ a_N (+ the
+// outlet's c_b, p'_b = 0), b0 = −(storage + Σ F*_out), b1 = −h_x (c_e − c_w).
+void GasSolver::assemble_pressure_correction(double dt) {
+  StencilMatrix& M = pc_;
+  const double V = g_.volume(), rho = prm_.rho;
+  const bool per = bc_.periodic_x();
+  std::vector<double>* lo_arr[3] = {&M.aW, &M.aS, &M.aB};
+  std::vector<double>* hi_arr[3] = {&M.aE, &M.aN, &M.aT};
+  const double hx = g_.dx();
+  for (int k = 0; k < g_.nz; ++k)
+    for (int j = 0; j < g_.ny; ++j)
+      for (int i = 0; i < g_.nx; ++i) {
+        const int q[3] = {i, j, k};
+        const std::size_t c = g_.index(i, j, k);
+        double aP = 0.0;
+        double imb = rho * (s_.eps[c] - s_.eps_old[c]) * V / dt;
+        double b1 = 0.0;
+        for (int a = 0; a < nactive_; ++a) {
+          const int d = active_[a];
+          for (int s = 0; s < 2; ++s) {
+            const Side sd = side_of(g_, per, d, s, q, c);
+            int f[3] = {i, j, k};
+            f[d] += s;
+            const std::size_t fi = face_index(d, f[0], f[1], f[2]);
+            const double sign = s ? 1.0 : -1.0;
+            imb += sign * s_.flux[d][fi];
+            std::vector<double>& coef = s ? *hi_arr[d] : *lo_arr[d];
+            if (sd.interior) {
+              coef[c] = pcoef_[d][fi];
+              aP += pcoef_[d][fi];
+              if (d == 0 && per) b1 -= sign * hx * pcoef_[d][fi];
+            } else {
+              coef[c] = 0.0;
+              if (bc_.faces[d][s].type == BcType::Outlet) aP += pcoef_[d][fi];
+            }
+          }
+        }
+        M.aP[c] = aP;
+        b0_[c] = -imb;
+        b1_[c] = b1;
+      }
+}
+
+double GasSolver::solve_pressure_correction() {
+  const bool singular = !bc_.has_outlet();
+  const std::size_t n = g_.cells();
+  // A pure Neumann / periodic correction equation has the constants as its null
+  // space; its right-hand side sums to zero in exact arithmetic (the fluxes
+  // telescope). Remove the round-off mean so the system is compatible.
+  if (singular) {
+    const double m0 = std::accumulate(b0_.begin(), b0_.end(), 0.0) / static_cast<double>(n);
+    const double m1 = std::accumulate(b1_.begin(), b1_.end(), 0.0) / static_cast<double>(n);
+    for (std::size_t c = 0; c < n; ++c) {
+      b0_[c] -= m0;
+      b1_[c] -= m1;
+    }
+  }
+  sip_p_.factorize(pc_);
+  std::fill(pp0_.begin(), pp0_.end(), 0.0);
+  SolveControl ctl = prm_.pressure_solve;
+  SolveStats st = sip_p_.solve(b0_, pp0_, ctl);
+  last_pstats_ = st;
+  plin_ += st.iterations;
+  if (!bc_.periodic_x()) return 0.0;
+  // Periodic: p' = p'0 + G' p'1 (the same factorisation serves both), then G'
+  // from the flowrate through the x = 0 plane (faces between i = nx−1 and 0):
+  //   Σ [F* + c (p'_L − p'_H) + c h G'] = ṁ.
+  std::fill(pp1_.begin(), pp1_.end(), 0.0);
+  const double b1n = norm2(b1_);
+  if (b1n > 0.0) {
+    SolveStats st1 = sip_p_.solve(b1_, pp1_, ctl);
+    plin_ += st1.iterations;
+  }
+  const double hx = g_.dx();
+  double Qs = 0.0, s0 = 0.0, s1 = 0.0, sc = 0.0;
+  for (int k = 0; k < g_.nz; ++k)
+    for (int j = 0; j < g_.ny; ++j) {
+      const std::size_t fi = face_index(0, 0, j, k);
+      const std::size_t L = g_.index(g_.nx - 1, j, k), H = g_.index(0, j, k);
+      const double cf = pcoef_[0][fi];
+      Qs += s_.flux[0][fi];
+      s0 += cf * (pp0_[L] - pp0_[H]);
+      s1 += cf * (pp1_[L] - pp1_[H]);
+      sc += cf * hx;
+    }
+  const double Gp = (prm_.mass_flow - Qs - s0) / (s1 + sc);
+  for (std::size_t c = 0; c < n; ++c) pp0_[c] += Gp * pp1_[c];
+  return Gp;
+}
+
+// SIMPLE correction: fluxes get the full correction (so continuity and the
+// flowrate hold to the linear-solver tolerance), cell velocities
+// u_P −= d_P (∂p'/∂x)_P (− d_P G' for x), pressure and G are under-relaxed.
+void GasSolver::correct(double Gp) {
+  const bool per = bc_.periodic_x();
+  const std::size_t n = g_.cells();
+  const double hx = g_.dx();
+  if (!bc_.has_outlet()) {  // fix the free constant of p': zero mean
+    const double m = std::accumulate(pp0_.begin(), pp0_.end(), 0.0) / static_cast<double>(n);
+    for (auto& v : pp0_) v -= m;
+  }
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    for (int k = 0; k < g_.nz; ++k)
+      for (int j = 0; j < g_.ny; ++j)
+        for (int i = 0; i < g_.nx; ++i) {
+          const int q[3] = {i, j, k};
+          const std::size_t c = g_.index(i, j, k);
+          const Side hi = side_of(g_, per, d, 1, q, c);
+          int f[3] = {i, j, k};
+          f[d] += 1;
+          const std::size_t fi = face_index(d, f[0], f[1], f[2]);
+          if (hi.interior) {
+            double dF = pcoef_[d][fi] * (pp0_[c] - pp0_[hi.nb]);
+            if (d == 0 && per) dF += pcoef_[d][fi] * hx * Gp;
+            s_.flux[d][fi] += dF;
+            if (d == 0 && per && i == g_.nx - 1) s_.flux[0][face_index(0, 0, j, k)] = s_.flux[d][fi];
+          } else if (bc_.faces[d][1].type == BcType::Outlet) {
+            s_.flux[d][fi] += pcoef_[d][fi] * pp0_[c];
+          }
+          if (q[d] == 0 && bc_.faces[d][0].type == BcType::Outlet) {
+            const std::size_t f0 = face_index(d, i, j, k);
+            s_.flux[d][f0] -= pcoef_[d][f0] * pp0_[c];
+          }
+        }
+  }
+  // Cell velocities.
+  cell_gradient(pp0_, true, gradp_);  // gradp_ reused as scratch: recomputed next iteration
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    std::vector<double>& vel = d == 0 ? s_.u : d == 1 ? s_.v : s_.w;
+    for (std::size_t c = 0; c < n; ++c) {
+      vel[c] -= dcoef_[d][c] * gradp_[d][c];
+      if (d == 0 && per) vel[c] += dcoef_[d][c] * Gp;
+    }
+  }
+  for (std::size_t c = 0; c < n; ++c) s_.p[c] += prm_.alpha_p * pp0_[c];
+  if (per) s_.mean_pressure_gradient += prm_.alpha_p * Gp;
+}
+
+SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceField& fpf) {
+  if (!(dt > 0) || !std::isfinite(dt)) fail("gas.dt", dt, "(0, inf) s");
+  const std::size_t n = g_.cells();
+  if (eps.size() != n) fail("gas.eps.size", static_cast<double>(eps.size()), "{nx*ny*nz}");
+  dt_ = dt;
+  s_.u_old = s_.u;
+  s_.v_old = s_.v;
+  s_.w_old = s_.w;
+  s_.eps_old = s_.eps;
+  std::copy(eps.begin(), eps.end(), s_.eps.begin());
+  SimpleStats st;
+  plin_ = 0;
+  int mlin = 0;
+  for (int it = 0; it < prm_.max_iterations; ++it) {
+    cell_gradient(s_.p, false, gradp_);
+    double dmax = 0.0;
+    // Each momentum component: assemble, QUICK correction, SIP solve.
+    for (int a = 0; a < nactive_; ++a) {
+      const int m = active_[a];
+      std::vector<double>& vel = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
+      assemble_momentum(m, dt, fpf);
+      if (prm_.quick) deferred_quick(m);
+      std::copy(vel.begin(), vel.end(), prev_.begin());
+      sip_mom_.factorize(mom_);
+      const SolveStats ms = sip_mom_.solve(mom_.b, vel, prm_.momentum_solve);
+      mlin += ms.iterations;
+      for (std::size_t c = 0; c < n; ++c) dmax = std::max(dmax, std::abs(vel[c] - prev_[c]));
+    }
+    rhie_chow_fluxes();
+    assemble_pressure_correction(dt);
+    double mres = 0.0;
+    for (std::size_t c = 0; c < n; ++c) mres += std::abs(b0_[c]);
+    const double ref = prm_.rho * prm_.velocity_scale * g_.ly * g_.lz;
+    const double Gp = solve_pressure_correction();
+    correct(Gp);
+    st.iterations = it + 1;
+    st.mass_residual = mres / ref;
+    st.momentum_residual = dmax / prm_.velocity_scale;
+    if (st.mass_residual < prm_.tolerance && st.momentum_residual < prm_.tolerance) {
+      st.converged = true;
+      break;
+    }
+  }
+  st.pressure_drop = s_.mean_pressure_gradient * g_.lx;
+  st.mass_flow = flow_through_x_plane(0);
+  st.momentum_linear_iterations = mlin;
+  st.pressure_linear_iterations = plin_;
+  st.last_pressure_solve = last_pstats_;
+  return st;
+}
+
+double GasSolver::continuity_imbalance(std::size_t c) const {
+  const int i = static_cast<int>(c % static_cast<std::size_t>(g_.nx));
+  const int j = static_cast<int>((c / static_cast<std::size_t>(g_.nx)) % static_cast<std::size_t>(g_.ny));
+  const int k = static_cast<int>(c / (static_cast<std::size_t>(g_.nx) * g_.ny));
+  double imb = prm_.rho * (s_.eps[c] - s_.eps_old[c]) * g_.volume() / dt_;
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    int f[3] = {i, j, k};
+    imb -= s_.flux[d][face_index(d, f[0], f[1], f[2])];
+    f[d] += 1;
+    imb += s_.flux[d][face_index(d, f[0], f[1], f[2])];
+  }
+  return imb;
+}
+
+double GasSolver::flow_through_x_plane(int i) const {
+  double q = 0.0;
+  for (int k = 0; k < g_.nz; ++k)
+    for (int j = 0; j < g_.ny; ++j) q += s_.flux[0][face_index(0, i, j, k)];
+  return q;
+}
+
+double GasSolver::full_pressure(int i, int j, int k) const {
+  const int m = (i >= 0) ? i / g_.nx : -((-i + g_.nx - 1) / g_.nx);
+  const int ii = i - m * g_.nx;
+  return s_.p[g_.index(ii, j, k)] - s_.mean_pressure_gradient * (g_.xc(ii) + m * g_.lx);
+}
+
+}  // namespace slugflow::gas

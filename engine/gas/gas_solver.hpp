@@ -1,0 +1,138 @@
+// Porous-media SIMPLE on a collocated grid (SPEC §3). See README.md in this
+// directory for the discretisation, the periodic method and measured results.
+//
+// Equations, per unit volume, ε the porosity, u the interstitial gas velocity:
+//   ∂(ρ ε)/∂t + ∇·(ρ ε u) = 0
+//   ∂(ρ ε u)/∂t + ∇·(ρ ε u u) = −κ ∇P − F_pf + ∇·(ε μ ∇u) + ρ ε g
+// with κ = 1 (the paper's eq. 4, PressureForm::GradP) or κ = ε
+// (PressureForm::EpsGradP). F_pf = F_explicit + β ⊙ u: an explicit field plus an
+// optional implicit linear resistance β ≥ 0 (the usual semi-implicit drag split;
+// the Darcy test uses it).
+#pragma once
+
+#include <array>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "engine/gas/grid.hpp"
+#include "engine/gas/sip.hpp"
+#include "engine/gas/stencil_matrix.hpp"
+
+namespace slugflow::gas {
+
+enum class PressureForm {
+  GradP,     // −∇P, the paper's eq. 4 (set I / III of SPEC §3)
+  EpsGradP,  // −ε∇P (set II, "model A")
+};
+
+struct GasParams {
+  double rho = 1.205;   // gas density [kg/m³]
+  double mu = 1.0e-5;   // dynamic viscosity [Pa s] (SPEC table value)
+  std::array<double, 3> gravity{0.0, 0.0, -9.81};
+  PressureForm pressure_form = PressureForm::GradP;
+  // Periodic x only: gas mass flowrate through every x-plane [kg/s], held exactly.
+  double mass_flow = 0.0;
+  double alpha_u = 0.7;  // momentum under-relaxation, (0, 1]
+  double alpha_p = 0.3;  // pressure under-relaxation, (0, 1]
+  bool quick = true;     // QUICK by deferred correction; false = first-order upwind
+  int max_iterations = 500;      // SIMPLE iterations per time step
+  double tolerance = 1e-8;       // on both normalised residuals (see SimpleStats)
+  double velocity_scale = 1.0;   // [m/s], normalises the residuals
+  SolveControl momentum_solve{1e-6, 0.0, 200};
+  SolveControl pressure_solve{1e-10, 0.0, 2000};
+  SipOptions sip{};
+
+  void validate() const;  // throws std::invalid_argument naming key, value, range
+};
+
+// Cell fields, x-fastest, plus the face mass fluxes [kg/s] in +x, +y, +z.
+struct GasState {
+  std::vector<double> u, v, w, p, eps;
+  std::vector<double> u_old, v_old, w_old, eps_old;
+  std::array<std::vector<double>, 3> flux;  // flux[d] on the faces normal to d
+  // Periodic x: P(x) = p(x) − G x with p periodic; G [Pa/m] is the mean
+  // pressure drop per unit length, so the drop over one period is G·Lx.
+  double mean_pressure_gradient = 0.0;
+
+  void resize(const Grid& g);
+};
+
+struct SimpleStats {
+  int iterations = 0;
+  double mass_residual = 0.0;      // Σ|cell mass imbalance| / (ρ U_scale A_x), before the last correction
+  double momentum_residual = 0.0;  // max |Δu| over the last iteration / U_scale
+  bool converged = false;
+  double pressure_drop = 0.0;      // periodic: G·Lx [Pa]
+  double mass_flow = 0.0;          // through the x = 0 plane [kg/s]
+  int momentum_linear_iterations = 0;
+  int pressure_linear_iterations = 0;
+  SolveStats last_pressure_solve{};
+};
+
+// Volumetric particle–fluid force [N/m³]; any span may be empty (= zero).
+struct ForceField {
+  std::span<const double> x, y, z;
+  std::span<const double> drag_coefficient;  // β [kg/(m³ s)], implicit part β u
+};
+
+class GasSolver {
+ public:
+  GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm);
+
+  GasState& state() { return s_; }
+  const GasState& state() const { return s_; }
+  const Grid& grid() const { return g_; }
+  const GasParams& params() const { return prm_; }
+
+  // Face fluxes from the current cell velocities by linear interpolation
+  // (call after writing an initial state by hand).
+  void reset_fluxes();
+
+  // One implicit-Euler step of length dt with porosity eps (new time level)
+  // and force Fpf. No allocation.
+  SimpleStats step(double dt, std::span<const double> eps, const ForceField& fpf);
+
+  // Diagnostics for tests.
+  // (ρε − ρε⁰)V/dt + Σ outward face fluxes for cell c, with the last dt.
+  double continuity_imbalance(std::size_t c) const;
+  // Σ of x-face fluxes through face plane i (0 … nx).
+  double flow_through_x_plane(int i) const;
+  // Full pressure P = p − G x at a cell centre (x of the cell centre, i may be
+  // shifted by whole periods: P(i + m nx) = p(i) − G (x_i + m Lx)).
+  double full_pressure(int i, int j, int k) const;
+
+  // The matrices of the last SIMPLE iteration (for the SIP-vs-Eigen test).
+  const StencilMatrix& momentum_matrix() const { return mom_; }
+  const StencilMatrix& pressure_matrix() const { return pc_; }
+
+ private:
+  [[nodiscard]] std::size_t face_index(int d, int i, int j, int k) const;
+  [[nodiscard]] double kappa(std::size_t c) const;
+  void cell_gradient(const std::vector<double>& p, bool correction, std::array<std::vector<double>, 3>& gp) const;
+  void assemble_momentum(int m, double dt, const ForceField& fpf);
+  void deferred_quick(int m);
+  void rhie_chow_fluxes();
+  void assemble_pressure_correction(double dt);
+  double solve_pressure_correction();  // returns G'
+  void correct(double Gp);
+
+  Grid g_;
+  Boundaries bc_;
+  GasParams prm_;
+  GasState s_;
+  double dt_ = 1.0;
+  std::array<int, 3> active_{};  // active directions
+  int nactive_ = 0;
+
+  StencilMatrix mom_, pc_;
+  SipSolver sip_mom_, sip_p_;
+  std::array<std::vector<double>, 3> dcoef_;   // V κ / aP per momentum component
+  std::array<std::vector<double>, 3> gradp_;   // cell pressure gradient
+  std::array<std::vector<double>, 3> pcoef_;   // pressure-correction face coefficients (per face)
+  std::vector<double> b0_, b1_, pp0_, pp1_, prev_;
+  int plin_ = 0;
+  SolveStats last_pstats_{};
+};
+
+}  // namespace slugflow::gas

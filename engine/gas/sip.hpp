@@ -1,0 +1,80 @@
+// Stone's Strongly Implicit Procedure (Stone 1968), in the form of Ferziger &
+// Perić, "Computational Methods for Fluid Dynamics", ch. 5 (5-point in 2D,
+// 7-point in 3D).
+//
+// SIP builds an approximate factorisation M = L U ≈ A whose L and U have the
+// sparsity of A's lower and upper triangles. M − A has entries at the
+// positions where exact LU would create fill-in; Stone cancels them partly by
+// Taylor-expanding the fill-in node around its neighbours, weighted by
+// α ∈ [0, 1) (α = 0 is ILU(0)). The iteration is
+//     r = b − A x;   δ = U⁻¹ L⁻¹ r;   x ← x + δ.
+//
+// Layout: L (lw, ls, lb, and the inverse diagonal bp) and U (ue, un, ut) are
+// separate contiguous arrays in the x-fastest cell order. Because the natural
+// order is x-fastest, the forward sweep is one flat loop c = 0..n−1 and the
+// backward sweep one loop c = n−1..0: they stream along contiguous x-lines.
+// For ny = 1 the y arrays do not exist and the sweeps are 5-point.
+//
+// Reuse: factorize() once per matrix; solve() may be called many times with
+// new right-hand sides while the coefficients are unchanged (the SIMPLE loop
+// does two pressure-correction solves per factorisation in the periodic case).
+//
+// Periodic x couplings (aW at i = 0, aE at i = nx−1) are not in the factors:
+// they enter only through the residual r = b − A x, i.e. they are lagged by
+// one iteration. Lagging them alone leaves one slowly decaying error mode,
+// smooth and nearly uniform over each y–z plane (for a 1D periodic Laplacian
+// its decay factor is 1 − 2/(nx+1), 0.989 for nx = 180). So in the periodic case
+// every SIP iteration is preceded by an x-block correction (Settari & Aziz
+// 1973; Patankar 1981): the equations summed over each y–z plane give a cyclic
+// tridiagonal system for one additive correction per plane, solved exactly.
+// That removes the slow mode, periodic wrap included.
+#pragma once
+
+#include <span>
+#include <vector>
+
+#include "engine/gas/stencil_matrix.hpp"
+
+namespace slugflow::gas {
+
+struct SipOptions {
+  double alpha = 0.92;  // Ferziger & Perić's recommended value
+  // Plane (x-block) correction before every sweep. Default: only for
+  // periodic-x matrices, where it is needed (see above).
+  enum class BlockCorrection { Auto, On, Off } block_correction = BlockCorrection::Auto;
+};
+
+class SipSolver {
+ public:
+  explicit SipSolver(SipOptions opt = {}) : opt_(opt) {}
+
+  // Compute L and U for A. A must stay alive and unchanged until the next factorize().
+  void factorize(const StencilMatrix& A);
+  // Iterate from the given x. Uses the matrix passed to factorize().
+  SolveStats solve(std::span<const double> b, std::span<double> x, const SolveControl& ctl);
+  // Solve with A.b as the right-hand side.
+  SolveStats solve(std::span<double> x, const SolveControl& ctl) { return solve(A_->b, x, ctl); }
+
+  // One forward + backward sweep on r in place (δ = M⁻¹ r). Public for benchmarks.
+  void apply_preconditioner(std::span<double> r);
+  [[nodiscard]] bool block_correction_active() const { return use_block_; }
+
+ private:
+  template <bool HasY>
+  void factorize_impl();
+  template <bool HasY>
+  void sweep_impl(double* R);
+  void block_correct(std::span<const double> r, std::span<double> x);
+
+  SipOptions opt_;
+  const StencilMatrix* A_ = nullptr;
+  std::size_t n_ = 0, pad_ = 0;
+  std::vector<double> lw_, ls_, lb_, ue_, un_, ut_, bp_;
+  std::vector<double> work_;  // padded δ, [pad | n | pad]
+  std::vector<double> r_;
+  // x-block correction: plane sums and the constant part of the cyclic solve.
+  bool use_block_ = false;
+  std::vector<double> pA_, pW_, pE_, pR_, pY_, pZ_, pC_, pD_;
+};
+
+}  // namespace slugflow::gas

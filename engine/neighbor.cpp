@@ -1,0 +1,217 @@
+#include "engine/neighbor.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <stdexcept>
+
+namespace slugflow {
+
+namespace {
+constexpr std::size_t grain = 512;
+
+std::uint32_t spread_bits(std::uint32_t v) {  // 10 bits -> every third bit of 30
+  v &= 0x3ffu;
+  v = (v | (v << 16)) & 0x030000ffu;
+  v = (v | (v << 8)) & 0x0300f00fu;
+  v = (v | (v << 4)) & 0x030c30c3u;
+  v = (v | (v << 2)) & 0x09249249u;
+  return v;
+}
+}  // namespace
+
+std::uint32_t morton3(std::uint32_t ix, std::uint32_t iy, std::uint32_t iz) {
+  return spread_bits(ix) | (spread_bits(iy) << 1) | (spread_bits(iz) << 2);
+}
+
+CellGrid::CellGrid(const Box& box, double min_cell_size) : box_(box) {
+  for (int a = 0; a < 3; ++a) {
+    n_[a] = std::max(1, static_cast<int>(std::floor(box.len[a] / min_cell_size)));
+    if (n_[a] > 1024) n_[a] = 1024;  // Morton code holds 10 bits per axis
+    size_[a] = box.len[a] / n_[a];
+  }
+  const std::size_t total = static_cast<std::size_t>(n_[0]) * n_[1] * n_[2];
+  // Rank cells by Morton code (ties impossible: codes are distinct).
+  std::vector<std::pair<std::uint32_t, std::int32_t>> code(total);
+  for (int iz = 0; iz < n_[2]; ++iz)
+    for (int iy = 0; iy < n_[1]; ++iy)
+      for (int ix = 0; ix < n_[0]; ++ix) {
+        const std::size_t c = ix + static_cast<std::size_t>(n_[0]) * (iy + static_cast<std::size_t>(n_[1]) * iz);
+        code[c] = {morton3(ix, iy, iz), static_cast<std::int32_t>(c)};
+      }
+  std::sort(code.begin(), code.end());
+  rank_of_coord_.resize(total);
+  std::vector<std::int32_t> coord_of_rank(total);
+  for (std::size_t r = 0; r < total; ++r) {
+    rank_of_coord_[code[r].second] = static_cast<std::int32_t>(r);
+    coord_of_rank[r] = code[r].second;
+  }
+  // Distinct neighbour coordinates per axis: with fewer than 3 periodic cells,
+  // −1 and +1 name the same cell, which must be visited once.
+  auto axis_neighbours = [&](int a, int c) {
+    std::vector<int> out;
+    for (int d = -1; d <= 1; ++d) {
+      int v = c + d;
+      if (box.periodic[a]) v = (v % n_[a] + n_[a]) % n_[a];
+      else if (v < 0 || v >= n_[a]) continue;
+      if (std::find(out.begin(), out.end(), v) == out.end()) out.push_back(v);
+    }
+    return out;
+  };
+  stencil_offset_.assign(total + 1, 0);
+  for (std::size_t r = 0; r < total; ++r) {
+    const std::int32_t c = coord_of_rank[r];
+    const int ix = c % n_[0], iy = (c / n_[0]) % n_[1], iz = c / (n_[0] * n_[1]);
+    std::vector<std::int32_t> cells;
+    for (int zz : axis_neighbours(2, iz))
+      for (int yy : axis_neighbours(1, iy))
+        for (int xx : axis_neighbours(0, ix))
+          cells.push_back(rank_of_coord_[xx + static_cast<std::size_t>(n_[0]) * (yy + static_cast<std::size_t>(n_[1]) * zz)]);
+    std::sort(cells.begin(), cells.end());  // walk memory forwards
+    stencil_.insert(stencil_.end(), cells.begin(), cells.end());
+    stencil_offset_[r + 1] = static_cast<std::int32_t>(stencil_.size());
+  }
+}
+
+int CellGrid::coord(double v, int a) const {
+  int c = static_cast<int>(std::floor((v - box_.lo[a]) / size_[a]));
+  return std::clamp(c, 0, n_[a] - 1);  // bounded axes: a particle pressed into a wall stays in the edge cell
+}
+
+std::int32_t CellGrid::rank_of(double x, double y, double z) const {
+  const int ix = coord(x, 0), iy = coord(y, 1), iz = coord(z, 2);
+  return rank_of_coord_[ix + static_cast<std::size_t>(n_[0]) * (iy + static_cast<std::size_t>(n_[1]) * iz)];
+}
+
+NeighborBuilder::NeighborBuilder(const Box& box, double max_radius, double skin, int sort_interval)
+    : box_(box), grid_(box, 2.0 * max_radius + skin), skin_(skin), sort_interval_(sort_interval) {}
+
+void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
+  const std::size_t n = p.size();
+  const std::size_t cells = grid_.cell_count();
+
+  // 1. Wrap into the periodic box (counting crossings) and bin by Morton rank.
+  rank_.resize(n);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain), [&](const auto& r) {
+    double* pos[3] = {p.x.data(), p.y.data(), p.z.data()};
+    std::int32_t* img[3] = {p.image_x.data(), p.image_y.data(), p.image_z.data()};
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      for (int a = 0; a < 3; ++a) {
+        if (!box_.periodic[a]) continue;
+        const double k = std::floor((pos[a][i] - box_.lo[a]) * box_.inv_len[a]);
+        if (k != 0.0) {
+          pos[a][i] -= k * box_.len[a];
+          img[a][i] += static_cast<std::int32_t>(k);
+        }
+      }
+      rank_[i] = grid_.rank_of(p.x[i], p.y[i], p.z[i]);
+    }
+  });
+
+  // 2. Stable counting sort by cell rank.
+  cell_start_.assign(cells + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) ++cell_start_[rank_[i] + 1];
+  std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
+  order_.resize(n);
+  {
+    std::vector<std::int32_t>& fill = count_;
+    fill.assign(cell_start_.begin(), cell_start_.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) order_[fill[rank_[i]]++] = static_cast<std::int32_t>(i);
+  }
+
+  // 3. Keep the old list in terms of global ids so history survives the permutation.
+  old_offsets_.swap(list.offsets);
+  old_hx_.swap(list.hist_x);
+  old_hy_.swap(list.hist_y);
+  old_hz_.swap(list.hist_z);
+  const bool have_old = old_offsets_.size() == n + 1;
+  old_partner_id_.resize(have_old ? list.neighbor.size() : 0);
+  if (have_old) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, list.neighbor.size(), 4 * grain), [&](const auto& r) {
+      for (std::size_t k = r.begin(); k != r.end(); ++k) old_partner_id_[k] = p.id[list.neighbor[k]];
+    });
+  }
+
+  // 4. Re-sort (every sort_interval-th build) or just index through `order_`.
+  const bool sort_now = sort_interval_ > 0 && stats_.builds % sort_interval_ == 0;
+  old_index_.resize(n);
+  cell_particles_.resize(n);
+  if (sort_now) {
+    p.permute(order_);
+    std::copy(order_.begin(), order_.end(), old_index_.begin());
+    std::iota(cell_particles_.begin(), cell_particles_.end(), 0);
+    for (std::size_t c = 0; c < cells; ++c)  // rank_ follows the permutation
+      for (std::int32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) rank_[k] = static_cast<std::int32_t>(c);
+    ++stats_.sorts;
+  } else {
+    std::iota(old_index_.begin(), old_index_.end(), 0);
+    std::copy(order_.begin(), order_.end(), cell_particles_.begin());
+  }
+
+  // 5. Two passes over the stencil (count, then fill) keep the build parallel and
+  //    the order of each list independent of the thread count.
+  const double skin = skin_;
+  auto visit = [&](std::size_t i, auto&& emit) {
+    const double xi = p.x[i], yi = p.y[i], zi = p.z[i], ri = p.radius[i];
+    const std::int32_t r = rank_[i];
+    for (const std::int32_t* s = grid_.stencil_begin(r); s != grid_.stencil_end(r); ++s) {
+      for (std::int32_t k = cell_start_[*s]; k < cell_start_[*s + 1]; ++k) {
+        const std::int32_t j = cell_particles_[k];
+        if (static_cast<std::size_t>(j) == i) continue;
+        const double dx = box_.min_image(p.x[j] - xi, 0);
+        const double dy = box_.min_image(p.y[j] - yi, 1);
+        const double dz = box_.min_image(p.z[j] - zi, 2);
+        const double cut = ri + p.radius[j] + skin;
+        if (dx * dx + dy * dy + dz * dz < cut * cut) emit(j);
+      }
+    }
+  };
+  list.offsets.resize(n + 1);
+  list.offsets[0] = 0;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain), [&](const auto& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      std::int32_t c = 0;
+      visit(i, [&](std::int32_t) { ++c; });
+      list.offsets[i + 1] = c;
+    }
+  });
+  std::partial_sum(list.offsets.begin(), list.offsets.end(), list.offsets.begin());
+  const std::size_t pairs = static_cast<std::size_t>(list.offsets[n]);
+  list.neighbor.resize(pairs);
+  list.hist_x.assign(pairs, 0.0);
+  list.hist_y.assign(pairs, 0.0);
+  list.hist_z.assign(pairs, 0.0);
+
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain), [&](const auto& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      std::int32_t k = list.offsets[i];
+      visit(i, [&](std::int32_t j) { list.neighbor[k++] = j; });
+      if (!have_old) continue;
+      // 6. Carry history over: partners are few (~15), a linear scan is cheapest.
+      const std::int32_t oi = old_index_[i];
+      const std::int32_t ob = old_offsets_[oi], oe = old_offsets_[oi + 1];
+      for (std::int32_t e = list.offsets[i]; e < list.offsets[i + 1]; ++e) {
+        const std::int64_t partner = p.id[list.neighbor[e]];
+        for (std::int32_t o = ob; o < oe; ++o) {
+          if (old_partner_id_[o] == partner) {
+            list.hist_x[e] = old_hx_[o];
+            list.hist_y[e] = old_hy_[o];
+            list.hist_z[e] = old_hz_[o];
+            break;
+          }
+        }
+      }
+    }
+  });
+
+  // 7. Reference positions for the half-skin displacement test.
+  std::copy(p.x.begin(), p.x.end(), p.x_build.begin());
+  std::copy(p.y.begin(), p.y.end(), p.y_build.begin());
+  std::copy(p.z.begin(), p.z.end(), p.z_build.begin());
+  ++stats_.builds;
+}
+
+}  // namespace slugflow

@@ -1,0 +1,100 @@
+#pragma once
+// Morton-ordered cell lists and a Verlet list with a skin.
+//
+// Cells are cubes of side ≥ the largest cutoff 2 r_max + skin, numbered by the
+// Morton (Z-order) code of their integer coordinates, so cells close in space
+// are close in the ordering. At every `sort_interval`-th build the particles are
+// counting-sorted by that cell rank and every field is permuted (ParticleStore::
+// permute). Why at builds: the binning is computed for the build anyway, so the
+// sort costs one O(N) counting pass plus one sweep over the fields (~250 B per
+// particle), small beside the pair search; and between builds particles move less
+// than skin/2, so the order cannot decay much before the next one. Default 1
+// (sort at every build); the measured trade lives in bench/.
+//
+// The list is full (each pair appears as i→j and j→i) and stored as CSR, with the
+// tangential history of each entry beside it. Each particle sums its own
+// contacts in list order, so forces are bitwise identical for any thread count.
+// A build carries every history entry over by the partners' global ids.
+#include <cstdint>
+#include <vector>
+
+#include "engine/aligned.hpp"
+#include "engine/particles.hpp"
+#include "kernels/box.hpp"
+#include "kernels/contact_forces.hpp"
+
+namespace slugflow {
+
+// Cell grid over the box, with the Morton rank of each cell and, for each cell,
+// the distinct cells of its 27-stencil (fewer where a periodic axis has < 3
+// cells or a bounded axis ends).
+class CellGrid {
+ public:
+  CellGrid() = default;
+  CellGrid(const Box& box, double min_cell_size);
+
+  int cells(int axis) const { return n_[axis]; }
+  std::size_t cell_count() const { return rank_of_coord_.size(); }
+  double cell_size(int axis) const { return size_[axis]; }
+  // Morton rank of the cell holding the (wrapped) point.
+  std::int32_t rank_of(double x, double y, double z) const;
+  // Stencil cells (as ranks) of the cell with rank r.
+  const std::int32_t* stencil_begin(std::int32_t r) const { return stencil_.data() + stencil_offset_[r]; }
+  const std::int32_t* stencil_end(std::int32_t r) const { return stencil_.data() + stencil_offset_[r + 1]; }
+
+ private:
+  int coord(double v, int axis) const;
+  Box box_;
+  int n_[3] = {1, 1, 1};
+  double size_[3] = {1, 1, 1};
+  std::vector<std::int32_t> rank_of_coord_;  // index ix + nx (iy + ny iz) -> Morton rank
+  std::vector<std::int32_t> stencil_offset_, stencil_;
+};
+
+std::uint32_t morton3(std::uint32_t ix, std::uint32_t iy, std::uint32_t iz);
+
+struct NeighborList {
+  std::vector<std::int32_t> offsets;  // size n + 1
+  std::vector<std::int32_t> neighbor;
+  aligned_vector<double> hist_x, hist_y, hist_z;
+
+  std::size_t pairs() const { return neighbor.size(); }
+  NeighborView view() {
+    return {offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
+  }
+};
+
+struct NeighborStats {
+  std::int64_t builds = 0;
+  std::int64_t sorts = 0;
+};
+
+class NeighborBuilder {
+ public:
+  NeighborBuilder() = default;
+  NeighborBuilder(const Box& box, double max_radius, double skin, int sort_interval);
+
+  // Wraps positions into the box, optionally re-sorts, rebuilds `list` and
+  // carries the tangential history of surviving pairs over.
+  void build(ParticleStore& p, NeighborList& list);
+  bool displacement_exceeds_half_skin(double max_disp2) const { return max_disp2 > 0.25 * skin_ * skin_; }
+
+  double skin() const { return skin_; }
+  const CellGrid& grid() const { return grid_; }
+  const NeighborStats& stats() const { return stats_; }
+
+ private:
+  Box box_;
+  CellGrid grid_;
+  double skin_ = 0;
+  int sort_interval_ = 1;
+  NeighborStats stats_;
+  // scratch, kept between builds so a build allocates only when N or the pair count grows
+  std::vector<std::int32_t> rank_, order_, cell_start_, cell_particles_, old_index_;
+  std::vector<std::int32_t> old_offsets_;
+  std::vector<std::int64_t> old_partner_id_;
+  aligned_vector<double> old_hx_, old_hy_, old_hz_;
+  std::vector<std::int32_t> count_;
+};
+
+}  // namespace slugflow

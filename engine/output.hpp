@@ -1,0 +1,58 @@
+#pragma once
+// Output files, each written atomically: the bytes go to NAME.tmp, are flushed
+// (and fsync'ed when asked) and renamed over NAME, so a reader or a crash never
+// sees half a file. Failures throw IoError naming the path and the OS error.
+#include <filesystem>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "engine/particles.hpp"
+
+namespace slugflow {
+
+struct IoError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+void write_atomic(const std::filesystem::path& path, std::string_view bytes, bool sync = false);
+
+// VTK XML PolyData (.vtp) of the particles: points, vertex cells and the
+// fields id, radius, velocity, omega, force; raw appended binary, UInt64 headers.
+std::string vtp_particles(const ParticleStore& p);
+
+// ParaView collection of time steps (.pvd), rewritten whole at every frame.
+class PvdSeries {
+ public:
+  explicit PvdSeries(std::filesystem::path path) : path_(std::move(path)) {}
+  void add(double time, const std::string& file, int part = 0);
+  void write() const;
+  std::size_t size() const { return entries_.size(); }
+
+ private:
+  struct Entry {
+    double time;
+    std::string file;
+    int part;
+  };
+  std::filesystem::path path_;
+  std::vector<Entry> entries_;
+};
+
+// A CSV time series kept in memory and rewritten atomically on flush().
+class CsvSeries {
+ public:
+  CsvSeries(std::filesystem::path path, std::vector<std::string> columns);
+  void add_row(const std::vector<double>& values);
+  void flush() const;
+  std::size_t rows() const { return rows_.size(); }
+
+ private:
+  std::filesystem::path path_;
+  std::string header_;
+  std::vector<std::string> rows_;
+  std::size_t columns_;
+};
+
+}  // namespace slugflow

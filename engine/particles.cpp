@@ -1,0 +1,73 @@
+#include "engine/particles.hpp"
+
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+
+namespace slugflow {
+
+void ParticleStore::resize(std::size_t n) {
+  for_each_field([n](auto& field) { field.resize(n); });
+}
+
+void ParticleStore::set_wall_count(std::size_t walls) {
+  wall_history.assign(3 * walls, aligned_vector<double>(size(), 0.0));
+}
+
+std::size_t ParticleStore::add(double px, double py, double pz, double r, double density, std::int32_t mat) {
+  const std::size_t i = size();
+  resize(i + 1);
+  x[i] = px;
+  y[i] = py;
+  z[i] = pz;
+  x_build[i] = px;
+  y_build[i] = py;
+  z_build[i] = pz;
+  vx[i] = vy[i] = vz[i] = wx[i] = wy[i] = wz[i] = 0.0;
+  fx[i] = fy[i] = fz[i] = tx[i] = ty[i] = tz[i] = 0.0;
+  image_x[i] = image_y[i] = image_z[i] = 0;
+  radius[i] = r;
+  mass[i] = density * (4.0 / 3.0) * std::numbers::pi * r * r * r;
+  inv_mass[i] = 1.0 / mass[i];
+  inv_inertia[i] = 1.0 / (0.4 * mass[i] * r * r);  // solid sphere I = (2/5) m r²
+  material[i] = mat;
+  id[i] = static_cast<std::int64_t>(i);
+  for (auto& h : wall_history) h[i] = 0.0;
+  index_of_id.push_back(static_cast<std::int32_t>(i));
+  return i;
+}
+
+void ParticleStore::fix(std::size_t i) {
+  inv_mass[i] = 0.0;
+  inv_inertia[i] = 0.0;
+  vx[i] = vy[i] = vz[i] = wx[i] = wy[i] = wz[i] = 0.0;
+}
+
+void ParticleStore::permute(std::span<const std::int32_t> order) {
+  if (order.size() != size()) throw std::logic_error("ParticleStore::permute: order has the wrong length");
+  for_each_field([order](auto& field) {
+    std::remove_reference_t<decltype(field)> moved(field.size());
+    for (std::size_t i = 0; i < order.size(); ++i) moved[i] = field[static_cast<std::size_t>(order[i])];
+    field.swap(moved);
+  });
+  rebuild_id_map();
+}
+
+void ParticleStore::rebuild_id_map() {
+  index_of_id.assign(size(), -1);
+  for (std::size_t i = 0; i < size(); ++i) index_of_id[static_cast<std::size_t>(id[i])] = static_cast<std::int32_t>(i);
+}
+
+ParticleView ParticleStore::view() {
+  return {size(), x.data(), y.data(), z.data(), vx.data(), vy.data(), vz.data(), wx.data(), wy.data(), wz.data(),
+          fx.data(), fy.data(), fz.data(), tx.data(), ty.data(), tz.data(), radius.data(), mass.data(),
+          inv_mass.data(), inv_inertia.data()};
+}
+
+ConstParticleView ParticleStore::view() const {
+  return {size(), x.data(), y.data(), z.data(), vx.data(), vy.data(), vz.data(), wx.data(), wy.data(), wz.data(),
+          fx.data(), fy.data(), fz.data(), tx.data(), ty.data(), tz.data(), radius.data(), mass.data(),
+          inv_mass.data(), inv_inertia.data()};
+}
+
+}  // namespace slugflow

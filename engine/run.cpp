@@ -1,0 +1,180 @@
+#include "engine/run.hpp"
+
+#include <fmt/format.h>
+#include <tbb/global_control.h>
+#include <tbb/info.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "engine/dem.hpp"
+#include "engine/output.hpp"
+
+namespace slugflow {
+
+namespace {
+
+using clock_type = std::chrono::steady_clock;
+double seconds_since(clock_type::time_point t0) {
+  return std::chrono::duration<double>(clock_type::now() - t0).count();
+}
+
+std::int64_t steps_for(double interval, double dt) { return std::max<std::int64_t>(1, std::llround(interval / dt)); }
+
+nlohmann::json phases_json(const PhaseTimes& ph, double particle_steps) {
+  nlohmann::json j = nlohmann::json::object();
+  const std::pair<const char*, double> rows[] = {{"neighbor", ph.neighbor}, {"contacts", ph.contacts},
+                                                 {"walls", ph.walls},       {"integration", ph.integration},
+                                                 {"output", ph.output},     {"other", ph.other}};
+  const double total = ph.total();
+  for (const auto& [name, t] : rows)
+    j[name] = {{"seconds", t},
+               {"percent", total > 0 ? 100.0 * t / total : 0.0},
+               {"ns_per_particle_step", particle_steps > 0 ? 1e9 * t / particle_steps : 0.0}};
+  return j;
+}
+
+}  // namespace
+
+RunReport run_scene(const Scene& scene, const RunOptions& opt) {
+  const int threads = opt.threads > 0 ? opt.threads : tbb::info::default_concurrency();
+  tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+
+  std::error_code ec;
+  std::filesystem::create_directories(opt.out_dir, ec);
+  if (ec) throw IoError(fmt::format("cannot create output directory {}: {}", opt.out_dir.string(), ec.message()));
+  {
+    std::ostringstream os;
+    os << "# Resolved scene: the input with --set applied and every default filled in.\n"
+       << "# Source: " << scene.source << "\n"
+       << scene.resolved << "\n";
+    write_atomic(opt.out_dir / "scene.resolved.toml", os.str());
+  }
+
+  RunReport report;
+  const auto t_setup = clock_type::now();
+  DemSystem dem(scene);
+  report.setup_time = seconds_since(t_setup);
+  report.particles = static_cast<std::int64_t>(dem.particles().size());
+
+  const double dt = scene.dt;
+  const std::int64_t total_steps = std::llround(scene.end_time / dt);
+  const std::int64_t series_every = steps_for(scene.series_interval, dt);
+  const std::int64_t frame_every = steps_for(scene.frame_interval, dt);
+
+  CsvSeries series(opt.out_dir / "series.csv",
+                   {"time", "step", "kinetic_energy", "rotational_energy", "potential_energy", "pair_contacts",
+                    "wall_contacts", "max_overlap_over_d", "max_speed", "momentum_x", "momentum_y", "momentum_z",
+                    "neighbor_builds", "wall_time"});
+  PvdSeries pvd(opt.out_dir / "particles.pvd");
+  std::filesystem::create_directories(opt.out_dir / "frames", ec);
+  if (ec) throw IoError(fmt::format("cannot create {}: {}", (opt.out_dir / "frames").string(), ec.message()));
+
+  const auto t0 = clock_type::now();
+  auto add_series_row = [&] {
+    const DemSnapshot s = dem.snapshot();
+    series.add_row({dem.time(), static_cast<double>(dem.step_count()), s.kinetic_energy, s.rotational_energy,
+                    s.potential_energy, static_cast<double>(s.pair_contacts), static_cast<double>(s.wall_contacts),
+                    s.max_overlap_over_d, s.max_speed, s.momentum[0], s.momentum[1], s.momentum[2],
+                    static_cast<double>(dem.neighbor_builds()), seconds_since(t0)});
+  };
+  auto write_frame = [&] {
+    if (!scene.write_frames) return;
+    const std::string name = fmt::format("frames/particles_{:06d}.vtp", pvd.size());
+    write_atomic(opt.out_dir / name, vtp_particles(dem.particles()));
+    pvd.add(dem.time(), name);
+  };
+  auto write_summary = [&] {
+    const double ps = static_cast<double>(report.steps) * static_cast<double>(report.particles);
+    nlohmann::json j;
+    j["scene"] = scene.name;
+    j["source"] = scene.source;
+    j["status"] = report.status;
+    if (!report.error.empty()) j["error"] = report.error;
+    j["threads"] = threads;
+    j["particles"] = report.particles;
+    j["steps"] = report.steps;
+    j["dt"] = dt;
+    j["simulated_time"] = report.simulated_time;
+    j["setup_seconds"] = report.setup_time;
+    j["wall_seconds"] = report.wall_time;
+    j["particle_steps_per_second"] = report.wall_time > 0 ? ps / report.wall_time : 0.0;
+    j["ns_per_particle_step"] = report.ns_per_particle_step;
+    j["phases"] = phases_json(report.phases, ps);
+    j["neighbor_builds"] = dem.neighbor_builds();
+    j["morton_sorts"] = dem.neighbor_builder().stats().sorts;
+    j["pairs_in_list"] = dem.neighbor_list().pairs();
+    if (report.status == "failed") {  // the state in memory failed its checks: do not report it
+      write_atomic(opt.out_dir / "summary.json", j.dump(2) + "\n");
+      return;
+    }
+    const DemSnapshot s = dem.snapshot();
+    j["final"] = {{"kinetic_energy", s.kinetic_energy},     {"rotational_energy", s.rotational_energy},
+                  {"pair_contacts", s.pair_contacts},       {"wall_contacts", s.wall_contacts},
+                  {"max_overlap_over_d", s.max_overlap_over_d}, {"max_speed", s.max_speed}};
+    write_atomic(opt.out_dir / "summary.json", j.dump(2) + "\n");
+  };
+  auto finish = [&](const char* status) {
+    report.status = status;
+    report.steps = dem.step_count();
+    report.simulated_time = dem.time();
+    report.wall_time = seconds_since(t0);
+    report.phases = dem.phase_times();
+    const double ps = static_cast<double>(report.steps) * static_cast<double>(report.particles);
+    report.ns_per_particle_step = ps > 0 ? 1e9 * report.wall_time / ps : 0.0;
+    series.flush();
+    write_summary();
+  };
+
+  {
+    ScopedPhase t(dem.phase_times().output);
+    add_series_row();
+    write_frame();
+    series.flush();
+  }
+  const bool progress = opt.progress && ::isatty(STDERR_FILENO);
+  auto last_progress = clock_type::now();
+  try {
+    while (dem.step_count() < total_steps) {
+      dem.step();
+      const std::int64_t k = dem.step_count();
+      const bool series_due = k % series_every == 0 || k == total_steps;
+      const bool frame_due = k % frame_every == 0 || k == total_steps;
+      if (series_due || frame_due) {
+        {  // output is written only of a state that passed the checks
+          ScopedPhase tc(dem.phase_times().other);
+          dem.check_stability();
+        }
+        ScopedPhase t(dem.phase_times().output);
+        if (series_due) add_series_row();
+        if (frame_due) {
+          write_frame();
+          series.flush();
+        }
+      }
+      if (progress && seconds_since(last_progress) > 0.5) {
+        last_progress = clock_type::now();
+        const double wall = seconds_since(t0);
+        const double frac = static_cast<double>(k) / static_cast<double>(total_steps);
+        const double rate = static_cast<double>(k) * static_cast<double>(report.particles) / wall;
+        std::fprintf(stderr, "\r  t = %.4f s  %5.1f %%  ETA %6.0f s  %.3g particle-steps/s   ", dem.time(),
+                     100.0 * frac, wall * (1.0 - frac) / std::max(frac, 1e-12), rate);
+      }
+    }
+  } catch (const StabilityError& e) {
+    if (progress) std::fprintf(stderr, "\n");
+    report.error = e.what();
+    finish("failed");
+    return report;
+  }
+  if (progress) std::fprintf(stderr, "\n");
+  finish("completed");
+  return report;
+}
+
+}  // namespace slugflow

@@ -1,0 +1,517 @@
+#include "engine/scene.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include "engine/builtin_scenes.hpp"
+
+namespace slugflow {
+
+namespace {
+
+constexpr double inf = std::numeric_limits<double>::infinity();
+
+struct Range {
+  double lo, hi;
+  bool lo_open, hi_open;
+  bool contains(double v) const {
+    return std::isfinite(v) && (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
+  }
+  std::string str() const {
+    auto num = [](double v) { return std::isinf(v) ? std::string(v < 0 ? "-inf" : "inf") : fmt::format("{:g}", v); };
+    return fmt::format("{}{}, {}{}", lo_open ? '(' : '[', num(lo), num(hi), hi_open ? ')' : ']');
+  }
+};
+constexpr Range positive{0, inf, true, true};
+constexpr Range non_negative{0, inf, false, true};
+constexpr Range any_finite{-inf, inf, true, true};
+constexpr Range unit_closed{0, 1, false, false};
+
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diag = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+
+// One path segment: a key, optionally indexing into an array of tables.
+struct Segment {
+  std::string key;
+  long index = -1;
+};
+
+std::vector<Segment> split_path(const std::string& path) {
+  std::vector<Segment> out;
+  std::stringstream ss(path);
+  std::string part;
+  while (std::getline(ss, part, '.')) {
+    Segment s;
+    const auto br = part.find('[');
+    if (br != std::string::npos && part.back() == ']') {
+      s.key = part.substr(0, br);
+      s.index = std::stol(part.substr(br + 1, part.size() - br - 2));
+    } else {
+      s.key = part;
+    }
+    out.push_back(s);
+  }
+  return out;
+}
+
+// "insert[3].count" -> "insert[].count": the schema does not depend on the index.
+std::string schema_key(const std::string& path) {
+  std::string out;
+  bool in_index = false;
+  for (char c : path) {
+    if (c == '[') {
+      in_index = true;
+      out += "[]";
+    } else if (c == ']') {
+      in_index = false;
+    } else if (!in_index) {
+      out += c;
+    }
+  }
+  return out;
+}
+
+std::string describe(const toml::node& n) {
+  std::ostringstream os;
+  n.visit([&os](const auto& v) {
+    if constexpr (toml::is_string<decltype(v)>) os << '"' << v.get() << '"';
+    else os << v;
+  });
+  return os.str();
+}
+
+class SceneReader {
+ public:
+  SceneReader(toml::table& root, std::string source) : root_(root), source_(std::move(source)) {}
+
+  [[noreturn]] void fail(const std::string& msg) const { throw SceneError(fmt::format("{}: {}", source_, msg)); }
+
+  toml::node* find(const std::string& path) {
+    known_.insert(schema_key(path));
+    toml::node* node = &root_;
+    for (const Segment& s : split_path(path)) {
+      auto* t = node->as_table();
+      if (!t) return nullptr;
+      node = t->get(s.key);
+      if (!node) return nullptr;
+      if (s.index >= 0) {
+        auto* arr = node->as_array();
+        if (!arr || static_cast<std::size_t>(s.index) >= arr->size()) return nullptr;
+        node = arr->get(static_cast<std::size_t>(s.index));
+      }
+    }
+    return node;
+  }
+
+  // Writes a default into the table so that the resolved scene is complete.
+  template <class V>
+  void put(const std::string& path, V&& value) {
+    auto segs = split_path(path);
+    toml::table* t = &root_;
+    for (std::size_t i = 0; i + 1 < segs.size(); ++i) {
+      toml::node* child = t->get(segs[i].key);
+      if (!child) child = &t->insert_or_assign(segs[i].key, toml::table{}).first->second;
+      if (segs[i].index >= 0) child = child->as_array()->get(static_cast<std::size_t>(segs[i].index));
+      t = child->as_table();
+      if (!t) fail(fmt::format("{} must be a table", segs[i].key));
+    }
+    t->insert_or_assign(segs.back().key, std::forward<V>(value));
+  }
+
+  double number(const std::string& key, std::optional<double> def, Range range, const char* unit = "") {
+    toml::node* n = find(key);
+    double v;
+    if (!n) {
+      if (!def) fail(fmt::format("missing required key '{}' (a number in {}{})", key, range.str(), unit));
+      v = *def;
+      put(key, v);
+    } else if (auto f = n->value<double>(); f && (n->is_floating_point() || n->is_integer())) {
+      v = *f;
+    } else {
+      fail(fmt::format("{} = {} must be a number in {}{}{}", key, describe(*n), range.str(), unit,
+                       line_of(*n)));
+    }
+    if (!range.contains(v))
+      fail(fmt::format("{} = {:g} is outside {}{}{}", key, v, range.str(), unit, n ? line_of(*n) : std::string()));
+    return v;
+  }
+
+  std::int64_t integer(const std::string& key, std::optional<std::int64_t> def, std::int64_t lo, std::int64_t hi) {
+    toml::node* n = find(key);
+    if (!n) {
+      if (!def) fail(fmt::format("missing required key '{}' (an integer in [{}, {}])", key, lo, hi));
+      put(key, *def);
+      return *def;
+    }
+    if (!n->is_integer()) fail(fmt::format("{} = {} must be an integer in [{}, {}]{}", key, describe(*n), lo, hi, line_of(*n)));
+    const std::int64_t v = n->as_integer()->get();
+    if (v < lo || v > hi) fail(fmt::format("{} = {} is outside [{}, {}]{}", key, v, lo, hi, line_of(*n)));
+    return v;
+  }
+
+  bool boolean(const std::string& key, bool def) {
+    toml::node* n = find(key);
+    if (!n) {
+      put(key, def);
+      return def;
+    }
+    if (!n->is_boolean()) fail(fmt::format("{} = {} must be true or false{}", key, describe(*n), line_of(*n)));
+    return n->as_boolean()->get();
+  }
+
+  std::string choice(const std::string& key, std::optional<std::string> def, const std::vector<std::string>& allowed) {
+    toml::node* n = find(key);
+    std::string list;
+    for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + fmt::format("\"{}\"", a);
+    if (!n) {
+      if (!def) fail(fmt::format("missing required key '{}' (one of {})", key, list));
+      put(key, *def);
+      return *def;
+    }
+    if (!n->is_string()) fail(fmt::format("{} = {} must be one of {}{}", key, describe(*n), list, line_of(*n)));
+    const std::string v = n->as_string()->get();
+    if (std::find(allowed.begin(), allowed.end(), v) == allowed.end())
+      fail(fmt::format("{} = \"{}\" is not one of {}{}", key, v, list, line_of(*n)));
+    return v;
+  }
+
+  std::string text(const std::string& key, const std::string& def) {
+    toml::node* n = find(key);
+    if (!n) {
+      put(key, def);
+      return def;
+    }
+    if (!n->is_string()) fail(fmt::format("{} = {} must be a string{}", key, describe(*n), line_of(*n)));
+    return n->as_string()->get();
+  }
+
+  template <class T, class Get>
+  std::array<T, 3> triple(const std::string& key, std::optional<std::array<T, 3>> def, const char* what, Get get) {
+    toml::node* n = find(key);
+    if (!n) {
+      if (!def) fail(fmt::format("missing required key '{}' ({})", key, what));
+      toml::array arr;
+      for (const T& v : *def) arr.push_back(v);
+      put(key, std::move(arr));
+      return *def;
+    }
+    auto* arr = n->as_array();
+    if (!arr || arr->size() != 3) fail(fmt::format("{} = {} must be {}{}", key, describe(*n), what, line_of(*n)));
+    std::array<T, 3> out{};
+    for (std::size_t i = 0; i < 3; ++i) {
+      auto v = get(*arr->get(i));
+      if (!v) fail(fmt::format("{} = {} must be {}{}", key, describe(*n), what, line_of(*n)));
+      out[i] = *v;
+    }
+    return out;
+  }
+
+  std::array<double, 3> vec3(const std::string& key, std::optional<std::array<double, 3>> def, Range range) {
+    auto out = triple<double>(key, def, "an array of 3 numbers", [](const toml::node& e) -> std::optional<double> {
+      if (e.is_floating_point() || e.is_integer()) return e.value<double>();
+      return std::nullopt;
+    });
+    for (int i = 0; i < 3; ++i)
+      if (!range.contains(out[i]))
+        fail(fmt::format("{}[{}] = {:g} is outside {}", key, i, out[i], range.str()));
+    return out;
+  }
+
+  std::array<bool, 3> bool3(const std::string& key, std::array<bool, 3> def) {
+    return triple<bool>(key, def, "an array of 3 booleans", [](const toml::node& e) -> std::optional<bool> {
+      if (e.is_boolean()) return e.as_boolean()->get();
+      return std::nullopt;
+    });
+  }
+
+  std::size_t array_length(const std::string& key) {
+    toml::node* n = find(key);
+    if (!n) return 0;
+    auto* arr = n->as_array();
+    if (!arr || !arr->is_array_of_tables()) fail(fmt::format("{} must be an array of tables ([[{}]])", key, key));
+    return arr->size();
+  }
+
+  // Every key present in the input must have been asked for by the schema.
+  void reject_unknown_keys() {
+    std::vector<std::string> present;
+    collect(root_, "", present);
+    for (const auto& p : present) {
+      const std::string k = schema_key(p);
+      if (known_.count(k)) continue;
+      std::string best;
+      std::size_t best_d = 1000;
+      for (const auto& cand : known_) {
+        const std::size_t d = edit_distance(k, cand);
+        if (d < best_d) {
+          best_d = d;
+          best = cand;
+        }
+      }
+      const auto* node = find_raw(p);
+      fail(fmt::format("unknown key '{}'{}{}", p,
+                       best_d <= std::max<std::size_t>(3, k.size() / 3) ? fmt::format(" (did you mean '{}'?)", best)
+                                                                       : std::string(),
+                       node ? line_of(*node) : std::string()));
+    }
+  }
+
+ private:
+  static std::string line_of(const toml::node& n) {
+    const auto& src = n.source();
+    if (src.begin.line == 0) return "";
+    return fmt::format(" (line {})", src.begin.line);
+  }
+  const toml::node* find_raw(const std::string& path) const {
+    const toml::node* node = &root_;
+    for (const Segment& s : split_path(path)) {
+      auto* t = node->as_table();
+      if (!t) return nullptr;
+      node = t->get(s.key);
+      if (!node) return nullptr;
+      if (s.index >= 0) node = node->as_array()->get(static_cast<std::size_t>(s.index));
+    }
+    return node;
+  }
+  static void collect(const toml::table& t, const std::string& prefix, std::vector<std::string>& out) {
+    for (const auto& [k, v] : t) {
+      const std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+      if (auto* sub = v.as_table()) {
+        collect(*sub, path, out);
+      } else if (auto* arr = v.as_array(); arr && arr->is_array_of_tables() && !arr->empty()) {
+        for (std::size_t i = 0; i < arr->size(); ++i) collect(*arr->get(i)->as_table(), fmt::format("{}[{}]", path, i), out);
+      } else {
+        out.push_back(path);
+      }
+    }
+  }
+
+  toml::table& root_;
+  std::string source_;
+  std::set<std::string> known_;
+};
+
+void apply_override(toml::table& root, const std::string& assignment, const std::string& source) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw SceneError(fmt::format("--set {}: expected key=value (e.g. --set time.dt=1e-5)", assignment));
+  const std::string key = assignment.substr(0, eq);
+  const std::string text = assignment.substr(eq + 1);
+  toml::table parsed;
+  try {
+    parsed = toml::parse("v = " + text);
+  } catch (const toml::parse_error&) {
+    parsed = toml::table{{"v", text}};  // a bare word is a string
+  }
+  toml::node& value = *parsed.get("v");
+  auto segs = split_path(key);
+  toml::table* t = &root;
+  for (std::size_t i = 0; i + 1 < segs.size(); ++i) {
+    toml::node* child = t->get(segs[i].key);
+    if (!child) child = &t->insert_or_assign(segs[i].key, toml::table{}).first->second;
+    if (segs[i].index >= 0) {
+      auto* arr = child->as_array();
+      if (!arr || static_cast<std::size_t>(segs[i].index) >= arr->size())
+        throw SceneError(fmt::format("{}: --set {}: {} has no element [{}]", source, assignment, segs[i].key, segs[i].index));
+      child = arr->get(static_cast<std::size_t>(segs[i].index));
+    }
+    t = child->as_table();
+    if (!t) throw SceneError(fmt::format("{}: --set {}: {} is not a table", source, assignment, segs[i].key));
+  }
+  t->insert_or_assign(segs.back().key, std::move(value));
+}
+
+int axis_index(const std::string& a) { return a == "x" ? 0 : a == "y" ? 1 : 2; }
+
+Scene read_scene(toml::table& root, const std::string& source) {
+  SceneReader r(root, source);
+  Scene s;
+  s.source = source;
+  s.name = r.text("scene.name", "unnamed");
+
+  s.domain_lo = r.vec3("domain.lo", std::array<double, 3>{0, 0, 0}, any_finite);
+  s.domain_length = r.vec3("domain.length", std::nullopt, positive);
+  s.periodic = r.bool3("domain.periodic", std::array<bool, 3>{false, false, false});
+
+  const std::size_t nw = r.array_length("walls");
+  for (std::size_t w = 0; w < nw; ++w) {
+    const std::string p = fmt::format("walls[{}].", w);
+    Wall wall;
+    wall.axis = axis_index(r.choice(p + "axis", std::nullopt, {"x", "y", "z"}));
+    const double lo = s.domain_lo[wall.axis], hi = lo + s.domain_length[wall.axis];
+    wall.position = r.number(p + "position", std::nullopt, Range{lo, hi, false, false}, " m (inside the domain)");
+    const double nrm = r.number(p + "normal", std::nullopt, Range{-1, 1, false, false});
+    if (nrm != 1.0 && nrm != -1.0) r.fail(fmt::format("{}normal = {:g} must be +1 or -1 (the side the particles are on)", p, nrm));
+    wall.normal = nrm;
+    if (s.periodic[wall.axis])
+      r.fail(fmt::format("{}axis = \"{}\" is periodic (domain.periodic); a wall needs a bounded axis", p, "xyz"[wall.axis]));
+    s.walls.push_back(wall);
+  }
+
+  Material& m = s.material;
+  m.diameter = r.number("material.diameter", std::nullopt, positive, " m");
+  m.density = r.number("material.density", std::nullopt, positive, " kg/m^3");
+  m.youngs_modulus = r.number("material.youngs_modulus", std::nullopt, positive, " Pa");
+  m.poisson_ratio = r.number("material.poisson_ratio", std::nullopt, Range{-1, 0.5, true, true});
+  m.sliding_friction = r.number("material.sliding_friction", std::nullopt, non_negative);
+  m.rolling_friction = r.number("material.rolling_friction", 0.0, non_negative);
+  const bool has_damping = r.find("material.damping") != nullptr;
+  const bool has_restitution = r.find("material.restitution") != nullptr;
+  if (has_damping && has_restitution)
+    r.fail("material.damping and material.restitution are both given; give one (restitution derives damping)");
+  if (has_restitution) {
+    s.restitution_given = true;
+    s.restitution = r.number("material.restitution", std::nullopt, Range{0, 1, true, false});
+    m.damping = damping_from_restitution(s.restitution);
+  } else {
+    m.damping = r.number("material.damping", std::nullopt, non_negative);
+  }
+
+  s.gravity = r.boolean("physics.gravity", true);
+  s.gravity_vector = r.vec3("physics.gravity_vector", std::array<double, 3>{0, 0, -9.81}, any_finite);
+  s.rolling_friction = r.boolean("physics.rolling_friction", true);
+  s.tangential_history = r.boolean("physics.tangential_history", true);
+  if (m.sliding_friction == 0.0 && s.tangential_history) {
+    // δt,max = 0: every contact slides with zero force; history adds nothing.
+  }
+
+  const std::size_t ni = r.array_length("insert");
+  for (std::size_t k = 0; k < ni; ++k) {
+    const std::string p = fmt::format("insert[{}].", k);
+    InsertRegion reg;
+    const std::string shape = r.choice(p + "region", std::nullopt, {"layer", "block"});
+    if (shape == "layer") {
+      reg.shape = InsertRegion::Shape::layer;
+      reg.height = r.number(p + "height", std::nullopt, Range{0, s.domain_length[2], true, false}, " m (up to domain.length[2])");
+      reg.lo = s.domain_lo;
+      reg.hi = {s.domain_lo[0] + s.domain_length[0], s.domain_lo[1] + s.domain_length[1], s.domain_lo[2] + reg.height};
+    } else {
+      reg.shape = InsertRegion::Shape::block;
+      reg.lo = r.vec3(p + "min", std::nullopt, any_finite);
+      reg.hi = r.vec3(p + "max", std::nullopt, any_finite);
+      for (int a = 0; a < 3; ++a) {
+        const double dlo = s.domain_lo[a], dhi = dlo + s.domain_length[a];
+        if (reg.lo[a] < dlo || reg.hi[a] > dhi || reg.lo[a] >= reg.hi[a])
+          r.fail(fmt::format("{}min[{}] = {:g}, max[{}] = {:g}: the block must satisfy {:g} <= min < max <= {:g} (the domain)",
+                             p, a, reg.lo[a], a, reg.hi[a], dlo, dhi));
+      }
+    }
+    reg.count = r.integer(p + "count", std::nullopt, 1, 50'000'000);
+    reg.seed = static_cast<std::uint64_t>(r.integer(p + "seed", 1, 0, std::numeric_limits<std::int64_t>::max()));
+    reg.max_attempts_per_particle = r.integer(p + "max_attempts_per_particle", 2000, 1, 1'000'000);
+    s.inserts.push_back(reg);
+  }
+
+  s.dt = r.number("time.dt", std::nullopt, positive, " s");
+  s.end_time = r.number("time.end", std::nullopt, non_negative, " s");
+  s.max_rayleigh_fraction = r.number("time.max_rayleigh_fraction", 0.2, Range{0, 1, true, false});
+  s.allow_unsafe_dt = r.boolean("time.allow_unsafe_dt", false);
+
+  s.skin = r.number("neighbor.skin", 0.5 * m.diameter, positive, " m");
+  s.sort_interval = static_cast<int>(r.integer("neighbor.sort_interval", 1, 0, 1'000'000));
+
+  s.frame_interval = r.number("output.frame_interval", 0.05, positive, " s");
+  s.series_interval = r.number("output.series_interval", 0.005, positive, " s");
+  s.write_frames = r.boolean("output.frames", true);
+
+  s.max_overlap_over_radius = r.number("stability.max_overlap", 0.5, Range{0, 1, true, false}, " (fraction of the radius)");
+  s.max_speed = r.number("stability.max_speed", 50.0, positive, " m/s");
+  s.check_interval = static_cast<int>(r.integer("stability.check_interval", 50, 1, 1'000'000));
+
+  s.check_impact_speed = r.number("check.impact_speed", 1.0, positive, " m/s");
+
+  r.reject_unknown_keys();
+
+  // ---- cross-key checks ------------------------------------------------------
+  const double t_ray = rayleigh_time_step(m);
+  if (s.dt > s.max_rayleigh_fraction * t_ray && !s.allow_unsafe_dt)
+    r.fail(fmt::format("time.dt = {:g} s is {:.1f} % of the Rayleigh time step {:.4g} s; allowed up to "
+                       "time.max_rayleigh_fraction = {:g} (set time.allow_unsafe_dt = true to run anyway)",
+                       s.dt, 100.0 * s.dt / t_ray, t_ray, s.max_rayleigh_fraction));
+  const double cutoff = m.diameter + s.skin;
+  for (int a = 0; a < 3; ++a)
+    if (s.periodic[a] && cutoff >= 0.5 * s.domain_length[a])
+      r.fail(fmt::format("neighbor.skin = {:g} m: the cutoff d + skin = {:g} m must stay below half the periodic length "
+                         "domain.length[{}]/2 = {:g} m (minimum image), i.e. skin < {:g} m",
+                         s.skin, cutoff, a, 0.5 * s.domain_length[a], 0.5 * s.domain_length[a] - m.diameter));
+  const double vp = particle_mass(m) / m.density;
+  for (std::size_t k = 0; k < s.inserts.size(); ++k) {
+    const auto& reg = s.inserts[k];
+    double vol = 1;
+    for (int a = 0; a < 3; ++a) vol *= reg.hi[a] - reg.lo[a];
+    // Random sequential insertion jams near a solid fraction of 0.38; refuse
+    // requests it cannot meet before spending the attempts on them.
+    const double phi = static_cast<double>(reg.count) * vp / vol;
+    if (phi > 0.38)
+      r.fail(fmt::format("insert[{}].count = {} fills {:.3f} of its region; random insertion reaches at most 0.38 "
+                         "(allowed count <= {})", k, reg.count, phi, static_cast<std::int64_t>(0.38 * vol / vp)));
+  }
+  s.resolved = root;
+  return s;
+}
+
+toml::table parse_or_throw(const std::string& text, const std::string& source) {
+  try {
+    return toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    throw SceneError(fmt::format("{}: TOML error at line {}, column {}: {}", source, e.source().begin.line,
+                                 e.source().begin.column, e.description()));
+  }
+}
+
+}  // namespace
+
+std::int64_t Scene::particle_count() const {
+  std::int64_t n = 0;
+  for (const auto& r : inserts) n += r.count;
+  return n;
+}
+
+std::vector<std::string> builtin_scene_names() {
+  std::vector<std::string> out;
+  for (const auto& b : builtin_scenes) out.emplace_back(b.name);
+  return out;
+}
+
+Scene load_scene_from_string(const std::string& text, const std::string& source,
+                             const std::vector<std::string>& overrides) {
+  toml::table root = parse_or_throw(text, source);
+  for (const auto& o : overrides) apply_override(root, o, source);
+  return read_scene(root, source);
+}
+
+Scene load_scene(const std::string& path, const std::vector<std::string>& overrides) {
+  if (path.empty() || path.rfind("builtin:", 0) == 0) {
+    const std::string name = path.empty() ? std::string(builtin_scenes[0].name) : path.substr(8);
+    for (const auto& b : builtin_scenes)
+      if (b.name == name) return load_scene_from_string(std::string(b.text), fmt::format("<built-in {}>", name), overrides);
+    std::string list;
+    for (const auto& b : builtin_scenes) list += (list.empty() ? "" : ", ") + std::string(b.name);
+    throw SceneError(fmt::format("no built-in scene '{}' (built in: {})", name, list));
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw SceneError(fmt::format("{}: cannot open scene file", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return load_scene_from_string(ss.str(), path, overrides);
+}
+
+}  // namespace slugflow

@@ -1,0 +1,86 @@
+#pragma once
+// A scene: everything a run needs, read once from TOML, checked once, with the
+// key, value and allowed range named in every error (STYLE §6). The table is
+// kept with every default filled in, so the resolved scene can be written next
+// to the outputs and read back to the same run.
+#include <array>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <toml++/toml.h>
+
+#include "engine/contact_model.hpp"
+#include "kernels/contact_forces.hpp"
+
+namespace slugflow {
+
+struct SceneError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct InsertRegion {
+  enum class Shape { layer, block };
+  Shape shape = Shape::layer;
+  double height = 0;                   // layer: z ∈ [lo_z, lo_z + height]
+  std::array<double, 3> lo{}, hi{};    // block corners; a layer spans the domain in x and y
+  std::int64_t count = 0;
+  std::uint64_t seed = 1;
+  std::int64_t max_attempts_per_particle = 2000;
+};
+
+struct Scene {
+  std::string source;  // file name, or "<built-in NAME>"
+  std::string name;
+
+  std::array<double, 3> domain_lo{0, 0, 0};
+  std::array<double, 3> domain_length{1.8, 0.013, 0.05};
+  std::array<bool, 3> periodic{true, true, false};
+  std::vector<Wall> walls;
+
+  Material material;
+  bool restitution_given = false;
+  double restitution = 0;  // when given, material.damping is derived from it
+
+  bool gravity = true;
+  std::array<double, 3> gravity_vector{0, 0, -9.81};
+  bool rolling_friction = true;
+  bool tangential_history = true;
+
+  std::vector<InsertRegion> inserts;
+
+  double dt = 2.5e-6;
+  double end_time = 0.5;
+  double max_rayleigh_fraction = 0.2;
+  bool allow_unsafe_dt = false;
+
+  double skin = 0.002;
+  int sort_interval = 1;
+
+  double frame_interval = 0.05;
+  double series_interval = 0.005;
+  bool write_frames = true;
+
+  double max_overlap_over_radius = 0.5;
+  double max_speed = 50.0;
+  int check_interval = 50;
+
+  double check_impact_speed = 1.0;
+
+  toml::table resolved;  // the input with --set applied and every default filled in
+
+  std::int64_t particle_count() const;
+};
+
+// Names of the scenes compiled into the binary (the first is the default).
+std::vector<std::string> builtin_scene_names();
+
+// Loads a scene from a file, or the named built-in scene when `path` is empty or
+// "builtin:NAME"; applies `overrides` ("key=value", value in TOML syntax, bare
+// words taken as strings) first. Throws SceneError with a complete message.
+Scene load_scene(const std::string& path, const std::vector<std::string>& overrides = {});
+Scene load_scene_from_string(const std::string& toml_text, const std::string& source,
+                             const std::vector<std::string>& overrides = {});
+
+}  // namespace slugflow

@@ -1,0 +1,1 @@
+# Gas solver (issue 3). Placeholder until the solver lands.
