@@ -18,7 +18,9 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 include(cmake/Dependencies.cmake)
 
 add_library(slugflow_options INTERFACE)
-target_compile_options(slugflow_options INTERFACE -Wall -Wextra -Wpedantic)
+# -fno-math-errno: sqrt and friends compile to single instructions; nothing in
+# slugflow reads errno after a math call.
+target_compile_options(slugflow_options INTERFACE -Wall -Wextra -Wpedantic -fno-math-errno)
 if(SLUGFLOW_NATIVE)
   target_compile_options(slugflow_options INTERFACE -march=native)
 endif()

@@ -49,8 +49,13 @@ void kick_without_gravity(ParticleView p, double h, const Gravity&, std::size_t 
   half_kick(p, h, NoGravity{}, b, e);
 }
 
+// One block runs inline: a task round trip costs more than a small system's step.
 template <class F>
 void for_blocks(std::size_t n, F&& f) {
+  if (n <= grain) {
+    f(std::size_t{0}, n);
+    return;
+  }
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain),
                     [&](const tbb::blocked_range<std::size_t>& r) { f(r.begin(), r.end()); });
 }
@@ -129,15 +134,18 @@ void DemSystem::step() {
   double max_disp2;
   {
     ScopedPhase t(phases_.integration);
-    max_disp2 = tbb::parallel_reduce(
-        tbb::blocked_range<std::size_t>(0, n, grain), 0.0,
-        [&](const tbb::blocked_range<std::size_t>& r, double acc) {
-          kernels_.kick(v, half, gravity_, r.begin(), r.end());
-          const double d = drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(),
-                                 dt, r.begin(), r.end());
-          return std::max(acc, d);
-        },
-        [](double a, double b) { return std::max(a, b); });
+    auto kick_drift = [&](std::size_t b, std::size_t e) {
+      kernels_.kick(v, half, gravity_, b, e);
+      return drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(), dt, b, e);
+    };
+    // max is exact and associative: the reduction is thread-count independent
+    max_disp2 = n <= grain ? kick_drift(0, n)
+                           : tbb::parallel_reduce(
+                                 tbb::blocked_range<std::size_t>(0, n, grain), 0.0,
+                                 [&](const tbb::blocked_range<std::size_t>& r, double acc) {
+                                   return std::max(acc, kick_drift(r.begin(), r.end()));
+                                 },
+                                 [](double a, double b) { return std::max(a, b); });
   }
   if (builder_.displacement_exceeds_half_skin(max_disp2)) rebuild_neighbors();
   compute_forces();

@@ -12,10 +12,14 @@ struct Box {
   double inv_len[3] = {1, 1, 1};
   bool periodic[3] = {false, false, false};
 
-  // Minimum-image separation along one axis. nearbyint is odd-symmetric, so
-  // min_image(−d) == −min_image(d) exactly and the pair j→i sees −(i→j).
+  // Minimum-image separation along one axis, for |d| < 1.5 L: positions are
+  // wrapped at every neighbour build and move less than skin/2 between builds.
+  // The two compares are odd-symmetric, min_image(−d) == −min_image(d) exactly,
+  // so the pair j→i sees −(i→j) and Newton's third law holds to the last bit.
   double min_image(double d, int axis) const {
-    return periodic[axis] ? d - len[axis] * std::nearbyint(d * inv_len[axis]) : d;
+    if (!periodic[axis]) return d;
+    const double half = 0.5 * len[axis];
+    return d > half ? d - len[axis] : (d < -half ? d + len[axis] : d);
   }
   Vec3d min_image(Vec3d d) const { return {min_image(d.x, 0), min_image(d.y, 1), min_image(d.z, 2)}; }
 };

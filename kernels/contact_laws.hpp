@@ -109,6 +109,7 @@ struct NoHistoryTangential {
   static Vec3d force(const ContactParams& p, double f_cn, double m_eff, double overlap, Vec3d /*n*/, Vec3d v_t,
                      Vec3d& /*history*/) {
     const double dt_max = p.slip_ratio * overlap;
+    if (!(dt_max > 0.0)) return {0.0, 0.0, 0.0};  // µs = 0: frictionless
     const double c_t = p.gamma_t * std::sqrt(6.0 * p.mu_s * m_eff * f_cn / dt_max);
     Vec3d f = c_t * v_t;
     const double len = std::sqrt(norm2(f));

@@ -1,2 +1,32 @@
 include(GoogleTest)
+
+# slugflow_test(NAME [LABELS l1;l2]): tests/NAME.cpp -> executable linked to the
+# engine, registered with ctest test by test. Tests slower than ~20 s carry the
+# label `long` (CI runs `ctest -LE long`) and come with a short variant.
+function(slugflow_test name)
+  cmake_parse_arguments(T "" "" "LABELS" ${ARGN})
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE slugflow_engine GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE SLUGFLOW_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                             SLUGFLOW_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  set(labels core ${T_LABELS})
+  gtest_discover_tests(${name} PROPERTIES LABELS "${labels}" DISCOVERY_TIMEOUT 60)
+endfunction()
+
+foreach(t IN ITEMS test_contact_laws test_impact test_sliding_rolling test_neighbor test_dem_invariants test_pile)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}.cpp)
+    slugflow_test(${t})
+  endif()
+endforeach()
+# Scene / command-line / output behaviour.
+foreach(t IN ITEMS test_scene test_cli test_output)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}.cpp)
+    slugflow_test(${t})
+  endif()
+endforeach()
+if(TARGET test_cli)
+  add_dependencies(test_cli slugflow)
+  target_compile_definitions(test_cli PRIVATE SLUGFLOW_EXE="$<TARGET_FILE:slugflow>")
+endif()
+
 add_subdirectory(gas)

@@ -58,7 +58,8 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
     gradp_[d].assign(act ? n : 0, 0.0);
     pcoef_[d].assign(s_.flux[d].size(), 0.0);
   }
-  for (auto* f : {&b0_, &b1_, &pp0_, &pp1_, &prev_}) f->assign(n, 0.0);
+  for (auto* f : {&b0_, &b1_, &pp0_, &pp1_, &ug_}) f->assign(n, 0.0);
+  for (int d = 0; d < 3; ++d) start_[d].assign(n, 0.0);
 }
 
 std::size_t GasSolver::face_index(int d, int i, int j, int k) const {
@@ -108,10 +109,8 @@ void GasSolver::reset_fluxes() {
             f[d] += s;
             const std::size_t fi = face_index(d, f[0], f[1], f[2]);
             if (sd.interior) {
-              if (s == 1) s_.flux[d][fi] = rho * 0.5 * (s_.eps[c] + s_.eps[sd.nb]) * 0.5 * (vel[c] + vel[sd.nb]) * A;
-              if (s == 0 && p[d] == 0) {  // periodic wrap face, stored twice
-                s_.flux[d][fi] = rho * 0.5 * (s_.eps[c] + s_.eps[sd.nb]) * 0.5 * (vel[c] + vel[sd.nb]) * A;
-              }
+              // s == 0 only for the periodic wrap face, which is stored twice
+              if (s == 1 || p[d] == 0) s_.flux[d][fi] = rho * 0.5 * (s_.eps[c] * vel[c] + s_.eps[sd.nb] * vel[sd.nb]) * A;
             } else {
               const FaceBc& b = bc_.faces[d][s];
               if (b.type == BcType::Inlet) s_.flux[d][fi] = rho * s_.eps[c] * b.velocity[d] * A;
@@ -123,16 +122,25 @@ void GasSolver::reset_fluxes() {
 }
 
 // Cell-centre gradient (∂p/∂x_d)_P = (p_hi − p_lo)/h with face values
-//   interior/periodic: p_f = (p_P + p_N)/2
+//   interior/periodic: p_f = (w_P p_P + w_N p_N)/(w_P + w_N), w = ε d (d = Vκ/a_P
+//                      of the momentum component normal to the face)
 //   outlet:            p_f = p_out (0 for the correction p')
 //   wall/symm/inlet:   p_f = p_P + (p_P − p_opp)/2, linear extrapolation from
 //                      the opposite neighbour (exact for a hydrostatic p, so
 //                      gravity leaves no spurious velocity next to a wall).
+// Why the weights: at a jump of the resistance (a porous block, a settled
+// layer) the pressure has a kink at the face. The superficial velocity through
+// the face is continuous, w_L (p_f − p_L) = w_H (p_H − p_f), which gives the
+// weighted p_f above; the plain average would hand the unresisted cell half of
+// the block's gradient and drive a large spurious velocity there. For uniform
+// coefficients the weights are equal and p_f is the arithmetic mean. Before the
+// first momentum solve (d = 0) the arithmetic mean is used.
 void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
                               std::array<std::vector<double>, 3>& gp) const {
   const auto h = g_.h();
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
+    const std::vector<double>& dc = dcoef_[d];
     for (int k = 0; k < g_.nz; ++k)
       for (int j = 0; j < g_.ny; ++j)
         for (int i = 0; i < g_.nx; ++i) {
@@ -141,7 +149,11 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
           const Side lo = side_of(g_, bc_.periodic_x(), d, 0, q, c);
           const Side hi = side_of(g_, bc_.periodic_x(), d, 1, q, c);
           auto face_value = [&](const Side& sd, const Side& opp, int s) {
-            if (sd.interior) return 0.5 * (p[c] + p[sd.nb]);
+            if (sd.interior) {
+              const double wc = s_.eps[c] * dc[c], wn = s_.eps[sd.nb] * dc[sd.nb];
+              if (wc + wn > 0.0) return (wc * p[c] + wn * p[sd.nb]) / (wc + wn);
+              return 0.5 * (p[c] + p[sd.nb]);
+            }
             const FaceBc& b = bc_.faces[d][s];
             if (b.type == BcType::Outlet) return correction ? 0.0 : b.pressure;
             return opp.interior ? p[c] + 0.5 * (p[c] - p[opp.nb]) : p[c];
@@ -273,14 +285,18 @@ void GasSolver::deferred_quick(int m) {
   }
 }
 
-// Rhie–Chow (momentum-interpolated) face velocity between L and H:
-//   u_f = ½(u_L + u_H) − d̄_f [ (p_H − p_L)/h − ½((∂p/∂x)_L + (∂p/∂x)_H) ],
-//   d̄_f = ½(d_L + d_H), d = V κ / a_P.
-// The bracket is a third difference of p; it is what couples neighbouring
-// pressures and removes the checkerboard of a collocated grid. The uniform
-// periodic gradient G drops out of the bracket. Outlet faces use the one-sided
-// version with p_b; wall/symmetry faces carry no flux, inlet faces the given one.
-// F_f = ρ ε_f A u_f with ε_f = ½(ε_L + ε_H).
+// Rhie–Chow (momentum-interpolated) face flux between L and H. The cell
+// momentum equation reads u_P = Ĥ_P − d_P (∂p/∂x)_P, d = Vκ/a_P; multiplied by
+// ε it gives the superficial velocity. Interpolating ε u linearly and replacing
+// the interpolated pressure-gradient part by the compact face gradient gives
+//   F_f/(ρA) = ½(ε_L u_L + ε_H u_H) − (εd)_f [ (p_H − p_L)/h − ½((∂p/∂x)_L + (∂p/∂x)_H) ],
+//   (εd)_f = ½(ε_L d_L + ε_H d_H).
+// The bracket is a third difference of p; it couples neighbouring pressures and
+// removes the checkerboard of a collocated grid. Interpolating ε u rather than
+// u keeps the flux right across a porosity jump (u jumps there, ε u does not).
+// The uniform periodic gradient G drops out of the bracket. Outlet faces use
+// the one-sided version with p_b; wall/symmetry faces carry no flux, inlet
+// faces the given one. The correction coefficient is c_f = ρ A (εd)_f / h.
 void GasSolver::rhie_chow_fluxes() {
   const auto h = g_.h();
   const double rho = prm_.rho;
@@ -304,10 +320,11 @@ void GasSolver::rhie_chow_fluxes() {
             if (sd.interior) {
               if (s == 0 && q[d] != 0) continue;  // each interior face once, from its low cell
               const std::size_t L = s ? c : sd.nb, H = s ? sd.nb : c;
-              const double dbar = 0.5 * (dc[L] + dc[H]);
-              const double uf = 0.5 * (vel[L] + vel[H]) - dbar * ((s_.p[H] - s_.p[L]) / h[d] - 0.5 * (gp[L] + gp[H]));
-              const double F = rho * 0.5 * (s_.eps[L] + s_.eps[H]) * A * uf;
-              const double coefp = rho * 0.5 * (s_.eps[L] + s_.eps[H]) * A * dbar / h[d];
+              const double ed = 0.5 * (s_.eps[L] * dc[L] + s_.eps[H] * dc[H]);
+              const double sup = 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]) -
+                                 ed * ((s_.p[H] - s_.p[L]) / h[d] - 0.5 * (gp[L] + gp[H]));
+              const double F = rho * A * sup;
+              const double coefp = rho * A * ed / h[d];
               s_.flux[d][fi] = F;
               pcoef_[d][fi] = coefp;
               if (d == 0 && per) {  // the wrap face is stored at both 0 and nx
@@ -494,18 +511,19 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   int mlin = 0;
   for (int it = 0; it < prm_.max_iterations; ++it) {
     cell_gradient(s_.p, false, gradp_);
-    double dmax = 0.0;
+    start_[0] = s_.u;  // the iteration's starting velocities (same size: no allocation)
+    start_[1] = s_.v;
+    start_[2] = s_.w;
     // Each momentum component: assemble, QUICK correction, SIP solve.
     for (int a = 0; a < nactive_; ++a) {
       const int m = active_[a];
       std::vector<double>& vel = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
       assemble_momentum(m, dt, fpf);
       if (prm_.quick) deferred_quick(m);
-      std::copy(vel.begin(), vel.end(), prev_.begin());
       sip_mom_.factorize(mom_);
       const SolveStats ms = sip_mom_.solve(mom_.b, vel, prm_.momentum_solve);
       mlin += ms.iterations;
-      for (std::size_t c = 0; c < n; ++c) dmax = std::max(dmax, std::abs(vel[c] - prev_[c]));
+      if (m == 0 && bc_.periodic_x()) mlin += flowrate_predictor();
     }
     rhie_chow_fluxes();
     assemble_pressure_correction(dt);
@@ -514,6 +532,12 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
     const double ref = prm_.rho * prm_.velocity_scale * g_.ly * g_.lz;
     const double Gp = solve_pressure_correction();
     correct(Gp);
+    double dmax = 0.0;  // velocity change over the whole iteration, correction included
+    for (int a = 0; a < nactive_; ++a) {
+      const int m = active_[a];
+      const std::vector<double>& vel = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
+      for (std::size_t c = 0; c < n; ++c) dmax = std::max(dmax, std::abs(vel[c] - start_[m][c]));
+    }
     st.iterations = it + 1;
     st.mass_residual = mres / ref;
     st.momentum_residual = dmax / prm_.velocity_scale;
@@ -528,6 +552,43 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   st.pressure_linear_iterations = plin_;
   st.last_pressure_solve = last_pstats_;
   return st;
+}
+
+// Flowrate through the x = 0 plane estimated from cell velocities,
+// Σ ρ A ½(ε u_{nx−1} + ε u_0) (the pressure correction makes it exact later).
+double GasSolver::predict_flowrate(std::span<const double> vel) const {
+  double q = 0.0;
+  const double A = g_.area(0);
+  for (int k = 0; k < g_.nz; ++k)
+    for (int j = 0; j < g_.ny; ++j) {
+      const std::size_t L = g_.index(g_.nx - 1, j, k), H = g_.index(0, j, k);
+      q += prm_.rho * A * 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]);
+    }
+  return q;
+}
+
+// Periodic flowrate predictor. The x-momentum matrix is linear in G: the
+// solution for G + δG is u* + δG u_G with A u_G = V κ (unit mean gradient), a
+// second solve with the same factorisation. Choosing δG so that u* + δG u_G
+// carries the target flowrate gives SIMPLE a mean gradient that is already
+// consistent with the viscous response of the whole section; without it, G is
+// corrected only through the local d = Vκ/a_P of the pressure correction, which
+// underestimates the response of a diffusion-dominated profile by a large
+// factor and makes G converge over hundreds of iterations.
+int GasSolver::flowrate_predictor() {
+  const std::size_t n = g_.cells();
+  const double V = g_.volume();
+  for (std::size_t c = 0; c < n; ++c) {
+    b0_[c] = V * kappa(c);
+    ug_[c] = 0.0;
+  }
+  const SolveStats st = sip_mom_.solve(b0_, ug_, prm_.momentum_solve);
+  const double qg = predict_flowrate(ug_);
+  if (!(std::abs(qg) > 0.0)) return st.iterations;
+  const double dG = (prm_.mass_flow - predict_flowrate(s_.u)) / qg;
+  for (std::size_t c = 0; c < n; ++c) s_.u[c] += dG * ug_[c];
+  s_.mean_pressure_gradient += dG;
+  return st.iterations;
 }
 
 double GasSolver::continuity_imbalance(std::size_t c) const {

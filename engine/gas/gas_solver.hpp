@@ -39,7 +39,7 @@ struct GasParams {
   int max_iterations = 500;      // SIMPLE iterations per time step
   double tolerance = 1e-8;       // on both normalised residuals (see SimpleStats)
   double velocity_scale = 1.0;   // [m/s], normalises the residuals
-  SolveControl momentum_solve{1e-6, 0.0, 200};
+  SolveControl momentum_solve{1e-4, 0.0, 100};   // inner solves: SIMPLE iterates anyway
   SolveControl pressure_solve{1e-10, 0.0, 2000};
   SipOptions sip{};
 
@@ -116,6 +116,8 @@ class GasSolver {
   void assemble_pressure_correction(double dt);
   double solve_pressure_correction();  // returns G'
   void correct(double Gp);
+  double predict_flowrate(std::span<const double> vel) const;
+  int flowrate_predictor();
 
   Grid g_;
   Boundaries bc_;
@@ -130,7 +132,8 @@ class GasSolver {
   std::array<std::vector<double>, 3> dcoef_;   // V κ / aP per momentum component
   std::array<std::vector<double>, 3> gradp_;   // cell pressure gradient
   std::array<std::vector<double>, 3> pcoef_;   // pressure-correction face coefficients (per face)
-  std::vector<double> b0_, b1_, pp0_, pp1_, prev_;
+  std::vector<double> b0_, b1_, pp0_, pp1_, ug_;
+  std::array<std::vector<double>, 3> start_;  // velocities at the start of a SIMPLE iteration
   int plin_ = 0;
   SolveStats last_pstats_{};
 };

@@ -1,0 +1,210 @@
+// SIP against Eigen's direct (SparseLU) and Krylov (BiCGSTAB) solvers on the
+// same StencilMatrix: synthetic 5-point (ny = 1) and 7-point matrices, with and
+// without the periodic x coupling, and the momentum / pressure-correction
+// matrices the gas solver itself assembles.
+//
+// Tolerance: SIP is run to ‖r‖ ≤ 1e-12 ‖r0‖; the solution error is then
+// bounded by cond(A) × 1e-12. The matrices here have cond(A) ≲ 1e4, so we ask
+// for ‖x_SIP − x_LU‖ / ‖x_LU‖ ≤ 1e-8 (a margin of ~100 over that bound).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numeric>
+#include <random>
+#include <vector>
+
+#include "engine/gas/gas_solver.hpp"
+#include "engine/gas/reference_solvers.hpp"
+#include "engine/gas/sip.hpp"
+
+using namespace slugflow::gas;
+
+namespace {
+
+// Random M-matrix: a_nb ∈ [0.5, 1.5], aP = Σ a_nb (1 + s) with s > 0.
+StencilMatrix random_matrix(const Grid& g, bool periodic, double shift, unsigned seed) {
+  StencilMatrix A(g, periodic);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> U(0.5, 1.5), B(-1.0, 1.0);
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i) {
+        const std::size_t c = g.index(i, j, k);
+        double s = 0;
+        if (i > 0 || periodic) s += A.aW[c] = U(rng);
+        if (i < g.nx - 1 || periodic) s += A.aE[c] = U(rng);
+        if (g.has_y()) {
+          if (j > 0) s += A.aS[c] = U(rng);
+          if (j < g.ny - 1) s += A.aN[c] = U(rng);
+        }
+        if (k > 0) s += A.aB[c] = U(rng);
+        if (k < g.nz - 1) s += A.aT[c] = U(rng);
+        A.aP[c] = s * (1.0 + shift);
+        A.b[c] = B(rng);
+      }
+  return A;
+}
+
+double rel_diff(const std::vector<double>& a, const std::vector<double>& b) {
+  double num = 0, den = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    num += (a[i] - b[i]) * (a[i] - b[i]);
+    den += b[i] * b[i];
+  }
+  return std::sqrt(num / den);
+}
+
+void remove_mean(std::vector<double>& v) {
+  const double m = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+  for (auto& x : v) x -= m;
+}
+
+// Singular (pure Neumann / periodic) matrix with a compatible rhs: the
+// equations of all cells but one already determine x up to the constant, so
+// replacing row 0 by x_0 = 0 gives a non-singular system with the same
+// solution (up to the constant). Solved with SparseLU.
+std::vector<double> pinned_lu(const StencilMatrix& A, std::vector<double> b) {
+  EigenMatrix M = to_eigen(A);
+  for (EigenMatrix::InnerIterator it(M, 0); it; ++it) it.valueRef() = (it.col() == 0) ? 1.0 : 0.0;
+  b[0] = 0.0;
+  std::vector<double> x(A.size(), 0.0);
+  solve_sparse_lu(M, b, x);
+  return x;
+}
+
+struct Case {
+  int nx, ny, nz;
+  bool periodic;
+};
+
+}  // namespace
+
+class SipVsEigen : public ::testing::TestWithParam<Case> {};
+
+TEST_P(SipVsEigen, RandomMMatrixMatchesSparseLU) {
+  const Case cs = GetParam();
+  Grid g{cs.nx, cs.ny, cs.nz, 1.0, 1.0, 1.0};
+  const StencilMatrix A = random_matrix(g, cs.periodic, 0.01, 42);
+  SipSolver sip;
+  sip.factorize(A);
+  std::vector<double> x(A.size(), 0.0), ref(A.size(), 0.0);
+  const SolveStats st = sip.solve(x, {1e-12, 0.0, 5000});
+  ASSERT_TRUE(st.converged) << "iterations " << st.iterations << " final " << st.final_residual;
+  solve_sparse_lu(to_eigen(A), A.b, ref);
+  EXPECT_LT(rel_diff(x, ref), 1e-8);
+  std::vector<double> r(A.size());
+  EXPECT_LE(residual(A, x, r), 1e-12 * st.initial_residual * (1 + 1e-9));
+}
+
+INSTANTIATE_TEST_SUITE_P(Grids, SipVsEigen,
+                         ::testing::Values(Case{180, 1, 7, false}, Case{180, 1, 7, true},
+                                           Case{24, 10, 8, false}, Case{24, 10, 8, true},
+                                           Case{3, 1, 5, true}));
+
+// The multiply used by every residual agrees with Eigen's sparse product,
+// periodic wrap included.
+TEST(StencilMatrix, MultiplyMatchesEigen) {
+  for (bool per : {false, true}) {
+    Grid g{9, 4, 5, 1.0, 1.0, 1.0};
+    const StencilMatrix A = random_matrix(g, per, 0.3, 7);
+    std::vector<double> x(A.size()), y(A.size());
+    for (std::size_t i = 0; i < x.size(); ++i) x[i] = std::sin(0.37 * static_cast<double>(i));
+    multiply(A, x, y);
+    const Eigen::VectorXd ye = to_eigen(A) * Eigen::Map<Eigen::VectorXd>(x.data(), static_cast<Eigen::Index>(x.size()));
+    for (std::size_t i = 0; i < x.size(); ++i) EXPECT_NEAR(y[i], ye[static_cast<Eigen::Index>(i)], 1e-13);
+  }
+}
+
+// A singular periodic Laplacian (pressure-correction type, all row sums zero)
+// with a compatible right-hand side: SIP with the x-block correction and
+// SparseLU on the pinned system agree up to the free constant.
+TEST(SipVsEigen, SingularPeriodicLaplacianMatchesPinnedLU) {
+  Grid g{180, 1, 7, 1.8, 0.013, 0.05};
+  StencilMatrix A = random_matrix(g, true, 0.0, 3);
+  // symmetric coefficients: aE(c) = aW(east neighbour)
+  for (int k = 0; k < g.nz; ++k)
+    for (int i = 0; i < g.nx; ++i) {
+      const std::size_t c = g.index(i, 0, k), e = g.index((i + 1) % g.nx, 0, k);
+      A.aW[e] = A.aE[c];
+      if (k + 1 < g.nz) A.aB[g.index(i, 0, k + 1)] = A.aT[c];
+    }
+  for (std::size_t c = 0; c < A.size(); ++c) A.aP[c] = A.aW[c] + A.aE[c] + A.aB[c] + A.aT[c];
+  remove_mean(A.b);
+  SipSolver sip;
+  sip.factorize(A);
+  ASSERT_TRUE(sip.block_correction_active());
+  std::vector<double> x(A.size(), 0.0), ref(A.size(), 0.0);
+  const SolveStats st = sip.solve(x, {1e-12, 0.0, 5000});
+  ASSERT_TRUE(st.converged) << st.iterations;
+  ref = pinned_lu(A, A.b);
+  remove_mean(x);
+  remove_mean(ref);
+  EXPECT_LT(rel_diff(x, ref), 1e-8);
+}
+
+// The matrices the gas solver assembles in the paper's periodic channel.
+TEST(SipVsEigen, GasSolverMatricesMatch) {
+  Grid g{180, 1, 7, 1.8, 0.013, 0.05};
+  GasParams prm;
+  prm.mass_flow = 1.205 * 2.09 * 0.013 * 0.05;
+  prm.max_iterations = 3;
+  GasSolver s(g, Boundaries::periodic_channel(), prm);
+  std::vector<double> eps(g.cells());
+  for (int k = 0; k < g.nz; ++k)
+    for (int i = 0; i < g.nx; ++i) eps[g.index(i, 0, k)] = 0.6 + 0.35 * std::sin(6.283185307 * i / g.nx) * (k < 3);
+  s.step(1e-3, eps, {});
+  // Momentum (last assembled component, w): non-singular → SparseLU.
+  {
+    const StencilMatrix& M = s.momentum_matrix();
+    SipSolver sip;
+    sip.factorize(M);
+    std::vector<double> x(M.size(), 0.0), ref(M.size(), 0.0);
+    ASSERT_TRUE(sip.solve(x, {1e-12, 0.0, 2000}).converged);
+    solve_sparse_lu(to_eigen(M), M.b, ref);
+    EXPECT_LT(rel_diff(x, ref), 1e-8);
+  }
+  // Pressure correction (singular, periodic) with a compatible test rhs → pinned SparseLU.
+  {
+    StencilMatrix P = s.pressure_matrix();
+    for (std::size_t c = 0; c < P.size(); ++c) P.b[c] = std::cos(0.1 * static_cast<double>(c));
+    remove_mean(P.b);
+    SipSolver sip;
+    sip.factorize(P);
+    std::vector<double> x(P.size(), 0.0), ref(P.size(), 0.0);
+    const SolveStats st = sip.solve(x, {1e-12, 0.0, 5000});
+    ASSERT_TRUE(st.converged) << st.iterations;
+    ref = pinned_lu(P, P.b);
+    remove_mean(x);
+    remove_mean(ref);
+    EXPECT_LT(rel_diff(x, ref), 1e-8);
+  }
+}
+
+// The factorisation is reused: a second right-hand side on the same factors
+// gives the same answer as a fresh factorisation.
+TEST(Sip, FactorisationReuse) {
+  Grid g{30, 1, 9, 1.0, 1.0, 1.0};
+  StencilMatrix A = random_matrix(g, false, 0.05, 11);
+  SipSolver sip;
+  sip.factorize(A);
+  std::vector<double> x1(A.size(), 0.0), b2(A.size()), x2(A.size(), 0.0), x3(A.size(), 0.0);
+  ASSERT_TRUE(sip.solve(x1, {1e-12, 0.0, 2000}).converged);
+  for (std::size_t c = 0; c < b2.size(); ++c) b2[c] = 1.0 + 0.01 * static_cast<double>(c % 7);
+  ASSERT_TRUE(sip.solve(b2, x2, {1e-12, 0.0, 2000}).converged);
+  SipSolver fresh;
+  fresh.factorize(A);
+  ASSERT_TRUE(fresh.solve(b2, x3, {1e-12, 0.0, 2000}).converged);
+  EXPECT_LT(rel_diff(x2, x3), 1e-12);
+}
+
+// BiCGSTAB (the benchmark's reference) on a non-singular matrix agrees too.
+TEST(SipVsEigen, BiCGSTABAgrees) {
+  Grid g{40, 6, 8, 1.0, 1.0, 1.0};
+  const StencilMatrix A = random_matrix(g, true, 0.02, 5);
+  SipSolver sip;
+  sip.factorize(A);
+  std::vector<double> x(A.size(), 0.0), ref(A.size(), 0.0);
+  ASSERT_TRUE(sip.solve(x, {1e-12, 0.0, 5000}).converged);
+  ASSERT_TRUE(solve_bicgstab(to_eigen(A), A.b, ref, {1e-12, 0.0, 5000}).converged);
+  EXPECT_LT(rel_diff(x, ref), 1e-8);
+}

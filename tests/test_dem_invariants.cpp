@@ -1,0 +1,169 @@
+// Whole-system invariants of the DEM: energy without dissipation, momentum with
+// it, bitwise determinism across thread counts, and the stability guards.
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+
+#include "engine/contact_model.hpp"
+#include "test_support.hpp"
+
+namespace slugflow {
+namespace {
+
+using test::test_scene;
+
+// A granular gas in a fully periodic box: random positions (non-overlapping)
+// and velocities.
+DemSystem granular_gas(const Scene& scene, std::size_t n, double speed, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0), s(-1.0, 1.0);
+  ParticleStore p;
+  const double r = 0.5 * scene.material.diameter, len = scene.domain_length[0];
+  while (p.size() < n) {
+    const double x = u(rng) * len, y = u(rng) * len, z = u(rng) * len;
+    bool free = true;
+    for (std::size_t j = 0; j < p.size() && free; ++j) {
+      auto mi = [len](double d) { return d - len * std::round(d / len); };
+      const double dx = mi(p.x[j] - x), dy = mi(p.y[j] - y), dz = mi(p.z[j] - z);
+      free = dx * dx + dy * dy + dz * dz > 4 * r * r * 1.0001;
+    }
+    if (!free) continue;
+    const std::size_t i = p.add(x, y, z, r, scene.material.density);
+    p.vx[i] = speed * s(rng);
+    p.vy[i] = speed * s(rng);
+    p.vz[i] = speed * s(rng);
+    p.wx[i] = 100 * s(rng);
+  }
+  return DemSystem(scene, std::move(p));
+}
+
+// Hertz energy Σ (8/15) E* √R* δ^{5/2} over touching pairs, computed here by brute force.
+double elastic_energy(const DemSystem& dem) {
+  const ParticleStore& p = dem.particles();
+  const double e_star = dem.contact_params().e_star;
+  double u = 0;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    for (std::size_t j = i + 1; j < p.size(); ++j) {
+      const Vec3d d = dem.box().min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
+      const double ov = p.radius[i] + p.radius[j] - std::sqrt(norm2(d));
+      if (ov > 0) u += 8.0 / 15.0 * e_star * std::sqrt(p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])) * std::pow(ov, 2.5);
+    }
+  return u;
+}
+
+// Without damping and friction the contact forces are conservative: kinetic +
+// Hertz energy stays within 1e-5 of its start (measured 6e-7). Velocity
+// Verlet's energy error is bounded (no drift) and O(Δt²); at Δt = t_c/270 the
+// fluctuation inside a contact is ~1e-5 of the pair's energy.
+TEST(DemInvariants, EnergyIsConservedWithoutDissipation) {
+  const Scene scene = test_scene({"domain.length=[0.04, 0.04, 0.04]", "material.damping=0.0",
+                                  "material.sliding_friction=0.0", "material.rolling_friction=0.0",
+                                  "physics.rolling_friction=false", "time.dt=1e-6"});
+  DemSystem dem = granular_gas(scene, 300, 1.0, 3);
+  auto total = [&] {
+    const DemSnapshot s = dem.snapshot();
+    return s.kinetic_energy + s.rotational_energy + elastic_energy(dem);
+  };
+  const double e0 = total();
+  std::int64_t contacts_seen = 0;
+  double worst = 0;
+  for (int k = 0; k < 40; ++k) {
+    dem.run_steps(500);
+    contacts_seen += dem.snapshot().pair_contacts;
+    worst = std::max(worst, std::abs(total() - e0) / e0);
+  }
+  EXPECT_GT(contacts_seen, 40);  // collisions did happen at the sampled instants
+  EXPECT_LT(worst, 1e-5);
+  std::printf("  largest relative energy deviation over 20000 steps: %.3g\n", worst);
+}
+
+// With damping, friction and rolling friction on (no gravity, no walls), total
+// momentum is conserved to round-off: the full list evaluates each pair twice
+// with mirrored expressions, giving exactly opposite forces.
+TEST(DemInvariants, MomentumIsConservedWithFullContactModel) {
+  const Scene scene = test_scene({"domain.length=[0.04, 0.04, 0.04]", "time.dt=2.5e-6"});
+  DemSystem dem = granular_gas(scene, 400, 1.0, 5);
+  const DemSnapshot s0 = dem.snapshot();
+  double scale = 0;
+  for (std::size_t i = 0; i < dem.particles().size(); ++i)
+    scale += dem.particles().mass[i] * std::abs(dem.particles().vx[i]);
+  dem.run_steps(8000);
+  const DemSnapshot s1 = dem.snapshot();
+  EXPECT_LT(s1.kinetic_energy, 0.9 * s0.kinetic_energy) << "collisions must have dissipated energy";
+  for (int a = 0; a < 3; ++a) EXPECT_NEAR(s1.momentum[a], s0.momentum[a], 1e-12 * scale) << "axis " << a;
+}
+
+std::vector<std::vector<char>> state_bytes(DemSystem& dem) {
+  std::vector<std::vector<char>> out;
+  dem.particles().for_each_field([&](const auto& f) {
+    const char* b = reinterpret_cast<const char*>(f.data());
+    out.emplace_back(b, b + f.size() * sizeof(f[0]));
+  });
+  const NeighborList& l = dem.neighbor_list();
+  for (const auto* h : {&l.hist_x, &l.hist_y, &l.hist_z}) {
+    const char* b = reinterpret_cast<const char*>(h->data());
+    out.emplace_back(b, b + h->size() * sizeof(double));
+  }
+  return out;
+}
+
+// The same settling heap on 1 and on 2 threads: every field of every particle
+// and every history entry bitwise equal (each particle sums its own contacts in
+// list order; the only reduction is an exact max).
+TEST(DemInvariants, BitwiseIdenticalForOneAndTwoThreads) {
+  const Scene scene = test_scene({"domain.length=[0.2, 0.013, 0.06]", "domain.periodic=[true, true, false]",
+                                  "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5"},
+                                 test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 1200\n");
+  std::vector<std::vector<char>> result[2];
+  for (int threads : {1, 2}) {
+    tbb::global_control gc(tbb::global_control::max_allowed_parallelism, threads);
+    DemSystem dem(scene);
+    dem.run_steps(10000);  // 0.1 s: the heap lands, many contacts, rebuilds and re-sorts
+    EXPECT_GT(dem.snapshot().pair_contacts, 1000);
+    EXPECT_GT(dem.neighbor_builds(), 5);
+    result[threads - 1] = state_bytes(dem);
+  }
+  ASSERT_EQ(result[0].size(), result[1].size());
+  for (std::size_t f = 0; f < result[0].size(); ++f) EXPECT_TRUE(result[0][f] == result[1][f]) << "field " << f;
+}
+
+// Heavy initial overlap: the run stops at the first check with a message naming
+// the particle and the bound, instead of launching the pair at absurd speed.
+TEST(DemInvariants, HeavyOverlapStopsWithAClearError) {
+  const Scene scene = test_scene();
+  ParticleStore p;
+  p.add(0.05, 0.05, 0.05, 0.002, 922.0);
+  p.add(0.0512, 0.05, 0.05, 0.002, 922.0);  // δn = 2.8 mm = 1.4 r
+  DemSystem dem(scene, std::move(p));
+  try {
+    dem.check_stability();
+    FAIL() << "no StabilityError";
+  } catch (const StabilityError& e) {
+    EXPECT_NE(std::string(e.what()).find("overlap"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("stability.max_overlap"), std::string::npos) << e.what();
+  }
+}
+
+TEST(DemInvariants, NonFiniteStateStopsTheRun) {
+  const Scene scene = test_scene();
+  ParticleStore p;
+  p.add(0.05, 0.05, 0.05, 0.002, 922.0);
+  DemSystem dem(scene, std::move(p));
+  dem.particles().vx[0] = std::nan("");
+  EXPECT_THROW(dem.check_stability(), StabilityError);
+}
+
+// A time step far beyond the stable limit (allowed explicitly) blows the heap
+// up, and the engine notices within its check interval instead of running on.
+TEST(DemInvariants, UnstableTimeStepIsCaught) {
+  const Scene scene = test_scene({"domain.length=[0.04, 0.04, 0.04]", "time.dt=2e-4", "time.allow_unsafe_dt=true",
+                                  "stability.check_interval=1"});
+  DemSystem dem = granular_gas(scene, 200, 5.0, 9);
+  EXPECT_THROW(dem.run_steps(2000), StabilityError);
+}
+
+}  // namespace
+}  // namespace slugflow

@@ -1,0 +1,220 @@
+// Morton cells, the Verlet list and the life of tangential history across
+// rebuilds, re-sorts and periodic boundaries (issue 2 items 2–4).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <random>
+#include <set>
+
+#include "engine/neighbor.hpp"
+#include "test_support.hpp"
+
+namespace slugflow {
+namespace {
+
+using test::test_scene;
+
+TEST(Morton, InterleavesBitsXThenYThenZ) {
+  EXPECT_EQ(morton3(1, 0, 0), 1u);
+  EXPECT_EQ(morton3(0, 1, 0), 2u);
+  EXPECT_EQ(morton3(0, 0, 1), 4u);
+  EXPECT_EQ(morton3(3, 3, 3), 63u);
+  EXPECT_EQ(morton3(1023, 0, 0), 0x09249249u);
+}
+
+Box channel_box() {
+  const double lo[3] = {0, 0, 0}, len[3] = {0.2, 0.013, 0.05};
+  const bool per[3] = {true, true, false};
+  return make_box(lo, len, per);
+}
+
+// The paper's channel has 2 cells across its periodic thickness: the −1 and +1
+// neighbours are the same cell and must be visited once.
+TEST(CellGrid, StencilVisitsEachCellOnceWithTwoPeriodicCells) {
+  const CellGrid grid(channel_box(), 0.006);
+  EXPECT_EQ(grid.cells(1), 2);
+  EXPECT_EQ(grid.cells(2), 8);
+  for (std::int32_t r = 0; r < static_cast<std::int32_t>(grid.cell_count()); ++r) {
+    std::set<std::int32_t> unique(grid.stencil_begin(r), grid.stencil_end(r));
+    const auto n = grid.stencil_end(r) - grid.stencil_begin(r);
+    EXPECT_EQ(static_cast<std::size_t>(n), unique.size());
+    EXPECT_TRUE(n == 18 || n == 12) << n;  // 3 x 2 x 3 inside, 3 x 2 x 2 at a wall
+  }
+}
+
+ParticleStore random_particles(std::size_t n, const Box& box, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  ParticleStore p;
+  for (std::size_t i = 0; i < n; ++i)
+    p.add(box.lo[0] + u(rng) * box.len[0], box.lo[1] + u(rng) * box.len[1], box.lo[2] + u(rng) * box.len[2],
+          0.0015 + 0.001 * u(rng), 922.0);
+  return p;
+}
+
+// Every pair within r_i + r_j + skin (minimum image) is listed, and no other:
+// compared with an O(N²) search, with and without the Morton re-sort.
+TEST(VerletList, EqualsBruteForceSearch) {
+  const Box box = channel_box();
+  const double skin = 0.002;
+  for (int sort_interval : {0, 1}) {
+    ParticleStore p = random_particles(3000, box, 11);
+    NeighborBuilder builder(box, 0.0025, skin, sort_interval);
+    NeighborList list;
+    builder.build(p, list);
+    std::size_t listed = 0;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      std::set<std::int64_t> expect, got;
+      for (std::size_t j = 0; j < p.size(); ++j) {
+        if (i == j) continue;
+        const Vec3d d = box.min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
+        const double cut = p.radius[i] + p.radius[j] + skin;
+        if (norm2(d) < cut * cut) expect.insert(p.id[j]);
+      }
+      for (std::int32_t k = list.offsets[i]; k < list.offsets[i + 1]; ++k) got.insert(p.id[list.neighbor[k]]);
+      EXPECT_EQ(got, expect) << "particle id " << p.id[i];
+      EXPECT_EQ(static_cast<std::size_t>(list.offsets[i + 1] - list.offsets[i]), got.size()) << "duplicate entries";
+      listed += got.size();
+    }
+    EXPECT_GT(listed, 3000u);  // the test must have pairs to check
+    if (sort_interval == 1) {  // sorted: cell ranks are non-decreasing along the store
+      const CellGrid& g = builder.grid();
+      for (std::size_t i = 1; i < p.size(); ++i)
+        EXPECT_LE(g.rank_of(p.x[i - 1], p.y[i - 1], p.z[i - 1]), g.rank_of(p.x[i], p.y[i], p.z[i]));
+    }
+  }
+}
+
+std::map<std::pair<std::int64_t, std::int64_t>, Vec3d> history_by_id(DemSystem& dem) {
+  std::map<std::pair<std::int64_t, std::int64_t>, Vec3d> out;
+  const ParticleStore& p = dem.particles();
+  const NeighborList& l = dem.neighbor_list();
+  for (std::size_t i = 0; i < p.size(); ++i)
+    for (std::int32_t k = l.offsets[i]; k < l.offsets[i + 1]; ++k)
+      if (l.hist_x[k] != 0 || l.hist_y[k] != 0 || l.hist_z[k] != 0)
+        out[{p.id[i], p.id[l.neighbor[k]]}] = {l.hist_x[k], l.hist_y[k], l.hist_z[k]};
+  return out;
+}
+
+// A settling heap (never re-sorted, so the store is still in insertion order),
+// then one Morton re-sort: every pair's and every wall contact's history is
+// found unchanged, bit for bit, under the partners' ids.
+TEST(VerletList, HistorySurvivesMortonResort) {
+  const Scene scene = test_scene({"domain.length=[0.04, 0.013, 0.06]", "domain.periodic=[true, true, false]", "walls[1].position=0.06",
+                                  "physics.gravity=true", "time.dt=5e-6", "neighbor.sort_interval=0"},
+                                 test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 250\n");
+  DemSystem dem(scene);
+  dem.run_steps(40000);  // 0.2 s: the heap has landed and holds many sticking contacts
+  const auto before = history_by_id(dem);
+  ASSERT_GT(before.size(), 200u);
+  std::map<std::int64_t, std::array<double, 6>> wall_before;
+  ParticleStore& p = dem.particles();
+  for (std::size_t i = 0; i < p.size(); ++i)
+    wall_before[p.id[i]] = {p.wall_history[0][i], p.wall_history[1][i], p.wall_history[2][i],
+                            p.wall_history[3][i], p.wall_history[4][i], p.wall_history[5][i]};
+  std::vector<std::int64_t> ids_before(p.id.begin(), p.id.end());
+
+  NeighborBuilder sorter(dem.box(), 0.002, scene.skin, 1);
+  sorter.build(p, dem.neighbor_list());
+  std::vector<std::int64_t> ids_after(p.id.begin(), p.id.end());
+  ASSERT_NE(ids_before, ids_after) << "the re-sort must really have permuted the store";
+
+  const auto after = history_by_id(dem);
+  EXPECT_EQ(before.size(), after.size());
+  for (const auto& [key, h] : before) {
+    auto it = after.find(key);
+    ASSERT_NE(it, after.end()) << key.first << "-" << key.second;
+    EXPECT_EQ(h.x, it->second.x);
+    EXPECT_EQ(h.y, it->second.y);
+    EXPECT_EQ(h.z, it->second.z);
+  }
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const auto& w = wall_before[p.id[i]];
+    for (int c = 0; c < 6; ++c) EXPECT_EQ(w[c], p.wall_history[c][i]);
+    EXPECT_EQ(p.index_of_id[p.id[i]], static_cast<std::int32_t>(i));
+  }
+}
+
+// An oblique collision of a pair drifting fast across the x and y periodic
+// boundaries (several rebuilds and wraps during the contact) ends exactly as the
+// same collision in the middle of the box: same velocities, spins and history.
+TEST(VerletList, ContactsAndHistoryCrossPeriodicBoundaries) {
+  auto collide = [](double cx, double cy, std::vector<double>& trace) {
+    const Scene scene = test_scene({"time.dt=1e-7", "neighbor.skin=0.0005"});
+    const double r = 0.002;
+    // B touches A along n̂ ∝ (1, 0.4, 0.15) and approaches along −x: normal and tangential motion
+    const double nx = 1.0, ny = 0.4, nz = 0.15, nn = std::sqrt(nx * nx + ny * ny + nz * nz);
+    const double sep = 2 * r + 1e-7;
+    ParticleStore p;
+    p.add(cx - 0.5 * sep * nx / nn, cy - 0.5 * sep * ny / nn, 0.05 - 0.5 * sep * nz / nn, r, 922.0);
+    p.add(cx + 0.5 * sep * nx / nn, cy + 0.5 * sep * ny / nn, 0.05 + 0.5 * sep * nz / nn, r, 922.0);
+    for (int i = 0; i < 2; ++i) {
+      p.vx[i] = 8.0;
+      p.vy[i] = 8.0;
+    }
+    p.vx[1] -= 1.0;  // approach at 1 m/s, oblique: large tangential motion
+    DemSystem dem(scene, std::move(p));
+    int contact_steps = 0;
+    for (int s = 0; s < 4000; ++s) {
+      dem.step();
+      const DemSnapshot snap = dem.snapshot();
+      contact_steps += static_cast<int>(snap.pair_contacts);
+    }
+    const ParticleStore& q = dem.particles();
+    for (int id = 0; id < 2; ++id) {
+      const std::size_t i = q.index_of_id[id];
+      trace.insert(trace.end(), {q.vx[i], q.vy[i], q.vz[i], q.wx[i], q.wy[i], q.wz[i]});
+    }
+    return std::pair{contact_steps, dem.neighbor_builds()};
+  };
+  std::vector<double> across, inside;
+  // the contact starts 1 mm before the corner x = y = 0.1 and drifts 3 mm past it
+  const auto [steps_a, builds_a] = collide(0.1 - 0.001, 0.1 - 0.001, across);
+  const auto [steps_b, builds_b] = collide(0.05, 0.05, inside);
+  ASSERT_GT(steps_a, 2000) << "the particles must have been in contact";
+  EXPECT_EQ(steps_a, steps_b);
+  EXPECT_GT(builds_a, 2);
+  for (std::size_t k = 0; k < across.size(); ++k) EXPECT_NEAR(across[k], inside[k], 1e-9 * (1 + std::abs(inside[k]))) << k;
+  // and the collision changed the spins: the tangential force acted
+  EXPECT_GT(std::abs(inside[4]) + std::abs(inside[3]) + std::abs(inside[5]), 1.0);
+}
+
+// Just before a rebuild falls due, every pair that touches (brute-force search)
+// is in the Verlet list: no contact is missed while displacements stay below
+// half the skin.
+TEST(VerletList, NoTouchingPairIsMissingBeforeTheNextRebuild) {
+  const Scene scene = test_scene({"domain.length=[0.04, 0.013, 0.06]", "domain.periodic=[true, true, false]", "walls[1].position=0.06",
+                                  "physics.gravity=true", "time.dt=5e-6"},
+                                 test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 250\n");
+  DemSystem dem(scene);
+  dem.run_steps(40000);  // 0.2 s: the heap has landed
+  int checked_states = 0;
+  std::size_t touching_pairs = 0;
+  for (int s = 0; s < 2000; ++s) {
+    dem.step();
+    if (s % 50 != 0) continue;
+    const ParticleStore& p = dem.particles();
+    const NeighborList& l = dem.neighbor_list();
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      std::set<std::int32_t> listed(l.neighbor.begin() + l.offsets[i], l.neighbor.begin() + l.offsets[i + 1]);
+      for (std::size_t j = 0; j < p.size(); ++j) {
+        if (i == j) continue;
+        const Vec3d d = dem.box().min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
+        const double rs = p.radius[i] + p.radius[j];
+        if (norm2(d) >= rs * rs) continue;
+        ++touching_pairs;
+        EXPECT_TRUE(listed.count(static_cast<std::int32_t>(j))) << "touching pair " << p.id[i] << "-" << p.id[j]
+                                                                << " missing from the Verlet list";
+      }
+    }
+    ++checked_states;
+  }
+  EXPECT_EQ(checked_states, 40);
+  EXPECT_GT(touching_pairs, 40u * 250u);  // a settled heap: several contacts per particle
+  EXPECT_GT(dem.neighbor_builds(), 3);
+}
+
+}  // namespace
+}  // namespace slugflow

@@ -1,0 +1,53 @@
+#pragma once
+// Small scenes for tests: the paper's particles (SPEC §1) in a box that the test
+// shapes with --set-style overrides and extra TOML (walls).
+#include <string>
+#include <vector>
+
+#include "engine/dem.hpp"
+#include "engine/scene.hpp"
+
+namespace slugflow::test {
+
+inline Scene test_scene(const std::vector<std::string>& overrides = {}, const std::string& extra_toml = "") {
+  const std::string text = R"(
+[scene]
+name = "test"
+[domain]
+length = [0.1, 0.1, 0.1]
+periodic = [true, true, true]
+[material]
+diameter = 0.004
+density = 922.0
+youngs_modulus = 1.0e7
+poisson_ratio = 0.33
+sliding_friction = 0.3
+rolling_friction = 0.01
+[physics]
+gravity = false
+[time]
+dt = 1.0e-7
+end = 0.01
+)" + extra_toml;
+  // γ = 0.1 (the paper's) unless the test gives the damping or a restitution
+  std::vector<std::string> all = overrides;
+  bool damping_given = false;
+  for (const auto& o : overrides)
+    damping_given |= o.rfind("material.damping=", 0) == 0 || o.rfind("material.restitution=", 0) == 0;
+  if (!damping_given) all.insert(all.begin(), "material.damping=0.1");
+  return load_scene_from_string(text, "<test scene>", all);
+}
+
+// The walls z = 0 and z = 0.1 for a box made bounded in z.
+inline const std::string z_walls = R"(
+[[walls]]
+axis = "z"
+position = 0.0
+normal = 1
+[[walls]]
+axis = "z"
+position = 0.1
+normal = -1
+)";
+
+}  // namespace slugflow::test
