@@ -2,6 +2,7 @@ include(${PROJECT_SOURCE_DIR}/cmake/EmbedScenes.cmake)
 slugflow_embed_scenes(${CMAKE_CURRENT_BINARY_DIR}/generated/engine/builtin_scenes.hpp pile)
 
 add_library(slugflow_engine STATIC
+  analysis.cpp
   contact_model.cpp
   dem.cpp
   insertion.cpp

@@ -60,6 +60,7 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   const auto t_setup = clock_type::now();
   DemSystem dem(scene);
   report.setup_time = seconds_since(t_setup);
+  dem.phase_times() = PhaseTimes{};  // the first build and forces are set-up, not the time loop
   report.particles = static_cast<std::int64_t>(dem.particles().size());
 
   const double dt = scene.dt;
@@ -74,6 +75,12 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   PvdSeries pvd(opt.out_dir / "particles.pvd");
   std::filesystem::create_directories(opt.out_dir / "frames", ec);
   if (ec) throw IoError(fmt::format("cannot create {}: {}", (opt.out_dir / "frames").string(), ec.message()));
+  // Frames of an earlier run into the same directory would sit beside this
+  // run's series without being in its .pvd: remove them (only our own pattern).
+  for (const auto& entry : std::filesystem::directory_iterator(opt.out_dir / "frames", ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("particles_", 0) == 0 && entry.path().extension() == ".vtp") std::filesystem::remove(entry.path(), ec);
+  }
 
   const auto t0 = clock_type::now();
   auto add_series_row = [&] {

@@ -63,7 +63,12 @@ std::vector<Segment> split_path(const std::string& path) {
     const auto br = part.find('[');
     if (br != std::string::npos && part.back() == ']') {
       s.key = part.substr(0, br);
-      s.index = std::stol(part.substr(br + 1, part.size() - br - 2));
+      const std::string digits = part.substr(br + 1, part.size() - br - 2);
+      if (digits.empty() || digits.size() > 6 || digits.find_first_not_of("0123456789") != std::string::npos)
+        throw SceneError(fmt::format("key '{}': the index in '{}' must be a non-negative integer", path, part));
+      s.index = std::stol(digits);
+    } else if (part.find_first_of("[]") != std::string::npos) {
+      throw SceneError(fmt::format("key '{}': malformed index in '{}' (expected name[N])", path, part));
     } else {
       s.key = part;
     }
@@ -140,7 +145,7 @@ class SceneReader {
     toml::node* n = find(key);
     double v;
     if (!n) {
-      if (!def) fail(fmt::format("missing required key '{}' (a number in {}{})", key, range.str(), unit));
+      if (!def) fail(fmt::format("missing required key '{}' (a number in {}{}){}", key, range.str(), unit, misspelling_of(key)));
       v = *def;
       put(key, v);
     } else if (auto f = n->value<double>(); f && (n->is_floating_point() || n->is_integer())) {
@@ -157,7 +162,7 @@ class SceneReader {
   std::int64_t integer(const std::string& key, std::optional<std::int64_t> def, std::int64_t lo, std::int64_t hi) {
     toml::node* n = find(key);
     if (!n) {
-      if (!def) fail(fmt::format("missing required key '{}' (an integer in [{}, {}])", key, lo, hi));
+      if (!def) fail(fmt::format("missing required key '{}' (an integer in [{}, {}]){}", key, lo, hi, misspelling_of(key)));
       put(key, *def);
       return *def;
     }
@@ -182,7 +187,7 @@ class SceneReader {
     std::string list;
     for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + fmt::format("\"{}\"", a);
     if (!n) {
-      if (!def) fail(fmt::format("missing required key '{}' (one of {})", key, list));
+      if (!def) fail(fmt::format("missing required key '{}' (one of {}){}", key, list, misspelling_of(key)));
       put(key, *def);
       return *def;
     }
@@ -207,7 +212,7 @@ class SceneReader {
   std::array<T, 3> triple(const std::string& key, std::optional<std::array<T, 3>> def, const char* what, Get get) {
     toml::node* n = find(key);
     if (!n) {
-      if (!def) fail(fmt::format("missing required key '{}' ({})", key, what));
+      if (!def) fail(fmt::format("missing required key '{}' ({}){}", key, what, misspelling_of(key)));
       toml::array arr;
       for (const T& v : *def) arr.push_back(v);
       put(key, std::move(arr));
@@ -231,7 +236,7 @@ class SceneReader {
     });
     for (int i = 0; i < 3; ++i)
       if (!range.contains(out[i]))
-        fail(fmt::format("{}[{}] = {:g} is outside {}", key, i, out[i], range.str()));
+        fail(fmt::format("{}[{}] = {:g} is outside {}{}", key, i, out[i], range.str(), line_of(*find(key))));
     return out;
   }
 
@@ -248,6 +253,23 @@ class SceneReader {
     auto* arr = n->as_array();
     if (!arr || !arr->is_array_of_tables()) fail(fmt::format("{} must be an array of tables ([[{}]])", key, key));
     return arr->size();
+  }
+
+  // For a missing key: a present sibling key with a close name (a typo), if any.
+  std::string misspelling_of(const std::string& path) const {
+    const auto dot = path.rfind('.');
+    const std::string parent = dot == std::string::npos ? std::string() : path.substr(0, dot);
+    const std::string name = dot == std::string::npos ? path : path.substr(dot + 1);
+    const toml::node* node = parent.empty() ? &root_ : find_raw(parent);
+    const toml::table* t = node ? node->as_table() : nullptr;
+    if (!t) return "";
+    for (const auto& [k, v] : *t) {
+      const std::string cand(k.str());
+      if (cand != name && edit_distance(cand, name) <= std::max<std::size_t>(2, name.size() / 4))
+        return fmt::format("; the scene has '{}{}'{}: did you mean '{}'?", parent.empty() ? "" : parent + ".", cand,
+                           line_of(v), path);
+    }
+    return "";
   }
 
   // Every key present in the input must have been asked for by the schema.
@@ -274,12 +296,14 @@ class SceneReader {
     }
   }
 
- private:
   static std::string line_of(const toml::node& n) {
     const auto& src = n.source();
+    if (src.path && src.path->rfind("--set", 0) == 0) return fmt::format(" (given by {})", *src.path);
     if (src.begin.line == 0) return "";
     return fmt::format(" (line {})", src.begin.line);
   }
+
+ private:
   const toml::node* find_raw(const std::string& path) const {
     const toml::node* node = &root_;
     for (const Segment& s : split_path(path)) {
@@ -317,7 +341,7 @@ void apply_override(toml::table& root, const std::string& assignment, const std:
   const std::string text = assignment.substr(eq + 1);
   toml::table parsed;
   try {
-    parsed = toml::parse("v = " + text);
+    parsed = toml::parse("v = " + text, "--set " + assignment);  // the source names the override in errors
   } catch (const toml::parse_error&) {
     parsed = toml::table{{"v", text}};  // a bare word is a string
   }
@@ -336,6 +360,9 @@ void apply_override(toml::table& root, const std::string& assignment, const std:
     t = child->as_table();
     if (!t) throw SceneError(fmt::format("{}: --set {}: {} is not a table", source, assignment, segs[i].key));
   }
+  if (segs.back().index >= 0)
+    throw SceneError(fmt::format("{}: --set {}: '{}' indexes into a value; set a key inside it, e.g. {}[{}].count=...",
+                                 source, assignment, key, segs.back().key, segs.back().index));
   t->insert_or_assign(segs.back().key, std::move(value));
 }
 
@@ -379,7 +406,8 @@ Scene read_scene(toml::table& root, const std::string& source) {
     r.fail("material.damping and material.restitution are both given; give one (restitution derives damping)");
   if (has_restitution) {
     s.restitution_given = true;
-    s.restitution = r.number("material.restitution", std::nullopt, Range{0, 1, true, false});
+    // below 0.01 the law saturates (γ → ~1.04 as e → 0) and the inversion slows: refuse it
+    s.restitution = r.number("material.restitution", std::nullopt, Range{0.01, 1, false, false});
     m.damping = damping_from_restitution(s.restitution);
   } else {
     m.damping = r.number("material.damping", std::nullopt, non_negative);
@@ -398,12 +426,19 @@ Scene read_scene(toml::table& root, const std::string& source) {
     const std::string p = fmt::format("insert[{}].", k);
     InsertRegion reg;
     const std::string shape = r.choice(p + "region", std::nullopt, {"layer", "block"});
+    auto refuse_other_kind = [&](const char* other_key, const char* kind) {
+      if (const toml::node* n = r.find(p + other_key))
+        r.fail(fmt::format("{}{} is not a key of a \"{}\" region{}", p, other_key, kind, SceneReader::line_of(*n)));
+    };
     if (shape == "layer") {
+      refuse_other_kind("min", "layer");
+      refuse_other_kind("max", "layer");
       reg.shape = InsertRegion::Shape::layer;
       reg.height = r.number(p + "height", std::nullopt, Range{0, s.domain_length[2], true, false}, " m (up to domain.length[2])");
       reg.lo = s.domain_lo;
       reg.hi = {s.domain_lo[0] + s.domain_length[0], s.domain_lo[1] + s.domain_length[1], s.domain_lo[2] + reg.height};
     } else {
+      refuse_other_kind("height", "block");
       reg.shape = InsertRegion::Shape::block;
       reg.lo = r.vec3(p + "min", std::nullopt, any_finite);
       reg.hi = r.vec3(p + "max", std::nullopt, any_finite);
@@ -455,14 +490,27 @@ Scene read_scene(toml::table& root, const std::string& source) {
   const double vp = particle_mass(m) / m.density;
   for (std::size_t k = 0; k < s.inserts.size(); ++k) {
     const auto& reg = s.inserts[k];
-    double vol = 1;
-    for (int a = 0; a < 3; ++a) vol *= reg.hi[a] - reg.lo[a];
-    // Random sequential insertion jams near a solid fraction of 0.38; refuse
-    // requests it cannot meet before spending the attempts on them.
-    const double phi = static_cast<double>(reg.count) * vp / vol;
+    // Centres stay a radius inside every face that does not span a periodic
+    // axis (engine/insertion.cpp), so what counts is the volume the centres can
+    // reach. Random sequential addition jams at φ ≈ 0.384 (Zhang & Torquato
+    // 2013) and runs out of attempts before; refuse what it cannot meet, before
+    // spending the attempts, measured against that centre volume so that
+    // `check` and `run` agree.
+    double centre_volume = 1;
+    for (int a = 0; a < 3; ++a) {
+      const bool spans_periodic = s.periodic[a] && reg.lo[a] <= s.domain_lo[a] &&
+                                  reg.hi[a] >= s.domain_lo[a] + s.domain_length[a];
+      const double extent = reg.hi[a] - reg.lo[a] - (spans_periodic ? 0.0 : m.diameter);
+      if (extent < 0)
+        r.fail(fmt::format("insert[{}] is {:g} m thick along {}, thinner than one particle diameter {:g} m", k,
+                           reg.hi[a] - reg.lo[a], "xyz"[a], m.diameter));
+      centre_volume *= extent;
+    }
+    const double phi = static_cast<double>(reg.count) * vp / centre_volume;
     if (phi > 0.38)
-      r.fail(fmt::format("insert[{}].count = {} fills {:.3f} of its region; random insertion reaches at most 0.38 "
-                         "(allowed count <= {})", k, reg.count, phi, static_cast<std::int64_t>(0.38 * vol / vp)));
+      r.fail(fmt::format("insert[{}].count = {} is {:.3f} particle volumes per volume reachable by the centres; random "
+                         "insertion reaches at most 0.38 (allowed count <= {})",
+                         k, reg.count, phi, static_cast<std::int64_t>(0.38 * centre_volume / vp)));
   }
   s.resolved = root;
   return s;

@@ -13,11 +13,19 @@ function(slugflow_test name)
   gtest_discover_tests(${name} PROPERTIES LABELS "${labels}" DISCOVERY_TIMEOUT 60)
 endfunction()
 
-foreach(t IN ITEMS test_contact_laws test_impact test_sliding_rolling test_neighbor test_dem_invariants test_pile)
+foreach(t IN ITEMS test_contact_laws test_impact test_sliding_rolling test_neighbor test_dem_invariants)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}.cpp)
     slugflow_test(${t})
   endif()
 endforeach()
+# The settling pile: the short section runs in CI; the full channel (same
+# source, SLUGFLOW_LONG) carries the label `long`.
+slugflow_test(test_pile)
+add_executable(test_pile_long test_pile.cpp)
+target_link_libraries(test_pile_long PRIVATE slugflow_engine GTest::gtest_main)
+target_compile_definitions(test_pile_long PRIVATE SLUGFLOW_LONG=1)
+gtest_discover_tests(test_pile_long PROPERTIES LABELS "core;long" TIMEOUT 3600)
+
 # Scene / command-line / output behaviour.
 foreach(t IN ITEMS test_scene test_cli test_output)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}.cpp)

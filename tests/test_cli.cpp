@@ -72,7 +72,12 @@ Result slugflow(const std::string& args, const fs::path& scratch) {
   return r;
 }
 
-std::string quote(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string quote(const fs::path& p) {
+  std::string q(1, '\'');
+  q += p.string();
+  q += '\'';
+  return q;
+}
 
 std::vector<fs::path> tmp_files(const fs::path& dir) {
   std::vector<fs::path> out;
@@ -247,7 +252,7 @@ TEST(Cli, BadSetExits1) {
 // std::invalid_argument, which nothing catches: the command aborts with exit
 // status 134 ("terminate called after throwing an instance of
 // 'std::invalid_argument'  what():  stol") instead of exiting 1 with a message.
-TEST(Cli, DISABLED_SetWithNonNumericIndexExits1) {
+TEST(Cli, SetWithNonNumericIndexExits1) {
   TempDir d;
   const Result r = slugflow("check --set 'insert[x].count=5'", d.path());
   EXPECT_EQ(r.code, 1) << r.err;
@@ -260,7 +265,7 @@ TEST(Cli, DISABLED_SetWithNonNumericIndexExits1) {
 // material.density=nan` prints "<built-in pile>: material.density = nan is
 // outside (0, inf) kg/m^3 (line 1)" (line 1 of pile.toml is a comment).
 // Expected: the message says the value came from --set, and gives no line.
-TEST(Cli, DISABLED_SetErrorDoesNotClaimASceneLine) {
+TEST(Cli, SetErrorDoesNotClaimASceneLine) {
   TempDir d;
   const Result r = slugflow("check --set material.density=nan", d.path());
   EXPECT_EQ(r.code, 1);
@@ -408,7 +413,7 @@ TEST_F(CliRun, SummaryJsonHasTheDocumentedKeys) {
 // more than the wall time they are said to split (tiny run above: phases
 // 7.2 ms, wall_seconds 6.1 ms), and phases.*.ns_per_particle_step is charged
 // with set-up. Expected: phases partition wall_seconds (or setup is its own row).
-TEST_F(CliRun, DISABLED_PhaseTimesFitInsideWallTime) {
+TEST_F(CliRun, PhaseTimesFitInsideWallTime) {
   ASSERT_EQ(result_->code, 0);
   const nlohmann::json j = nlohmann::json::parse(slurp(out_ / "summary.json"));
   double sum = 0;

@@ -179,8 +179,16 @@ TEST(Scene, SetOverrideIsValidated) {
 // `slugflow check --set 'insert[x].count=5'` aborts (exit 134, "terminate called
 // after throwing an instance of 'std::invalid_argument' what(): stol") instead
 // of exiting 1 with a SceneError naming the key.
-TEST(Scene, DISABLED_SetOverrideWithNonNumericIndexIsSceneError) {
+TEST(Scene, SetOverrideWithNonNumericIndexIsSceneError) {
   EXPECT_THROW((void)load_scene("", {"insert[x].count=5"}), SceneError);
+}
+
+// QUESTIONABLE (engine/scene.cpp:339, apply_override): an index on the last
+// segment is dropped, so `--set 'physics.gravity[0]=false'` silently sets
+// physics.gravity = false (and `--set 'insert[0]=...'` replaces the whole
+// array). Expected: an index on a key that is not an array of tables is refused.
+TEST(Scene, SetOverrideIndexOnAScalarIsRefused) {
+  expect_refused({"physics.gravity[0]=false"}, {"physics.gravity[0]"});
 }
 
 // ---- the resolved scene ---------------------------------------------------------
@@ -301,8 +309,10 @@ TEST(Scene, RestitutionAndDampingTogetherAreRefused) {
 
 TEST(Scene, RestitutionOutsideItsRangeIsRefused) {
   const std::string no_damping = edit(kMini, "damping = 0.1", "");
-  expect_refused(no_damping, {"material.restitution=0.0"}, {"material.restitution = 0", "(0, 1]"});
-  expect_refused(no_damping, {"material.restitution=1.2"}, {"material.restitution = 1.2", "(0, 1]"});
+  // [0.01, 1]: below 0.01 the paper's law saturates (γ → ~1.04 as e → 0)
+  expect_refused(no_damping, {"material.restitution=0.0"}, {"material.restitution = 0", "[0.01, 1]"});
+  expect_refused(no_damping, {"material.restitution=0.005"}, {"material.restitution = 0.005", "[0.01, 1]"});
+  expect_refused(no_damping, {"material.restitution=1.2"}, {"material.restitution = 1.2", "[0.01, 1]"});
   expect_refused(no_damping, {}, {"missing required key 'material.damping'"});
 }
 
@@ -355,7 +365,7 @@ TEST(Scene, UnknownKeySuggestsNearestValidName) {
 // "missing required key 'material.poisson_ratio' (a number in (-1, 0.5))" and
 // the offending 'material.poison_ratio' (with its line) is never mentioned; the
 // README promises "Unknown keys are refused with the nearest valid name".
-TEST(Scene, DISABLED_UnknownKeyReplacingARequiredKeyIsNamed) {
+TEST(Scene, UnknownKeyReplacingARequiredKeyIsNamed) {
   expect_refused(edit(kMini, "poisson_ratio = 0.33", "poison_ratio = 0.33"), {},
                  {"material.poison_ratio", "did you mean 'material.poisson_ratio'"});
 }
@@ -426,10 +436,11 @@ TEST(Scene, TimeStepAboveRayleighFractionNeedsExplicitPermission) {
 // Random sequential insertion of equal spheres jams at a solid fraction of
 // 0.3841 (Zhang & Torquato, PRE 88, 053312 (2013)); the scene refuses more.
 TEST(Scene, MoreParticlesThanRandomInsertionCanFitAreRefused) {
-  // layer 0.04 x 0.02 x 0.04 m = 3.2e-5 m³, V_p = 3.351e-8 m³: 0.38 allows 362
-  expect_refused({"insert[0].count=1000"}, {"insert[0].count = 1000", "fills 1.047 of its region", "0.38",
-                                            "allowed count <= 362"});
-  expect_refused({"insert[0].count=400"}, {"insert[0].count = 400", "allowed count <= 362"});
+  // layer 0.04 x 0.02 x 0.04 m, periodic in x and y: the centres reach
+  // 0.04 x 0.02 x (0.04 − d) = 2.88e-5 m³, V_p = 3.351e-8 m³: 0.38 allows 326
+  expect_refused({"insert[0].count=1000"}, {"insert[0].count = 1000", "1.164 particle volumes per volume reachable",
+                                            "0.38", "allowed count <= 326"});
+  expect_refused({"insert[0].count=400"}, {"insert[0].count = 400", "allowed count <= 326"});
   EXPECT_EQ(mini({"insert[0].count=300"}).particle_count(), 300);
 }
 
@@ -443,7 +454,7 @@ TEST(Scene, MoreParticlesThanRandomInsertionCanFitAreRefused) {
 // (height = 0.003) passes load and fails insertion ("thinner than one particle
 // diameter"). Expected: whatever load_scene accepts can be inserted (STYLE §6:
 // check a scene once, at load).
-TEST(Scene, DISABLED_WhatLoadAcceptsCanBeInserted) {
+TEST(Scene, WhatLoadAcceptsCanBeInserted) {
   const std::string block = edit(edit(kMini, "region = \"layer\"", "region = \"block\""), "height = 0.04",
                                  "min = [0.0, 0.0, 0.0]\nmax = [0.02, 0.02, 0.02]");
   const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
@@ -457,6 +468,24 @@ TEST(Scene, DISABLED_WhatLoadAcceptsCanBeInserted) {
     }
     EXPECT_NO_THROW((void)insert_particles(s)) << overrides[0] << " passed load_scene but insertion failed";
   }
+}
+
+// QUESTIONABLE (engine/scene.cpp:254-259 with schema_key at 76): the unknown-key
+// check compares index-free names ("insert[].min"), so a key that only one
+// region kind reads is accepted silently on the other kind whenever some region
+// of that kind exists: with a layer insert[0] and a block insert[1], the layer
+// may carry `min`/`max` and the block `height = 0.5` (outside a layer's
+// (0, 0.04]) and both are ignored. Expected: a key the region does not use is
+// refused as unknown.
+TEST(Scene, KeyOfTheOtherRegionKindIsRefused) {
+  const std::string two = kMini + R"([[insert]]
+region = "block"
+min = [0.0, 0.0, 0.03]
+max = [0.04, 0.02, 0.04]
+count = 10
+)";
+  expect_refused(two, {"insert[1].height=0.5"}, {"insert[1].height"});
+  expect_refused(two, {"insert[0].min=[0.0, 0.0, 0.0]"}, {"insert[0].min"});
 }
 
 TEST(Scene, BlockRegionOutsideTheDomainIsRefused) {

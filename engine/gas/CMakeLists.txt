@@ -2,6 +2,7 @@
 add_library(slugflow_gas STATIC
   grid.cpp
   stencil_matrix.cpp
+  block_correction.cpp
   sip.cpp
   reference_solvers.cpp
   gas_solver.cpp

@@ -70,6 +70,26 @@ std::size_t GasSolver::face_index(int d, int i, int j, int k) const {
   return I + nx * (J + ny * K);
 }
 
+// Modified pressure at an outlet face: p* = p_out − ρ g·r_face.
+double GasSolver::outlet_pstar(int d, int s, const int q[3]) const {
+  const auto h = g_.h();
+  const std::array<double, 3> len{g_.lx, g_.ly, g_.lz};
+  double gr = 0.0;
+  for (int e = 0; e < 3; ++e) {
+    const double r = (e == d) ? (s ? len[e] : 0.0) : (q[e] + 0.5) * h[e];
+    gr += prm_.gravity[e] * r;
+  }
+  return bc_.faces[d][s].pressure - prm_.rho * gr;
+}
+
+double GasSolver::pressure(std::size_t c) const {
+  const int i = static_cast<int>(c % static_cast<std::size_t>(g_.nx));
+  const int j = static_cast<int>((c / static_cast<std::size_t>(g_.nx)) % static_cast<std::size_t>(g_.ny));
+  const int k = static_cast<int>(c / (static_cast<std::size_t>(g_.nx) * g_.ny));
+  const auto& gv = prm_.gravity;
+  return s_.p[c] + prm_.rho * (gv[0] * g_.xc(i) + gv[1] * g_.yc(j) + gv[2] * g_.zc(k));
+}
+
 double GasSolver::kappa(std::size_t c) const {
   return prm_.pressure_form == PressureForm::GradP ? 1.0 : s_.eps[c];
 }
@@ -155,7 +175,7 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
               return 0.5 * (p[c] + p[sd.nb]);
             }
             const FaceBc& b = bc_.faces[d][s];
-            if (b.type == BcType::Outlet) return correction ? 0.0 : b.pressure;
+            if (b.type == BcType::Outlet) return correction ? 0.0 : outlet_pstar(d, s, q);
             return opp.interior ? p[c] + 0.5 * (p[c] - p[opp.nb]) : p[c];
           };
           gp[d][c] = (face_value(hi, lo, 1) - face_value(lo, hi, 0)) / h[d];
@@ -232,7 +252,12 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
         const double kap = kappa(c);
         b -= V * kap * gradp_[m][c];
         if (m == 0 && per) b += V * kap * G;
-        b += rho * s_.eps[c] * prm_.gravity[m] * V;
+        // Gravity through the modified pressure p* = P − ρ g·r (see step()):
+        //   −∇P + ρ ε g = −∇p* − ρ (1 − ε) g     (GradP)
+        //   −ε∇P + ρ ε g = −ε∇p*                 (EpsGradP)
+        // so particle-free gas carries no body force at all and a hydrostatic
+        // P is represented exactly whatever the interpolation weights.
+        if (prm_.pressure_form == PressureForm::GradP) b -= rho * (1.0 - s_.eps[c]) * prm_.gravity[m] * V;
         if (!force.empty()) b -= force[c] * V;
         if (!fpf.drag_coefficient.empty()) aP += fpf.drag_coefficient[c] * V;
         aP /= prm_.alpha_u;
@@ -337,7 +362,7 @@ void GasSolver::rhie_chow_fluxes() {
             const FaceBc& b = bc_.faces[d][s];
             if (b.type == BcType::Outlet) {
               const double sign = s ? 1.0 : -1.0;  // outward direction
-              const double gface = sign * (b.pressure - s_.p[c]) / (0.5 * h[d]);
+              const double gface = sign * (outlet_pstar(d, s, q) - s_.p[c]) / (0.5 * h[d]);
               const double uf = vel[c] - dc[c] * (gface - gp[c]);
               s_.flux[d][fi] = rho * s_.eps[c] * A * uf;
               pcoef_[d][fi] = rho * s_.eps[c] * A * dc[c] / (0.5 * h[d]);
@@ -500,6 +525,11 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   if (!(dt > 0) || !std::isfinite(dt)) fail("gas.dt", dt, "(0, inf) s");
   const std::size_t n = g_.cells();
   if (eps.size() != n) fail("gas.eps.size", static_cast<double>(eps.size()), "{nx*ny*nz}");
+  for (const auto& [name, f] : {std::pair{"gas.fpf.x.size", fpf.x}, std::pair{"gas.fpf.y.size", fpf.y},
+                                std::pair{"gas.fpf.z.size", fpf.z}, std::pair{"gas.fpf.drag_coefficient.size", fpf.drag_coefficient}})
+    if (!f.empty() && f.size() != n) fail(name, static_cast<double>(f.size()), "{0, nx*ny*nz}");
+  for (std::size_t c = 0; c < n; ++c)
+    if (!(eps[c] > 0.0 && eps[c] <= 1.0)) fail("gas.eps[" + std::to_string(c) + "]", eps[c], "(0, 1]");
   dt_ = dt;
   s_.u_old = s_.u;
   s_.v_old = s_.v;
@@ -616,7 +646,10 @@ double GasSolver::flow_through_x_plane(int i) const {
 double GasSolver::full_pressure(int i, int j, int k) const {
   const int m = (i >= 0) ? i / g_.nx : -((-i + g_.nx - 1) / g_.nx);
   const int ii = i - m * g_.nx;
-  return s_.p[g_.index(ii, j, k)] - s_.mean_pressure_gradient * (g_.xc(ii) + m * g_.lx);
+  const double x = g_.xc(ii) + m * g_.lx;
+  const auto& gv = prm_.gravity;
+  return s_.p[g_.index(ii, j, k)] + prm_.rho * (gv[0] * x + gv[1] * g_.yc(j) + gv[2] * g_.zc(k)) -
+         s_.mean_pressure_gradient * x;
 }
 
 }  // namespace slugflow::gas

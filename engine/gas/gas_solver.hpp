@@ -47,6 +47,9 @@ struct GasParams {
 };
 
 // Cell fields, x-fastest, plus the face mass fluxes [kg/s] in +x, +y, +z.
+// p is the modified pressure p* = P_periodic − ρ g·r (r the cell centre): the
+// solver works with it so that gravity acts only through ρ(1 − ε)g (GradP) or
+// not at all (EpsGradP). GasSolver::pressure() and full_pressure() return P.
 struct GasState {
   std::vector<double> u, v, w, p, eps;
   std::vector<double> u_old, v_old, w_old, eps_old;
@@ -98,9 +101,11 @@ class GasSolver {
   double continuity_imbalance(std::size_t c) const;
   // Σ of x-face fluxes through face plane i (0 … nx).
   double flow_through_x_plane(int i) const;
-  // Full pressure P = p − G x at a cell centre (x of the cell centre, i may be
-  // shifted by whole periods: P(i + m nx) = p(i) − G (x_i + m Lx)).
+  // Full pressure P = p* + ρ g·r − G x at a cell centre; i may be shifted by
+  // whole periods: P(i + m nx) = p*(i) + ρ g·r − G (x_i + m Lx).
   double full_pressure(int i, int j, int k) const;
+  // P at a cell centre without the periodic mean drop: p* + ρ g·r.
+  double pressure(std::size_t c) const;
 
   // The matrices of the last SIMPLE iteration (for the SIP-vs-Eigen test).
   const StencilMatrix& momentum_matrix() const { return mom_; }
@@ -109,6 +114,7 @@ class GasSolver {
  private:
   [[nodiscard]] std::size_t face_index(int d, int i, int j, int k) const;
   [[nodiscard]] double kappa(std::size_t c) const;
+  [[nodiscard]] double outlet_pstar(int d, int s, const int q[3]) const;
   void cell_gradient(const std::vector<double>& p, bool correction, std::array<std::vector<double>, 3>& gp) const;
   void assemble_momentum(int m, double dt, const ForceField& fpf);
   void deferred_quick(int m);

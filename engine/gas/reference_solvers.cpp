@@ -66,55 +66,67 @@ void solve_sparse_lu(const EigenMatrix& M, std::span<const double> b, std::span<
   xx = lu.solve(bb);
 }
 
-void AdiSolver::setup(const StencilMatrix& A) {
+void AdiSolver::setup(const StencilMatrix& A, bool block_correction) {
   A_ = &A;
   const Grid& g = A.grid;
   const std::size_t m = static_cast<std::size_t>(std::max({g.nx, g.ny, g.nz}));
   cp_.assign(m, 0.0);
   dp_.assign(m, 0.0);
   r_.assign(A.size(), 0.0);
+  use_block_ = block_correction;
+  if (use_block_) block_.setup(A);
 }
 
-// Tridiagonal solve along the lines of direction d: for each cell of the line
-//   aP φ_P − a_lo φ_lo − a_hi φ_hi = b + Σ_(other dirs) a_nb φ_nb (lagged).
-// The periodic wrap along x is lagged too (it sits at the line ends).
+// Line-by-line TDMA (Gauss–Seidel over lines): for each line of direction d in
+// natural order, solve exactly
+//   aP φ_P − a_lo φ_lo − a_hi φ_hi = b + Σ_(other dirs) a_nb φ_nb
+// with the off-line neighbours at their latest values (lines already swept in
+// this pass are new). The periodic x wrap sits at the line ends and is lagged.
 void AdiSolver::sweep_dir(int d, std::span<const double> b, std::span<double> x) {
   const StencilMatrix& A = *A_;
   const Grid& g = A.grid;
   const auto n = g.n();
   const std::size_t s = g.stride(d);
   const int len = n[d];
+  const std::size_t sy = g.stride(1), sz = g.stride(2);
   const std::vector<double>* lo[3] = {&A.aW, &A.aS, &A.aB};
   const std::vector<double>* hi[3] = {&A.aE, &A.aN, &A.aT};
-  // r = b + Σ over the other directions (and the x wrap) of a_nb φ_nb.
-  multiply(A, x, r_);
-  for (std::size_t c = 0; c < A.size(); ++c) r_[c] = b[c] - r_[c];  // b − A x
-  // add back the in-line part: r ← r + aP φ − a_lo φ_lo − a_hi φ_hi (in-line, non-wrap)
   const auto& L = *lo[d];
   const auto& H = *hi[d];
+  const bool hy = g.has_y();
   for (int k = 0; k < g.nz; ++k)
     for (int j = 0; j < g.ny; ++j)
       for (int i = 0; i < g.nx; ++i) {
-        const int p[3] = {i, j, k};
-        const std::size_t c = g.index(i, j, k);
-        double v = A.aP[c] * x[c];
-        if (p[d] > 0) v -= L[c] * x[c - s];
-        if (p[d] < len - 1) v -= H[c] * x[c + s];
-        r_[c] += v;
-      }
-  // Thomas along each line.
-  for (int k = 0; k < g.nz; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nx; ++i) {
-        const int p[3] = {i, j, k};
-        if (p[d] != 0) continue;  // line start
+        const int p0[3] = {i, j, k};
+        if (p0[d] != 0) continue;  // line start
         const std::size_t c0 = g.index(i, j, k);
         for (int q = 0; q < len; ++q) {
+          int p[3] = {i, j, k};
+          p[d] = q;
           const std::size_t c = c0 + s * static_cast<std::size_t>(q);
+          // right-hand side with the off-line neighbours
+          double rhs = b[c];
+          if (d != 0) {
+            if (p[0] > 0) rhs += A.aW[c] * x[c - 1];
+            else if (A.periodic_x) rhs += A.aW[c] * x[c + static_cast<std::size_t>(g.nx - 1)];
+            if (p[0] < g.nx - 1) rhs += A.aE[c] * x[c + 1];
+            else if (A.periodic_x) rhs += A.aE[c] * x[c - static_cast<std::size_t>(g.nx - 1)];
+          } else if (A.periodic_x) {
+            if (q == 0) rhs += A.aW[c] * x[c + static_cast<std::size_t>(g.nx - 1)];
+            if (q == len - 1) rhs += A.aE[c] * x[c - static_cast<std::size_t>(g.nx - 1)];
+          }
+          if (d != 1 && hy) {
+            if (p[1] > 0) rhs += A.aS[c] * x[c - sy];
+            if (p[1] < g.ny - 1) rhs += A.aN[c] * x[c + sy];
+          }
+          if (d != 2) {
+            if (p[2] > 0) rhs += A.aB[c] * x[c - sz];
+            if (p[2] < g.nz - 1) rhs += A.aT[c] * x[c + sz];
+          }
           const double sub = (q > 0) ? -L[c] : 0.0;
           const double den = A.aP[c] - sub * (q > 0 ? cp_[q - 1] : 0.0);
           cp_[q] = (q < len - 1) ? -H[c] / den : 0.0;
-          dp_[q] = (r_[c] - sub * (q > 0 ? dp_[q - 1] : 0.0)) / den;
+          dp_[q] = (rhs - sub * (q > 0 ? dp_[q - 1] : 0.0)) / den;
         }
         for (int q = len - 1; q >= 0; --q) {
           const std::size_t c = c0 + s * static_cast<std::size_t>(q);
@@ -136,8 +148,8 @@ SolveStats AdiSolver::solve(std::span<const double> b, std::span<double> x, cons
     multiply(*A_, x, r);
     double s2 = 0.0;
     for (std::size_t c = 0; c < r.size(); ++c) {
-      const double v = b[c] - r[c];
-      s2 += v * v;
+      r[c] = b[c] - r[c];
+      s2 += r[c] * r[c];
     }
     return std::sqrt(s2);
   };
@@ -146,6 +158,7 @@ SolveStats AdiSolver::solve(std::span<const double> b, std::span<double> x, cons
   st.initial_residual = res;
   const double target = std::max(ctl.rel_tol * res, ctl.abs_tol);
   while (res > target && res > 0.0 && st.iterations < ctl.max_iterations) {
+    if (use_block_) block_.apply(r, x);
     iterate(b, x);
     ++st.iterations;
     res = resid();

@@ -90,92 +90,45 @@ void SipSolver::factorize(const StencilMatrix& A) {
   else
     factorize_impl<false>();
 
+  // Auto: periodic matrices (lagged wrap couplings) and pressure-type matrices
+  // (row sums nearly zero: Σ(aP − Σ a_nb) < 1e-2 Σ aP), whose smooth modes
+  // along a long x decay slowly under SIP alone. Momentum matrices with a
+  // time term or relaxation are strongly dominant and skip it.
+  double excess = 0.0, diag = 0.0;
+  for (std::size_t c = 0; c < n_; ++c) {
+    double off = A.aW[c] + A.aE[c] + A.aB[c] + A.aT[c];
+    if (hy) off += A.aS[c] + A.aN[c];
+    excess += A.aP[c] - off;
+    diag += A.aP[c];
+  }
+  const bool pressure_like = excess < 1e-2 * diag;
   use_block_ = opt_.block_correction == SipOptions::BlockCorrection::On ||
-               (opt_.block_correction == SipOptions::BlockCorrection::Auto && A.periodic_x);
-  if (use_block_) {
-    // Plane sums: applying A to a field uniform over plane i gives, summed over
-    // the plane, pA_i c_i − pW_i c_{i−1} − pE_i c_{i+1} with
-    // pA_i = Σ (aP − aS − aN − aB − aT), pW_i = Σ aW, pE_i = Σ aE.
-    const int nx = g.nx;
-    for (auto* v : {&pA_, &pW_, &pE_, &pR_, &pY_, &pZ_, &pC_, &pD_}) v->assign(static_cast<std::size_t>(nx), 0.0);
-    for (int k = 0; k < g.nz; ++k)
-      for (int j = 0; j < g.ny; ++j)
-        for (int i = 0; i < nx; ++i) {
-          const std::size_t c = g.index(i, j, k);
-          double off = 0.0;
-          if (hy) {
-            if (j > 0) off += A.aS[c];
-            if (j < g.ny - 1) off += A.aN[c];
-          }
-          if (k > 0) off += A.aB[c];
-          if (k < g.nz - 1) off += A.aT[c];
-          pA_[i] += A.aP[c] - off;
-          if (i > 0 || A.periodic_x) pW_[i] += A.aW[c];
-          if (i < nx - 1 || A.periodic_x) pE_[i] += A.aE[c];
-        }
-    // Thomas factors for rows 1..nx−1 (row 0 is eliminated through c_0 = t).
-    // pC_ holds the modified super-diagonal, pD_ the inverse modified diagonal.
-    for (int i = 1; i < nx; ++i) {
-      const double sub = (i > 1) ? -pW_[i] : 0.0;
-      const double prev_c = (i > 1) ? pC_[i - 1] : 0.0;
-      const double den = pA_[i] - sub * prev_c;
-      pD_[i] = 1.0 / den;
-      pC_[i] = (i < nx - 1) ? -pE_[i] * pD_[i] : 0.0;
-    }
-    // z: response of rows 1..nx−1 to c_0 = 1 (enters row 1 via W and row nx−1 via E).
-    auto thomas = [&](std::vector<double>& rhs, std::vector<double>& out) {
-      for (int i = 1; i < nx; ++i) {
-        const double sub = (i > 1) ? -pW_[i] : 0.0;
-        const double prev = (i > 1) ? out[i - 1] : 0.0;
-        out[i] = (rhs[i] - sub * prev) * pD_[i];
-      }
-      for (int i = nx - 2; i >= 1; --i) out[i] -= pC_[i] * out[i + 1];
-    };
-    std::fill(pR_.begin(), pR_.end(), 0.0);
-    if (nx > 1) {
-      pR_[1] += pW_[1];
-      pR_[nx - 1] += pE_[nx - 1];
-    }
-    thomas(pR_, pZ_);
-  }
+               (opt_.block_correction == SipOptions::BlockCorrection::Auto && (A.periodic_x || pressure_like));
+  if (use_block_) block_.setup(A);
 }
 
-void SipSolver::block_correct(std::span<const double> r, std::span<double> x) {
-  const Grid& g = A_->grid;
-  const int nx = g.nx;
-  std::fill(pR_.begin(), pR_.end(), 0.0);
-  for (std::size_t c = 0; c < n_; c += static_cast<std::size_t>(nx))
-    for (int i = 0; i < nx; ++i) pR_[i] += r[c + static_cast<std::size_t>(i)];
-  // y: rows 1..nx−1 with c_0 = 0.
-  for (int i = 1; i < nx; ++i) {
-    const double sub = (i > 1) ? -pW_[i] : 0.0;
-    const double prev = (i > 1) ? pY_[i - 1] : 0.0;
-    pY_[i] = (pR_[i] - sub * prev) * pD_[i];
-  }
-  for (int i = nx - 2; i >= 1; --i) pY_[i] -= pC_[i] * pY_[i + 1];
-  // Row 0: pA_0 t − pW_0 c_{nx−1} − pE_0 c_1 = R_0 with c = y + t z.
-  const double wrapW = A_->periodic_x ? pW_[0] : 0.0;
-  const double den = pA_[0] - wrapW * pZ_[nx - 1] - pE_[0] * pZ_[1];
-  const double num = pR_[0] + wrapW * pY_[nx - 1] + pE_[0] * pY_[1];
-  // A singular plane system (pure Neumann/periodic pressure correction) has
-  // den = 0 up to round-off; any t is then a solution, take t = 0.
-  const double t = (std::abs(den) > 1e-12 * std::abs(pA_[0])) ? num / den : 0.0;
-  pY_[0] = t;
-  for (int i = 1; i < nx; ++i) pY_[i] += t * pZ_[i];
-  for (std::size_t c = 0; c < n_; c += static_cast<std::size_t>(nx))
-    for (int i = 0; i < nx; ++i) x[c + static_cast<std::size_t>(i)] += pY_[i];
-}
-
-// Forward sweep  R_P ← (R_P − L_B R_B − L_S R_S − L_W R_W) bp_P,  c = 0 … n−1
-// Backward sweep R_P ← R_P − U_E R_E − U_N R_N − U_T R_T,        c = n−1 … 0
-// Per cell and sweep pair (2D): 5 factor loads + 1 load/store of R (the
-// neighbours are in L1: R_W was just written, R_B one x-line back), 8 flops:
-// 6 × 8 B = 48 B of streamed traffic per cell. 3D: 7 factors, 12 flops, 64 B.
-// The recurrence along x (R_W) makes the sweep latency-bound rather than
-// bandwidth-bound; see README.md for the measured ns per cell.
+// Forward sweep  R_P ← (R_P − L_B R_B − L_S R_S − L_W R_W) bp_P   (natural order)
+// Backward sweep R_P ← R_P − U_E R_E − U_N R_N − U_T R_T           (reverse order)
+//
+// Traffic per cell and sweep pair (2D): 5 factor loads + 1 load/store of R,
+// 8 flops; 3D: 7 factors, 12 flops. A plain loop c = 0 … n−1 is latency-bound,
+// not bandwidth-bound: R_P needs R_W of the previous cell, a chain of
+// ~3 dependent floating-point operations (≈ 12 cycles) per cell.
+//
+// Skewed line groups (a wavefront over x-lines): R on line L at x-index i
+// depends only on earlier lines at the same i (S: line L−1, B: line L−ny) and
+// on the same line at i−1. So a group of G consecutive x-lines can advance
+// together if line L0+g runs g cells behind line L0: at step t, line g works on
+// i = t − g. The G cells of one step are independent, which gives the core G
+// chains to overlap. Every cell still computes exactly the same expression from
+// the same inputs, so the result is bitwise that of the natural-order sweep.
+// Lines stay contiguous streams; G = 8 keeps 8 × 6 (2D) or 8 × 8 (3D) streams.
 template <bool HasY>
 void SipSolver::sweep_impl(double* R) {
+  constexpr std::size_t G = 8;
   const std::size_t n = n_;
+  const std::size_t nx = static_cast<std::size_t>(A_->grid.nx);
+  const std::size_t nl = n / nx;
   const std::size_t sy = A_->grid.stride(1), sz = A_->grid.stride(2);
   const double* __restrict lw = lw_.data();
   const double* __restrict lb = lb_.data();
@@ -184,15 +137,45 @@ void SipSolver::sweep_impl(double* R) {
   const double* __restrict ut = ut_.data();
   const double* ls = ls_.data();
   const double* un = un_.data();
-  for (std::size_t c = 0; c < n; ++c) {
+  auto fwd = [&](std::size_t c) {
     double v = R[c] - lb[c] * R[c - sz] - lw[c] * R[c - 1];
     if constexpr (HasY) v -= ls[c] * R[c - sy];
     R[c] = v * bp[c];
+  };
+  auto bwd = [&](std::size_t c) {
+    double v = R[c] - ue[c] * R[c + 1] - ut[c] * R[c + sz];
+    if constexpr (HasY) v -= un[c] * R[c + sy];
+    R[c] = v;
+  };
+  if (!opt_.skewed_sweeps) {  // natural order: one latency chain through all cells
+    for (std::size_t c = 0; c < n; ++c) fwd(c);
+    for (std::size_t c = n; c-- > 0;) bwd(c);
+    return;
   }
-  for (std::size_t cc = n; cc-- > 0;) {
-    double v = R[cc] - ue[cc] * R[cc + 1] - ut[cc] * R[cc + sz];
-    if constexpr (HasY) v -= un[cc] * R[cc + sy];
-    R[cc] = v;
+  for (std::size_t L0 = 0; L0 < nl; L0 += G) {
+    const std::size_t gl = std::min(G, nl - L0);
+    const std::size_t base = L0 * nx;
+    for (std::size_t t = 0; t < nx + gl - 1; ++t) {
+      if (t >= gl - 1 && t < nx) {  // all lines of the group active
+        for (std::size_t g = 0; g < gl; ++g) fwd(base + g * nx + (t - g));
+      } else {
+        for (std::size_t g = 0; g < gl; ++g)
+          if (t >= g && t - g < nx) fwd(base + g * nx + (t - g));
+      }
+    }
+  }
+  // Backward: groups from the last line down; line Ltop − g runs g cells behind.
+  for (std::size_t done = 0; done < nl; done += G) {
+    const std::size_t gl = std::min(G, nl - done);
+    const std::size_t top = nl - 1 - done;  // highest line of the group
+    for (std::size_t t = 0; t < nx + gl - 1; ++t) {
+      if (t >= gl - 1 && t < nx) {
+        for (std::size_t g = 0; g < gl; ++g) bwd((top - g) * nx + (nx - 1 - (t - g)));
+      } else {
+        for (std::size_t g = 0; g < gl; ++g)
+          if (t >= g && t - g < nx) bwd((top - g) * nx + (nx - 1 - (t - g)));
+      }
+    }
   }
 }
 
@@ -232,10 +215,7 @@ SolveStats SipSolver::solve(std::span<const double> b, std::span<double> x, cons
       break;
     }
     if (st.iterations >= ctl.max_iterations) break;
-    if (use_block_) {
-      block_correct(r_, x);
-      resid(r_);
-    }
+    if (use_block_) block_.apply(r_, x);  // also updates r_ = b − A x
     std::copy(r_.begin(), r_.end(), R);
     if (hy)
       sweep_impl<true>(R);

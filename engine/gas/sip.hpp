@@ -24,24 +24,30 @@
 // one iteration. Lagging them alone leaves one slowly decaying error mode,
 // smooth and nearly uniform over each y–z plane (for a 1D periodic Laplacian
 // its decay factor is 1 − 2/(nx+1), 0.989 for nx = 180). So in the periodic case
-// every SIP iteration is preceded by an x-block correction (Settari & Aziz
-// 1973; Patankar 1981): the equations summed over each y–z plane give a cyclic
-// tridiagonal system for one additive correction per plane, solved exactly.
-// That removes the slow mode, periodic wrap included.
+// every SIP iteration is preceded by an x-block correction (block_correction.hpp):
+// the equations summed over each y–z plane give a cyclic tridiagonal system
+// for one additive correction per plane, solved exactly. That removes the slow
+// mode, periodic wrap included. The same slow x mode exists without the wrap
+// in a long channel with a pressure-type matrix, so the correction is on by
+// default for those too.
 #pragma once
 
 #include <span>
 #include <vector>
 
+#include "engine/gas/block_correction.hpp"
 #include "engine/gas/stencil_matrix.hpp"
 
 namespace slugflow::gas {
 
 struct SipOptions {
   double alpha = 0.92;  // Ferziger & Perić's recommended value
-  // Plane (x-block) correction before every sweep. Default: only for
-  // periodic-x matrices, where it is needed (see above).
+  // Plane (x-block) correction before every sweep. Auto: for periodic-x
+  // matrices and for pressure-type matrices (row sums ≈ 0), see sip.cpp.
   enum class BlockCorrection { Auto, On, Off } block_correction = BlockCorrection::Auto;
+  // Sweep x-lines in skewed groups of 8 (see sip.cpp); false = plain natural
+  // order, kept for the benchmark comparison. Both give bitwise equal results.
+  bool skewed_sweeps = true;
 };
 
 class SipSolver {
@@ -64,7 +70,6 @@ class SipSolver {
   void factorize_impl();
   template <bool HasY>
   void sweep_impl(double* R);
-  void block_correct(std::span<const double> r, std::span<double> x);
 
   SipOptions opt_;
   const StencilMatrix* A_ = nullptr;
@@ -72,9 +77,8 @@ class SipSolver {
   std::vector<double> lw_, ls_, lb_, ue_, un_, ut_, bp_;
   std::vector<double> work_;  // padded δ, [pad | n | pad]
   std::vector<double> r_;
-  // x-block correction: plane sums and the constant part of the cyclic solve.
   bool use_block_ = false;
-  std::vector<double> pA_, pW_, pE_, pR_, pY_, pZ_, pC_, pD_;
+  XBlockCorrection block_;
 };
 
 }  // namespace slugflow::gas

@@ -21,36 +21,52 @@ void StencilMatrix::clear() {
 
 namespace {
 
-// y = A x over one x-line [c0, c0+nx). The interior of the line is a branch-free
-// loop; the two ends are peeled because their W/E neighbour is either absent
-// (coefficient zero) or, for a periodic matrix, the other end of the line.
-// Per cell: 7 loads of coefficients + 7 of x (mostly cached), 13 flops.
+// y = A x over one x-line [c0, c0+nx). Each neighbour direction is its own
+// pass over the line: the passes are branch-free, vectorise (AVX-512: 8 cells
+// per instruction), and the line (nx ≤ a few hundred doubles) stays in L1
+// between passes. The two line ends of a periodic matrix get the wrap terms.
+// Per cell: 7 coefficient loads + 7 x loads (x mostly from cache), 13 flops.
 template <bool HasY>
-void line_multiply(const StencilMatrix& A, const double* x, double* y, std::size_t c0) {
+void line_multiply(const StencilMatrix& A, const double* __restrict x, double* __restrict y, std::size_t c0) {
   const Grid& g = A.grid;
-  const int nx = g.nx;
+  const std::size_t nx = static_cast<std::size_t>(g.nx);
   const std::size_t sy = g.stride(1), sz = g.stride(2);
-  const std::size_t n = A.size();
   const int j = static_cast<int>((c0 / sy) % static_cast<std::size_t>(g.ny));
   const int k = static_cast<int>(c0 / sz);
-  const bool has_s = HasY && j > 0, has_n = HasY && j < g.ny - 1;
-  const bool has_b = k > 0, has_t = k < g.nz - 1;
-  for (int i = 0; i < nx; ++i) {
-    const std::size_t c = c0 + static_cast<std::size_t>(i);
-    double s = A.aP[c] * x[c];
-    const std::size_t w = (i > 0) ? c - 1 : c0 + static_cast<std::size_t>(nx - 1);
-    const std::size_t e = (i < nx - 1) ? c + 1 : c0;
-    if (i > 0 || A.periodic_x) s -= A.aW[c] * x[w];
-    if (i < nx - 1 || A.periodic_x) s -= A.aE[c] * x[e];
-    if constexpr (HasY) {
-      if (has_s) s -= A.aS[c] * x[c - sy];
-      if (has_n) s -= A.aN[c] * x[c + sy];
-    }
-    if (has_b) s -= A.aB[c] * x[c - sz];
-    if (has_t) s -= A.aT[c] * x[c + sz];
-    y[c] = s;
+  const double* aP = A.aP.data() + c0;
+  const double* aW = A.aW.data() + c0;
+  const double* aE = A.aE.data() + c0;
+  const double* xl = x + c0;
+  double* yl = y + c0;
+  for (std::size_t i = 0; i < nx; ++i) yl[i] = aP[i] * xl[i];
+  for (std::size_t i = 1; i < nx; ++i) yl[i] -= aW[i] * xl[i - 1];
+  for (std::size_t i = 0; i + 1 < nx; ++i) yl[i] -= aE[i] * xl[i + 1];
+  if (A.periodic_x) {
+    yl[0] -= aW[0] * xl[nx - 1];
+    yl[nx - 1] -= aE[nx - 1] * xl[0];
   }
-  (void)n;
+  if constexpr (HasY) {
+    if (j > 0) {
+      const double* aS = A.aS.data() + c0;
+      const double* xs = xl - sy;
+      for (std::size_t i = 0; i < nx; ++i) yl[i] -= aS[i] * xs[i];
+    }
+    if (j < g.ny - 1) {
+      const double* aN = A.aN.data() + c0;
+      const double* xn = xl + sy;
+      for (std::size_t i = 0; i < nx; ++i) yl[i] -= aN[i] * xn[i];
+    }
+  }
+  if (k > 0) {
+    const double* aB = A.aB.data() + c0;
+    const double* xb = xl - sz;
+    for (std::size_t i = 0; i < nx; ++i) yl[i] -= aB[i] * xb[i];
+  }
+  if (k < g.nz - 1) {
+    const double* aT = A.aT.data() + c0;
+    const double* xt = xl + sz;
+    for (std::size_t i = 0; i < nx; ++i) yl[i] -= aT[i] * xt[i];
+  }
 }
 
 }  // namespace

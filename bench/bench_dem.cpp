@@ -1,0 +1,89 @@
+// DEM benchmarks on the paper's settled pile (SPEC §1: d = 4 mm, the
+// 0.013 m x 0.05 m channel, Hertz–Mindlin with rolling friction, skin 0.5 d,
+// Δt = 2.5e-6 s). The pile is settled once per process (at Δt = 1e-5 s for
+// 0.4 s), outside every timed loop; each benchmark then times steps at the
+// paper's Δt and reports ns per particle-step.
+//   Arg 0: particles (1222 = a 0.2 m section, 11000 = the paper's 1.8 m channel)
+//   Arg 1: threads
+#include <benchmark/benchmark.h>
+#include <tbb/global_control.h>
+
+#include <map>
+#include <memory>
+
+#include "engine/dem.hpp"
+#include "engine/scene.hpp"
+
+namespace {
+
+using namespace slugflow;
+
+Scene pile_scene(int particles, double dt, int sort_interval = 1) {
+  const double length = 1.8 * particles / 11000.0;
+  return load_scene("", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
+                         "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt),
+                         "neighbor.sort_interval=" + std::to_string(sort_interval)});
+}
+
+// The settled pile for a particle count, made once.
+const ParticleStore& settled_pile(int particles) {
+  static std::map<int, std::unique_ptr<ParticleStore>> cache;
+  auto& slot = cache[particles];
+  if (!slot) {
+    DemSystem dem(pile_scene(particles, 1e-5));
+    dem.run_steps(40000);
+    slot = std::make_unique<ParticleStore>(dem.particles());
+  }
+  return *slot;
+}
+
+void set_counters(benchmark::State& state, std::size_t particles, const DemSystem& dem) {
+  const double ps = static_cast<double>(state.iterations()) * static_cast<double>(particles);
+  state.counters["particle_steps_per_s"] = benchmark::Counter(ps, benchmark::Counter::kIsRate);
+  state.counters["ns_per_particle_step"] =
+      benchmark::Counter(ps * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  state.counters["contacts_per_particle"] =
+      2.0 * static_cast<double>(dem.snapshot().pair_contacts) / static_cast<double>(particles);
+}
+
+// The full DEM step (kick, drift, displacement test, rebuild when due, pair and
+// wall contacts, kick) on the settled pile.
+void BM_DemStep_SettledPile(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(1)));
+  DemSystem dem(pile_scene(n, 2.5e-6), settled_pile(n));
+  dem.run_steps(100);  // warm caches and the history
+  for (auto _ : state) dem.step();
+  set_counters(state, dem.particles().size(), dem);
+  // the pile must still be at rest: a benchmark of a blown-up state is void
+  if (dem.snapshot().max_speed > 0.05) state.SkipWithError("the pile is not at rest");
+}
+BENCHMARK(BM_DemStep_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// Only the particle–particle contact kernel.
+void BM_PairContacts_SettledPile(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(1)));
+  DemSystem dem(pile_scene(n, 2.5e-6), settled_pile(n));
+  for (auto _ : state) dem.refresh_forces();
+  set_counters(state, dem.particles().size(), dem);
+  state.counters["list_pairs_per_s"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * static_cast<double>(dem.neighbor_list().pairs()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_PairContacts_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// The neighbour build (wrap, bin, counting sort, permute, two-pass CSR fill,
+// history carry-over) with and without the Morton re-sort. Arg 2: sort interval.
+void BM_NeighborBuild(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(1)));
+  DemSystem dem(pile_scene(n, 2.5e-6, static_cast<int>(state.range(2))), settled_pile(n));
+  for (auto _ : state) dem.rebuild_neighbors();
+  state.counters["particles_per_s"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * static_cast<double>(n), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_NeighborBuild)->ArgsProduct({{11000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();
