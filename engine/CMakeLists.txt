@@ -4,6 +4,7 @@ slugflow_embed_scenes(${CMAKE_CURRENT_BINARY_DIR}/generated/engine/builtin_scene
 add_library(slugflow_engine STATIC
   analysis.cpp
   contact_model.cpp
+  coupling/porosity.cpp
   dem.cpp
   insertion.cpp
   neighbor.cpp

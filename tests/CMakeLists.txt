@@ -13,7 +13,7 @@ function(slugflow_test name)
   gtest_discover_tests(${name} PROPERTIES LABELS "${labels}" DISCOVERY_TIMEOUT 60)
 endfunction()
 
-foreach(t IN ITEMS test_contact_laws test_impact test_sliding_rolling test_neighbor test_dem_invariants)
+foreach(t IN ITEMS test_contact_laws test_impact test_sliding_rolling test_neighbor test_dem_invariants test_coupling_kernels)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}.cpp)
     slugflow_test(${t})
   endif()

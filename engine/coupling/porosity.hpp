@@ -1,0 +1,67 @@
+#pragma once
+// Porosity of gas cells from particles (SPEC §4, the paper's eq. 6), and the
+// per-particle weights used to hand particle–fluid forces to the same cells.
+//
+// Spherical cell: around each gas-cell centre a measuring sphere of diameter
+// 3 d; particle i contributes the exact lens volume of its intersection with
+// that sphere, a_i V_p,i; the part of the measuring sphere outside the domain's
+// bounded extent (below z = lo, above z = lo + H) is left out of ΔV_sphere;
+// periodic images count (minimum image; the sphere is smaller than a period).
+//   ε_c = 1 − Σ_i a_i V_p,i / ΔV_sphere,c
+// Centroid: a particle counts whole in the cell holding its centre (cheap model).
+//
+// Measuring spheres overlap and leave gaps, so Σ_c a_i(c) ≠ 1: the force
+// weights are normalised per particle, w_ic = a_i(c) / Σ_c a_i(c), which
+// makes Σ_c F_c V_c = Σ_i f_i exactly (Newton's third law for the exchange).
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "engine/particles.hpp"
+
+namespace slugflow {
+
+// A uniform Cartesian gas grid over the domain, x-fastest cell numbering.
+struct CellLattice {
+  int n[3] = {1, 1, 1};
+  double lo[3] = {0, 0, 0};
+  double h[3] = {1, 1, 1};  // cell sizes
+  bool periodic[3] = {false, false, false};
+  std::size_t cells() const { return static_cast<std::size_t>(n[0]) * n[1] * n[2]; }
+  double cell_volume() const { return h[0] * h[1] * h[2]; }
+  std::size_t index(int i, int j, int k) const {
+    return static_cast<std::size_t>(i) + static_cast<std::size_t>(n[0]) * (j + static_cast<std::size_t>(n[1]) * k);
+  }
+  double centre(int axis, int i) const { return lo[axis] + (i + 0.5) * h[axis]; }
+};
+
+enum class PorosityModel { spherical_cell, centroid };
+
+// Exact volume of the intersection of two spheres (radii ra, rb, centres d apart).
+double sphere_intersection_volume(double ra, double rb, double d);
+
+// Particle → cell weights in CSR form (per particle, in cell order), plus ε.
+struct PorosityField {
+  std::vector<double> porosity;             // per cell
+  std::vector<double> solid_volume;         // Σ a_i V_p,i per cell [m³]
+  std::vector<double> measuring_volume;     // ΔV_sphere (or cell volume) per cell [m³]
+  std::vector<std::int32_t> offsets;        // per particle, size N + 1
+  std::vector<std::int32_t> cell;           // cell of each weight
+  std::vector<double> weight;               // normalised w_ic, Σ_c w_ic = 1 per particle
+};
+
+struct PorosityOptions {
+  PorosityModel model = PorosityModel::spherical_cell;
+  double sphere_diameter = 0.012;  // 3 d
+};
+
+// Fills `out` (reusing its storage). Serial in particle order: deterministic.
+void compute_porosity(const ParticleStore& p, const CellLattice& grid, const PorosityOptions& opt, PorosityField& out);
+
+// Spreads per-particle forces onto cells as a volumetric force density
+// F_c = Σ_i w_ic f_i / V_c [N/m³] with the weights of the last compute_porosity.
+void spread_particle_forces(const PorosityField& field, const CellLattice& grid, std::span<const double> fx,
+                            std::span<const double> fy, std::span<const double> fz, std::span<double> Fx,
+                            std::span<double> Fy, std::span<double> Fz);
+
+}  // namespace slugflow

@@ -1,0 +1,203 @@
+// Building blocks of the CFD-DEM coupling (issue 4): exact sphere–sphere
+// intersection, spherical-cell porosity with wall truncation and periodic
+// images, conservative force spreading, and the Re_p → 0-safe Di Felice drag.
+// References: Monte Carlo volume estimates written here (independent of the
+// closed forms), and the drag formula of SPEC §4 evaluated literally.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include "engine/coupling/porosity.hpp"
+#include "kernels/drag.hpp"
+
+namespace slugflow {
+namespace {
+
+constexpr double pi = std::numbers::pi;
+
+// Monte Carlo: fraction of points of the cube around sphere a that lie in both spheres.
+double monte_carlo_lens(double ra, double rb, double d, int samples, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-ra, ra);
+  int hits = 0;
+  for (int s = 0; s < samples; ++s) {
+    const double x = u(rng), y = u(rng), z = u(rng);
+    if (x * x + y * y + z * z <= ra * ra && (x - d) * (x - d) + y * y + z * z <= rb * rb) ++hits;
+  }
+  return 8 * ra * ra * ra * hits / samples;
+}
+
+TEST(SphereIntersection, MatchesMonteCarloAndItsLimits) {
+  const double rm = 0.006, rp = 0.002;
+  EXPECT_DOUBLE_EQ(sphere_intersection_volume(rm, rp, 0.0), 4.0 / 3.0 * pi * rp * rp * rp);
+  EXPECT_DOUBLE_EQ(sphere_intersection_volume(rm, rp, 0.0039), 4.0 / 3.0 * pi * rp * rp * rp);
+  EXPECT_EQ(sphere_intersection_volume(rm, rp, 0.008), 0.0);
+  EXPECT_EQ(sphere_intersection_volume(rm, rp, 0.0081), 0.0);
+  // continuous at both ends of the lens range (relative 1e-6 over a 1e-9 m step)
+  const double full = 4.0 / 3.0 * pi * rp * rp * rp;
+  EXPECT_NEAR(sphere_intersection_volume(rm, rp, 0.004 + 1e-9), full, 1e-6 * full);
+  EXPECT_NEAR(sphere_intersection_volume(rm, rp, 0.008 - 1e-9), 0.0, 1e-6 * full);
+  // the lens against 2e6 Monte Carlo samples: 4 standard errors
+  for (double d : {0.0045, 0.006, 0.007}) {
+    const int n = 2'000'000;
+    const double mc = monte_carlo_lens(rp, rm, d, n, 3);  // sample in the small sphere's cube
+    const double cube = 8 * rp * rp * rp;
+    const double p = mc / cube;
+    const double sigma = cube * std::sqrt(p * (1 - p) / n);
+    EXPECT_NEAR(sphere_intersection_volume(rm, rp, d), mc, 4 * sigma + 1e-15) << d;
+  }
+}
+
+// The paper's channel lattice: 180 x 1 x 7 cells over 1.8 x 0.013 x 0.05 m,
+// periodic in x and y (y: particles periodic, gas one cell), walls in z.
+CellLattice paper_lattice() {
+  CellLattice g;
+  g.n[0] = 180;
+  g.n[1] = 1;
+  g.n[2] = 7;
+  g.h[0] = 0.01;
+  g.h[1] = 0.013;
+  g.h[2] = 0.05 / 7;
+  g.periodic[0] = g.periodic[1] = true;
+  return g;
+}
+
+TEST(Porosity, EmptyDomainIsOneAndSpheresAreCutByTheWalls) {
+  const CellLattice g = paper_lattice();
+  ParticleStore none;
+  PorosityField f;
+  compute_porosity(none, g, {}, f);
+  for (double e : f.porosity) EXPECT_EQ(e, 1.0);
+  // ΔV_sphere of the bottom cell (centre 3.57 mm above the wall, R = 6 mm) is
+  // the sphere less the cap below z = 0: V − π t²(3R − t)/3 with t = R − z_c.
+  const double r = 0.006, zc = 0.5 * 0.05 / 7, t = r - zc;
+  const double expected = 4.0 / 3.0 * pi * r * r * r - pi * t * t * (3 * r - t) / 3.0;
+  EXPECT_NEAR(f.measuring_volume[g.index(0, 0, 0)], expected, 1e-15);
+  EXPECT_NEAR(f.measuring_volume[g.index(5, 0, 6)], expected, 1e-15);  // top cell, by symmetry
+  EXPECT_NEAR(f.measuring_volume[g.index(5, 0, 3)], 4.0 / 3.0 * pi * r * r * r, 1e-15);
+  // SPEC §1: the spherical cell of 3 d has 9.05e-7 m³
+  EXPECT_NEAR(f.measuring_volume[g.index(5, 0, 3)], 9.05e-7, 0.005e-7);
+}
+
+// A simple-cubic packing (spacing 4.4 mm) through a fully periodic box: every
+// cell's ε against a Monte Carlo estimate of the void fraction of its measuring
+// sphere, with particle membership tested by brute force over all periodic
+// images (independent of the lens formula and of the cell search).
+TEST(Porosity, RegularPackingMatchesMonteCarlo) {
+  CellLattice g;
+  const double a = 0.0044, r = 0.002;
+  const int m = 8;  // 8 lattice spacings per side
+  for (int ax = 0; ax < 3; ++ax) {
+    g.n[ax] = 4;
+    g.h[ax] = m * a / 4;
+    g.periodic[ax] = true;
+  }
+  ParticleStore p;
+  for (int k = 0; k < m; ++k)
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i) p.add((i + 0.3) * a, (j + 0.6) * a, (k + 0.1) * a, r, 922.0);
+  PorosityField f;
+  compute_porosity(p, g, {PorosityModel::spherical_cell, 0.012}, f);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-0.006, 0.006);
+  const double len = m * a;
+  auto in_particle = [&](double x, double y, double z) {
+    for (std::size_t q = 0; q < p.size(); ++q) {
+      auto mi = [len](double d) { return d - len * std::round(d / len); };
+      const double dx = mi(x - p.x[q]), dy = mi(y - p.y[q]), dz = mi(z - p.z[q]);
+      if (dx * dx + dy * dy + dz * dz <= r * r) return true;
+    }
+    return false;
+  };
+  for (int c : {0, 21, 42, 63}) {
+    const int i = c % 4, j = (c / 4) % 4, k = c / 16;
+    const double cx = g.centre(0, i), cy = g.centre(1, j), cz = g.centre(2, k);
+    int inside = 0, solid = 0;
+    while (inside < 40000) {
+      const double x = u(rng), y = u(rng), z = u(rng);
+      if (x * x + y * y + z * z > 0.006 * 0.006) continue;
+      ++inside;
+      solid += in_particle(cx + x, cy + y, cz + z);
+    }
+    const double phi = static_cast<double>(solid) / inside;
+    const double sigma = std::sqrt(phi * (1 - phi) / inside);
+    EXPECT_NEAR(1.0 - f.porosity[c], phi, 4 * sigma) << "cell " << c;
+  }
+  // the lattice's solid fraction, π d³ / (6 a³) = 0.393, is what the cells see on average
+  double mean = 0;
+  for (double e : f.porosity) mean += (1 - e) / f.porosity.size();
+  EXPECT_NEAR(mean, pi * 8 * r * r * r / (6 * a * a * a), 0.02);
+}
+
+// Σ_c F_c V_c = Σ_i f_i to round-off: the exchange obeys Newton's third law.
+TEST(Porosity, SpreadForcesAreExactlyConservative) {
+  const CellLattice g = paper_lattice();
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  ParticleStore p;
+  for (int q = 0; q < 2000; ++q) p.add(1.8 * u(rng), 0.013 * u(rng), 0.002 + 0.046 * u(rng), 0.002, 922.0);
+  for (auto model : {PorosityModel::spherical_cell, PorosityModel::centroid}) {
+    PorosityField f;
+    compute_porosity(p, g, {model, 0.012}, f);
+    std::vector<double> fx(p.size()), fy(p.size()), fz(p.size());
+    double sx = 0, sy = 0, sz = 0, scale = 0;
+    for (std::size_t q = 0; q < p.size(); ++q) {
+      fx[q] = u(rng) - 0.3;
+      fy[q] = u(rng) - 0.5;
+      fz[q] = u(rng) - 0.7;
+      sx += fx[q];
+      sy += fy[q];
+      sz += fz[q];
+      scale += std::abs(fx[q]) + std::abs(fy[q]) + std::abs(fz[q]);
+    }
+    std::vector<double> Fx(g.cells()), Fy(g.cells()), Fz(g.cells());
+    spread_particle_forces(f, g, fx, fy, fz, Fx, Fy, Fz);
+    double tx = 0, ty = 0, tz = 0;
+    for (std::size_t c = 0; c < g.cells(); ++c) {
+      tx += Fx[c] * g.cell_volume();
+      ty += Fy[c] * g.cell_volume();
+      tz += Fz[c] * g.cell_volume();
+    }
+    EXPECT_NEAR(tx, sx, 1e-13 * scale);
+    EXPECT_NEAR(ty, sy, 1e-13 * scale);
+    EXPECT_NEAR(tz, sz, 1e-13 * scale);
+    // every particle's weights sum to one
+    for (std::size_t q = 0; q < p.size(); ++q) {
+      double s = 0;
+      for (std::int32_t e = f.offsets[q]; e < f.offsets[q + 1]; ++e) s += f.weight[e];
+      EXPECT_NEAR(s, 1.0, 1e-14);
+    }
+  }
+}
+
+// The SPEC §4 formula written literally (singular at Re_p = 0).
+double literal_beta(const DragParams& p, double radius, double eps, double w) {
+  const double re = 2 * p.gas_density * radius * eps * w / p.gas_viscosity;
+  const double cd0 = std::pow(0.63 + 4.8 / std::sqrt(re), 2);
+  const double chi = 3.7 - 0.65 * std::exp(-std::pow(1.5 - std::log10(re), 2) / 2);
+  return 0.5 * cd0 * p.gas_density * pi * radius * radius * eps * eps * w * std::pow(eps, -chi);
+}
+
+TEST(DiFeliceDrag, EqualsTheLiteralFormulaAndStaysFiniteAtZeroSlip) {
+  const DragParams p;  // air, η as the paper's table
+  for (double eps : {0.4, 0.7, 1.0})
+    for (double w : {1e-4, 1e-2, 0.5, 2.0, 20.0})
+      EXPECT_NEAR(di_felice_beta(p, 0.002, eps, w), literal_beta(p, 0.002, eps, w),
+                  1e-13 * literal_beta(p, 0.002, eps, w))
+          << eps << " " << w;
+  // Re_p → 0: finite, continuous, and the Stokes-like limit 5.76 π η R ε^{1−3.7}
+  for (double eps : {0.4, 1.0}) {
+    const double b0 = di_felice_beta(p, 0.002, eps, 0.0);
+    ASSERT_TRUE(std::isfinite(b0));
+    EXPECT_NEAR(b0, 5.76 * pi * p.gas_viscosity * 0.002 * std::pow(eps, 1 - 3.7), 1e-12 * b0);
+    EXPECT_NEAR(di_felice_beta(p, 0.002, eps, 1e-12), b0, 1e-4 * b0);
+    const Vec3d f = di_felice_drag(p, 0.002, eps, {1, 2, 3}, {1, 2, 3});
+    EXPECT_EQ(f.x, 0.0);
+    EXPECT_EQ(f.z, 0.0);
+  }
+}
+
+}  // namespace
+}  // namespace slugflow
