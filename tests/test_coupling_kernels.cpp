@@ -9,6 +9,7 @@
 #include <numbers>
 #include <random>
 
+#include "engine/coupling/interpolation.hpp"
 #include "engine/coupling/porosity.hpp"
 #include "kernels/drag.hpp"
 
@@ -196,6 +197,53 @@ TEST(DiFeliceDrag, EqualsTheLiteralFormulaAndStaysFiniteAtZeroSlip) {
     const Vec3d f = di_felice_drag(p, 0.002, eps, {1, 2, 3}, {1, 2, 3});
     EXPECT_EQ(f.x, 0.0);
     EXPECT_EQ(f.z, 0.0);
+  }
+}
+
+
+// Eq. 5 with the weighted least-squares gradient reproduces linear fields
+// exactly (to round-off) everywhere, wall cells included; in 2D (one cell in y)
+// the y gradient is zero. Nearest-cell returns the cell value.
+TEST(Interpolation, LeastSquaresIsExactForLinearFields) {
+  for (int ny : {1, 5}) {
+    CellLattice g;
+    g.n[0] = 12;
+    g.n[1] = ny;
+    g.n[2] = 7;
+    g.h[0] = 0.01;
+    g.h[1] = 0.013 / ny;
+    g.h[2] = 0.05 / 7;
+    const LsqGradient grad(g);
+    auto field = [&](double x, double y, double z) { return 3.0 + 20.0 * x - (ny > 1 ? 7.0 * y : 0.0) + 41.0 * z; };
+    std::vector<double> phi(g.cells());
+    for (int k = 0; k < g.n[2]; ++k)
+      for (int j = 0; j < g.n[1]; ++j)
+        for (int i = 0; i < g.n[0]; ++i) phi[g.index(i, j, k)] = field(g.centre(0, i), g.centre(1, j), g.centre(2, k));
+    std::mt19937_64 rng(1);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (int s = 0; s < 500; ++s) {
+      const Vec3d pos{0.12 * u(rng), 0.013 * u(rng), 0.05 * u(rng)};
+      const double exact = field(pos.x, ny > 1 ? pos.y : g.centre(1, 0), pos.z);
+      EXPECT_NEAR(interpolate(g, grad, InterpolationModel::least_squares, phi, pos), exact, 1e-12) << ny;
+      int idx[3];
+      const std::size_t c = cell_of(g, pos, idx);
+      EXPECT_EQ(interpolate(g, grad, InterpolationModel::nearest_cell, phi, pos), phi[c]);
+    }
+  }
+}
+
+// On a periodic axis the neighbour across the boundary is used at its image
+// distance: a field linear in z but periodic in x is exact at x near 0 and L.
+TEST(Interpolation, PeriodicNeighboursUseTheirImage) {
+  CellLattice g = paper_lattice();
+  const LsqGradient grad(g);
+  std::vector<double> phi(g.cells());
+  for (int k = 0; k < 7; ++k)
+    for (int i = 0; i < 180; ++i) phi[g.index(i, 0, k)] = std::cos(2 * pi * g.centre(0, i) / 1.8) + 5 * g.centre(2, k);
+  for (double x : {0.001, 1.799, 0.9}) {
+    const double got = interpolate(g, grad, InterpolationModel::least_squares, phi, {x, 0.006, 0.02});
+    // second-order accurate in x: error ≤ h²/2 |φ''| = 0.5e-4 (2π/1.8)² ≈ 6e-4
+    EXPECT_NEAR(got, std::cos(2 * pi * x / 1.8) + 5 * 0.02, 7e-4) << x;
   }
 }
 
