@@ -42,12 +42,19 @@ constexpr auto wall_table(Policies<T...>) {
 constexpr auto pair_kernels = pair_table(TangentialPolicies{});
 constexpr auto wall_kernels = wall_table(TangentialPolicies{});
 
-void kick_with_gravity(ParticleView p, double h, const Gravity& g, std::size_t b, std::size_t e) {
-  half_kick(p, h, g, b, e);
+template <class G, class F>
+void kick_entry(ParticleView p, double h, const Gravity& g, const FluidForce& f, std::size_t b, std::size_t e) {
+  if constexpr (std::is_same_v<G, Gravity>) {
+    if constexpr (std::is_same_v<F, FluidForce>) half_kick(p, h, g, b, e, f);
+    else half_kick(p, h, g, b, e, NoFluidForce{});
+  } else {
+    if constexpr (std::is_same_v<F, FluidForce>) half_kick(p, h, NoGravity{}, b, e, f);
+    else half_kick(p, h, NoGravity{}, b, e, NoFluidForce{});
+  }
 }
-void kick_without_gravity(ParticleView p, double h, const Gravity&, std::size_t b, std::size_t e) {
-  half_kick(p, h, NoGravity{}, b, e);
-}
+// [gravity on/off][fluid force on/off]
+constexpr KickFn kick_kernels[2][2] = {{&kick_entry<Gravity, FluidForce>, &kick_entry<Gravity, NoFluidForce>},
+                                       {&kick_entry<NoGravity, FluidForce>, &kick_entry<NoGravity, NoFluidForce>}};
 
 // One block runs inline: a task round trip costs more than a small system's step.
 template <class F>
@@ -69,9 +76,13 @@ Box box_of(const Scene& s) {
 
 }  // namespace
 
-DemKernels select_kernels(bool tangential_history, bool rolling_friction, bool gravity) {
+DemKernels select_kernels(bool tangential_history, bool rolling_friction, bool gravity, bool fluid_force) {
   const std::size_t t = tangential_history ? 0 : 1, r = rolling_friction ? 0 : 1;
-  return {pair_kernels[t][r], wall_kernels[t][r], gravity ? &kick_with_gravity : &kick_without_gravity};
+  return {pair_kernels[t][r], wall_kernels[t][r], kick_kernels[gravity ? 0 : 1][fluid_force ? 0 : 1]};
+}
+
+void DemSystem::enable_fluid_force(bool on) {
+  kernels_ = select_kernels(scene_.tangential_history, scene_.rolling_friction, scene_.gravity, on);
 }
 
 DemSystem::DemSystem(const Scene& scene) : DemSystem(scene, insert_particles(scene)) {}
@@ -98,6 +109,10 @@ void DemSystem::init() {
   wall_overlap_.assign(n, 0.0);
   rebuild_neighbors();
   refresh_forces();
+}
+
+FluidForce DemSystem::fluid_view() const {
+  return {particles_.fluid_fx.data(), particles_.fluid_fy.data(), particles_.fluid_fz.data()};
 }
 
 void DemSystem::rebuild_neighbors() {
@@ -135,7 +150,7 @@ void DemSystem::step() {
   {
     ScopedPhase t(phases_.integration);
     auto kick_drift = [&](std::size_t b, std::size_t e) {
-      kernels_.kick(v, half, gravity_, b, e);
+      kernels_.kick(v, half, gravity_, fluid_view(), b, e);
       return drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(), dt, b, e);
     };
     // max is exact and associative: the reduction is thread-count independent
@@ -152,7 +167,7 @@ void DemSystem::step() {
   {
     ScopedPhase t(phases_.integration);
     ParticleView v2 = particles_.view();  // the rebuild may have permuted the store
-    for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.kick(v2, half, gravity_, b, e); });
+    for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.kick(v2, half, gravity_, fluid_view(), b, e); });
   }
   ++steps_;
   time_ = static_cast<double>(steps_) * dt;

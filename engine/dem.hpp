@@ -23,7 +23,7 @@ using PairKernelFn = void (*)(ParticleView, NeighborView, const Box&, const Cont
                               ContactDiagnosticsView);
 using WallKernelFn = void (*)(ParticleView, const Wall*, std::size_t, double* const*, const ContactParams&,
                               std::size_t, std::size_t, ContactDiagnosticsView);
-using KickFn = void (*)(ParticleView, double, const Gravity&, std::size_t, std::size_t);
+using KickFn = void (*)(ParticleView, double, const Gravity&, const FluidForce&, std::size_t, std::size_t);
 
 // The kernels one scene runs, chosen once at load from the physics switches.
 struct DemKernels {
@@ -31,7 +31,7 @@ struct DemKernels {
   WallKernelFn walls;
   KickFn kick;
 };
-DemKernels select_kernels(bool tangential_history, bool rolling_friction, bool gravity);
+DemKernels select_kernels(bool tangential_history, bool rolling_friction, bool gravity, bool fluid_force = false);
 
 struct DemSnapshot {  // reductions for series.csv, summed in index order
   double kinetic_energy = 0;     // Σ ½ m v²  [J]
@@ -76,10 +76,14 @@ class DemSystem {
   void rebuild_neighbors();
   // Recomputes forces at the current state (after particles were edited).
   void refresh_forces();
+  // Adds the store's fluid_f* to every kick from now on (the coupling turns it
+  // on; without gas the kick never reads those fields).
+  void enable_fluid_force(bool on);
 
  private:
   void init();
   void compute_forces();
+  FluidForce fluid_view() const;
 
   Scene scene_;
   ParticleStore particles_;

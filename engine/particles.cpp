@@ -25,6 +25,7 @@ std::size_t ParticleStore::add(double px, double py, double pz, double r, double
   z_build[i] = pz;
   vx[i] = vy[i] = vz[i] = wx[i] = wy[i] = wz[i] = 0.0;
   fx[i] = fy[i] = fz[i] = tx[i] = ty[i] = tz[i] = 0.0;
+  fluid_fx[i] = fluid_fy[i] = fluid_fz[i] = 0.0;
   image_x[i] = image_y[i] = image_z[i] = 0;
   radius[i] = r;
   mass[i] = density * (4.0 / 3.0) * std::numbers::pi * r * r * r;

@@ -33,6 +33,9 @@ namespace slugflow {
   X(double, tx, "torque x [N m]")                                            \
   X(double, ty, "torque y [N m]")                                            \
   X(double, tz, "torque z [N m]")                                            \
+  X(double, fluid_fx, "particle-fluid force x [N], held between gas solves") \
+  X(double, fluid_fy, "particle-fluid force y [N]")                          \
+  X(double, fluid_fz, "particle-fluid force z [N]")                          \
   X(double, radius, "radius [m]")                                            \
   X(double, mass, "mass [kg]")                                               \
   X(double, inv_mass, "1/mass [1/kg]; 0 for a particle held fixed")          \

@@ -16,7 +16,15 @@
 // so that the elastic parts derive from a potential (|f_cn| = dU/dδn) and the
 // damping parts have power −c v² ≤ 0 summed over the pair (the pair loop
 // evaluates the mirror contact j→i with the same expressions, giving −F_i).
-#include <algorithm>
+//
+// Every law is a template on the scalar T: double for the reference kernels
+// (kernels/contact_forces.hpp) and xsimd::batch<double, Arch> for the SIMD one
+// (kernels/contact_forces_simd.hpp), one lane per contact. A branch is written
+// `if (any(m)) x = select(m, value, x)` (kernels/vec3.hpp): for double that is
+// the plain branch; for a batch the branch runs when some lane takes it and is
+// blended into those lanes. Values computed for the lanes that do not take a
+// branch may be inf or NaN (0/0 at a zero length) and are discarded by select.
+#include <algorithm>  // engine files reach std::clamp/std::min through this header
 #include <cmath>
 
 #include "kernels/vec3.hpp"
@@ -35,35 +43,45 @@ struct ContactParams {
 };
 
 // What the loop knows about one contact before any force is computed.
-struct ContactGeometry {
-  Vec3d n;                 // unit normal from i to j (or to the wall)
-  double overlap;          // δn > 0
-  double r_eff;            // R*: 1/R* = 1/R_i + 1/R_j (R_i for a wall)
-  double m_eff;            // m_ij: 1/m_ij = 1/m_i + 1/m_j (m_i for a wall)
-  double arm_i;            // |R_i|: centre of i to the contact point
-  double arm_j;            // |R_j| (0 for a wall)
-  double diameter_i;       // d_i in the rolling torque
-  double inv_inertia_sum;  // 1/I_i + 1/I_j (1/I_i for a wall): rolling cap
+template <class T>
+struct ContactGeometryT {
+  Vec3<T> n;           // unit normal from i to j (or to the wall)
+  T overlap;           // δn > 0
+  T r_eff;             // R*: 1/R* = 1/R_i + 1/R_j (R_i for a wall)
+  T m_eff;             // m_ij: 1/m_ij = 1/m_i + 1/m_j (m_i for a wall)
+  T arm_i;             // |R_i|: centre of i to the contact point
+  T arm_j;             // |R_j| (0 for a wall)
+  T diameter_i;        // d_i in the rolling torque
+  T inv_inertia_sum;   // 1/I_i + 1/I_j (1/I_i for a wall): rolling cap
 };
 
-struct ContactKinematics {
-  Vec3d v_i, v_j, w_i, w_j;
+template <class T>
+struct ContactKinematicsT {
+  Vec3<T> v_i, v_j, w_i, w_j;
 };
 
-struct ContactResult {
-  Vec3d force_on_i;
-  Vec3d torque_on_i;
+template <class T>
+struct ContactResultT {
+  Vec3<T> force_on_i;
+  Vec3<T> torque_on_i;
 };
+
+using ContactGeometry = ContactGeometryT<double>;
+using ContactKinematics = ContactKinematicsT<double>;
+using ContactResult = ContactResultT<double>;
 
 // ---- normal: Hertz elasticity with the paper's non-linear damping ---------
 // |f_cn| = (4/3) E* √R* δn^{3/2} = −dU/dδn with U = (8/15) E* √R* δn^{5/2}.
-inline double hertz_normal_force(double e_star, double sqrt_r_delta, double overlap) {
+template <class T>
+inline T hertz_normal_force(double e_star, T sqrt_r_delta, T overlap) {
   return (4.0 / 3.0) * e_star * sqrt_r_delta * overlap;
 }
 // c_n = γn (6 m_ij E* √(R* δn))^{1/2}; with the δn^{1/4} growth of c_n the
 // restitution coefficient is independent of impact speed (SPEC §2).
-inline double normal_damping_coefficient(double gamma_n, double m_eff, double e_star, double sqrt_r_delta) {
-  return gamma_n * std::sqrt(6.0 * m_eff * e_star * sqrt_r_delta);
+template <class T>
+inline T normal_damping_coefficient(double gamma_n, T m_eff, double e_star, T sqrt_r_delta) {
+  using std::sqrt;
+  return gamma_n * sqrt(6.0 * m_eff * e_star * sqrt_r_delta);
 }
 
 // ---- tangential policies ---------------------------------------------------
@@ -73,32 +91,40 @@ inline double normal_damping_coefficient(double gamma_n, double m_eff, double e_
 // δt,max so that the spring never stores more than the Coulomb limit.
 struct MindlinTangential {
   static constexpr bool uses_history = true;
-  static Vec3d force(const ContactParams& p, double f_cn, double m_eff, double overlap, Vec3d n, Vec3d v_t,
-                     Vec3d& history) {
-    Vec3d h = history;
-    const double len2_old = norm2(h);
+  template <class T>
+  static Vec3<T> force(const ContactParams& p, T f_cn, T m_eff, T overlap, Vec3<T> n, Vec3<T> v_t,
+                       Vec3<T>& history) {
+    using std::sqrt;
+    Vec3<T> h = history;
+    const T len2_old = norm2(h);
     h -= dot(h, n) * n;
-    const double len2_proj = norm2(h);
-    if (len2_proj > 0.0) h = std::sqrt(len2_old / len2_proj) * h;
+    const T len2_proj = norm2(h);
+    const auto tilted = len2_proj > 0.0;  // else h is 0 (or along n̂): nothing to rescale
+    if (any(tilted)) h = select(tilted, sqrt(len2_old / len2_proj) * h, h);
     h += p.dt * v_t;
 
-    const double dt_max = p.slip_ratio * overlap;
-    const double len = std::sqrt(norm2(h));
-    if (len >= dt_max) {  // sliding: |f_t| = µs |f_cn| along δt, δt held at δt,max
-      if (len == 0.0) {  // δn = 0 and no tangential motion: nothing to transmit
-        history = h;
-        return {0.0, 0.0, 0.0};
-      }
-      const Vec3d unit = (1.0 / len) * h;
-      history = dt_max * unit;
-      return (p.mu_s * f_cn) * unit;
+    const T dt_max = p.slip_ratio * overlap;
+    const T len = sqrt(norm2(h));
+    const auto sliding = len >= dt_max;
+    Vec3<T> f{T(0.0), T(0.0), T(0.0)};
+    Vec3<T> h_new = h;
+    if (any(sliding)) {  // sliding: |f_t| = µs |f_cn| along δt, δt held at δt,max
+      // len = 0 (δn = 0 and no tangential motion): nothing to transmit; h is 0,
+      // so dividing by 1 instead leaves f = 0 and δt = 0.
+      const T safe_len = select(len == 0.0, T(1.0), len);
+      const Vec3<T> unit = (1.0 / safe_len) * h;
+      h_new = select(sliding, dt_max * unit, h_new);
+      f = select(sliding, (p.mu_s * f_cn) * unit, f);
     }
-    history = h;
-    const double s = std::sqrt(1.0 - len / dt_max);  // √(1 − δt/δt,max)
-    const double elastic = p.mu_s * f_cn * (1.0 - s * s * s);
-    const double c_t = p.gamma_t * std::sqrt(6.0 * p.mu_s * m_eff * f_cn * s / dt_max);
-    Vec3d f = c_t * v_t;
-    if (len > 0.0) f += (elastic / len) * h;
+    if (!all(sliding)) {  // sticking: len < δt,max, so δt,max > 0
+      const T s = sqrt(1.0 - len / dt_max);  // √(1 − δt/δt,max)
+      const T elastic = p.mu_s * f_cn * (1.0 - s * s * s);
+      const T c_t = p.gamma_t * sqrt(6.0 * p.mu_s * m_eff * f_cn * s / dt_max);
+      // at len = 0 the elastic part is 0 (s = 1): divide by 1 instead
+      const T spring = elastic / select(len > 0.0, len, T(1.0));
+      f = select(sliding, f, c_t * v_t + spring * h);
+    }
+    history = h_new;
     return f;
   }
 };
@@ -106,16 +132,19 @@ struct MindlinTangential {
 // Without history: only the tangential damping (its δt = 0 value) capped by Coulomb.
 struct NoHistoryTangential {
   static constexpr bool uses_history = false;
-  static Vec3d force(const ContactParams& p, double f_cn, double m_eff, double overlap, Vec3d /*n*/, Vec3d v_t,
-                     Vec3d& /*history*/) {
-    const double dt_max = p.slip_ratio * overlap;
-    if (!(dt_max > 0.0)) return {0.0, 0.0, 0.0};  // µs = 0: frictionless
-    const double c_t = p.gamma_t * std::sqrt(6.0 * p.mu_s * m_eff * f_cn / dt_max);
-    Vec3d f = c_t * v_t;
-    const double len = std::sqrt(norm2(f));
-    const double limit = p.mu_s * f_cn;
-    if (len > limit) f = (limit / len) * f;
-    return f;
+  template <class T>
+  static Vec3<T> force(const ContactParams& p, T f_cn, T m_eff, T overlap, Vec3<T> /*n*/, Vec3<T> v_t,
+                       Vec3<T>& /*history*/) {
+    using std::sqrt;
+    const T dt_max = p.slip_ratio * overlap;
+    const auto frictionless = !(dt_max > 0.0);  // µs = 0 (or δn = 0): no tangential force
+    const T c_t = p.gamma_t * sqrt(6.0 * p.mu_s * m_eff * f_cn / select(frictionless, T(1.0), dt_max));
+    Vec3<T> f = c_t * v_t;
+    const T len = sqrt(norm2(f));
+    const T limit = p.mu_s * f_cn;
+    const auto capped = len > limit;
+    if (any(capped)) f = select(capped, (limit / len) * f, f);
+    return select(frictionless, Vec3<T>{T(0.0), T(0.0), T(0.0)}, f);
   }
 };
 
@@ -126,39 +155,47 @@ struct NoHistoryTangential {
 // brings ω_ij to zero within one step, |M| ≤ |ω_ij| / (Δt (1/I_i + 1/I_j)).
 struct ConstantTorqueRolling {
   static constexpr bool needs_spin = true;
-  static Vec3d torque(const ContactParams& p, double f_n_abs, const ContactGeometry& g, Vec3d w_rel) {
-    const double w = std::sqrt(norm2(w_rel));
-    if (w == 0.0) return {0.0, 0.0, 0.0};
-    const double law = p.mu_r * g.diameter_i * f_n_abs;
-    const double cap = w / (p.dt * g.inv_inertia_sum);
-    return (-std::min(law, cap) / w) * w_rel;
+  template <class T>
+  static Vec3<T> torque(const ContactParams& p, T f_n_abs, const ContactGeometryT<T>& g, Vec3<T> w_rel) {
+    using std::sqrt;
+    const T w = sqrt(norm2(w_rel));
+    const T law = p.mu_r * g.diameter_i * f_n_abs;
+    const T cap = w / (p.dt * g.inv_inertia_sum);
+    const T magnitude = select(cap < law, cap, law);  // min(law, cap)
+    // ω_ij = 0: the cap is 0, so dividing by 1 instead gives a zero torque
+    return (-magnitude / select(w == 0.0, T(1.0), w)) * w_rel;
   }
 };
 
 struct NoRolling {
   static constexpr bool needs_spin = false;
-  static Vec3d torque(const ContactParams&, double, const ContactGeometry&, Vec3d) { return {0.0, 0.0, 0.0}; }
+  template <class T>
+  static Vec3<T> torque(const ContactParams&, T, const ContactGeometryT<T>&, Vec3<T>) {
+    return {T(0.0), T(0.0), T(0.0)};
+  }
 };
 
 // ---- one contact -------------------------------------------------------------
-template <class Tangential, class Rolling>
-inline ContactResult contact_on_i(const ContactParams& p, const ContactGeometry& g, const ContactKinematics& k,
-                                  Vec3d& history) {
-  const Vec3d n = g.n;
+template <class Tangential, class Rolling, class T>
+inline ContactResultT<T> contact_on_i(const ContactParams& p, const ContactGeometryT<T>& g,
+                                      const ContactKinematicsT<T>& k, Vec3<T>& history) {
+  using std::abs;
+  using std::sqrt;
+  const Vec3<T> n = g.n;
   // v_ij = v_j − v_i − (|R_i| ω_i + |R_j| ω_j) × n̂
-  const Vec3d v_ij = (k.v_j - k.v_i) - cross(g.arm_i * k.w_i + g.arm_j * k.w_j, n);
-  const double v_n = dot(v_ij, n);
-  const Vec3d v_t = v_ij - v_n * n;
+  const Vec3<T> v_ij = (k.v_j - k.v_i) - cross(g.arm_i * k.w_i + g.arm_j * k.w_j, n);
+  const T v_n = dot(v_ij, n);
+  const Vec3<T> v_t = v_ij - v_n * n;
 
-  const double sqrt_rd = std::sqrt(g.r_eff * g.overlap);
-  const double f_cn = hertz_normal_force(p.e_star, sqrt_rd, g.overlap);
-  const double c_n = normal_damping_coefficient(p.gamma_n, g.m_eff, p.e_star, sqrt_rd);
-  const double f_n = -f_cn + c_n * v_n;  // along n̂, on i
+  const T sqrt_rd = sqrt(g.r_eff * g.overlap);
+  const T f_cn = hertz_normal_force(p.e_star, sqrt_rd, g.overlap);
+  const T c_n = normal_damping_coefficient(p.gamma_n, g.m_eff, p.e_star, sqrt_rd);
+  const T f_n = -f_cn + c_n * v_n;  // along n̂, on i
 
-  const Vec3d f_t = Tangential::force(p, f_cn, g.m_eff, g.overlap, n, v_t, history);
-  ContactResult r;
+  const Vec3<T> f_t = Tangential::force(p, f_cn, g.m_eff, g.overlap, n, v_t, history);
+  ContactResultT<T> r;
   r.force_on_i = f_n * n + f_t;
-  r.torque_on_i = cross(g.arm_i * n, f_t) + Rolling::torque(p, std::abs(f_n), g, k.w_i - k.w_j);
+  r.torque_on_i = cross(g.arm_i * n, f_t) + Rolling::torque(p, abs(f_n), g, k.w_i - k.w_j);
   return r;
 }
 

@@ -9,6 +9,7 @@
 //   v ← v + ½Δt (f/m + g),  ω ← ω + ½Δt τ/I      (half kick)
 // Gravity enters as m g times 1/m, so a fixed particle (1/m = 0) stays put.
 #include <cstddef>
+#include <type_traits>
 
 #include "kernels/particle_view.hpp"
 
@@ -19,19 +20,30 @@ struct Gravity {
 };
 struct NoGravity {};
 
-template <class G>
-void half_kick(ParticleView p, double half_dt, const G& g, std::size_t begin, std::size_t end) {
+// The particle–fluid force f_pf,i [N], held between gas solves (issue 4).
+struct FluidForce {
+  const double *fx, *fy, *fz;
+};
+struct NoFluidForce {};
+
+template <class G, class F = NoFluidForce>
+void half_kick(ParticleView p, double half_dt, const G& g, std::size_t begin, std::size_t end, const F& fluid = {}) {
   for (std::size_t i = begin; i != end; ++i) {
     const double s = half_dt * p.inv_mass[i];
+    double ax = p.fx[i], ay = p.fy[i], az = p.fz[i];
     if constexpr (std::is_same_v<G, Gravity>) {
-      p.vx[i] += s * (p.fx[i] + p.mass[i] * g.gx);
-      p.vy[i] += s * (p.fy[i] + p.mass[i] * g.gy);
-      p.vz[i] += s * (p.fz[i] + p.mass[i] * g.gz);
-    } else {
-      p.vx[i] += s * p.fx[i];
-      p.vy[i] += s * p.fy[i];
-      p.vz[i] += s * p.fz[i];
+      ax += p.mass[i] * g.gx;
+      ay += p.mass[i] * g.gy;
+      az += p.mass[i] * g.gz;
     }
+    if constexpr (std::is_same_v<F, FluidForce>) {
+      ax += fluid.fx[i];
+      ay += fluid.fy[i];
+      az += fluid.fz[i];
+    }
+    p.vx[i] += s * ax;
+    p.vy[i] += s * ay;
+    p.vz[i] += s * az;
     const double q = half_dt * p.inv_inertia[i];
     p.wx[i] += q * p.tx[i];
     p.wy[i] += q * p.ty[i];

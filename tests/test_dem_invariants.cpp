@@ -165,5 +165,25 @@ TEST(DemInvariants, UnstableTimeStepIsCaught) {
   EXPECT_THROW(dem.run_steps(2000), StabilityError);
 }
 
+
+// The particle–fluid force enters the kick only when the coupling enables it:
+// a lone sphere under a constant f_pf accelerates at f_pf / m (velocity Verlet
+// is exact for a constant force), and the field is ignored when disabled.
+TEST(DemInvariants, FluidForceEntersTheKickOnlyWhenEnabled) {
+  const Scene scene = test_scene({"time.dt=1e-5"});
+  ParticleStore p;
+  p.add(0.05, 0.05, 0.05, 0.002, 922.0);
+  p.fluid_fx[0] = 1e-4;
+  p.fluid_fz[0] = -2e-4;
+  DemSystem dem(scene, std::move(p));
+  dem.run_steps(100);
+  EXPECT_EQ(dem.particles().vx[0], 0.0);
+  dem.enable_fluid_force(true);
+  dem.run_steps(1000);
+  const double m = dem.particles().mass[0], t = 1000 * 1e-5;
+  EXPECT_NEAR(dem.particles().vx[0], 1e-4 / m * t, 1e-12);
+  EXPECT_NEAR(dem.particles().vz[0], -2e-4 / m * t, 1e-12);
+}
+
 }  // namespace
 }  // namespace slugflow

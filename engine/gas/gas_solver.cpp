@@ -55,6 +55,8 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
   for (int d = 0; d < 3; ++d) {
     const bool act = (d != 1) || g_.has_y();
     dcoef_[d].assign(act ? n : 0, 0.0);
+    ratio0_[d].assign(act ? n : 0, 0.0);
+    flux_n_[d].assign(s_.flux[d].size(), 0.0);
     gradp_[d].assign(act ? n : 0, 0.0);
     pcoef_[d].assign(s_.flux[d].size(), 0.0);
   }
@@ -265,6 +267,7 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
         M.aP[c] = aP;
         M.b[c] = b;
         dcoef_[m][c] = V * kap / aP;
+        ratio0_[m][c] = a0 / aP;
       }
 }
 
@@ -343,12 +346,25 @@ void GasSolver::rhie_chow_fluxes() {
             f[d] += s;
             const std::size_t fi = face_index(d, f[0], f[1], f[2]);
             if (sd.interior) {
-              if (s == 0 && q[d] != 0) continue;  // each interior face once, from its low cell
-              const std::size_t L = s ? c : sd.nb, H = s ? sd.nb : c;
+              if (s == 0) continue;  // each interior face once, from its low cell (wrap: from nx−1)
+              const std::size_t L = c, H = sd.nb;
               const double ed = 0.5 * (s_.eps[L] * dc[L] + s_.eps[H] * dc[H]);
               const double sup = 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]) -
                                  ed * ((s_.p[H] - s_.p[L]) / h[d] - 0.5 * (gp[L] + gp[H]));
-              const double F = rho * A * sup;
+              double F = rho * A * sup;
+              if (prm_.rhie_chow_history) {
+                // Relaxation (Majumdar 1988) and time-step (Choi 1999) consistent
+                // face flux: the cell equation contains (1−α) u^{k−1} and
+                // (a0/aR) u^n; at the face their interpolated values are replaced
+                // by the face's own previous values (F^{k−1}, F^n). At a steady
+                // state the flux then depends on neither α nor dt.
+                const std::vector<double>& v0 = d == 0 ? s_.u_old : d == 1 ? s_.v_old : s_.w_old;
+                const std::vector<double>& vk = start_[d];
+                const double c0 = 0.5 * (ratio0_[d][L] + ratio0_[d][H]);
+                const double Fbar_n = rho * A * 0.5 * (s_.eps_old[L] * v0[L] + s_.eps_old[H] * v0[H]);
+                const double Fbar_k = rho * A * 0.5 * (s_.eps[L] * vk[L] + s_.eps[H] * vk[H]);
+                F += c0 * (flux_n_[d][fi] - Fbar_n) + (1.0 - prm_.alpha_u) * (s_.flux[d][fi] - Fbar_k);
+              }
               const double coefp = rho * A * ed / h[d];
               s_.flux[d][fi] = F;
               pcoef_[d][fi] = coefp;
@@ -535,6 +551,7 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   s_.v_old = s_.v;
   s_.w_old = s_.w;
   s_.eps_old = s_.eps;
+  for (int d = 0; d < 3; ++d) flux_n_[d] = s_.flux[d];  // same sizes: no allocation
   std::copy(eps.begin(), eps.end(), s_.eps.begin());
   SimpleStats st;
   plin_ = 0;

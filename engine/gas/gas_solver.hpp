@@ -36,6 +36,9 @@ struct GasParams {
   double alpha_u = 0.7;  // momentum under-relaxation, (0, 1]
   double alpha_p = 0.3;  // pressure under-relaxation, (0, 1]
   bool quick = true;     // QUICK by deferred correction; false = first-order upwind
+  // Rhie–Chow face flux with the relaxation and time-step history terms
+  // (Majumdar 1988; Choi 1999): steady results independent of α_u and dt.
+  bool rhie_chow_history = true;
   int max_iterations = 500;      // SIMPLE iterations per time step
   double tolerance = 1e-8;       // on both normalised residuals (see SimpleStats)
   double velocity_scale = 1.0;   // [m/s], normalises the residuals
@@ -138,6 +141,8 @@ class GasSolver {
   std::array<std::vector<double>, 3> dcoef_;   // V κ / aP per momentum component
   std::array<std::vector<double>, 3> gradp_;   // cell pressure gradient
   std::array<std::vector<double>, 3> pcoef_;   // pressure-correction face coefficients (per face)
+  std::array<std::vector<double>, 3> ratio0_;  // a0 / aR per momentum component (Rhie–Chow history)
+  std::array<std::vector<double>, 3> flux_n_;  // face fluxes at the start of the step
   std::vector<double> b0_, b1_, pp0_, pp1_, ug_;
   std::array<std::vector<double>, 3> start_;  // velocities at the start of a SIMPLE iteration
   int plin_ = 0;
