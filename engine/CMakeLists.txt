@@ -4,6 +4,7 @@ slugflow_embed_scenes(${CMAKE_CURRENT_BINARY_DIR}/generated/engine/builtin_scene
 add_library(slugflow_engine STATIC
   analysis.cpp
   contact_model.cpp
+  coupling/coupled.cpp
   coupling/interpolation.cpp
   coupling/porosity.cpp
   dem.cpp
@@ -15,6 +16,6 @@ add_library(slugflow_engine STATIC
   scene.cpp
 )
 target_include_directories(slugflow_engine PUBLIC ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
-target_link_libraries(slugflow_engine PUBLIC slugflow_kernels TBB::tbb tomlplusplus::tomlplusplus fmt::fmt Eigen3::Eigen
+target_link_libraries(slugflow_engine PUBLIC slugflow_kernels slugflow_gas TBB::tbb tomlplusplus::tomlplusplus fmt::fmt Eigen3::Eigen
                       nlohmann_json::nlohmann_json)
 add_subdirectory(gas)

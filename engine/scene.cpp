@@ -473,6 +473,46 @@ Scene read_scene(toml::table& root, const std::string& source) {
 
   s.check_impact_speed = r.number("check.impact_speed", 1.0, positive, " m/s");
 
+  GasSpec& g = s.gas;
+  g.enabled = r.boolean("gas.enabled", false);
+  if (g.enabled || r.find("gas") != nullptr) {
+    const auto cells = r.vec3("gas.cells", std::array<double, 3>{180, 1, 7}, Range{1, 4096, false, false});
+    for (int a = 0; a < 3; ++a) {
+      if (cells[a] != std::floor(cells[a]))
+        r.fail(fmt::format("gas.cells[{}] = {:g} must be a whole number of cells in [1, 4096]", a, cells[a]));
+      g.cells[a] = static_cast<int>(cells[a]);
+    }
+    g.density = r.number("gas.density", 1.205, positive, " kg/m^3");
+    g.viscosity = r.number("gas.viscosity", 1.0e-5, positive, " Pa s");
+    g.superficial_velocity = r.number("gas.superficial_velocity", 2.09, non_negative, " m/s");
+    g.start_time = r.number("gas.start_time", 0.4, non_negative, " s");
+    g.coupling_interval = static_cast<int>(r.integer("gas.coupling_interval", 1, 1, 100000));
+    g.formulation = r.choice("gas.formulation", "I", {"I", "II", "III"});
+    g.porosity = r.choice("gas.porosity", "spherical_cell", {"spherical_cell", "centroid"});
+    g.interpolation = r.choice("gas.interpolation", "least_squares", {"least_squares", "nearest_cell"});
+    g.measuring_diameter = r.number("gas.measuring_diameter", 3.0 * m.diameter, positive, " m");
+    g.z_boundaries = r.choice("gas.z_boundaries", "wall", {"wall", "symmetry"});
+    g.min_porosity = r.number("gas.min_porosity", 0.2, Range{0, 1, true, true});
+    g.max_iterations = static_cast<int>(r.integer("gas.max_iterations", 200, 1, 100000));
+    g.tolerance = r.number("gas.tolerance", 1e-6, Range{0, 1, true, true});
+    if (g.enabled) {
+      if (!s.periodic[0] || s.periodic[2])
+        r.fail("gas.enabled = true needs domain.periodic = [true, *, false]: the gas solver is periodic along x "
+               "and bounded in z (SPEC §3)");
+      for (int a = 0; a < 3; ++a)
+        if (s.domain_lo[a] != 0.0)
+          r.fail(fmt::format("domain.lo[{}] = {:g}: with gas the domain must start at 0", a, s.domain_lo[a]));
+      for (int a = 0; a < 3; ++a) {
+        const double h = s.domain_length[a] / g.cells[a];
+        if (h < m.diameter && !(a == 1 && g.cells[1] == 1))
+          r.fail(fmt::format("gas.cells[{}] = {}: cell size {:g} m is below the particle diameter {:g} m; the "
+                             "unresolved model needs cells of at least one diameter (allowed up to {} cells)",
+                             a, g.cells[a], h, m.diameter, static_cast<int>(s.domain_length[a] / m.diameter)));
+      }
+      if (g.cells[0] < 3) r.fail(fmt::format("gas.cells[0] = {} must be >= 3 for the periodic x axis", g.cells[0]));
+    }
+  }
+
   r.reject_unknown_keys();
 
   // ---- cross-key checks ------------------------------------------------------

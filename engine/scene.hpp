@@ -30,6 +30,26 @@ struct InsertRegion {
   std::int64_t max_attempts_per_particle = 2000;
 };
 
+// The gas phase and its coupling to the particles (SPEC §3–4). Off unless the
+// scene has gas.enabled = true; then the particle–fluid force enters the DEM.
+struct GasSpec {
+  bool enabled = false;
+  std::array<int, 3> cells{180, 1, 7};
+  double density = 1.205;             // ρf [kg/m³]
+  double viscosity = 1.0e-5;          // η [Pa s] (the paper's table value)
+  double superficial_velocity = 2.09; // u [m/s]: mass flow ρf u A held exactly (periodic x)
+  double start_time = 0.4;            // gas switched on [s]
+  int coupling_interval = 1;          // K: DEM steps per gas solve
+  std::string formulation = "I";      // SPEC §3 table: "I" (paper), "II", "III"
+  std::string porosity = "spherical_cell";   // or "centroid"
+  std::string interpolation = "least_squares";  // or "nearest_cell"
+  double measuring_diameter = 0.012;  // spherical cell diameter (3 d)
+  std::string z_boundaries = "wall";  // "wall" (no slip) or "symmetry"
+  double min_porosity = 0.2;          // below this the run stops: the drag law is out of range
+  int max_iterations = 200;           // SIMPLE iterations per gas step
+  double tolerance = 1e-6;            // SIMPLE residual tolerance
+};
+
 struct Scene {
   std::string source;  // file name, or "<built-in NAME>"
   std::string name;
@@ -67,6 +87,8 @@ struct Scene {
   int check_interval = 50;
 
   double check_impact_speed = 1.0;
+
+  GasSpec gas;
 
   toml::table resolved;  // the input with --set applied and every default filled in
 

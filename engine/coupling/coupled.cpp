@@ -1,0 +1,172 @@
+#include "engine/coupling/coupled.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numbers>
+
+namespace slugflow {
+
+namespace {
+double since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), scene_(scene) {
+  const GasSpec& g = scene.gas;
+  for (int a = 0; a < 3; ++a) {
+    lattice_.n[a] = g.cells[a];
+    lattice_.lo[a] = scene.domain_lo[a];
+    lattice_.h[a] = scene.domain_length[a] / g.cells[a];
+    // the particles' periodicity decides the images: y is periodic for the
+    // particles even when the gas has one cell between symmetry planes
+    lattice_.periodic[a] = scene.periodic[a];
+  }
+  gradient_ = LsqGradient(lattice_);
+  porosity_options_ = {g.porosity == "centroid" ? PorosityModel::centroid : PorosityModel::spherical_cell,
+                       g.measuring_diameter};
+  interpolation_ = g.interpolation == "nearest_cell" ? InterpolationModel::nearest_cell : InterpolationModel::least_squares;
+  drag_ = {g.density, g.viscosity};
+  formulation_ = g.formulation == "I" ? 1 : g.formulation == "II" ? 2 : 3;
+
+  gas::Grid grid;
+  grid.nx = g.cells[0];
+  grid.ny = g.cells[1];
+  grid.nz = g.cells[2];
+  grid.lx = scene.domain_length[0];
+  grid.ly = scene.domain_length[1];
+  grid.lz = scene.domain_length[2];
+  gas::Boundaries bc = gas::Boundaries::periodic_channel();
+  if (g.cells[1] > 1 && !scene.periodic[1]) bc.faces[1][0].type = bc.faces[1][1].type = gas::BcType::Wall;
+  if (g.z_boundaries == "symmetry") bc.faces[2][0].type = bc.faces[2][1].type = gas::BcType::Symmetry;
+  gas::GasParams prm;
+  prm.rho = g.density;
+  prm.mu = g.viscosity;
+  prm.gravity = scene.gravity ? scene.gravity_vector : std::array<double, 3>{0, 0, 0};
+  prm.pressure_form = formulation_ == 2 ? gas::PressureForm::EpsGradP : gas::PressureForm::GradP;
+  prm.mass_flow = g.density * g.superficial_velocity * grid.ly * grid.lz;
+  prm.max_iterations = g.max_iterations;
+  prm.tolerance = g.tolerance;
+  prm.velocity_scale = std::max(g.superficial_velocity, 0.1);
+  gas_ = std::make_unique<gas::GasSolver>(grid, bc, prm);
+
+  const std::size_t nc = lattice_.cells();
+  eps_.assign(nc, 1.0);
+  Fx_.assign(nc, 0.0);
+  Fy_.assign(nc, 0.0);
+  Fz_.assign(nc, 0.0);
+  pstar_.assign(nc, 0.0);
+}
+
+void CoupledSystem::step() {
+  const std::int64_t k = dem_.step_count();
+  if (!gas_on_ && dem_.time() + 0.5 * scene_.dt >= scene_.gas.start_time) {
+    gas_on_ = true;
+    dem_.enable_fluid_force(true);
+  }
+  if (gas_on_ && k % scene_.gas.coupling_interval == 0) couple();
+  dem_.step();
+}
+
+void CoupledSystem::particle_forces() {
+  ParticleStore& p = dem_.particles();
+  const std::size_t n = p.size();
+  reaction_x_.resize(n);
+  reaction_y_.resize(n);
+  reaction_z_.resize(n);
+  drag_x_.resize(n);
+  const gas::GasState& s = gas_->state();
+  const double rho = scene_.gas.density;
+  const std::array<double, 3> gvec = scene_.gravity ? scene_.gravity_vector : std::array<double, 3>{0, 0, 0};
+  const double G = s.mean_pressure_gradient;  // P = p* + ρ g·r − G x
+  const std::size_t nc = lattice_.cells();
+  for (std::size_t c = 0; c < nc; ++c) pstar_[c] = s.p[c];
+  const bool has_v = lattice_.n[1] > 1;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3d pos{p.x[i], p.y[i], p.z[i]};
+    int idx[3];
+    const std::size_t c = cell_of(lattice_, pos, idx);
+    const Vec3d u{interpolate(lattice_, gradient_, interpolation_, s.u, pos),
+                  has_v ? interpolate(lattice_, gradient_, interpolation_, s.v, pos) : 0.0,
+                  interpolate(lattice_, gradient_, interpolation_, s.w, pos)};
+    const double eps = std::clamp(interpolate(lattice_, gradient_, interpolation_, eps_, pos),
+                                  scene_.gas.min_porosity, 1.0);
+    // ∇P = ∇p* + ρ g − G x̂ (the cell's least-squares gradient of p*)
+    Vec3d gradp = gradient_.gradient(pstar_, c);
+    gradp += Vec3d{rho * gvec[0] - G, rho * gvec[1], rho * gvec[2]};
+    const Vec3d v{p.vx[i], p.vy[i], p.vz[i]};
+    const double r = p.radius[i];
+    const double vp = 4.0 / 3.0 * std::numbers::pi * r * r * r;
+    const Vec3d fd = di_felice_drag(drag_, r, eps, u, v);
+    Vec3d f, reaction;
+    if (formulation_ == 3) {
+      f = (1.0 / eps) * fd - Vec3d{rho * vp * gvec[0], rho * vp * gvec[1], rho * vp * gvec[2]};
+      reaction = (1.0 / eps) * fd;
+    } else {
+      f = fd - vp * gradp;
+      reaction = formulation_ == 1 ? f : fd;
+    }
+    if (p.inv_mass[i] == 0.0) f = {0, 0, 0};  // a fixed particle feels nothing, but still resists the gas
+    p.fluid_fx[i] = f.x;
+    p.fluid_fy[i] = f.y;
+    p.fluid_fz[i] = f.z;
+    reaction_x_[i] = reaction.x;
+    reaction_y_[i] = reaction.y;
+    reaction_z_[i] = reaction.z;
+    drag_x_[i] = fd.x;
+  }
+}
+
+void CoupledSystem::couple() {
+  auto t0 = std::chrono::steady_clock::now();
+  compute_porosity(dem_.particles(), lattice_, porosity_options_, porosity_);
+  double emin = 1.0;
+  for (std::size_t c = 0; c < eps_.size(); ++c) {
+    eps_[c] = porosity_.porosity[c];
+    emin = std::min(emin, eps_[c]);
+  }
+  stats_.min_porosity = emin;
+  if (!(emin >= scene_.gas.min_porosity))
+    throw StabilityError(fmt::format("porosity {:.4g} at step {} (t = {:.6g} s) is below gas.min_porosity = {:g}: the "
+                                     "gas cells are finer than the packing allows (coarsen gas.cells or enlarge "
+                                     "gas.measuring_diameter)",
+                                     emin, dem_.step_count(), dem_.time(), scene_.gas.min_porosity));
+  stats_.seconds_porosity += since(t0);
+  t0 = std::chrono::steady_clock::now();
+  particle_forces();
+  spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
+  stats_.seconds_drag += since(t0);
+  t0 = std::chrono::steady_clock::now();
+  if (stats_.gas_steps == 0) {
+    // The gas starts from the particles' porosity (not from ε = 1, which would
+    // ask the incompressible gas to vacate the solid volume in one step) and
+    // at the imposed superficial velocity along x.
+    gas::GasState& s = gas_->state();
+    const double u0 = scene_.gas.superficial_velocity;
+    for (std::size_t c = 0; c < eps_.size(); ++c) {
+      s.eps[c] = s.eps_old[c] = eps_[c];
+      s.u[c] = s.u_old[c] = u0 / eps_[c];
+    }
+    gas_->reset_fluxes();
+  }
+  gas::ForceField F{Fx_, Fy_, Fz_, {}};
+  stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
+  ++stats_.gas_steps;
+  stats_.seconds_gas += since(t0);
+  if (!stats_.last.converged)
+    throw StabilityError(fmt::format("gas solve did not converge at step {} (t = {:.6g} s): {} SIMPLE iterations, "
+                                     "mass residual {:.3g}, momentum residual {:.3g} (gas.tolerance = {:g})",
+                                     dem_.step_count(), dem_.time(), stats_.last.iterations,
+                                     stats_.last.mass_residual, stats_.last.momentum_residual, scene_.gas.tolerance));
+}
+
+double CoupledSystem::pressure_drop() const {
+  return gas_->state().mean_pressure_gradient * scene_.domain_length[0];
+}
+
+double CoupledSystem::pressure_at(int i, int j, int k) const { return gas_->full_pressure(i, j, k); }
+
+}  // namespace slugflow

@@ -1,0 +1,80 @@
+#pragma once
+// Four-way CFD-DEM coupling (SPEC §4). Every K DEM steps (K = gas.coupling_interval):
+//   1. porosity ε and particle→cell weights from the particles (eq. 6);
+//   2. gas velocity, ε and ∇P at each particle from the last gas solution
+//      (eq. 5), and the particle–fluid force on each particle (Di Felice drag
+//      plus the pressure-gradient force of the scene's formulation), held
+//      fixed in the DEM until the next coupling step;
+//   3. the reaction of those forces spread onto the cells with the weights of
+//      step 1 (exactly conservative), and one implicit gas step of K Δt.
+// Per coupling step the gas receives exactly −(impulse the particles receive).
+//
+// Formulations (SPEC §3 table), the gas pressure term / particle force / what the gas gets:
+//   I   −∇P    f_d − V_p ∇P          Σ (f_d − V_p ∇P)/ΔV   (the paper's eq. 4)
+//   II  −ε∇P   f_d − V_p ∇P          Σ f_d / ΔV            ("model A")
+//   III −∇P    f_d/ε − ρf V_p g      Σ (f_d/ε) / ΔV         ("model B")
+#include <memory>
+#include <vector>
+
+#include "engine/coupling/interpolation.hpp"
+#include "engine/coupling/porosity.hpp"
+#include "engine/dem.hpp"
+#include "engine/gas/gas_solver.hpp"
+#include "kernels/drag.hpp"
+
+namespace slugflow {
+
+struct CouplingStats {
+  std::int64_t gas_steps = 0;
+  gas::SimpleStats last{};
+  double min_porosity = 1.0;
+  double seconds_porosity = 0, seconds_drag = 0, seconds_gas = 0;
+};
+
+class CoupledSystem {
+ public:
+  // `dem` must outlive this object; the scene's gas section must be enabled.
+  CoupledSystem(DemSystem& dem, const Scene& scene);
+
+  // One DEM step, preceded by a coupling step when one is due.
+  void step();
+  void run_steps(std::int64_t n) {
+    for (std::int64_t i = 0; i < n; ++i) step();
+  }
+  // The coupling step itself (public for tests).
+  void couple();
+
+  const gas::GasSolver& gas() const { return *gas_; }
+  gas::GasSolver& gas() { return *gas_; }
+  const PorosityField& porosity() const { return porosity_; }
+  const CellLattice& lattice() const { return lattice_; }
+  const CouplingStats& stats() const { return stats_; }
+  bool gas_on() const { return gas_on_; }
+
+  // Pressure drop over one period, G Lx [Pa], of the last gas step.
+  double pressure_drop() const;
+  // Full pressure P at a cell centre (eq. 8: includes −G x).
+  double pressure_at(int i, int j, int k) const;
+  // Per-particle drag of the last coupling step [N] (diagnostics, tests).
+  const std::vector<double>& drag_x() const { return drag_x_; }
+
+ private:
+  void particle_forces();
+
+  DemSystem& dem_;
+  Scene scene_;
+  CellLattice lattice_;
+  LsqGradient gradient_;
+  PorosityOptions porosity_options_;
+  InterpolationModel interpolation_;
+  DragParams drag_;
+  int formulation_ = 1;
+  std::unique_ptr<gas::GasSolver> gas_;
+  PorosityField porosity_;
+  std::vector<double> eps_, Fx_, Fy_, Fz_, reaction_x_, reaction_y_, reaction_z_, drag_x_;
+  std::vector<double> pstar_;
+  bool gas_on_ = false;
+  CouplingStats stats_;
+};
+
+}  // namespace slugflow

@@ -1,0 +1,73 @@
+// The coupled CFD-DEM step (issue 4) on cases with an independent answer.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "engine/coupling/coupled.hpp"
+#include "test_support.hpp"
+
+namespace slugflow {
+namespace {
+
+constexpr double pi = std::numbers::pi;
+
+// A fixed simple-cubic bed (spacing a = 13/3 mm) filling a periodic box of
+// 4 x 1 x 4 gas cells of 13 mm, each cell holding the same 3 x 3 x 3 block of
+// the lattice, so ε is uniform; symmetry planes top and bottom, no gravity.
+// At steady state the gas moves uniformly at U/ε and, for set I, the x momentum
+// balance of the gas per unit volume is 0 = G − n (f_d + V_p G), so
+//   G = n f_d / (1 − n V_p),  f_d = β_DiFelice(ε, U/ε) U/ε,
+// evaluated here from the drag formula; the engine's G comes out of its
+// flowrate-constrained periodic solve. Set II (−ε∇P in the gas, Σ f_d to it)
+// gives ε G = n f_d with the same f_d.
+double fixed_bed_pressure_gradient(const std::string& formulation, double& predicted) {
+  const double a = 0.013 / 3, len = 12 * a;
+  const Scene scene = test::test_scene(
+      {"domain.length=[" + std::to_string(len) + ", 0.013, " + std::to_string(len) + "]",
+       "domain.periodic=[true, true, false]", "walls[1].position=" + std::to_string(len), "time.dt=2e-5",
+       "gas.enabled=true", "gas.cells=[4, 1, 4]", "gas.z_boundaries=\"symmetry\"", "gas.superficial_velocity=0.5",
+       "gas.start_time=0.0", "gas.formulation=\"" + formulation + "\"", "gas.tolerance=1e-9",
+       "gas.max_iterations=2000"},
+      test::z_walls);
+  ParticleStore p;
+  for (int k = 0; k < 12; ++k)
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 12; ++i) {
+        const std::size_t q = p.add((i + 0.5) * a, (j + 0.5) * a, (k + 0.5) * a, 0.002, 922.0);
+        p.fix(q);
+      }
+  DemSystem dem(scene, std::move(p));
+  CoupledSystem coupled(dem, scene);
+  coupled.run_steps(800);  // 16 ms ≫ the gas relaxation time ρε/(nβ) ≈ 1.5 ms
+
+  const auto& eps = coupled.porosity().porosity;
+  const double eps_m = eps[0];
+  for (double e : eps) EXPECT_NEAR(e, eps_m, 1e-12) << "the bed must look uniform to every cell";
+  const double volume = len * 0.013 * len;
+  const double n = 432 / volume, vp = 4.0 / 3.0 * pi * 8e-9;
+  const double w = 0.5 / eps_m;  // interstitial slip
+  const DragParams drag{1.205, 1.0e-5};
+  const double fd = di_felice_beta(drag, 0.002, eps_m, w) * w;
+  predicted = formulation == "I" ? n * fd / (1 - n * vp) : n * fd / eps_m;
+  // the gas is uniform at U/ε
+  for (double u : coupled.gas().state().u) EXPECT_NEAR(u, w, 1e-6 * w);
+  return coupled.gas().state().mean_pressure_gradient;
+}
+
+TEST(CoupledFixedBed, PressureDropEqualsSummedDiFeliceDragSetI) {
+  double predicted = 0;
+  const double G = fixed_bed_pressure_gradient("I", predicted);
+  std::printf("  set I: G = %.6f Pa/m, predicted %.6f Pa/m\n", G, predicted);
+  EXPECT_NEAR(G, predicted, 1e-7 * predicted);
+}
+
+TEST(CoupledFixedBed, PressureDropEqualsSummedDiFeliceDragSetII) {
+  double predicted = 0;
+  const double G = fixed_bed_pressure_gradient("II", predicted);
+  std::printf("  set II: G = %.6f Pa/m, predicted %.6f Pa/m\n", G, predicted);
+  EXPECT_NEAR(G, predicted, 1e-7 * predicted);
+}
+
+}  // namespace
+}  // namespace slugflow
