@@ -56,6 +56,7 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
     const bool act = (d != 1) || g_.has_y();
     dcoef_[d].assign(act ? n : 0, 0.0);
     ratio0_[d].assign(act ? n : 0, 0.0);
+    wgt_[d].assign(act ? n : 0, 0.0);
     flux_n_[d].assign(s_.flux[d].size(), 0.0);
     gradp_[d].assign(act ? n : 0, 0.0);
     pcoef_[d].assign(s_.flux[d].size(), 0.0);
@@ -144,8 +145,9 @@ void GasSolver::reset_fluxes() {
 }
 
 // Cell-centre gradient (∂p/∂x_d)_P = (p_hi − p_lo)/h with face values
-//   interior/periodic: p_f = (w_P p_P + w_N p_N)/(w_P + w_N), w = ε d (d = Vκ/a_P
-//                      of the momentum component normal to the face)
+//   interior/periodic: p_f = (w_P p_P + w_N p_N)/(w_P + w_N), w = ε Vκ/(a_P − a0)
+//                      of the momentum component normal to the face (a_P without
+//                      relaxation and time term: the steady mobility)
 //   outlet:            p_f = p_out (0 for the correction p')
 //   wall/symm/inlet:   p_f = p_P + (p_P − p_opp)/2, linear extrapolation from
 //                      the opposite neighbour (exact for a hydrostatic p, so
@@ -162,7 +164,7 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
   const auto h = g_.h();
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
-    const std::vector<double>& dc = dcoef_[d];
+    const std::vector<double>& wg = wgt_[d];
     for (int k = 0; k < g_.nz; ++k)
       for (int j = 0; j < g_.ny; ++j)
         for (int i = 0; i < g_.nx; ++i) {
@@ -172,7 +174,7 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
           const Side hi = side_of(g_, bc_.periodic_x(), d, 1, q, c);
           auto face_value = [&](const Side& sd, const Side& opp, int s) {
             if (sd.interior) {
-              const double wc = s_.eps[c] * dc[c], wn = s_.eps[sd.nb] * dc[sd.nb];
+              const double wc = wg[c], wn = wg[sd.nb];
               if (wc + wn > 0.0) return (wc * p[c] + wn * p[sd.nb]) / (wc + wn);
               return 0.5 * (p[c] + p[sd.nb]);
             }
@@ -262,6 +264,11 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
         if (prm_.pressure_form == PressureForm::GradP) b -= rho * (1.0 - s_.eps[c]) * prm_.gravity[m] * V;
         if (!force.empty()) b -= force[c] * V;
         if (!fpf.drag_coefficient.empty()) aP += fpf.drag_coefficient[c] * V;
+        // Interpolation weight of the cell pressure gradient: ε Vκ over the
+        // steady part of a_P (no time term, no relaxation), so that the
+        // weighted face pressures, and with them a steady state, do not depend
+        // on dt or α.
+        wgt_[m][c] = s_.eps[c] * V * kap / std::max(aP - a0, 1e-300);
         aP /= prm_.alpha_u;
         b += (1.0 - prm_.alpha_u) * aP * phi[c];
         M.aP[c] = aP;

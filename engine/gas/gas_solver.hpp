@@ -141,6 +141,7 @@ class GasSolver {
   std::array<std::vector<double>, 3> dcoef_;   // V κ / aP per momentum component
   std::array<std::vector<double>, 3> gradp_;   // cell pressure gradient
   std::array<std::vector<double>, 3> pcoef_;   // pressure-correction face coefficients (per face)
+  std::array<std::vector<double>, 3> wgt_;     // ε Vκ/(a_P − a0): pressure interpolation weights
   std::array<std::vector<double>, 3> ratio0_;  // a0 / aR per momentum component (Rhie–Chow history)
   std::array<std::vector<double>, 3> flux_n_;  // face fluxes at the start of the step
   std::vector<double> b0_, b1_, pp0_, pp1_, ug_;

@@ -8,12 +8,15 @@
 //
 // Tolerance: the max deviation over all tabulated points, interpolated
 // linearly from our cell centres, must stay below 0.01 U_lid. Measured
-// (α_u = 0.8, α_p = 0.2, QUICK): u 0.0036 / v 0.0083 on 32×32, u 0.0038 /
+// (α_u = 0.8, α_p = 0.2, QUICK): u 0.0034 / v 0.0084 on 32×32, u 0.0038 /
 // v 0.0087 on 64×64. The largest v deviation sits in the down-flow near the
 // right wall (x ≈ 0.86) and does not shrink under refinement, so it is not
 // dominated by our grid error; we attribute it to the accuracy of the reference
 // table itself (a 129×129 multigrid solution) — an assumption, not verified here.
 #include <gtest/gtest.h>
+
+#include <cstdio>
+#include <string>
 
 #include <algorithm>
 #include <cmath>
@@ -22,6 +25,13 @@
 #include "engine/gas/gas_solver.hpp"
 
 using namespace slugflow::gas;
+
+// Test properties in scientific notation (std::to_string would print 0.000000).
+[[maybe_unused]] static std::string sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4e", v);
+  return b;
+}
 
 namespace {
 
@@ -91,18 +101,18 @@ TEST(LidDrivenCavity, Re100MatchesGhia32) {
   ASSERT_TRUE(r.st.converged) << r.st.iterations;
   EXPECT_LT(r.u, 0.01);
   EXPECT_LT(r.v, 0.01);
-  RecordProperty("max_dev_u", std::to_string(r.u));
-  RecordProperty("max_dev_v", std::to_string(r.v));
+  RecordProperty("max_dev_u", sci(r.u));
+  RecordProperty("max_dev_v", sci(r.v));
 }
 
 #ifdef SLUGFLOW_GAS_LONG
-// 64×64: the same comparison one refinement further (~10–20 s; label "long").
+// 64×64: the same comparison one refinement further (15–30 s; label "long").
 TEST(LidDrivenCavity, Re100MatchesGhia64) {
   const auto r = cavity(64);
   ASSERT_TRUE(r.st.converged) << r.st.iterations;
   EXPECT_LT(r.u, 0.01);
   EXPECT_LT(r.v, 0.01);
-  RecordProperty("max_dev_u", std::to_string(r.u));
-  RecordProperty("max_dev_v", std::to_string(r.v));
+  RecordProperty("max_dev_u", sci(r.u));
+  RecordProperty("max_dev_v", sci(r.v));
 }
 #endif

@@ -3,6 +3,9 @@
 // with a non-uniform porosity, and mass conservation in every cell.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <string>
+
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -10,6 +13,13 @@
 #include "engine/gas/gas_solver.hpp"
 
 using namespace slugflow::gas;
+
+// Test properties in scientific notation (std::to_string would print 0.000000).
+[[maybe_unused]] static std::string sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4e", v);
+  return b;
+}
 
 namespace {
 
@@ -23,6 +33,7 @@ struct PoiseuilleResult {
   double u_err;   // max |u_h − u_exact| / u_max,exact
   double dp;      // pressure drop over the period [Pa]
   double G_discrete_err;  // G_h / G_discrete − 1 (closed form below)
+  double hydro_err;       // max |ΔP_top−bottom − ρ g Δz| [Pa]
   SimpleStats st;
 };
 
@@ -57,6 +68,13 @@ PoiseuilleResult poiseuille(int nx, int nz, double Us, double eps, PressureForm 
   r.G_err = s.state().mean_pressure_gradient / G - 1.0;
   r.G_discrete_err = s.state().mean_pressure_gradient / Gd - 1.0;
   r.dp = r.st.pressure_drop;
+  // hydrostatic: P(top) − P(bottom) = −ρ g (z_top − z_bottom) in every column
+  r.hydro_err = 0;
+  for (int i = 0; i < nx; ++i) {
+    const double dP = s.pressure(g.index(i, 0, nz - 1)) - s.pressure(g.index(i, 0, 0));
+    const double ex = kRho * prm.gravity[2] * (g.zc(nz - 1) - g.zc(0));
+    r.hydro_err = std::max(r.hydro_err, std::abs(dP - ex));
+  }
   double emax = 0;
   for (int k = 0; k < nz; ++k)
     for (int i = 0; i < nx; ++i) {
@@ -85,10 +103,12 @@ TEST(Poiseuille, PaperGridProfileAndPressureDrop) {
   EXPECT_NEAR(r.dp / dp_exact, 1.0, 1.1 * lead);
   // profile: the discrete error is (h/H)²/(1 + 2(h/H)²) of u_max (1.96 % at nz = 7)
   EXPECT_LT(r.u_err, 1.1 / 49.0);
+  // gravity: hydrostatic to round-off (0.53 Pa top to bottom), no spurious flow
+  EXPECT_LT(r.hydro_err, 1e-9);
   // the flowrate is held exactly (to round-off)
   EXPECT_NEAR(r.st.mass_flow / (kRho * 0.05 * kLth * kH), 1.0, 1e-12);
-  RecordProperty("G_rel_error", std::to_string(r.G_err));
-  RecordProperty("u_rel_error", std::to_string(r.u_err));
+  RecordProperty("G_rel_error", sci(r.G_err));
+  RecordProperty("u_rel_error", sci(r.u_err));
 }
 
 // Uniform ε = 0.6 with both pressure formulations: G differs by the factor ε.
@@ -116,8 +136,8 @@ TEST(Poiseuille, SecondOrderUnderRefinement) {
     EXPECT_LT(pG, 2.1);
     EXPECT_GT(pu, 1.9);
     EXPECT_LT(pu, 2.1);
-    RecordProperty("order_G_" + std::to_string(i), std::to_string(pG));
-    RecordProperty("order_u_" + std::to_string(i), std::to_string(pu));
+    RecordProperty("order_G_" + std::to_string(i), sci(pG));
+    RecordProperty("order_u_" + std::to_string(i), sci(pu));
   }
 }
 
@@ -190,7 +210,9 @@ TEST(PeriodicChannel, Eq8HoldsWithNonUniformPorosity) {
     }
   EXPECT_LT(worst, 1e-6 * dp1);
   EXPECT_GT(dev, 0.1 * dp1);  // non-linear: the periodic part is not small
-  RecordProperty("dp_period_Pa", std::to_string(dp1));
+  RecordProperty("dp_period_Pa", sci(dp1));
+  RecordProperty("eq8_worst_rel", sci(worst / dp1));
+  RecordProperty("nonlinear_dev_rel", sci(dev / dp1));
 }
 
 // Mass conservation: (ρε − ρε⁰)V/dt + Σ F_out = 0 in every cell after each step,
@@ -205,6 +227,7 @@ TEST(PeriodicChannel, MassConservedInEveryCell) {
   std::vector<double> e(g.cells()), b(g.cells());
   slug_field(g, 1.0, kLa, e, b);
   s.state().eps = e;
+  double worst_all = 0;
   for (int n = 0; n < 6; ++n) {
     slug_field(g, 1.0 + 0.01 * n, kLa, e, b);
     const auto st = s.step(1e-3, e, ForceField{{}, {}, {}, b});
@@ -212,9 +235,11 @@ TEST(PeriodicChannel, MassConservedInEveryCell) {
     double worst = 0;
     for (std::size_t c = 0; c < g.cells(); ++c) worst = std::max(worst, std::abs(s.continuity_imbalance(c)));
     EXPECT_LT(worst, 1e-12 * prm.mass_flow) << "step " << n;
+    worst_all = std::max(worst_all, worst / prm.mass_flow);
     EXPECT_NEAR(s.flow_through_x_plane(0), prm.mass_flow, 1e-12 * prm.mass_flow);
     EXPECT_EQ(s.flow_through_x_plane(0), s.flow_through_x_plane(g.nx));  // the wrap face is one face
   }
+  RecordProperty("max_cell_imbalance_over_mdot", sci(worst_all));
 }
 
 TEST(GasParams, ErrorsNameKeyValueRange) {

@@ -9,12 +9,15 @@
 // between entry and exit (ε = 1 and u = U at both ends). Hence
 //   −∇P:   ΔP = β U L_b / ε_b        (κ = 1, the paper's eq. 4)
 //   −ε∇P:  ΔP = β U L_b / ε_b²       (κ = ε)
-// between the inlet and the outlet. Tolerance 2e-3 relative. Measured: −8.0e-4
-// (−∇P) and −4.0e-4 (−ε∇P). The error sits in the two cells at the ε jumps,
-// whose cell velocities fall short of U/ε_b by 0.4 % and 2 % (the collocated
+// between the inlet and the outlet. Tolerance 2e-3 relative. Measured: −8.5e-4
+// (−∇P) and −4.2e-4 (−ε∇P). The error sits in the two cells at the ε jumps,
+// whose cell velocities fall short of U/ε_b by 0.5 % and 1.8 % (the collocated
 // cell velocity next to a resistance jump is only loosely tied to the face
 // flux); the gradient inside the block is exact to 1e-4.
 #include <gtest/gtest.h>
+
+#include <cstdio>
+#include <string>
 
 #include <cmath>
 #include <vector>
@@ -22,6 +25,13 @@
 #include "engine/gas/gas_solver.hpp"
 
 using namespace slugflow::gas;
+
+// Test properties in scientific notation (std::to_string would print 0.000000).
+[[maybe_unused]] static std::string sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4e", v);
+  return b;
+}
 
 namespace {
 
@@ -79,7 +89,7 @@ TEST(DarcyBlock, PressureDropGradP) {
   EXPECT_NEAR(r.dp / r.dp_exact, 1.0, 2e-3);
   EXPECT_NEAR(r.grad_in_block / r.grad_exact, 1.0, 1e-3);
   EXPECT_NEAR(r.u_block, 0.2, 1e-3 * 0.2);  // U/ε_b
-  RecordProperty("dp_rel_error", std::to_string(r.dp / r.dp_exact - 1.0));
+  RecordProperty("dp_rel_error", sci(r.dp / r.dp_exact - 1.0));
 }
 
 TEST(DarcyBlock, PressureDropEpsGradP) {
@@ -87,5 +97,5 @@ TEST(DarcyBlock, PressureDropEpsGradP) {
   ASSERT_TRUE(r.st.converged) << r.st.iterations;
   EXPECT_NEAR(r.dp / r.dp_exact, 1.0, 2e-3);
   EXPECT_NEAR(r.grad_in_block / r.grad_exact, 1.0, 1e-3);
-  RecordProperty("dp_rel_error", std::to_string(r.dp / r.dp_exact - 1.0));
+  RecordProperty("dp_rel_error", sci(r.dp / r.dp_exact - 1.0));
 }

@@ -8,6 +8,9 @@
 // for ‖x_SIP − x_LU‖ / ‖x_LU‖ ≤ 1e-8 (a margin of ~100 over that bound).
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <string>
+
 #include <cmath>
 #include <numeric>
 #include <random>
@@ -18,6 +21,13 @@
 #include "engine/gas/sip.hpp"
 
 using namespace slugflow::gas;
+
+// Test properties in scientific notation (std::to_string would print 0.000000).
+[[maybe_unused]] static std::string sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4e", v);
+  return b;
+}
 
 namespace {
 
@@ -92,6 +102,8 @@ TEST_P(SipVsEigen, RandomMMatrixMatchesSparseLU) {
   ASSERT_TRUE(st.converged) << "iterations " << st.iterations << " final " << st.final_residual;
   solve_sparse_lu(to_eigen(A), A.b, ref);
   EXPECT_LT(rel_diff(x, ref), 1e-8);
+  RecordProperty("rel_diff", sci(rel_diff(x, ref)));
+  RecordProperty("sip_iterations", st.iterations);
   std::vector<double> r(A.size());
   EXPECT_LE(residual(A, x, r), 1e-12 * st.initial_residual * (1 + 1e-9));
 }
@@ -140,6 +152,8 @@ TEST(SipVsEigen, SingularPeriodicLaplacianMatchesPinnedLU) {
   remove_mean(x);
   remove_mean(ref);
   EXPECT_LT(rel_diff(x, ref), 1e-8);
+  RecordProperty("rel_diff", sci(rel_diff(x, ref)));
+  RecordProperty("sip_iterations", st.iterations);
 }
 
 // The matrices the gas solver assembles in the paper's periodic channel.
@@ -162,6 +176,7 @@ TEST(SipVsEigen, GasSolverMatricesMatch) {
     ASSERT_TRUE(sip.solve(x, {1e-12, 0.0, 2000}).converged);
     solve_sparse_lu(to_eigen(M), M.b, ref);
     EXPECT_LT(rel_diff(x, ref), 1e-8);
+    RecordProperty("momentum_rel_diff", sci(rel_diff(x, ref)));
   }
   // Pressure correction (singular, periodic) with a compatible test rhs → pinned SparseLU.
   {
@@ -177,6 +192,7 @@ TEST(SipVsEigen, GasSolverMatricesMatch) {
     remove_mean(x);
     remove_mean(ref);
     EXPECT_LT(rel_diff(x, ref), 1e-8);
+    RecordProperty("pressure_rel_diff", sci(rel_diff(x, ref)));
   }
 }
 
@@ -207,4 +223,5 @@ TEST(SipVsEigen, BiCGSTABAgrees) {
   ASSERT_TRUE(sip.solve(x, {1e-12, 0.0, 5000}).converged);
   ASSERT_TRUE(solve_bicgstab(to_eigen(A), A.b, ref, {1e-12, 0.0, 5000}).converged);
   EXPECT_LT(rel_diff(x, ref), 1e-8);
+  RecordProperty("rel_diff", sci(rel_diff(x, ref)));
 }
