@@ -115,9 +115,7 @@ int main(int argc, char** argv) {
     const PhaseTimes& ph = rep.phases;
     const double total = ph.total();
     const double ps = static_cast<double>(rep.steps) * static_cast<double>(rep.particles);
-    const std::pair<const char*, double> rows[] = {{"neighbor", ph.neighbor}, {"contacts", ph.contacts},
-                                                   {"walls", ph.walls},       {"integration", ph.integration},
-                                                   {"output", ph.output},     {"other", ph.other}};
+    const auto rows = ph.rows();
     fmt::print("  {:<12} {:>10} {:>7} {:>12}\n", "phase", "seconds", "%", "ns/p-step");
     for (const auto& [name, t] : rows)
       fmt::print("  {:<12} {:>10.3f} {:>7.1f} {:>12.2f}\n", name, t, total > 0 ? 100 * t / total : 0.0,

@@ -2,8 +2,11 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
+#include <vector>
 
 namespace slugflow {
 
@@ -39,11 +42,53 @@ ParticleStore insert_particles(const Scene& scene) {
                                      "xyz"[a]));
     }
     std::uniform_real_distribution<double> ux(a_lo[0], a_hi[0]), uy(a_lo[1], a_hi[1]), uz(a_lo[2], a_hi[2]);
-    const std::int64_t budget = reg.max_attempts_per_particle * reg.count;
+    // Lattice fill: triangular in x–z (rows along x, alternate rows shifted by
+    // half a spacing), layers stacked along y; every spacing ≥ d (1 + gap), a
+    // periodic axis spanned whole gets a whole number of sites. The sites are
+    // taken in a seeded random order and jittered by up to half the gap.
+    std::vector<std::array<double, 3>> sites;
+    if (reg.lattice) {
+      const double s0 = 2 * r * (1 + reg.lattice_gap);
+      auto spacing = [&](int a, double want) {  // (count, spacing) along axis a
+        const double span = a_hi[a] - a_lo[a];
+        const bool spans_periodic = per[a] && reg.lo[a] <= lo[a] && reg.hi[a] >= lo[a] + len[a];
+        if (spans_periodic) {
+          const int m = std::max(1, static_cast<int>(std::floor(span / want)));
+          return std::pair{m, span / m};
+        }
+        return std::pair{static_cast<int>(std::floor(span / want)) + 1, want};
+      };
+      const auto [nx, sx] = spacing(0, s0);
+      const auto [ny, sy] = spacing(1, s0);
+      const auto [nz, sz] = spacing(2, s0 * std::sqrt(3.0) / 2);
+      const bool x_wraps = per[0] && reg.lo[0] <= lo[0] && reg.hi[0] >= lo[0] + len[0];
+      const bool y_wraps = per[1] && reg.lo[1] <= lo[1] && reg.hi[1] >= lo[1] + len[1];
+      for (int k = 0; k < nz; ++k)
+        for (int j = 0; j < ny; ++j)
+          for (int i = 0; i < nx; ++i) {
+            double x = a_lo[0] + (x_wraps ? 0.5 * sx : 0.0) + (i + 0.5 * (k % 2)) * sx;
+            if (!x_wraps && x > a_hi[0]) continue;
+            const double y = a_lo[1] + (y_wraps ? 0.5 * sy : 0.0) + j * sy;
+            const double z = a_lo[2] + k * sz;
+            sites.push_back({x, y, z});
+          }
+      std::shuffle(sites.begin(), sites.end(), rng);
+    }
+    std::uniform_real_distribution<double> jitter(-0.5 * reg.lattice_gap * r, 0.5 * reg.lattice_gap * r);
+    const std::int64_t budget =
+        reg.lattice ? static_cast<std::int64_t>(sites.size()) : reg.max_attempts_per_particle * reg.count;
     std::int64_t placed = 0, attempts = 0;
     while (placed < reg.count && attempts < budget) {
+      double c[3];
+      if (reg.lattice) {
+        const auto& site = sites[static_cast<std::size_t>(attempts)];
+        for (int a = 0; a < 3; ++a) c[a] = std::clamp(site[a] + jitter(rng), a_lo[a], a_hi[a]);
+      } else {
+        c[0] = ux(rng);
+        c[1] = uy(rng);
+        c[2] = uz(rng);
+      }
       ++attempts;
-      const double c[3] = {ux(rng), uy(rng), uz(rng)};
       const int ci[3] = {coord(c[0], 0), coord(c[1], 1), coord(c[2], 2)};
       bool free = true;
       for (int dz = -1; dz <= 1 && free; ++dz)
@@ -71,6 +116,10 @@ ParticleStore insert_particles(const Scene& scene) {
           static_cast<std::int32_t>(i));
       ++placed;
     }
+    if (placed < reg.count && reg.lattice)
+      throw SceneError(fmt::format("{}: insert[{}].count = {}: the lattice (spacing d (1 + {:g})) has room for {} "
+                                   "particles in this region; lower the count, the lattice_gap, or enlarge the region",
+                                   scene.source, k, reg.count, reg.lattice_gap, placed));
     if (placed < reg.count)
       throw SceneError(fmt::format(
           "{}: insert[{}].count = {}: placed only {} non-overlapping particles in {} attempts "

@@ -123,6 +123,36 @@ std::string vtp_particles(const ParticleStore& p) {
   return out;
 }
 
+std::string vti_cells(const int n[3], const double spacing[3], const std::vector<CellArray>& arrays) {
+  const std::size_t cells = static_cast<std::size_t>(n[0]) * n[1] * n[2];
+  Appender app;
+  std::string decl;
+  std::vector<double> packed;
+  for (const CellArray& a : arrays) {
+    const std::size_t nc = a.components.size();
+    packed.resize(nc * cells);
+    for (std::size_t c = 0; c < cells; ++c)
+      for (std::size_t k = 0; k < nc; ++k) packed[nc * c + k] = a.components[k][c];
+    const std::size_t off = app.add(packed.data(), packed.size());
+    decl += fmt::format(
+        "        <DataArray type=\"Float64\" Name=\"{}\" NumberOfComponents=\"{}\" format=\"appended\" offset=\"{}\"/>\n",
+        a.name, nc, off);
+  }
+  std::string out = fmt::format(
+      "<?xml version=\"1.0\"?>\n"
+      "<VTKFile type=\"ImageData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n"
+      "  <ImageData WholeExtent=\"0 {0} 0 {1} 0 {2}\" Origin=\"0 0 0\" Spacing=\"{3:.17g} {4:.17g} {5:.17g}\">\n"
+      "    <Piece Extent=\"0 {0} 0 {1} 0 {2}\">\n"
+      "      <CellData>\n{6}      </CellData>\n"
+      "    </Piece>\n"
+      "  </ImageData>\n"
+      "  <AppendedData encoding=\"raw\">\n_",
+      n[0], n[1], n[2], spacing[0], spacing[1], spacing[2], decl);
+  out += app.blob();
+  out += "\n  </AppendedData>\n</VTKFile>\n";
+  return out;
+}
+
 void PvdSeries::add(double time, const std::string& file, int part) {
   entries_.push_back({time, file, part});
   write();

@@ -22,6 +22,16 @@ void write_atomic(const std::filesystem::path& path, std::string_view bytes, boo
 // fields id, radius, velocity, omega, force; raw appended binary, UInt64 headers.
 std::string vtp_particles(const ParticleStore& p);
 
+// A cell field for vti_cells: 1 component (scalar) or 3 (vector), each a
+// pointer to nx*ny*nz values in x-fastest order.
+struct CellArray {
+  std::string name;
+  std::vector<const double*> components;
+};
+// VTK XML ImageData (.vti) of cell data on a uniform grid from the origin;
+// raw appended binary, UInt64 headers.
+std::string vti_cells(const int n[3], const double spacing[3], const std::vector<CellArray>& arrays);
+
 // ParaView collection of time steps (.pvd), rewritten whole at every frame.
 class PvdSeries {
  public:

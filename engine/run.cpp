@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 #include "engine/output.hpp"
 
@@ -28,9 +29,7 @@ std::int64_t steps_for(double interval, double dt) { return std::max<std::int64_
 
 nlohmann::json phases_json(const PhaseTimes& ph, double particle_steps) {
   nlohmann::json j = nlohmann::json::object();
-  const std::pair<const char*, double> rows[] = {{"neighbor", ph.neighbor}, {"contacts", ph.contacts},
-                                                 {"walls", ph.walls},       {"integration", ph.integration},
-                                                 {"output", ph.output},     {"other", ph.other}};
+  const auto rows = ph.rows();
   const double total = ph.total();
   for (const auto& [name, t] : rows)
     j[name] = {{"seconds", t},
@@ -59,6 +58,8 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   RunReport report;
   const auto t_setup = clock_type::now();
   DemSystem dem(scene);
+  std::unique_ptr<CoupledSystem> coupled;
+  if (scene.gas.enabled) coupled = std::make_unique<CoupledSystem>(dem, scene);
   report.setup_time = seconds_since(t_setup);
   dem.phase_times() = PhaseTimes{};  // the first build and forces are set-up, not the time loop
   report.particles = static_cast<std::int64_t>(dem.particles().size());
@@ -68,33 +69,105 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   const std::int64_t series_every = steps_for(scene.series_interval, dt);
   const std::int64_t frame_every = steps_for(scene.frame_interval, dt);
 
-  CsvSeries series(opt.out_dir / "series.csv",
-                   {"time", "step", "kinetic_energy", "rotational_energy", "potential_energy", "pair_contacts",
-                    "wall_contacts", "max_overlap_over_d", "max_speed", "momentum_x", "momentum_y", "momentum_z",
-                    "neighbor_builds", "wall_time"});
+  std::vector<std::string> columns = {"time", "step", "kinetic_energy", "rotational_energy", "potential_energy",
+                                      "pair_contacts", "wall_contacts", "max_overlap_over_d", "max_speed",
+                                      "momentum_x", "momentum_y", "momentum_z", "neighbor_builds", "wall_time"};
+  if (coupled)  // SPEC §5 signals: overall drop, axial ΔP between x = 1.0 and 1.04 m, radial ΔP at x = 1.0 m
+    for (const char* c : {"gas_on", "pressure_drop", "dp_axial_1.00_1.04", "dp_radial_1.00", "min_porosity",
+                          "simple_iterations", "gas_mass_flow"})
+      columns.emplace_back(c);
+  CsvSeries series(opt.out_dir / "series.csv", columns);
   PvdSeries pvd(opt.out_dir / "particles.pvd");
+  std::size_t frames_written = 0;
   std::filesystem::create_directories(opt.out_dir / "frames", ec);
   if (ec) throw IoError(fmt::format("cannot create {}: {}", (opt.out_dir / "frames").string(), ec.message()));
   // Frames of an earlier run into the same directory would sit beside this
   // run's series without being in its .pvd: remove them (only our own pattern).
   for (const auto& entry : std::filesystem::directory_iterator(opt.out_dir / "frames", ec)) {
     const std::string name = entry.path().filename().string();
-    if (name.rfind("particles_", 0) == 0 && entry.path().extension() == ".vtp") std::filesystem::remove(entry.path(), ec);
+    if ((name.rfind("particles_", 0) == 0 && entry.path().extension() == ".vtp") ||
+        (name.rfind("gas_", 0) == 0 && entry.path().extension() == ".vti"))
+      std::filesystem::remove(entry.path(), ec);
   }
 
   const auto t0 = clock_type::now();
+  // Full pressure P(x) at mid-height, linear between cell centres along x.
+  auto pressure_at_x = [&](double x, int k) {
+    const auto& lat = coupled->lattice();
+    const double h = lat.h[0];
+    const double f = x / h - 0.5;
+    const int i0 = static_cast<int>(std::floor(f));
+    const double w = f - i0;
+    // full_pressure accepts i shifted by whole periods (eq. 8)
+    return (1 - w) * coupled->pressure_at(i0, 0, k) + w * coupled->pressure_at(i0 + 1, 0, k);
+  };
   auto add_series_row = [&] {
     const DemSnapshot s = dem.snapshot();
-    series.add_row({dem.time(), static_cast<double>(dem.step_count()), s.kinetic_energy, s.rotational_energy,
-                    s.potential_energy, static_cast<double>(s.pair_contacts), static_cast<double>(s.wall_contacts),
-                    s.max_overlap_over_d, s.max_speed, s.momentum[0], s.momentum[1], s.momentum[2],
-                    static_cast<double>(dem.neighbor_builds()), seconds_since(t0)});
+    std::vector<double> row = {dem.time(), static_cast<double>(dem.step_count()), s.kinetic_energy,
+                               s.rotational_energy, s.potential_energy, static_cast<double>(s.pair_contacts),
+                               static_cast<double>(s.wall_contacts), s.max_overlap_over_d, s.max_speed,
+                               s.momentum[0], s.momentum[1], s.momentum[2],
+                               static_cast<double>(dem.neighbor_builds()), seconds_since(t0)};
+    if (coupled) {
+      const int nz = coupled->lattice().n[2];
+      const bool on = coupled->gas_on() && coupled->stats().gas_steps > 0;
+      row.insert(row.end(),
+                 {on ? 1.0 : 0.0, on ? coupled->pressure_drop() : 0.0,
+                  on ? pressure_at_x(1.0, nz / 2) - pressure_at_x(1.04, nz / 2) : 0.0,
+                  on ? pressure_at_x(1.0, 0) - pressure_at_x(1.0, nz - 1) : 0.0, coupled->stats().min_porosity,
+                  static_cast<double>(coupled->stats().last.iterations), coupled->stats().last.mass_flow});
+    }
+    series.add_row(row);
+  };
+  // Gas frame: ε, P (full, eq. 8), interstitial u, and the cell-averaged particle
+  // velocity (eq. 10, weighted by the particles' cell weights) as cell data.
+  std::vector<double> pfull, pvx, pvy, pvz, pw, zero_v;
+  auto write_gas_frame = [&](std::size_t frame) {
+    const CellLattice& lat = coupled->lattice();
+    const auto& st = coupled->gas().state();
+    const std::size_t nc = lat.cells();
+    pfull.resize(nc);
+    pvx.assign(nc, 0.0);
+    pvy.assign(nc, 0.0);
+    pvz.assign(nc, 0.0);
+    pw.assign(nc, 0.0);
+    for (int k = 0; k < lat.n[2]; ++k)
+      for (int j = 0; j < lat.n[1]; ++j)
+        for (int i = 0; i < lat.n[0]; ++i) pfull[lat.index(i, j, k)] = coupled->pressure_at(i, j, k);
+    const PorosityField& pf = coupled->porosity();
+    const ParticleStore& p = dem.particles();
+    if (pf.offsets.size() == p.size() + 1)
+      for (std::size_t q = 0; q < p.size(); ++q)
+        for (std::int32_t e = pf.offsets[q]; e < pf.offsets[q + 1]; ++e) {
+          const std::size_t c = static_cast<std::size_t>(pf.cell[e]);
+          pvx[c] += pf.weight[e] * p.vx[q];
+          pvy[c] += pf.weight[e] * p.vy[q];
+          pvz[c] += pf.weight[e] * p.vz[q];
+          pw[c] += pf.weight[e];
+        }
+    for (std::size_t c = 0; c < nc; ++c)
+      if (pw[c] > 0) {
+        pvx[c] /= pw[c];
+        pvy[c] /= pw[c];
+        pvz[c] /= pw[c];
+      }
+    if (st.v.size() != nc) zero_v.assign(nc, 0.0);  // 2D (ny = 1): the gas has no v
+    const double* v = st.v.size() == nc ? st.v.data() : zero_v.data();
+    const std::vector<CellArray> arrays = {{"porosity", {st.eps.data()}},
+                                           {"pressure", {pfull.data()}},
+                                           {"gas_velocity", {st.u.data(), v, st.w.data()}},
+                                           {"particle_velocity", {pvx.data(), pvy.data(), pvz.data()}}};
+    const std::string name = fmt::format("frames/gas_{:06d}.vti", frame);
+    write_atomic(opt.out_dir / name, vti_cells(lat.n, lat.h, arrays));
+    pvd.add(dem.time(), name, 1);
   };
   auto write_frame = [&] {
     if (!scene.write_frames) return;
-    const std::string name = fmt::format("frames/particles_{:06d}.vtp", pvd.size());
+    const std::size_t frame = frames_written++;
+    const std::string name = fmt::format("frames/particles_{:06d}.vtp", frame);
     write_atomic(opt.out_dir / name, vtp_particles(dem.particles()));
-    pvd.add(dem.time(), name);
+    pvd.add(dem.time(), name, 0);
+    if (coupled && coupled->stats().gas_steps > 0) write_gas_frame(frame);
   };
   auto write_summary = [&] {
     const double ps = static_cast<double>(report.steps) * static_cast<double>(report.particles);
@@ -132,6 +205,11 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     report.simulated_time = dem.time();
     report.wall_time = seconds_since(t0);
     report.phases = dem.phase_times();
+    if (coupled) {
+      report.phases.porosity = coupled->stats().seconds_porosity;
+      report.phases.drag = coupled->stats().seconds_drag;
+      report.phases.gas = coupled->stats().seconds_gas;
+    }
     const double ps = static_cast<double>(report.steps) * static_cast<double>(report.particles);
     report.ns_per_particle_step = ps > 0 ? 1e9 * report.wall_time / ps : 0.0;
     series.flush();
@@ -148,7 +226,8 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   auto last_progress = clock_type::now();
   try {
     while (dem.step_count() < total_steps) {
-      dem.step();
+      if (coupled) coupled->step();
+      else dem.step();
       const std::int64_t k = dem.step_count();
       const bool series_due = k % series_every == 0 || k == total_steps;
       const bool frame_due = k % frame_every == 0 || k == total_steps;

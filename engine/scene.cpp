@@ -450,6 +450,8 @@ Scene read_scene(toml::table& root, const std::string& source) {
       }
     }
     reg.count = r.integer(p + "count", std::nullopt, 1, 50'000'000);
+    reg.lattice = r.choice(p + "fill", "random", {"random", "lattice"}) == "lattice";
+    reg.lattice_gap = r.number(p + "lattice_gap", 0.02, Range{0, 1, true, false}, " (fraction of d)");
     reg.seed = static_cast<std::uint64_t>(r.integer(p + "seed", 1, 0, std::numeric_limits<std::int64_t>::max()));
     reg.max_attempts_per_particle = r.integer(p + "max_attempts_per_particle", 2000, 1, 1'000'000);
     s.inserts.push_back(reg);
@@ -495,6 +497,8 @@ Scene read_scene(toml::table& root, const std::string& source) {
     g.min_porosity = r.number("gas.min_porosity", 0.2, Range{0, 1, true, true});
     g.max_iterations = static_cast<int>(r.integer("gas.max_iterations", 200, 1, 100000));
     g.tolerance = r.number("gas.tolerance", 1e-6, Range{0, 1, true, true});
+    g.alpha_u = r.number("gas.alpha_u", 1.0, Range{0, 1, true, false});
+    g.alpha_p = r.number("gas.alpha_p", 1.0, Range{0, 1, true, false});
     if (g.enabled) {
       if (!s.periodic[0] || s.periodic[2])
         r.fail("gas.enabled = true needs domain.periodic = [true, *, false]: the gas solver is periodic along x "
@@ -547,7 +551,7 @@ Scene read_scene(toml::table& root, const std::string& source) {
       centre_volume *= extent;
     }
     const double phi = static_cast<double>(reg.count) * vp / centre_volume;
-    if (phi > 0.38)
+    if (!reg.lattice && phi > 0.38)
       r.fail(fmt::format("insert[{}].count = {} is {:.3f} particle volumes per volume reachable by the centres; random "
                          "insertion reaches at most 0.38 (allowed count <= {})",
                          k, reg.count, phi, static_cast<std::int64_t>(0.38 * centre_volume / vp)));

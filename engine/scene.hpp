@@ -28,6 +28,11 @@ struct InsertRegion {
   std::int64_t count = 0;
   std::uint64_t seed = 1;
   std::int64_t max_attempts_per_particle = 2000;
+  // "random": random sequential insertion (loose, up to φ ≈ 0.38);
+  // "lattice": a random choice of `count` sites of a triangular lattice in x–z
+  // stacked along y (dense, up to φ ≈ 0.55), jittered within the site gap.
+  bool lattice = false;
+  double lattice_gap = 0.02;  // site spacing = d (1 + gap)
 };
 
 // The gas phase and its coupling to the particles (SPEC §3–4). Off unless the
@@ -48,6 +53,8 @@ struct GasSpec {
   double min_porosity = 0.2;          // below this the run stops: the drag law is out of range
   int max_iterations = 200;           // SIMPLE iterations per gas step
   double tolerance = 1e-6;            // SIMPLE residual tolerance
+  double alpha_u = 1.0;               // momentum under-relaxation: 1 suits the paper's tiny Δt
+  double alpha_p = 1.0;               // pressure under-relaxation
 };
 
 struct Scene {
