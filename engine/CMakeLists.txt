@@ -14,6 +14,7 @@ add_library(slugflow_engine STATIC
   particles.cpp
   run.cpp
   scene.cpp
+  slug_diagnostics.cpp
 )
 target_include_directories(slugflow_engine PUBLIC ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(slugflow_engine PUBLIC slugflow_kernels slugflow_gas TBB::tbb tomlplusplus::tomlplusplus fmt::fmt Eigen3::Eigen

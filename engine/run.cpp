@@ -15,6 +15,7 @@
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 #include "engine/output.hpp"
+#include "engine/slug_diagnostics.hpp"
 
 namespace slugflow {
 
@@ -74,8 +75,15 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
                                       "momentum_x", "momentum_y", "momentum_z", "neighbor_builds", "wall_time"};
   if (coupled)  // SPEC §5 signals: overall drop, axial ΔP between x = 1.0 and 1.04 m, radial ΔP at x = 1.0 m
     for (const char* c : {"gas_on", "pressure_drop", "dp_axial_1.00_1.04", "dp_radial_1.00", "min_porosity",
-                          "simple_iterations", "gas_mass_flow"})
+                          "simple_iterations", "gas_mass_flow", "slugs", "slug_front", "slug_tail", "slug_length",
+                          "slug_concentration", "slug_front_unwrapped", "slug_velocity",
+                          "slug_mean_particle_velocity", "solid_flowrate_1.00"})
       columns.emplace_back(c);
+  // Slugs by the paper's rule on the gas columns' cross-sections (SPEC §5).
+  std::unique_ptr<SlugTracker> slugs;
+  if (coupled)
+    slugs = std::make_unique<SlugTracker>(scene.domain_length[0], scene.domain_length[1] * scene.domain_length[2],
+                                          scene.gas.cells[0], 0.4, 1.0);
   CsvSeries series(opt.out_dir / "series.csv", columns);
   PvdSeries pvd(opt.out_dir / "particles.pvd");
   std::size_t frames_written = 0;
@@ -116,6 +124,12 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
                   on ? pressure_at_x(1.0, nz / 2) - pressure_at_x(1.04, nz / 2) : 0.0,
                   on ? pressure_at_x(1.0, 0) - pressure_at_x(1.0, nz - 1) : 0.0, coupled->stats().min_porosity,
                   static_cast<double>(coupled->stats().last.iterations), coupled->stats().last.mass_flow});
+      const SlugSample ss = slugs->sample(dem.particles(), dem.time());
+      const Slug none{};
+      const Slug& big = ss.slugs.empty() ? none : ss.slugs[0];
+      row.insert(row.end(), {static_cast<double>(ss.slugs.size()), big.front, big.tail, big.length,
+                             big.concentration, ss.front_unwrapped, ss.slug_velocity, big.mean_particle_velocity,
+                             ss.solid_flowrate});
     }
     series.add_row(row);
   };
