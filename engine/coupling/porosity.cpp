@@ -1,8 +1,12 @@
 #include "engine/coupling/porosity.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <numeric>
 
 #include "engine/analysis.hpp"
 
@@ -35,10 +39,12 @@ double measuring_volume(const CellLattice& g, int i, int j, int k, double radius
   return v;
 }
 
+// Positions are wrapped at every neighbour build and drift less than skin/2
+// between builds, so |d| < 1.5 L and one compare-and-shift is the minimum image.
 double min_image(const CellLattice& g, int a, double d) {
   if (!g.periodic[a]) return d;
   const double len = g.n[a] * g.h[a];
-  return d - len * std::round(d / len);
+  return d > 0.5 * len ? d - len : (d < -0.5 * len ? d + len : d);
 }
 
 }  // namespace
@@ -74,11 +80,11 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     for (int k = 0; k < g.n[2]; ++k)
       for (int j = 0; j < g.n[1]; ++j)
         for (int i = 0; i < g.n[0]; ++i) out.measuring_volume[g.index(i, j, k)] = measuring_volume(g, i, j, k, rm);
-    for (std::size_t q = 0; q < p.size(); ++q) {
+    // Calls emit(cell, lens volume) for every measuring sphere particle q meets.
+    auto visit = [&](std::size_t q, auto&& emit) {
       const double pos[3] = {p.x[q], p.y[q], p.z[q]};
       const double reach = rm + p.radius[q];
-      // cell index range whose centres can lie within `reach`
-      int lo[3], hi[3];
+      int lo[3], hi[3];  // cell index range whose centres can lie within `reach`
       for (int a = 0; a < 3; ++a) {
         lo[a] = static_cast<int>(std::floor((pos[a] - reach - g.lo[a]) / g.h[a] - 0.5));
         hi[a] = static_cast<int>(std::ceil((pos[a] + reach - g.lo[a]) / g.h[a] - 0.5));
@@ -90,8 +96,6 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
           hi[a] = g.n[a] - 1;
         }
       }
-      const std::size_t first = out.cell.size();
-      double total = 0;
       for (int k = lo[2]; k <= hi[2]; ++k)
         for (int j = lo[1]; j <= hi[1]; ++j)
           for (int i = lo[0]; i <= hi[0]; ++i) {
@@ -104,32 +108,55 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
               d2 += d * d;
             }
             const double vol = sphere_intersection_volume(rm, p.radius[q], std::sqrt(d2));
-            if (vol <= 0) continue;
-            const std::size_t cell = g.index(c[0], c[1], c[2]);
-            out.solid_volume[cell] += vol;
-            out.cell.push_back(static_cast<std::int32_t>(cell));
-            out.weight.push_back(vol);
-            total += vol;
+            if (vol > 0) emit(g.index(c[0], c[1], c[2]), vol);
           }
-      // Normalise the force weights. The measuring spheres do not cover the
-      // domain: in the paper's channel (spheres of 6 mm radius on a 10 x 7.1 mm
-      // lattice, centred in a 13 mm thickness) a particle near y = 0 can miss
-      // all of them. Its volume is then absent from ε, as in eq. 6, but its
-      // force must still reach the gas: it goes whole to the cell holding its
-      // centre (the centroid rule).
-      if (total > 0) {
-        for (std::size_t e = first; e < out.cell.size(); ++e) out.weight[e] /= total;
-      } else {
-        int idx[3];
-        for (int a = 0; a < 3; ++a) {
-          const int c = static_cast<int>(std::floor((pos[a] - g.lo[a]) / g.h[a]));
-          idx[a] = g.periodic[a] ? ((c % g.n[a]) + g.n[a]) % g.n[a] : std::clamp(c, 0, g.n[a] - 1);
-        }
-        out.cell.push_back(static_cast<std::int32_t>(g.index(idx[0], idx[1], idx[2])));
-        out.weight.push_back(1.0);
+    };
+    // Two parallel passes (count, fill) build the CSR in particle order, so the
+    // result does not depend on the thread count; the solid volumes are then
+    // summed serially in that order (cheap beside the lens evaluations).
+    const std::size_t n = p.size();
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
+      for (std::size_t q = r.begin(); q != r.end(); ++q) {
+        std::int32_t count = 0;
+        visit(q, [&](std::size_t, double) { ++count; });
+        out.offsets[q + 1] = std::max<std::int32_t>(count, 1);  // 1: the centroid fallback below
       }
-      out.offsets[q + 1] = static_cast<std::int32_t>(out.cell.size());
-    }
+    });
+    std::partial_sum(out.offsets.begin(), out.offsets.end(), out.offsets.begin());
+    out.cell.resize(static_cast<std::size_t>(out.offsets[n]));
+    out.weight.resize(out.cell.size());
+    out.lens.resize(out.cell.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
+      for (std::size_t q = r.begin(); q != r.end(); ++q) {
+        std::int32_t e = out.offsets[q];
+        double total = 0;
+        visit(q, [&](std::size_t cell, double vol) {
+          out.cell[e] = static_cast<std::int32_t>(cell);
+          out.lens[e++] = vol;
+          total += vol;
+        });
+        // Normalise the force weights. The measuring spheres do not cover the
+        // domain: in the paper's channel (spheres of 6 mm radius on a 10 x 7.1 mm
+        // lattice, centred in a 13 mm thickness) a particle near y = 0 can miss
+        // all of them. Its volume is then absent from ε, as in eq. 6, but its
+        // force must still reach the gas: it goes whole to the cell holding its
+        // centre (the centroid rule).
+        if (total > 0) {
+          for (std::int32_t k = out.offsets[q]; k < out.offsets[q + 1]; ++k) out.weight[k] = out.lens[k] / total;
+        } else {
+          const double pos[3] = {p.x[q], p.y[q], p.z[q]};
+          int idx[3];
+          for (int a = 0; a < 3; ++a) {
+            const int c = static_cast<int>(std::floor((pos[a] - g.lo[a]) / g.h[a]));
+            idx[a] = g.periodic[a] ? ((c % g.n[a]) + g.n[a]) % g.n[a] : std::clamp(c, 0, g.n[a] - 1);
+          }
+          out.cell[e] = static_cast<std::int32_t>(g.index(idx[0], idx[1], idx[2]));
+          out.lens[e] = 0.0;
+          out.weight[e] = 1.0;
+        }
+      }
+    });
+    for (std::size_t e = 0; e < out.cell.size(); ++e) out.solid_volume[static_cast<std::size_t>(out.cell[e])] += out.lens[e];
   }
   for (std::size_t c = 0; c < nc; ++c) out.porosity[c] = 1.0 - out.solid_volume[c] / out.measuring_volume[c];
 }

@@ -48,6 +48,7 @@ struct PorosityField {
   std::vector<std::int32_t> offsets;        // per particle, size N + 1
   std::vector<std::int32_t> cell;           // cell of each weight
   std::vector<double> weight;               // normalised w_ic, Σ_c w_ic = 1 per particle
+  std::vector<double> lens;                 // a_i V_p,i per weight [m³] (0 for the centroid fallback)
 };
 
 struct PorosityOptions {
@@ -55,7 +56,7 @@ struct PorosityOptions {
   double sphere_diameter = 0.012;  // 3 d
 };
 
-// Fills `out` (reusing its storage). Serial in particle order: deterministic.
+// Fills `out` (reusing its storage). Parallel; the result is thread-count independent.
 void compute_porosity(const ParticleStore& p, const CellLattice& grid, const PorosityOptions& opt, PorosityField& out);
 
 // Spreads per-particle forces onto cells as a volumetric force density
