@@ -320,6 +320,35 @@ void GasSolver::deferred_quick(int m) {
   }
 }
 
+// The part of the Rhie–Chow flux of an interior face (L low, H high, face fi)
+// that does not depend on the current cell velocities: the pressure bracket and
+// the history terms,
+//   F_f = ρ A ½(ε_L u_L + ε_H u_H) + offset_f.
+// Shared by rhie_chow_fluxes() and the periodic flowrate predictor, so that the
+// predictor targets the very flux through x = 0 that the pressure correction
+// then holds at ṁ (see flowrate_predictor()).
+double GasSolver::face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const {
+  const double rho = prm_.rho, A = g_.area(d), h = g_.h()[d];
+  const std::vector<double>& dc = dcoef_[d];
+  const std::vector<double>& gp = gradp_[d];
+  const double ed = 0.5 * (s_.eps[L] * dc[L] + s_.eps[H] * dc[H]);
+  double F = -rho * A * ed * ((s_.p[H] - s_.p[L]) / h - 0.5 * (gp[L] + gp[H]));
+  if (prm_.rhie_chow_history) {
+    // Relaxation (Majumdar 1988) and time-step (Choi 1999) consistent
+    // face flux: the cell equation contains (1−α) u^{k−1} and
+    // (a0/aR) u^n; at the face their interpolated values are replaced
+    // by the face's own previous values (F^{k−1}, F^n). At a steady
+    // state the flux then depends on neither α nor dt.
+    const std::vector<double>& v0 = d == 0 ? s_.u_old : d == 1 ? s_.v_old : s_.w_old;
+    const std::vector<double>& vk = start_[d];
+    const double c0 = 0.5 * (ratio0_[d][L] + ratio0_[d][H]);
+    const double Fbar_n = rho * A * 0.5 * (s_.eps_old[L] * v0[L] + s_.eps_old[H] * v0[H]);
+    const double Fbar_k = rho * A * 0.5 * (s_.eps[L] * vk[L] + s_.eps[H] * vk[H]);
+    F += c0 * (flux_n_[d][fi] - Fbar_n) + (1.0 - prm_.alpha_u) * (s_.flux[d][fi] - Fbar_k);
+  }
+  return F;
+}
+
 // Rhie–Chow (momentum-interpolated) face flux between L and H. The cell
 // momentum equation reads u_P = Ĥ_P − d_P (∂p/∂x)_P, d = Vκ/a_P; multiplied by
 // ε it gives the superficial velocity. Interpolating ε u linearly and replacing
@@ -356,22 +385,7 @@ void GasSolver::rhie_chow_fluxes() {
               if (s == 0) continue;  // each interior face once, from its low cell (wrap: from nx−1)
               const std::size_t L = c, H = sd.nb;
               const double ed = 0.5 * (s_.eps[L] * dc[L] + s_.eps[H] * dc[H]);
-              const double sup = 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]) -
-                                 ed * ((s_.p[H] - s_.p[L]) / h[d] - 0.5 * (gp[L] + gp[H]));
-              double F = rho * A * sup;
-              if (prm_.rhie_chow_history) {
-                // Relaxation (Majumdar 1988) and time-step (Choi 1999) consistent
-                // face flux: the cell equation contains (1−α) u^{k−1} and
-                // (a0/aR) u^n; at the face their interpolated values are replaced
-                // by the face's own previous values (F^{k−1}, F^n). At a steady
-                // state the flux then depends on neither α nor dt.
-                const std::vector<double>& v0 = d == 0 ? s_.u_old : d == 1 ? s_.v_old : s_.w_old;
-                const std::vector<double>& vk = start_[d];
-                const double c0 = 0.5 * (ratio0_[d][L] + ratio0_[d][H]);
-                const double Fbar_n = rho * A * 0.5 * (s_.eps_old[L] * v0[L] + s_.eps_old[H] * v0[H]);
-                const double Fbar_k = rho * A * 0.5 * (s_.eps[L] * vk[L] + s_.eps[H] * vk[H]);
-                F += c0 * (flux_n_[d][fi] - Fbar_n) + (1.0 - prm_.alpha_u) * (s_.flux[d][fi] - Fbar_k);
-              }
+              const double F = rho * A * 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]) + face_flux_offset(d, L, H, fi);
               const double coefp = rho * A * ed / h[d];
               s_.flux[d][fi] = F;
               pcoef_[d][fi] = coefp;
@@ -608,15 +622,18 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   return st;
 }
 
-// Flowrate through the x = 0 plane estimated from cell velocities,
-// Σ ρ A ½(ε u_{nx−1} + ε u_0) (the pressure correction makes it exact later).
-double GasSolver::predict_flowrate(std::span<const double> vel) const {
+// Flowrate through the x = 0 plane (the faces between i = nx−1 and i = 0) of
+// the cell velocities vel: Σ ρ A ½(ε_L u_L + ε_H u_H), plus, with rhie_chow,
+// the velocity-independent part of the Rhie–Chow flux (face_flux_offset), i.e.
+// exactly the flux rhie_chow_fluxes() will put on those faces.
+double GasSolver::predict_flowrate(std::span<const double> vel, bool rhie_chow) const {
   double q = 0.0;
   const double A = g_.area(0);
   for (int k = 0; k < g_.nz; ++k)
     for (int j = 0; j < g_.ny; ++j) {
       const std::size_t L = g_.index(g_.nx - 1, j, k), H = g_.index(0, j, k);
       q += prm_.rho * A * 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]);
+      if (rhie_chow) q += face_flux_offset(0, L, H, face_index(0, g_.nx, j, k));
     }
   return q;
 }
@@ -629,6 +646,21 @@ double GasSolver::predict_flowrate(std::span<const double> vel) const {
 // corrected only through the local d = Vκ/a_P of the pressure correction, which
 // underestimates the response of a diffusion-dominated profile by a large
 // factor and makes G converge over hundreds of iterations.
+//
+// The flowrate targeted here must be the one the pressure correction holds at
+// ṁ: the Rhie–Chow flux through the x = 0 faces, not the plain interpolation
+// of ε u. The two differ by the pressure bracket and the history terms
+// c0 (F^n − F̄^n) + (1 − α_u)(F^{k−1} − F̄^{k−1}) of those faces; with a time
+// term that dominates (c0 ≈ 1 at the paper's dt) and a porosity that changes
+// every step, F^n − F̄^n accumulates from step to step. Targeting the
+// interpolation left a fixed point in which the predictor moved G by δG every
+// iteration and the correction moved it back by G' ≈ −δG (velocities unchanged,
+// momentum residual ~1e-15) while the different shapes of u_G and d G' left a
+// mass imbalance that never decreased and grew with the step count (coupled
+// slug run: the x = 0 flux after the predictor off by 2.7e-4 ρ U A after 15
+// steps, growing by 1.7e-5 per step; mass residual stuck at 1.05e-6).
+// Q(u* + δG u_G) = Q(u*) + δG Q_interp(u_G), since the offset does not depend
+// on the current velocities.
 int GasSolver::flowrate_predictor() {
   const std::size_t n = g_.cells();
   const double V = g_.volume();
@@ -637,9 +669,9 @@ int GasSolver::flowrate_predictor() {
     ug_[c] = 0.0;
   }
   const SolveStats st = sip_mom_.solve(b0_, ug_, prm_.momentum_solve);
-  const double qg = predict_flowrate(ug_);
+  const double qg = predict_flowrate(ug_, false);
   if (!(std::abs(qg) > 0.0)) return st.iterations;
-  const double dG = (prm_.mass_flow - predict_flowrate(s_.u)) / qg;
+  const double dG = (prm_.mass_flow - predict_flowrate(s_.u, true)) / qg;
   for (std::size_t c = 0; c < n; ++c) s_.u[c] += dG * ug_[c];
   s_.mean_pressure_gradient += dG;
   return st.iterations;

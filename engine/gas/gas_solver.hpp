@@ -121,11 +121,12 @@ class GasSolver {
   void cell_gradient(const std::vector<double>& p, bool correction, std::array<std::vector<double>, 3>& gp) const;
   void assemble_momentum(int m, double dt, const ForceField& fpf);
   void deferred_quick(int m);
+  [[nodiscard]] double face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const;
   void rhie_chow_fluxes();
   void assemble_pressure_correction(double dt);
   double solve_pressure_correction();  // returns G'
   void correct(double Gp);
-  double predict_flowrate(std::span<const double> vel) const;
+  double predict_flowrate(std::span<const double> vel, bool rhie_chow) const;
   int flowrate_predictor();
 
   Grid g_;

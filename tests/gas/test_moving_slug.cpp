@@ -1,0 +1,203 @@
+// The gas solver as the CFD-DEM coupling drives it (engine/coupling/coupled.cpp):
+// the paper's 180×1×7 periodic channel, dt = 2.5e-6 s, α_u = α_p = 1, the
+// flowrate of U_s = 2.09 m/s held exactly, a porosity that changes every step
+// while Σ ε V stays constant, and an explicit particle–fluid force lagged by one
+// step (the coupling spreads the particles' drag, computed from the previous gas
+// velocity). Here the porosity is a porous slug translating along the channel
+// over a settled layer; the force is a linear drag β(ε)(u − v_s).
+//
+// Regression: before the flowrate predictor targeted the Rhie–Chow flux through
+// x = 0 (the flux the pressure correction holds at ṁ), the predictor and the
+// correction moved G back and forth by the same amount every SIMPLE iteration and
+// left a mass residual that never decreased and grew with the step count; the
+// coupled slug run stopped at step 15 (tolerance 1e-6, residual 1.05e-6). The
+// slug's rear end sits in cell 0, so the x = 0 faces carry a Rhie–Chow pressure
+// bracket and history terms; before the fix both tests below failed at step 0
+// (200 iterations, mass residual stuck at 3.4e-5 explicit / 5.5e-4 implicit,
+// momentum residual 4e-15). A slug away from the wrap did not show it.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "engine/gas/gas_solver.hpp"
+
+using namespace slugflow::gas;
+
+namespace {
+
+std::string sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4e", v);
+  return b;
+}
+
+constexpr double kRho = 1.205, kMu = 1.0e-5;  // SPEC §1 table
+constexpr double kLa = 1.8, kLth = 0.013, kH = 0.05;
+constexpr double kUs = 2.09;     // superficial gas velocity [m/s]
+constexpr double kDt = 2.5e-6;   // the paper's time step [s]
+constexpr double kEpsLayer = 0.5, kEpsSlug = 0.45, kSlugLength = 0.8;
+
+// Overlap length of the cell [a, a + h) with the periodic interval
+// [c − L/2, c + L/2] (period P).
+double periodic_overlap(double a, double h, double c, double L, double P) {
+  double lo = std::fmod(c - 0.5 * L, P);
+  if (lo < 0) lo += P;
+  double s = 0.0;
+  for (int m = -1; m <= 1; ++m) {  // the interval and its images
+    const double l = lo + m * P, r = l + L;
+    s += std::max(0.0, std::min(a + h, r) - std::max(a, l));
+  }
+  return s;
+}
+
+// Settled layer (ε = 0.5 in the two lowest cell rows) and, above it, a slug of
+// ε = 0.45 and length 0.8 m centred at x_s. Cells cut by the slug ends get the
+// volume-weighted porosity, so Σ ε V does not depend on x_s (to round-off): the
+// slug moves smoothly and ε changes a little in the end cells at every step.
+void slug_porosity(const Grid& g, double x_s, std::vector<double>& eps) {
+  const double h = g.dx();
+  for (int k = 0; k < g.nz; ++k)
+    for (int i = 0; i < g.nx; ++i) {
+      double e = kEpsLayer;
+      if (k >= 2) {
+        const double frac = periodic_overlap(i * h, h, x_s, kSlugLength, g.lx) / h;
+        e = 1.0 - (1.0 - kEpsSlug) * frac;
+      }
+      eps[g.index(i, 0, k)] = e;
+    }
+}
+
+// β = 2000 (1 − ε)/ε kg/(m³ s): Darcy-like, ~9 kPa over the slug at 2.09 m/s.
+double beta(double e) { return 2000.0 * (1.0 - e) / e; }
+
+struct RunResult {
+  int steps = 0;
+  int max_iterations = 0;
+  double mean_iterations = 0;
+  double worst_cell_imbalance = 0;  // / ṁ
+  double worst_flow_error = 0;      // |flow through any x-plane − ṁ(+storage)| / ṁ
+  double worst_mass_residual = 0;
+  double pressure_drop = 0;
+};
+
+// Drive the solver for n steps; the slug moves at v_s. implicit: the drag as
+// the solver's implicit β u (ForceField::drag_coefficient) plus the explicit
+// −β v_s; otherwise all explicit, β (u^n − v_s) from the previous step's
+// velocity, as the coupling does.
+RunResult drive(int n, double v_s, bool implicit, double X_S0) {
+  const Grid g{180, 1, 7, kLa, kLth, kH};
+  GasParams prm;
+  prm.rho = kRho;
+  prm.mu = kMu;
+  prm.mass_flow = kRho * kUs * kLth * kH;
+  prm.velocity_scale = kUs;
+  prm.alpha_u = prm.alpha_p = 1.0;
+  prm.tolerance = 1e-6;  // the coupling's default gas.tolerance
+  prm.max_iterations = 200;
+  GasSolver s(g, Boundaries::periodic_channel(), prm);
+  const std::size_t nc = g.cells();
+  std::vector<double> eps(nc), fx(nc, 0.0), b(nc, 0.0);
+  double x_s = X_S0;
+  slug_porosity(g, x_s, eps);
+  // The coupling's start: ε⁰ = ε, u = U_s/ε, fluxes interpolated.
+  GasState& st = s.state();
+  for (std::size_t c = 0; c < nc; ++c) {
+    st.eps[c] = st.eps_old[c] = eps[c];
+    st.u[c] = st.u_old[c] = kUs / eps[c];
+  }
+  s.reset_fluxes();
+  double vol0 = 0;
+  for (double e : eps) vol0 += e;
+  RunResult r;
+  long total_it = 0;
+  for (int step = 0; step < n; ++step) {
+    x_s += v_s * kDt;
+    slug_porosity(g, x_s, eps);
+    double vol = 0;
+    for (double e : eps) vol += e;
+    EXPECT_NEAR(vol, vol0, 1e-12 * vol0) << "test set-up: Σ ε V must be conserved";
+    for (std::size_t c = 0; c < nc; ++c) {
+      const double bt = beta(eps[c]);
+      if (implicit) {
+        b[c] = bt;
+        fx[c] = -bt * v_s;
+      } else {
+        fx[c] = bt * (st.u[c] - v_s);
+      }
+    }
+    const ForceField F = implicit ? ForceField{fx, {}, {}, b} : ForceField{fx, {}, {}, {}};
+    const SimpleStats ss = s.step(kDt, eps, F);
+    EXPECT_TRUE(ss.converged) << "step " << step << ": " << ss.iterations << " iterations, mass residual "
+                              << ss.mass_residual << ", momentum residual " << ss.momentum_residual;
+    if (!ss.converged) return r;
+    r.steps = step + 1;
+    total_it += ss.iterations;
+    r.max_iterations = std::max(r.max_iterations, ss.iterations);
+    r.worst_mass_residual = std::max(r.worst_mass_residual, ss.mass_residual);
+    r.pressure_drop = ss.pressure_drop;
+    for (std::size_t c = 0; c < nc; ++c)
+      r.worst_cell_imbalance = std::max(r.worst_cell_imbalance, std::abs(s.continuity_imbalance(c)) / prm.mass_flow);
+    // The flow through x = 0 is ṁ; through plane i it differs by the storage
+    // Σ_{cells left of i} ρ (ε − ε⁰) V/dt (the slug ends fill and empty).
+    double storage = 0;
+    for (int i = 0; i <= g.nx; ++i) {
+      const double q = s.flow_through_x_plane(i);
+      r.worst_flow_error = std::max(r.worst_flow_error, std::abs(q + storage - prm.mass_flow) / prm.mass_flow);
+      if (i < g.nx)
+        for (int k = 0; k < g.nz; ++k) {
+          const std::size_t c = g.index(i, 0, k);
+          storage += kRho * (st.eps[c] - st.eps_old[c]) * g.volume() / kDt;
+        }
+    }
+  }
+  r.mean_iterations = static_cast<double>(total_it) / std::max(r.steps, 1);
+  return r;
+}
+
+}  // namespace
+
+// 400 steps (1 ms) with the slug moving at 1 m/s (ε of the end cells changes by
+// 2.5e-4 × 0.55 per step), centred at 0.405 m: rear end in cell 0, at the wrap.
+// Drag explicit and lagged as in the coupling. Every step must converge to 1e-6
+// in at most 10 SIMPLE iterations (measured: mean 3.98, max 5; implicit drag
+// 3.01, max 5); per-cell continuity after the step to 1e-10 ṁ (measured 4e-17; the
+// correction is solved to 1e-10 of an imbalance SIMPLE has reduced below 1e-6);
+// the flow through x = 0 equals ṁ to 1e-12, through every other plane ṁ minus
+// the storage upstream of it to 1e-10.
+TEST(MovingSlug, PaperTimeStepConvergesEveryStepExplicitDrag) {
+  const RunResult r = drive(400, 1.0, false, 0.405);
+  ASSERT_EQ(r.steps, 400);
+  EXPECT_LE(r.max_iterations, 10);
+  EXPECT_LT(r.worst_cell_imbalance, 1e-10);
+  EXPECT_LT(r.worst_flow_error, 1e-10);
+  EXPECT_GT(r.pressure_drop, 0.0);
+  RecordProperty("mean_simple_iterations", sci(r.mean_iterations));
+  RecordProperty("max_simple_iterations", r.max_iterations);
+  RecordProperty("worst_cell_imbalance_over_mdot", sci(r.worst_cell_imbalance));
+  RecordProperty("worst_plane_flow_error", sci(r.worst_flow_error));
+  RecordProperty("pressure_drop_Pa", sci(r.pressure_drop));
+  std::printf("explicit drag: %d steps, SIMPLE iterations mean %.2f max %d, worst mass residual %.3g, "
+              "cell imbalance %.3g mdot, plane flow error %.3g, drop %.1f Pa\n",
+              r.steps, r.mean_iterations, r.max_iterations, r.worst_mass_residual, r.worst_cell_imbalance,
+              r.worst_flow_error, r.pressure_drop);
+}
+
+// The same with the drag implicit (β u in the matrix, −β v_s explicit).
+TEST(MovingSlug, PaperTimeStepConvergesEveryStepImplicitDrag) {
+  const RunResult r = drive(400, 1.0, true, 0.405);
+  ASSERT_EQ(r.steps, 400);
+  EXPECT_LE(r.max_iterations, 10);
+  EXPECT_LT(r.worst_cell_imbalance, 1e-10);
+  EXPECT_LT(r.worst_flow_error, 1e-10);
+  EXPECT_GT(r.pressure_drop, 0.0);
+  RecordProperty("mean_simple_iterations", sci(r.mean_iterations));
+  RecordProperty("max_simple_iterations", r.max_iterations);
+  std::printf("implicit drag: %d steps, SIMPLE iterations mean %.2f max %d, worst mass residual %.3g, "
+              "cell imbalance %.3g mdot, plane flow error %.3g, drop %.1f Pa\n",
+              r.steps, r.mean_iterations, r.max_iterations, r.worst_mass_residual, r.worst_cell_imbalance,
+              r.worst_flow_error, r.pressure_drop);
+}
