@@ -1,11 +1,13 @@
 add_executable(bench_dem bench_dem.cpp)
 target_link_libraries(bench_dem PRIVATE slugflow_engine benchmark::benchmark)
+add_executable(bench_kernels bench_kernels.cpp)
+target_link_libraries(bench_kernels PRIVATE slugflow_engine benchmark::benchmark)
 add_subdirectory(gas)
 
 # A short smoke run of the benchmarks in the test suite (CI): small pile, few
 # iterations. The full sweep: bench/run_benchmarks.sh.
 if(SLUGFLOW_BUILD_TESTS)
   add_test(NAME bench_dem_smoke
-           COMMAND bench_dem --benchmark_filter=BM_DemStep_SettledPile/1222/2 --benchmark_min_time=0.05)
+           COMMAND bench_dem --benchmark_filter=BM_DemStep_SettledPile/1222/2/1 --benchmark_min_time=0.05)
   set_tests_properties(bench_dem_smoke PROPERTIES LABELS "bench;smoke" TIMEOUT 300)
 endif()

@@ -14,9 +14,9 @@
 // Instead, per block of the range:
 //   1. distance pass, over each particle's contiguous list entries W at a time:
 //      gather x, y, z, R of the partners, minimum image, test; zero the history
-//      of the entries that are apart (contiguous, masked by select); append the
-//      touching entries (entry k, partner j, d, |d|², R_j) and i's own fields to
-//      a small buffer (~40 kB, L1/L2 resident);
+//      of the entries that are apart (masked store); append the touching
+//      entries (entry k, partner j, d, |d|², R_j; a compress/permute store) and
+//      i's own fields (broadcast stores) to a small buffer (~40 kB for AVX-512);
 //   2. law pass, when the buffer is full and at the end: the laws over the
 //      buffer W contacts at a time, every lane a contact (only the last batch
 //      has a masked tail: its idle lanes repeat the last contact, whose values
@@ -26,12 +26,32 @@
 //      0, exactly as the scalar loop does, so the result depends neither on
 //      the lane a contact lands in nor on how [begin, end) is split.
 //
+// Measured (1222-particle settled pile, 13.1 list entries and 4.63 contacts per
+// particle, Mindlin + rolling, 1 thread, best of 1500 calls on this noisy 2-core
+// EPYC; bench/bench_kernels.cpp gives the medians): scalar 212 ns/particle;
+// AVX-512 109 ns, of which the distance pass 42 ns (~11 cycles per listed
+// pair) and the law pass ~66 ns (~14 ns, ~50 cycles per contact); AVX2 137 ns
+// (distance pass 71 ns). The law pass is bound by the divider: ~8 sqrt and ~9
+// divisions per contact, which Zen 4 executes 256 bits at a time, so AVX-512
+// gains over AVX2 mostly in the gathers and the distance pass. Evaluating the
+// laws over i's own entries instead (no compaction) would run the law pass on
+// ~2 batches per particle instead of 0.58 (AVX-512), ~3.4x its cost: slower
+// than the scalar loop, so it was not kept.
+//
 // Determinism: every lane computes a pure function of its own contact, and the
 // per-particle sums run in list order, so the result is bitwise identical for
 // any split of the range (any thread count). It differs from the scalar
 // reference only by rounding (FMA contraction and the order the compiler picks
 // inside an expression), ~1e-16 relative.
+// GCC 12's AVX-512 intrinsics (_mm512_sqrt_pd, _mm512_i64gather_pd, ...) start
+// from _mm512_undefined_*(), which -Wmaybe-uninitialized reports at every use.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
 #include <xsimd/xsimd.hpp>
+#pragma GCC diagnostic pop
 
 #include <bit>
 #include <cstddef>
@@ -44,6 +64,22 @@
 #include "kernels/particle_view.hpp"
 
 namespace slugflow {
+
+// A true fused multiply-add on a batch, so dot() rounds as it does for double
+// (kernels/vec3.hpp).
+template <class Arch>
+struct FusedMultiplyAdd<xsimd::batch<double, Arch>> {
+  using B = xsimd::batch<double, Arch>;
+  static B apply(const B& a, const B& b, const B& c) {
+#if XSIMD_WITH_AVX512F
+    if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) return _mm512_fmadd_pd(a, b, c);
+#endif
+#if XSIMD_WITH_AVX && defined(__FMA__)
+    if constexpr (std::is_base_of_v<xsimd::avx, Arch>) return _mm256_fmadd_pd(a, b, c);
+#endif
+    return xsimd::fma(a, b, c);
+  }
+};
 
 namespace simd_detail {
 
@@ -71,12 +107,44 @@ inline unsigned lane_bits(const Mask<Arch>& m) {
   return bits;
 }
 
+// src[index] lane by lane with the hardware gather (xsimd 8.1's batch::gather
+// passes two template arguments to its kernel, which drops the AVX2/AVX-512
+// overloads and falls back to W scalar loads).
+template <class Arch>
+inline Batch<Arch> gather(const double* src, const IndexBatch<Arch>& index) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)  // (the masked form: no _mm512_undefined_pd, see above)
+    return _mm512_mask_i64gather_pd(_mm512_setzero_pd(), 0xFF, index, src, sizeof(double));
+#endif
+#if XSIMD_WITH_AVX2
+  if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) return _mm256_i64gather_pd(src, index, sizeof(double));
+#endif
+  return Batch<Arch>::gather(src, index);
+}
+
+// dst[index] = v lane by lane; equal indices must carry equal values.
+template <class Arch>
+inline void scatter(const Batch<Arch>& v, double* dst, const IndexBatch<Arch>& index) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
+    _mm512_i64scatter_pd(dst, index, v, sizeof(double));
+    return;
+  }
+#endif
+  constexpr std::size_t W = Batch<Arch>::size;
+  alignas(64) double value[W];
+  alignas(64) std::int64_t at[W];
+  v.store_aligned(value);
+  index.store_aligned(at);
+  for (std::size_t l = 0; l < W; ++l) dst[at[l]] = value[l];
+}
+
 // W consecutive int32 list entries widened to the int64 lanes a double gather takes.
 template <class Arch>
 inline IndexBatch<Arch> load_indices(const std::int32_t* src) {
 #if XSIMD_WITH_AVX512F
   if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)
-    return _mm512_cvtepi32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(src)));
+    return _mm512_maskz_cvtepi32_epi64(0xFF, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(src)));
 #endif
 #if XSIMD_WITH_AVX2
   if constexpr (std::is_base_of_v<xsimd::avx2, Arch>)
@@ -88,14 +156,91 @@ inline IndexBatch<Arch> load_indices(const std::int32_t* src) {
   return IndexBatch<Arch>::load_aligned(wide);
 }
 
-// The last m < W entries of a particle: the idle lanes repeat entry 0 (a valid
-// index), so nothing past the list is read.
+// The entries of `valid` (bit l: lane l) among W consecutive int32 list
+// entries; the other lanes are 0 (a valid particle) and are not read, so the
+// last particle's tail reads nothing past the list.
 template <class Arch>
-inline IndexBatch<Arch> load_indices_tail(const std::int32_t* src, std::size_t m) {
+inline IndexBatch<Arch> load_indices_masked(const std::int32_t* src, unsigned valid) {
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)
+    return _mm512_maskz_cvtepi32_epi64(0xFF, _mm256_maskz_loadu_epi32(static_cast<__mmask8>(valid), src));
+#endif
+#if XSIMD_WITH_AVX2
+  if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
+    const __m128i bit = _mm_setr_epi32(1, 2, 4, 8);
+    const __m128i mask = _mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(static_cast<int>(valid)), bit), bit);
+    return _mm256_cvtepi32_epi64(_mm_maskload_epi32(reinterpret_cast<const int*>(src), mask));
+  }
+#endif
   constexpr std::size_t W = Batch<Arch>::size;
   alignas(64) std::int64_t wide[W];
-  for (std::size_t l = 0; l < W; ++l) wide[l] = src[l < m ? l : 0];
+  for (std::size_t l = 0; l < W; ++l) wide[l] = ((valid >> l) & 1u) ? src[l] : 0;
   return IndexBatch<Arch>::load_aligned(wide);
+}
+
+// dst[l] = 0 for the lanes l in `lanes`; the others are neither read nor written.
+template <class Arch>
+inline void zero_lanes(double* dst, unsigned lanes) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
+    _mm512_mask_storeu_pd(dst, static_cast<__mmask8>(lanes), _mm512_setzero_pd());
+    return;
+  }
+#endif
+#if XSIMD_WITH_AVX2
+  if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
+    const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
+    const __m256i mask = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(lanes), bit), bit);
+    _mm256_maskstore_pd(dst, mask, _mm256_setzero_pd());
+    return;
+  }
+#endif
+  for (std::size_t l = 0; l < Batch<Arch>::size; ++l)
+    if ((lanes >> l) & 1u) dst[l] = 0.0;
+}
+
+#if XSIMD_WITH_AVX2
+// For 4 lanes of 64 bits: the 32-bit permutation that packs the lanes of a
+// 4-bit mask to the front, in order.
+inline __m256i pack_permutation(unsigned bits) {
+  alignas(32) static constexpr std::int32_t table[16][8] = {
+      {0, 1, 2, 3, 4, 5, 6, 7}, {0, 1, 2, 3, 4, 5, 6, 7}, {2, 3, 0, 1, 4, 5, 6, 7}, {0, 1, 2, 3, 4, 5, 6, 7},
+      {4, 5, 0, 1, 2, 3, 6, 7}, {0, 1, 4, 5, 2, 3, 6, 7}, {2, 3, 4, 5, 0, 1, 6, 7}, {0, 1, 2, 3, 4, 5, 6, 7},
+      {6, 7, 0, 1, 2, 3, 4, 5}, {0, 1, 6, 7, 2, 3, 4, 5}, {2, 3, 6, 7, 0, 1, 4, 5}, {0, 1, 2, 3, 6, 7, 4, 5},
+      {4, 5, 6, 7, 0, 1, 2, 3}, {0, 1, 4, 5, 6, 7, 2, 3}, {2, 3, 4, 5, 6, 7, 0, 1}, {0, 1, 2, 3, 4, 5, 6, 7}};
+  return _mm256_load_si256(reinterpret_cast<const __m256i*>(table[bits & 15u]));
+}
+#endif
+
+// The lanes of v in `bits`, packed to the front in lane order, stored W wide at
+// dst (the W − popcount slots after them get junk: dst needs W slots of room).
+template <class Arch, class T>
+inline void pack_store(T* dst, unsigned bits, const xsimd::batch<T, Arch>& v) {
+  static_assert(sizeof(T) == 8);
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
+    if constexpr (std::is_same_v<T, double>)
+      _mm512_storeu_pd(dst, _mm512_maskz_compress_pd(static_cast<__mmask8>(bits), v));
+    else
+      _mm512_storeu_si512(dst, _mm512_maskz_compress_epi64(static_cast<__mmask8>(bits), v));
+    return;
+  }
+#endif
+#if XSIMD_WITH_AVX2
+  if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
+    if constexpr (std::is_same_v<T, double>)
+      _mm256_storeu_pd(dst, _mm256_castsi256_pd(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(v),
+                                                                            pack_permutation(bits))));
+    else
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst), _mm256_permutevar8x32_epi32(v, pack_permutation(bits)));
+    return;
+  }
+#endif
+  constexpr std::size_t W = Batch<Arch>::size;
+  alignas(64) T lane[W];
+  v.store_aligned(lane);
+  for (std::size_t l = 0; l < W; ++l)
+    if ((bits >> l) & 1u) *dst++ = lane[l];
 }
 
 // Box::min_image on a batch: the same two compares, lane by lane.
@@ -122,7 +267,7 @@ struct TouchingContacts {
   alignas(64) double dx[slots], dy[slots], dz[slots], dist2[slots], r_j[slots];
   // i's own fields, stored once per batch of i's entries
   alignas(64) double r_i[slots], vx_i[slots], vy_i[slots], vz_i[slots], wx_i[slots], wy_i[slots], wz_i[slots];
-  alignas(64) double inv_mass_i[slots], mass_i[slots], inv_inertia_i[slots];
+  alignas(64) double inv_mass_i[slots], reduced_mass_fallback[slots], inv_inertia_i[slots];
   // results of the law pass
   alignas(64) double fx[slots], fy[slots], fz[slots], tx[slots], ty[slots], tz[slots], overlap[slots];
 };
@@ -145,15 +290,18 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     c.dx[s] = c.dx[l], c.dy[s] = c.dy[l], c.dz[s] = c.dz[l], c.dist2[s] = c.dist2[l], c.r_j[s] = c.r_j[l];
     c.r_i[s] = c.r_i[l], c.vx_i[s] = c.vx_i[l], c.vy_i[s] = c.vy_i[l], c.vz_i[s] = c.vz_i[l];
     c.wx_i[s] = c.wx_i[l], c.wy_i[s] = c.wy_i[l], c.wz_i[s] = c.wz_i[l];
-    c.inv_mass_i[s] = c.inv_mass_i[l], c.mass_i[s] = c.mass_i[l];
+    c.inv_mass_i[s] = c.inv_mass_i[l], c.reduced_mass_fallback[s] = c.reduced_mass_fallback[l];
     if constexpr (Rolling::needs_spin) c.inv_inertia_i[s] = c.inv_inertia_i[l];  // else never written
   }
 
-  // Per contact (all lanes busy): loads 5 doubles + 3 indices from the buffer
-  // and 10 of i's broadcast fields (streamed, L1), gathers 8 doubles of j (9 with
-  // rolling) and 3 of history, scatters 3 and stores 7 results: ~300 B, ~30
-  // gathered cache lines per batch of W. Arithmetic ~170 flops, of which 7
-  // sqrt and 8 divisions (Mindlin + rolling), the divider being the limit.
+  // Per contact (all lanes busy), Mindlin + rolling: streams 17 doubles from
+  // the buffer (d, |d|², R_j, k, j and i's 10 fields: 136 B, L1), gathers 11
+  // (j's v, ω, 1/m, 1/I and the 3 history components: 88 B from up to 11
+  // cache lines, L1/L2 for a sorted pile), scatters 3 and stores 7 (80 B).
+  // Arithmetic ~180 flops, of which 8 sqrt (|d|, √(R*δ), c_n, the history
+  // rescale, |δt|, √(1 − δt/δt,max), c_t, |ω_ij|) and 9 divisions (n̂, R*, m_ij,
+  // the rescale, δt/δt,max, c_t, the spring, the rolling cap and direction),
+  // +1 division when a lane slides. Measured ~50 cycles per contact (AVX-512).
   for (std::size_t s = 0; s < count; s += W) {
     const I j = I::load_aligned(c.partner + s);
     const Vec3<B> d{B::load_aligned(c.dx + s), B::load_aligned(c.dy + s), B::load_aligned(c.dz + s)};
@@ -167,32 +315,32 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     g.n = (1.0 / dist) * d;
     g.overlap = overlap;
     g.r_eff = r_i * r_j / rsum;
-    const B inv_mass_sum = B::load_aligned(c.inv_mass_i + s) + B::gather(p.inv_mass, j);
-    g.m_eff = 1.0 / xsimd::select(inv_mass_sum > 0.0, inv_mass_sum, 1.0 / B::load_aligned(c.mass_i + s));
+    const B inv_mass_sum = B::load_aligned(c.inv_mass_i + s) + gather<Arch>(p.inv_mass, j);
+    g.m_eff = 1.0 / xsimd::select(inv_mass_sum > 0.0, inv_mass_sum, B::load_aligned(c.reduced_mass_fallback + s));
     g.arm_i = r_i - 0.5 * overlap;
     g.arm_j = r_j - 0.5 * overlap;
     if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i and the inertias
       g.diameter_i = 2.0 * r_i;
-      g.inv_inertia_sum = B::load_aligned(c.inv_inertia_i + s) + B::gather(p.inv_inertia, j);
+      g.inv_inertia_sum = B::load_aligned(c.inv_inertia_i + s) + gather<Arch>(p.inv_inertia, j);
     } else {
       g.diameter_i = g.inv_inertia_sum = B(0.0);
     }
     const ContactKinematicsT<B> kin{
         {B::load_aligned(c.vx_i + s), B::load_aligned(c.vy_i + s), B::load_aligned(c.vz_i + s)},
-        {B::gather(p.vx, j), B::gather(p.vy, j), B::gather(p.vz, j)},
+        {gather<Arch>(p.vx, j), gather<Arch>(p.vy, j), gather<Arch>(p.vz, j)},
         {B::load_aligned(c.wx_i + s), B::load_aligned(c.wy_i + s), B::load_aligned(c.wz_i + s)},
-        {B::gather(p.wx, j), B::gather(p.wy, j), B::gather(p.wz, j)}};
+        {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
     Vec3<B> h{B(0.0), B(0.0), B(0.0)};
     I k;
     if constexpr (Tangential::uses_history) {
       k = I::load_aligned(c.entry + s);
-      h = {B::gather(nl.hist_x, k), B::gather(nl.hist_y, k), B::gather(nl.hist_z, k)};
+      h = {gather<Arch>(nl.hist_x, k), gather<Arch>(nl.hist_y, k), gather<Arch>(nl.hist_z, k)};
     }
     const ContactResultT<B> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
     if constexpr (Tangential::uses_history) {
-      h.x.scatter(nl.hist_x, k);
-      h.y.scatter(nl.hist_y, k);
-      h.z.scatter(nl.hist_z, k);
+      scatter<Arch>(h.x, nl.hist_x, k);
+      scatter<Arch>(h.y, nl.hist_y, k);
+      scatter<Arch>(h.z, nl.hist_z, k);
     }
     r.force_on_i.x.store_aligned(c.fx + s);
     r.force_on_i.y.store_aligned(c.fy + s);
@@ -230,78 +378,80 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   using I = simd_detail::IndexBatch<Arch>;
   constexpr std::size_t W = B::size;
   simd_detail::TouchingContacts<W> c;
-  alignas(64) double lane_index[W];
-  for (std::size_t l = 0; l < W; ++l) lane_index[l] = static_cast<double>(l);
-  const B lanes = B::load_aligned(lane_index);
-  alignas(64) std::int64_t j_of[W];
-  alignas(64) double dx_of[W], dy_of[W], dz_of[W], dist2_of[W], rj_of[W];
+  constexpr unsigned all_lanes = (1u << W) - 1u;
+  alignas(64) std::int64_t lane_index[W];
+  for (std::size_t l = 0; l < W; ++l) lane_index[l] = static_cast<std::int64_t>(l);
+  const I lanes = I::load_aligned(lane_index);
 
   // Distance pass, per listed pair: 1 index load, 4 gathers (x, y, z, R_j),
-  // ~12 flops, and with history 3 loads + 3 stores of the entry (48 B); per
-  // touching pair ~8 scalar copies into the buffer.
+  // ~12 flops; with history a masked store of zeros to the entries that are
+  // apart. Per batch with a contact: 7 packed (compress/permute) stores of the
+  // touching lanes into the buffer, and ~once per particle 11 broadcast stores
+  // of i's fields. Branch-free but for "any contact in this batch" and the tail.
+  // Measured ~42 ns per particle (AVX-512; ~11 cycles per listed pair), most of
+  // it waiting on the 4 gathers.
   for (std::size_t i = begin; i != end; ++i) {
     p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
     p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
     diag.max_overlap[i] = 0.0;
     const B xi(p.x[i]), yi(p.y[i]), zi(p.z[i]), ri(p.radius[i]);
     std::int32_t touching = 0;
+    std::size_t filled_to = 0;  // i's fields are in the buffer slots [.., filled_to)
     const std::size_t k_end = static_cast<std::size_t>(nl.offsets[i + 1]);
     for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[i]); k0 < k_end; k0 += W) {
-      if (c.count + W > c.capacity) simd_detail::evaluate_touching<Arch, Tangential, Rolling>(p, nl, cp, diag, c);
+      if (c.count + W > c.capacity) {
+        simd_detail::evaluate_touching<Arch, Tangential, Rolling>(p, nl, cp, diag, c);
+        filled_to = 0;
+      }
       const std::size_t m = k_end - k0;  // entries left
-      const bool full = m >= W;
-      const I j = full ? simd_detail::load_indices<Arch>(nl.neighbor + k0)
-                       : simd_detail::load_indices_tail<Arch>(nl.neighbor + k0, m);
-      const Vec3<B> d{simd_detail::min_image<Arch>(box, B::gather(p.x, j) - xi, 0),
-                      simd_detail::min_image<Arch>(box, B::gather(p.y, j) - yi, 1),
-                      simd_detail::min_image<Arch>(box, B::gather(p.z, j) - zi, 2)};
-      const B rj = B::gather(p.radius, j);
+      const unsigned valid = m >= W ? all_lanes : (1u << m) - 1u;
+      const I j = m >= W ? simd_detail::load_indices<Arch>(nl.neighbor + k0)
+                         : simd_detail::load_indices_masked<Arch>(nl.neighbor + k0, valid);
+      const Vec3<B> d{simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.x, j) - xi, 0),
+                      simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.y, j) - yi, 1),
+                      simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.z, j) - zi, 2)};
+      const B rj = simd_detail::gather<Arch>(p.radius, j);
       const B rsum = ri + rj;
       const B dist2 = norm2(d);
-      auto touch = dist2 < rsum * rsum;  // else apart: the contact, and its history, end
-      if (!full) touch = touch & (lanes < static_cast<double>(m));
-      unsigned bits = simd_detail::lane_bits<Arch>(touch);
+      // else apart: the contact, and its history, end
+      const unsigned bits = simd_detail::lane_bits<Arch>(dist2 < rsum * rsum) & valid;
       if constexpr (Tangential::uses_history) {
-        if (full) {
-          const B zero(0.0);
-          xsimd::select(touch, B::load_unaligned(nl.hist_x + k0), zero).store_unaligned(nl.hist_x + k0);
-          xsimd::select(touch, B::load_unaligned(nl.hist_y + k0), zero).store_unaligned(nl.hist_y + k0);
-          xsimd::select(touch, B::load_unaligned(nl.hist_z + k0), zero).store_unaligned(nl.hist_z + k0);
-        } else {
-          for (std::size_t l = 0; l < m; ++l)
-            if (!((bits >> l) & 1u)) nl.hist_x[k0 + l] = nl.hist_y[k0 + l] = nl.hist_z[k0 + l] = 0.0;
-        }
+        const unsigned apart = valid & ~bits;
+        simd_detail::zero_lanes<Arch>(nl.hist_x + k0, apart);
+        simd_detail::zero_lanes<Arch>(nl.hist_y + k0, apart);
+        simd_detail::zero_lanes<Arch>(nl.hist_z + k0, apart);
       }
       if (bits == 0) continue;
-      // i's fields for the contacts appended now: W-wide broadcasts at the slot
-      // the first lands in (the buffer has W slots of slack for this).
       const std::size_t at = c.count;
-      ri.store_unaligned(c.r_i + at);
-      B(p.vx[i]).store_unaligned(c.vx_i + at);
-      B(p.vy[i]).store_unaligned(c.vy_i + at);
-      B(p.vz[i]).store_unaligned(c.vz_i + at);
-      B(p.wx[i]).store_unaligned(c.wx_i + at);
-      B(p.wy[i]).store_unaligned(c.wy_i + at);
-      B(p.wz[i]).store_unaligned(c.wz_i + at);
-      B(p.inv_mass[i]).store_unaligned(c.inv_mass_i + at);
-      B(p.mass[i]).store_unaligned(c.mass_i + at);
-      if constexpr (Rolling::needs_spin) B(p.inv_inertia[i]).store_unaligned(c.inv_inertia_i + at);
-      j.store_aligned(j_of);
-      d.x.store_aligned(dx_of);
-      d.y.store_aligned(dy_of);
-      d.z.store_aligned(dz_of);
-      dist2.store_aligned(dist2_of);
-      rj.store_aligned(rj_of);
-      touching += std::popcount(bits);
-      for (; bits != 0; bits &= bits - 1) {  // append the touching lanes in list order
-        const unsigned l = static_cast<unsigned>(std::countr_zero(bits));
-        const std::size_t s = c.count++;
-        c.entry[s] = static_cast<std::int64_t>(k0 + l);
-        c.partner[s] = j_of[l];
-        c.owner[s] = static_cast<std::int64_t>(i);
-        c.dx[s] = dx_of[l], c.dy[s] = dy_of[l], c.dz[s] = dz_of[l];
-        c.dist2[s] = dist2_of[l], c.r_j[s] = rj_of[l];
+      const int added = std::popcount(bits);
+      // i's fields for the contacts appended now: W-wide broadcasts at the slot
+      // the first lands in (the buffer has W slots of slack for this), unless an
+      // earlier batch of i's already covered those slots (~4.6 contacts < W:
+      // usually one broadcast per particle).
+      if (at + static_cast<std::size_t>(added) > filled_to) {
+        ri.store_unaligned(c.r_i + at);
+        B(p.vx[i]).store_unaligned(c.vx_i + at);
+        B(p.vy[i]).store_unaligned(c.vy_i + at);
+        B(p.vz[i]).store_unaligned(c.vz_i + at);
+        B(p.wx[i]).store_unaligned(c.wx_i + at);
+        B(p.wy[i]).store_unaligned(c.wy_i + at);
+        B(p.wz[i]).store_unaligned(c.wz_i + at);
+        B(p.inv_mass[i]).store_unaligned(c.inv_mass_i + at);
+        B(1.0 / p.mass[i]).store_unaligned(c.reduced_mass_fallback + at);  // the scalar loop's 1/m_i
+        if constexpr (Rolling::needs_spin) B(p.inv_inertia[i]).store_unaligned(c.inv_inertia_i + at);
+        I(static_cast<std::int64_t>(i)).store_unaligned(c.owner + at);
+        filled_to = at + W;
       }
+      // the touching lanes, in list order
+      simd_detail::pack_store<Arch>(c.entry + at, bits, lanes + I(static_cast<std::int64_t>(k0)));
+      simd_detail::pack_store<Arch>(c.partner + at, bits, j);
+      simd_detail::pack_store<Arch>(c.dx + at, bits, d.x);
+      simd_detail::pack_store<Arch>(c.dy + at, bits, d.y);
+      simd_detail::pack_store<Arch>(c.dz + at, bits, d.z);
+      simd_detail::pack_store<Arch>(c.dist2 + at, bits, dist2);
+      simd_detail::pack_store<Arch>(c.r_j + at, bits, rj);
+      touching += added;
+      c.count += static_cast<std::size_t>(added);
     }
     diag.contacts[i] = touching;
   }

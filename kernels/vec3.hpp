@@ -38,11 +38,35 @@ struct Vec3 {
 template <class T> inline Vec3<T> operator+(Vec3<T> a, Vec3<T> b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
 template <class T> inline Vec3<T> operator-(Vec3<T> a, Vec3<T> b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
 template <class T> inline Vec3<T> operator-(Vec3<T> a) { return {-a.x, -a.y, -a.z}; }
-template <class T> inline Vec3<T> operator*(std::type_identity_t<T> s, Vec3<T> a) { return {s * a.x, s * a.y, s * a.z}; }
-template <class T> inline Vec3<T> operator*(Vec3<T> a, std::type_identity_t<T> s) { return {s * a.x, s * a.y, s * a.z}; }
+template <class T> inline Vec3<T> operator*(std::type_identity_t<T> s, Vec3<T> a) {
+  return {s * a.x, s * a.y, s * a.z};
+}
+template <class T> inline Vec3<T> operator*(Vec3<T> a, std::type_identity_t<T> s) {
+  return {s * a.x, s * a.y, s * a.z};
+}
 template <class T> inline Vec3<T>& operator+=(Vec3<T>& a, Vec3<T> b) { a.x += b.x; a.y += b.y; a.z += b.z; return a; }
 template <class T> inline Vec3<T>& operator-=(Vec3<T>& a, Vec3<T> b) { a.x -= b.x; a.y -= b.y; a.z -= b.z; return a; }
-template <class T> inline T dot(Vec3<T> a, Vec3<T> b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+// a·b + c rounded once, for the scalar types; kernels/contact_forces_simd.hpp
+// specialises it for xsimd batches (xsimd 8's own fma for AVX-512 is x*y + z,
+// which the compiler may contract either way).
+template <class T>
+struct FusedMultiplyAdd {
+  static T apply(T a, T b, T c) { return std::fma(a, b, c); }
+};
+
+// The dot product is spelled with explicit fused multiply-adds where the target
+// has them (FP_FAST_FMA, e.g. -march=native), so the scalar and the batch
+// instantiations round it identically whatever contraction the compiler
+// chooses elsewhere. That matters for |d|² of a pair: δn = R_i + R_j − |d|
+// cancels ~3 decimal digits in a settled pile, so one ulp of |d| becomes
+// ~1e-13 of δn (and of f_cn).
+template <class T> inline T dot(Vec3<T> a, Vec3<T> b) {
+#ifdef FP_FAST_FMA
+  return FusedMultiplyAdd<T>::apply(a.z, b.z, FusedMultiplyAdd<T>::apply(a.y, b.y, a.x * b.x));
+#else
+  return a.x * b.x + a.y * b.y + a.z * b.z;
+#endif
+}
 template <class T> inline Vec3<T> cross(Vec3<T> a, Vec3<T> b) {
   return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
 }

@@ -1,0 +1,323 @@
+// The SIMD pair contact kernel (kernels/contact_forces_simd.hpp) against its
+// scalar reference pair_contact_forces (kernels/contact_forces.hpp), particle by
+// particle and entry by entry (STYLE §9), for each instruction set built and
+// all four Tangential × Rolling combinations.
+//
+// Tolerances (the two differ only by rounding: FMA contraction and evaluation
+// order inside expressions): f and τ within 1e-13 of the particle's largest
+// single contact force (τ: that force times its radius), history within 1e-13
+// of the entry's δt,max; contact counts, zeroed histories, and the split
+// invariance of the SIMD kernel itself are exact.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+#include <random>
+#include <vector>
+
+#include "engine/contact_model.hpp"
+#include "kernels/contact_forces.hpp"
+#include "kernels/contact_forces_simd.hpp"
+#include "test_support.hpp"
+
+namespace slugflow {
+namespace {
+
+// Owning copies of everything the kernels read and write.
+struct KernelData {
+  std::size_t n = 0;
+  std::vector<double> x, y, z, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, radius, mass, inv_mass, inv_inertia;
+  std::vector<std::int32_t> offsets, neighbor;
+  std::vector<double> hist_x, hist_y, hist_z;
+  std::vector<std::int32_t> contacts;
+  std::vector<double> max_overlap;
+  Box box;
+
+  void resize(std::size_t count) {
+    n = count;
+    for (auto* v : {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz, &fx, &fy, &fz, &tx, &ty, &tz, &radius, &mass, &inv_mass,
+                    &inv_inertia, &max_overlap})
+      v->assign(n, 0.0);
+    contacts.assign(n, -1);
+    // outputs start as garbage: the kernels must overwrite them
+    for (auto* v : {&fx, &fy, &fz, &tx, &ty, &tz, &max_overlap}) std::fill(v->begin(), v->end(), 12345.0);
+  }
+  ParticleView view() {
+    return {n,          x.data(),  y.data(),  z.data(),  vx.data(),     vy.data(),   vz.data(),
+            wx.data(),  wy.data(), wz.data(), fx.data(), fy.data(),     fz.data(),   tx.data(),
+            ty.data(),  tz.data(), radius.data(), mass.data(), inv_mass.data(), inv_inertia.data()};
+  }
+  NeighborView list() { return {offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()}; }
+  ContactDiagnosticsView diag() { return {contacts.data(), max_overlap.data()}; }
+
+  Vec3d separation(std::size_t i, std::size_t j) const {
+    return box.min_image(Vec3d{x[j] - x[i], y[j] - y[i], z[j] - z[i]});
+  }
+  double overlap(std::size_t i, std::size_t k) const {
+    const std::size_t j = static_cast<std::size_t>(neighbor[k]);
+    return radius[i] + radius[j] - std::sqrt(norm2(separation(i, j)));
+  }
+};
+
+using PairKernel = void (*)(ParticleView, NeighborView, const Box&, const ContactParams&, std::size_t, std::size_t,
+                            ContactDiagnosticsView);
+
+// The largest single contact force on each particle: the scalar kernel over
+// one list entry at a time (offsets edited around i), on a copy of the history.
+template <class Tangential, class Rolling>
+std::vector<double> largest_contact_force(const KernelData& in, const ContactParams& cp) {
+  KernelData d = in;
+  std::vector<double> out(d.n, 0.0);
+  for (std::size_t i = 0; i < d.n; ++i) {
+    for (std::int32_t k = in.offsets[i]; k < in.offsets[i + 1]; ++k) {
+      d.offsets[i] = k;
+      d.offsets[i + 1] = k + 1;
+      pair_contact_forces<Tangential, Rolling>(d.view(), d.list(), d.box, cp, i, i + 1, d.diag());
+      out[i] = std::max(out[i], std::sqrt(d.fx[i] * d.fx[i] + d.fy[i] * d.fy[i] + d.fz[i] * d.fz[i]));
+      d.hist_x[k] = in.hist_x[k], d.hist_y[k] = in.hist_y[k], d.hist_z[k] = in.hist_z[k];
+    }
+    d.offsets[i] = in.offsets[i];
+    d.offsets[i + 1] = in.offsets[i + 1];
+  }
+  return out;
+}
+
+// Scalar reference vs the SIMD kernel on copies of `in`, particle by particle.
+template <class Arch, class Tangential, class Rolling>
+void expect_matches_reference(const KernelData& in, const ContactParams& cp, const char* what) {
+  SCOPED_TRACE(what);
+  KernelData ref = in, simd = in;
+  pair_contact_forces<Tangential, Rolling>(ref.view(), ref.list(), ref.box, cp, 0, ref.n, ref.diag());
+  pair_contact_forces_simd<Arch, Tangential, Rolling>(simd.view(), simd.list(), simd.box, cp, 0, simd.n,
+                                                      simd.diag());
+  const std::vector<double> scale = largest_contact_force<Tangential, Rolling>(in, cp);
+  std::int64_t touching = 0;
+  int failures = 0;
+  for (std::size_t i = 0; i < in.n && failures < 20; ++i) {
+    const double tol_f = 1e-13 * scale[i], tol_t = 1e-13 * scale[i] * in.radius[i];
+    const int before = ::testing::Test::HasFailure() ? 1 : 0;
+    ASSERT_EQ(simd.contacts[i], ref.contacts[i]) << "particle " << i;
+    touching += ref.contacts[i];
+    EXPECT_NEAR(simd.max_overlap[i], ref.max_overlap[i], 1e-13 * ref.max_overlap[i]) << "particle " << i;
+    EXPECT_NEAR(simd.fx[i], ref.fx[i], tol_f) << "particle " << i;
+    EXPECT_NEAR(simd.fy[i], ref.fy[i], tol_f) << "particle " << i;
+    EXPECT_NEAR(simd.fz[i], ref.fz[i], tol_f) << "particle " << i;
+    EXPECT_NEAR(simd.tx[i], ref.tx[i], tol_t) << "particle " << i;
+    EXPECT_NEAR(simd.ty[i], ref.ty[i], tol_t) << "particle " << i;
+    EXPECT_NEAR(simd.tz[i], ref.tz[i], tol_t) << "particle " << i;
+    for (std::int32_t k = in.offsets[i]; k < in.offsets[i + 1]; ++k) {
+      const double ov = in.overlap(i, static_cast<std::size_t>(k));
+      if (ov <= 0) {  // apart: zeroed by both (Mindlin), untouched by both (no history)
+        EXPECT_EQ(simd.hist_x[k], ref.hist_x[k]) << "entry " << k;
+        EXPECT_EQ(simd.hist_y[k], ref.hist_y[k]) << "entry " << k;
+        EXPECT_EQ(simd.hist_z[k], ref.hist_z[k]) << "entry " << k;
+        if (Tangential::uses_history) {
+          EXPECT_EQ(ref.hist_x[k], 0.0);
+        }
+        continue;
+      }
+      const double tol_h = 1e-13 * cp.slip_ratio * ov;
+      EXPECT_NEAR(simd.hist_x[k], ref.hist_x[k], tol_h) << "entry " << k;
+      EXPECT_NEAR(simd.hist_y[k], ref.hist_y[k], tol_h) << "entry " << k;
+      EXPECT_NEAR(simd.hist_z[k], ref.hist_z[k], tol_h) << "entry " << k;
+    }
+    if (::testing::Test::HasFailure() && !before) ++failures;
+  }
+  EXPECT_GT(touching, 0);
+}
+
+// The SIMD kernel over [0, n) in one call and split at random points: bitwise equal.
+template <class Arch, class Tangential, class Rolling>
+void expect_split_invariant(const KernelData& in, const ContactParams& cp, std::mt19937_64& rng) {
+  KernelData whole = in, split = in;
+  pair_contact_forces_simd<Arch, Tangential, Rolling>(whole.view(), whole.list(), whole.box, cp, 0, whole.n,
+                                                      whole.diag());
+  std::vector<std::size_t> cuts{0, in.n};
+  std::uniform_int_distribution<std::size_t> u(0, in.n);
+  for (int c = 0; c < 7; ++c) cuts.push_back(u(rng));
+  std::sort(cuts.begin(), cuts.end());
+  for (std::size_t c = 0; c + 1 < cuts.size(); ++c)  // any order of the pieces
+    pair_contact_forces_simd<Arch, Tangential, Rolling>(split.view(), split.list(), split.box, cp,
+                                                        cuts[cuts.size() - 2 - c], cuts[cuts.size() - 1 - c],
+                                                        split.diag());
+  auto same = [](const std::vector<double>& a, const std::vector<double>& b) {
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+  };
+  EXPECT_TRUE(same(whole.fx, split.fx) && same(whole.fy, split.fy) && same(whole.fz, split.fz));
+  EXPECT_TRUE(same(whole.tx, split.tx) && same(whole.ty, split.ty) && same(whole.tz, split.tz));
+  EXPECT_TRUE(same(whole.hist_x, split.hist_x) && same(whole.hist_y, split.hist_y) &&
+              same(whole.hist_z, split.hist_z));
+  EXPECT_TRUE(same(whole.max_overlap, split.max_overlap));
+  EXPECT_TRUE(whole.contacts == split.contacts);
+}
+
+// ---- (a) random configurations built by hand -----------------------------------
+// 160 paper particles (radius ± 10 %) uniformly in a periodic 2 cm box, so ~5
+// partners touch each and the minimum image is exercised. Lists: the nearest
+// partners mixed with random far ones, in random order, with lengths 0, 1,
+// W−1, W, W+1, 2W±1, 15, ... and one list longer than the SIMD kernel's buffer.
+// A fifth of the particles are at rest (zero relative velocity and spin: the
+// zero-length guards), two are held fixed (m_ij and inertia guards). History:
+// random directions (off the tangent plane) of length 0 to 2 δt,max (sliding),
+// some exactly along n̂ (nothing left after the rotation).
+KernelData random_configuration(std::size_t width, const ContactParams& cp, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0), u01(0.0, 1.0);
+  KernelData d;
+  const std::size_t n = 160;
+  d.resize(n);
+  const double len = 0.02, lo[3] = {-0.01, 0.0, 0.01}, lens[3] = {len, len, len};
+  const bool per[3] = {true, true, true};
+  d.box = make_box(lo, lens, per);
+  const double r0 = 2e-3, rho = 922.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    d.x[i] = lo[0] + len * u01(rng);
+    d.y[i] = lo[1] + len * u01(rng);
+    d.z[i] = lo[2] + len * u01(rng);
+    d.radius[i] = r0 * (1.0 + 0.1 * u(rng));
+    d.mass[i] = rho * 4.0 / 3.0 * M_PI * std::pow(d.radius[i], 3);
+    d.inv_mass[i] = 1.0 / d.mass[i];
+    d.inv_inertia[i] = 1.0 / (0.4 * d.mass[i] * d.radius[i] * d.radius[i]);
+    if (i % 5 != 0) {  // else at rest
+      d.vx[i] = u(rng), d.vy[i] = u(rng), d.vz[i] = u(rng);
+      d.wx[i] = 200 * u(rng), d.wy[i] = 200 * u(rng), d.wz[i] = 200 * u(rng);
+    }
+  }
+  for (std::size_t i : {7u, 8u}) {  // held fixed
+    d.inv_mass[i] = d.inv_inertia[i] = 0.0;
+    d.vx[i] = d.vy[i] = d.vz[i] = d.wx[i] = d.wy[i] = d.wz[i] = 0.0;
+  }
+  const std::size_t W = width;
+  const std::size_t lengths[] = {0, 1, W - 1, W, W + 1, 2 * W - 1, 2 * W, 2 * W + 1, 15, 3, 12, 2};
+  d.offsets.assign(1, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::vector<std::size_t> others;
+    for (std::size_t j = 0; j < n; ++j)
+      if (j != i) others.push_back(j);
+    std::sort(others.begin(), others.end(), [&](std::size_t a, std::size_t b) {
+      return norm2(d.separation(i, a)) < norm2(d.separation(i, b));
+    });
+    std::vector<std::size_t> list;
+    if (i == 3) {  // longer than the kernel's buffer (192 contacts): repeats partners
+      for (std::size_t m = 0; m < 5 * 192 + 5; ++m) list.push_back(others[m % 12]);  // ~400 touch
+    } else {
+      const std::size_t count = lengths[i % std::size(lengths)];
+      const std::size_t near = (count * 2) / 3;
+      for (std::size_t m = 0; m < near; ++m) list.push_back(others[m]);
+      std::uniform_int_distribution<std::size_t> pick(near, others.size() - 1);
+      while (list.size() < count) list.push_back(others[pick(rng)]);
+      std::shuffle(list.begin(), list.end(), rng);
+    }
+    if (i == 7 && std::find(list.begin(), list.end(), 8u) == list.end()) list.push_back(8);  // fixed–fixed
+    for (std::size_t j : list) {
+      d.neighbor.push_back(static_cast<std::int32_t>(j));
+      const Vec3d sep = d.separation(i, j);
+      const double ov = d.radius[i] + d.radius[j] - std::sqrt(norm2(sep));
+      const double dt_max = cp.slip_ratio * std::max(ov, 1e-6);
+      Vec3d h{u(rng), u(rng), u(rng)};
+      const double kind = u01(rng);
+      if (kind < 0.15) {
+        h = {0, 0, 0};
+      } else if (kind < 0.25) {
+        h = sep;  // along n̂
+      }
+      const double hl = std::sqrt(norm2(h));
+      const double target = 2.0 * dt_max * u01(rng);
+      if (hl > 0) h = (target / hl) * h;
+      d.hist_x.push_back(h.x), d.hist_y.push_back(h.y), d.hist_z.push_back(h.z);
+    }
+    d.offsets.push_back(static_cast<std::int32_t>(d.neighbor.size()));
+  }
+  return d;
+}
+
+// ---- (b) a settled heap produced by the engine -----------------------------------
+// 600 paper particles poured into a 0.1 m × 0.013 m section between z walls,
+// settled at Δt = 1e-5 s for 0.15 s (made once per process).
+const KernelData& settled_heap() {
+  static const KernelData heap = [] {
+    const Scene scene =
+        test::test_scene({"domain.length=[0.1, 0.013, 0.06]", "domain.periodic=[true, true, false]",
+                          "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5"},
+                         test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 600\n");
+    DemSystem dem(scene);
+    dem.run_steps(15000);
+    KernelData d;
+    const ParticleStore& p = dem.particles();
+    d.resize(p.size());
+    auto copy = [](std::vector<double>& to, const auto& from) { to.assign(from.begin(), from.end()); };
+    copy(d.x, p.x), copy(d.y, p.y), copy(d.z, p.z), copy(d.vx, p.vx), copy(d.vy, p.vy), copy(d.vz, p.vz);
+    copy(d.wx, p.wx), copy(d.wy, p.wy), copy(d.wz, p.wz);
+    copy(d.radius, p.radius), copy(d.mass, p.mass), copy(d.inv_mass, p.inv_mass), copy(d.inv_inertia, p.inv_inertia);
+    const NeighborList& nl = dem.neighbor_list();
+    d.offsets = nl.offsets, d.neighbor = nl.neighbor;
+    copy(d.hist_x, nl.hist_x), copy(d.hist_y, nl.hist_y), copy(d.hist_z, nl.hist_z);
+    d.box = dem.box();
+    return d;
+  }();
+  return heap;
+}
+
+ContactParams paper_params() { return derive_contact_params(Material{}, 2.5e-6); }
+
+template <class Arch>
+class ContactSimd : public ::testing::Test {};
+
+#if XSIMD_WITH_AVX512F && XSIMD_WITH_AVX2
+using Archs = ::testing::Types<xsimd::avx512f, xsimd::avx2>;
+#elif XSIMD_WITH_AVX2
+using Archs = ::testing::Types<xsimd::avx2>;
+#else
+using Archs = ::testing::Types<xsimd::default_arch>;
+#endif
+TYPED_TEST_SUITE(ContactSimd, Archs);
+
+template <class Arch, class Tangential, class Rolling>
+void check_random(std::uint64_t seed, const char* what) {
+  std::mt19937_64 rng(seed);
+  const ContactParams cp = paper_params();
+  for (int trial = 0; trial < 4; ++trial) {
+    const KernelData d = random_configuration(xsimd::batch<double, Arch>::size, cp, rng);
+    expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
+    expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+  }
+}
+
+TYPED_TEST(ContactSimd, RandomMindlinRolling) {
+  check_random<TypeParam, MindlinTangential, ConstantTorqueRolling>(11, "Mindlin + rolling");
+}
+TYPED_TEST(ContactSimd, RandomMindlinNoRolling) {
+  check_random<TypeParam, MindlinTangential, NoRolling>(12, "Mindlin, no rolling");
+}
+TYPED_TEST(ContactSimd, RandomNoHistoryRolling) {
+  check_random<TypeParam, NoHistoryTangential, ConstantTorqueRolling>(13, "no history + rolling");
+}
+TYPED_TEST(ContactSimd, RandomNoHistoryNoRolling) {
+  check_random<TypeParam, NoHistoryTangential, NoRolling>(14, "no history, no rolling");
+}
+
+template <class Arch, class Tangential, class Rolling>
+void check_heap(const char* what) {
+  const ContactParams cp = paper_params();
+  const KernelData& d = settled_heap();
+  expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
+  std::mt19937_64 rng(5);
+  expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+}
+
+TYPED_TEST(ContactSimd, SettledHeapMindlinRolling) {
+  check_heap<TypeParam, MindlinTangential, ConstantTorqueRolling>("Mindlin + rolling");
+}
+TYPED_TEST(ContactSimd, SettledHeapMindlinNoRolling) {
+  check_heap<TypeParam, MindlinTangential, NoRolling>("Mindlin, no rolling");
+}
+TYPED_TEST(ContactSimd, SettledHeapNoHistoryRolling) {
+  check_heap<TypeParam, NoHistoryTangential, ConstantTorqueRolling>("no history + rolling");
+}
+TYPED_TEST(ContactSimd, SettledHeapNoHistoryNoRolling) {
+  check_heap<TypeParam, NoHistoryTangential, NoRolling>("no history, no rolling");
+}
+
+}  // namespace
+}  // namespace slugflow
