@@ -13,6 +13,7 @@
 #include <iostream>
 
 #include "engine/contact_model.hpp"
+#include "engine/dem.hpp"
 #include "engine/output.hpp"
 #include "engine/run.hpp"
 #include "engine/scene.hpp"
@@ -60,8 +61,9 @@ void print_check(const Scene& s) {
   fmt::print("steps            {} to t = {:g} s\n", std::llround(s.end_time / s.dt), s.end_time);
   fmt::print("neighbour cells  {} x {} x {} = {} (cutoff d + skin = {:g} m, skin {:g} m = {:.2f} d)\n", cells[0],
              cells[1], cells[2], cells[0] * cells[1] * cells[2], cutoff, s.skin, s.skin / m.diameter);
-  fmt::print("physics          gravity:{} rolling_friction:{} tangential_history:{}\n", s.gravity, s.rolling_friction,
-             s.tangential_history);
+  fmt::print("physics          gravity:{} rolling_friction:{} tangential_history:{} gas:{}\n", s.gravity,
+             s.rolling_friction, s.tangential_history, s.gas.enabled);
+  fmt::print("pair kernel      {}\n", s.simd ? fmt::format("simd ({})", simd_architecture()) : std::string("scalar reference"));
 }
 
 }  // namespace

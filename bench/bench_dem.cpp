@@ -18,11 +18,12 @@ namespace {
 
 using namespace slugflow;
 
-Scene pile_scene(int particles, double dt, int sort_interval = 1) {
+Scene pile_scene(int particles, double dt, int sort_interval = 1, bool simd = true) {
   const double length = 1.8 * particles / 11000.0;
   return load_scene("", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
                          "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt),
-                         "neighbor.sort_interval=" + std::to_string(sort_interval)});
+                         "neighbor.sort_interval=" + std::to_string(sort_interval),
+                         std::string("kernels.simd=") + (simd ? "true" : "false")});
 }
 
 // The settled pile for a particle count, made once.
@@ -47,30 +48,20 @@ void set_counters(benchmark::State& state, std::size_t particles, const DemSyste
 }
 
 // The full DEM step (kick, drift, displacement test, rebuild when due, pair and
-// wall contacts, kick) on the settled pile.
+// wall contacts, kick) on the settled pile. Arg 2: 1 = SIMD pair kernel, 0 = scalar.
 void BM_DemStep_SettledPile(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(1)));
-  DemSystem dem(pile_scene(n, 2.5e-6), settled_pile(n));
+  DemSystem dem(pile_scene(n, 2.5e-6, 1, state.range(2) != 0), settled_pile(n));
   dem.run_steps(100);  // warm caches and the history
   for (auto _ : state) dem.step();
   set_counters(state, dem.particles().size(), dem);
   // the pile must still be at rest: a benchmark of a blown-up state is void
   if (dem.snapshot().max_speed > 0.05) state.SkipWithError("the pile is not at rest");
 }
-BENCHMARK(BM_DemStep_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_DemStep_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
-// Only the particle–particle contact kernel.
-void BM_PairContacts_SettledPile(benchmark::State& state) {
-  const int n = static_cast<int>(state.range(0));
-  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(1)));
-  DemSystem dem(pile_scene(n, 2.5e-6), settled_pile(n));
-  for (auto _ : state) dem.refresh_forces();
-  set_counters(state, dem.particles().size(), dem);
-  state.counters["list_pairs_per_s"] = benchmark::Counter(
-      static_cast<double>(state.iterations()) * static_cast<double>(dem.neighbor_list().pairs()), benchmark::Counter::kIsRate);
-}
-BENCHMARK(BM_PairContacts_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+// The pair kernel alone, scalar vs SIMD on the same data: bench/bench_kernels.cpp.
 
 // The neighbour build (wrap, bin, counting sort, permute, two-pass CSR fill,
 // history carry-over) with and without the Morton re-sort. Arg 2: sort interval.

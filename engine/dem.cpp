@@ -9,6 +9,7 @@
 #include <cmath>
 
 #include "engine/insertion.hpp"
+#include "kernels/contact_forces_simd.hpp"
 
 namespace slugflow {
 
@@ -40,6 +41,26 @@ constexpr auto wall_table(Policies<T...>) {
   return std::array{wall_row<T>(RollingPolicies{})...};
 }
 constexpr auto pair_kernels = pair_table(TangentialPolicies{});
+
+// The vectorised pair kernel for the widest instruction set this build has
+// (AVX-512 on the reference machine, AVX2 otherwise), same semantics as the
+// scalar reference and tested against it lane by lane (tests/test_contact_simd.cpp).
+#if XSIMD_WITH_AVX512F
+using PairArch = xsimd::avx512f;
+#elif XSIMD_WITH_AVX2
+using PairArch = xsimd::avx2;
+#else
+using PairArch = xsimd::default_arch;
+#endif
+template <class T, class... R>
+constexpr auto simd_pair_row(Policies<R...>) {
+  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces_simd<PairArch, T, R>...};
+}
+template <class... T>
+constexpr auto simd_pair_table(Policies<T...>) {
+  return std::array{simd_pair_row<T>(RollingPolicies{})...};
+}
+constexpr auto simd_pair_kernels = simd_pair_table(TangentialPolicies{});
 constexpr auto wall_kernels = wall_table(TangentialPolicies{});
 
 template <class G, class F>
@@ -76,14 +97,19 @@ Box box_of(const Scene& s) {
 
 }  // namespace
 
-DemKernels select_kernels(bool tangential_history, bool rolling_friction, bool gravity, bool fluid_force) {
-  const std::size_t t = tangential_history ? 0 : 1, r = rolling_friction ? 0 : 1;
-  return {pair_kernels[t][r], wall_kernels[t][r], kick_kernels[gravity ? 0 : 1][fluid_force ? 0 : 1]};
+DemKernels select_kernels(const KernelChoice& k) {
+  const std::size_t t = k.tangential_history ? 0 : 1, r = k.rolling_friction ? 0 : 1;
+  return {k.simd ? simd_pair_kernels[t][r] : pair_kernels[t][r], wall_kernels[t][r],
+          kick_kernels[k.gravity ? 0 : 1][k.fluid_force ? 0 : 1]};
 }
 
-void DemSystem::enable_fluid_force(bool on) {
-  kernels_ = select_kernels(scene_.tangential_history, scene_.rolling_friction, scene_.gravity, on);
+const char* simd_architecture() { return PairArch::name(); }
+
+KernelChoice DemSystem::kernel_choice(bool fluid_force) const {
+  return {scene_.tangential_history, scene_.rolling_friction, scene_.gravity, fluid_force, scene_.simd};
 }
+
+void DemSystem::enable_fluid_force(bool on) { kernels_ = select_kernels(kernel_choice(on)); }
 
 DemSystem::DemSystem(const Scene& scene) : DemSystem(scene, insert_particles(scene)) {}
 
@@ -97,7 +123,7 @@ void DemSystem::init() {
   if (particles_.wall_count() != walls_.size()) particles_.set_wall_count(walls_.size());
   params_ = derive_contact_params(scene_.material, scene_.dt);
   gravity_ = {scene_.gravity_vector[0], scene_.gravity_vector[1], scene_.gravity_vector[2]};
-  kernels_ = select_kernels(scene_.tangential_history, scene_.rolling_friction, scene_.gravity);
+  kernels_ = select_kernels(kernel_choice(false));
   double rmax = 0;
   for (double r : particles_.radius) rmax = std::max(rmax, r);
   if (rmax == 0) rmax = 0.5 * scene_.material.diameter;

@@ -31,7 +31,16 @@ struct DemKernels {
   WallKernelFn walls;
   KickFn kick;
 };
-DemKernels select_kernels(bool tangential_history, bool rolling_friction, bool gravity, bool fluid_force = false);
+struct KernelChoice {
+  bool tangential_history = true;
+  bool rolling_friction = true;
+  bool gravity = true;
+  bool fluid_force = false;
+  bool simd = true;  // vectorised pair kernel (false: the scalar reference)
+};
+DemKernels select_kernels(const KernelChoice& choice);
+// Instruction set of the vectorised pair kernel in this build ("avx512f", "avx2", ...).
+const char* simd_architecture();
 
 struct DemSnapshot {  // reductions for series.csv, summed in index order
   double kinetic_energy = 0;     // Σ ½ m v²  [J]
@@ -84,6 +93,7 @@ class DemSystem {
   void init();
   void compute_forces();
   FluidForce fluid_view() const;
+  KernelChoice kernel_choice(bool fluid_force) const;
 
   Scene scene_;
   ParticleStore particles_;

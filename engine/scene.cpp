@@ -474,6 +474,7 @@ Scene read_scene(toml::table& root, const std::string& source) {
   s.check_interval = static_cast<int>(r.integer("stability.check_interval", 50, 1, 1'000'000));
 
   s.check_impact_speed = r.number("check.impact_speed", 1.0, positive, " m/s");
+  s.simd = r.boolean("kernels.simd", true);
 
   GasSpec& g = s.gas;
   g.enabled = r.boolean("gas.enabled", false);

@@ -95,6 +95,8 @@ struct Scene {
 
   double check_impact_speed = 1.0;
 
+  bool simd = true;  // kernels.simd: the vectorised pair kernel (false: the scalar reference)
+
   GasSpec gas;
 
   toml::table resolved;  // the input with --set applied and every default filled in

@@ -50,6 +50,8 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   prm.mass_flow = g.density * g.superficial_velocity * grid.ly * grid.lz;
   prm.max_iterations = g.max_iterations;
   prm.tolerance = g.tolerance;
+  prm.alpha_u = g.alpha_u;
+  prm.alpha_p = g.alpha_p;
   prm.velocity_scale = std::max(g.superficial_velocity, 0.1);
   gas_ = std::make_unique<gas::GasSolver>(grid, bc, prm);
 
@@ -123,9 +125,25 @@ void CoupledSystem::particle_forces() {
 void CoupledSystem::couple() {
   auto t0 = std::chrono::steady_clock::now();
   compute_porosity(dem_.particles(), lattice_, porosity_options_, porosity_);
+  // The gas is incompressible and the periodic channel is closed, so its
+  // volume Σ ε_c V_c must not change. The particles' solid volume does not, but
+  // the spherical-cell estimate of it drifts a little as particles move (the
+  // measuring spheres overlap and leave gaps), which no pressure field could
+  // absorb. Hand the drift back to the cells in proportion to their solid
+  // fraction (empty cells stay at ε = 1), so that Σ ε V keeps its value from
+  // the first gas step exactly; stats().porosity_shift reports its size.
+  double total = 0, solid = 0;
+  for (std::size_t c = 0; c < eps_.size(); ++c) {
+    total += porosity_.porosity[c];
+    solid += 1.0 - porosity_.porosity[c];
+  }
+  if (stats_.gas_steps == 0) reference_porosity_sum_ = total;
+  const double drift = reference_porosity_sum_ - total;
+  stats_.porosity_shift = drift / static_cast<double>(eps_.size());
   double emin = 1.0;
   for (std::size_t c = 0; c < eps_.size(); ++c) {
-    eps_[c] = porosity_.porosity[c];
+    const double e = porosity_.porosity[c];
+    eps_[c] = solid > 0 ? e + drift * (1.0 - e) / solid : e;
     emin = std::min(emin, eps_[c]);
   }
   stats_.min_porosity = emin;

@@ -28,6 +28,7 @@ struct CouplingStats {
   std::int64_t gas_steps = 0;
   gas::SimpleStats last{};
   double min_porosity = 1.0;
+  double porosity_shift = 0;  // uniform ε correction that keeps the gas volume (see couple())
   double seconds_porosity = 0, seconds_drag = 0, seconds_gas = 0;
 };
 
@@ -74,6 +75,7 @@ class CoupledSystem {
   std::vector<double> eps_, Fx_, Fy_, Fz_, reaction_x_, reaction_y_, reaction_z_, drag_x_;
   std::vector<double> pstar_;
   bool gas_on_ = false;
+  double reference_porosity_sum_ = 0;
   CouplingStats stats_;
 };
 
