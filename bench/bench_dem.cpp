@@ -20,7 +20,7 @@ using namespace slugflow;
 
 Scene pile_scene(int particles, double dt, int sort_interval = 1, bool simd = true) {
   const double length = 1.8 * particles / 11000.0;
-  return load_scene("", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
+  return load_scene("builtin:pile", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
                          "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt),
                          "neighbor.sort_interval=" + std::to_string(sort_interval),
                          std::string("kernels.simd=") + (simd ? "true" : "false")});

@@ -36,7 +36,7 @@ using namespace slugflow;
 
 Scene pile_scene(int particles, double dt) {
   const double length = 1.8 * particles / 11000.0;
-  return load_scene("", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
+  return load_scene("builtin:pile", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
                          "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt)});
 }
 

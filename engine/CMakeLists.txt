@@ -1,5 +1,5 @@
 include(${PROJECT_SOURCE_DIR}/cmake/EmbedScenes.cmake)
-slugflow_embed_scenes(${CMAKE_CURRENT_BINARY_DIR}/generated/engine/builtin_scenes.hpp pile)
+slugflow_embed_scenes(${CMAKE_CURRENT_BINARY_DIR}/generated/engine/builtin_scenes.hpp slug)
 
 add_library(slugflow_engine STATIC
   analysis.cpp

@@ -143,7 +143,7 @@ TEST(Cli, CheckDefaultPrintsDerivedNumbers) {
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(r.err, "");
   const std::string& o = r.out;
-  EXPECT_CONTAINS(o, "scene            pile (<built-in pile>)");
+  EXPECT_CONTAINS(o, "scene            slug (<built-in slug>)");
   EXPECT_EQ(number_after(o, "particles"), 11000);
   // SPEC: particle mass 3.09e-5 kg (0.5 %); Rayleigh step ≈ 1.06e-4 s (1 %)
   EXPECT_NEAR(number_after(o, "particle mass"), 3.09e-5, 0.005 * 3.09e-5);
@@ -160,12 +160,12 @@ TEST(Cli, CheckDefaultPrintsDerivedNumbers) {
   EXPECT_NEAR(number_after(o, "-> restitution"), restitution_from_damping(0.1), 5e-5);
   // cells of side ≥ d + skin = 6 mm: floor(1.8/0.006) x floor(0.013/0.006) x floor(0.05/0.006)
   EXPECT_CONTAINS(o, "neighbour cells  300 x 2 x 8 = 4800");
-  EXPECT_CONTAINS(o, "steps            240000 to t = 0.6 s");
+  EXPECT_CONTAINS(o, "steps            6000000 to t = 15 s");
 }
 
 TEST(Cli, CheckAppliesSet) {
   TempDir d;
-  const Result r = slugflow("check --set time.dt=1e-6 --set 'insert[0].count=200'", d.path());
+  const Result r = slugflow("check builtin:pile --set time.dt=1e-6 --set 'insert[0].count=200'", d.path());
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(number_after(r.out, "particles"), 200);
   EXPECT_CONTAINS(r.out, "time step        1e-06 s");
@@ -222,7 +222,7 @@ TEST(Cli, BadSetExits1) {
   EXPECT_CONTAINS(r.err, "time.dt = -1 is outside (0, inf)");
   // and `run` refuses it before creating any output
   const fs::path out = d.path() / "out";
-  const Result s = slugflow("run --out " + quote(out) + " --set time.dt=-1", d.path());
+  const Result s = slugflow("run builtin:pile --out " + quote(out) + " --set time.dt=-1", d.path());
   EXPECT_EQ(s.code, 1);
   EXPECT_CONTAINS(s.err, "time.dt");
   EXPECT_FALSE(fs::exists(out));
@@ -260,7 +260,7 @@ TEST(Cli, ThreadsZeroIsRejected) {
   TempDir d;
   const fs::path out = d.path() / "out";
   for (const char* n : {"0", "-2", "many"}) {
-    const Result r = slugflow("run --out " + quote(out) + " --threads " + n, d.path());
+    const Result r = slugflow("run builtin:pile --out " + quote(out) + " --threads " + n, d.path());
     EXPECT_EQ(r.code, 1) << "--threads " << n;
     EXPECT_CONTAINS(r.err, "--threads");
   }
@@ -273,7 +273,7 @@ TEST(Cli, NoSubcommandOrUnknownOptionExits1) {
   EXPECT_EQ(slugflow("check --frobnicate", d.path()).code, 1);
   const Result s = slugflow("scenes", d.path());
   EXPECT_EQ(s.code, 0);
-  EXPECT_EQ(s.out.rfind("pile\n", 0), 0u) << "the default is listed first: " << s.out;
+  EXPECT_EQ(s.out.rfind("slug\n", 0), 0u) << "the default is listed first: " << s.out;
 }
 
 // ---- run ----------------------------------------------------------------------------
@@ -285,7 +285,7 @@ class CliRun : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new TempDir;
     out_ = dir_->path() / "out";
-    result_ = new Result(slugflow("run --out " + quote(out_) +
+    result_ = new Result(slugflow("run builtin:pile --out " + quote(out_) +
                                       " --threads 2 --set 'insert[0].count=200' --set time.end=0.002"
                                       " --set output.frame_interval=0.001",
                                   dir_->path()));
@@ -314,7 +314,7 @@ TEST_F(CliRun, TinyRunExits0AndWritesEveryOutput) {
 TEST_F(CliRun, ResolvedSceneReloadsToTheRunSettings) {
   ASSERT_EQ(result_->code, 0);
   const Scene s = load_scene((out_ / "scene.resolved.toml").string());
-  const Scene want = load_scene("", {"insert[0].count=200", "time.end=0.002", "output.frame_interval=0.001"});
+  const Scene want = load_scene("builtin:pile", {"insert[0].count=200", "time.end=0.002", "output.frame_interval=0.001"});
   EXPECT_EQ(s.particle_count(), 200);
   EXPECT_EQ(s.end_time, 0.002);
   EXPECT_EQ(s.frame_interval, 0.001);
@@ -419,7 +419,7 @@ TEST(Cli, UncreatableOutputDirectoryExits2NamingThePath) {
   const fs::path file = d.path() / "plain_file";
   std::ofstream(file) << "not a directory\n";
   const fs::path out = file / "out";
-  const Result r = slugflow("run --out " + quote(out) + " --set 'insert[0].count=10' --set time.end=0", d.path());
+  const Result r = slugflow("run builtin:pile --out " + quote(out) + " --set 'insert[0].count=10' --set time.end=0", d.path());
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_CONTAINS(r.err, out.string());
   EXPECT_EQ(slurp(file), "not a directory\n");
@@ -434,7 +434,7 @@ TEST(Cli, BlowUpExits3AndKeepsTheGoodFrames) {
   TempDir d;
   const fs::path out = d.path() / "out";
   const double end = 0.05;
-  const Result r = slugflow("run --out " + quote(out) +
+  const Result r = slugflow("run builtin:pile --out " + quote(out) +
                                 " --threads 2 --set 'insert[0].count=200' --set time.end=0.05"
                                 " --set output.frame_interval=0.005 --set time.dt=8e-5 --set time.allow_unsafe_dt=true"
                                 " --set material.youngs_modulus=1e9",

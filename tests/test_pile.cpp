@@ -27,7 +27,7 @@ struct PileResult {
 };
 
 PileResult settle(const std::vector<std::string>& overrides) {
-  const Scene scene = load_scene("", overrides);  // the built-in default: the paper's pile
+  const Scene scene = load_scene("builtin:pile", overrides);  // the built-in default: the paper's pile
   DemSystem dem(scene);
   dem.run_steps(std::llround(scene.end_time / scene.dt));
   const ParticleStore& p = dem.particles();

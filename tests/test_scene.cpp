@@ -95,8 +95,8 @@ void expect_refused(const std::vector<std::string>& overrides, std::initializer_
 // for the Rayleigh step (the brief; SPEC prints 3 significant figures).
 TEST(Scene, BuiltinDefaultDerivesSpecNumbers) {
   const Scene s = load_scene("");
-  EXPECT_EQ(s.name, "pile");
-  EXPECT_EQ(s.source, "<built-in pile>");
+  EXPECT_EQ(s.name, "slug");
+  EXPECT_EQ(s.source, "<built-in slug>");
   EXPECT_EQ(s.particle_count(), 11000);  // SPEC §1: N = 11 000 base
   EXPECT_DOUBLE_EQ(s.dt, 2.5e-6);        // SPEC §1 time step
   EXPECT_NEAR(particle_mass(s.material), 3.09e-5, 0.005 * 3.09e-5);
@@ -111,12 +111,12 @@ TEST(Scene, BuiltinDefaultDerivesSpecNumbers) {
   EXPECT_DOUBLE_EQ(s.walls[1].position, 0.05);
 }
 
-// The default compiled into the binary is scenes/pile.toml (README: every file in
+// The default compiled into the binary is scenes/slug.toml (README: every file in
 // scenes/ is compiled in as builtin:NAME): both load to the same table.
-TEST(Scene, BuiltinDefaultIsScenesPileToml) {
+TEST(Scene, BuiltinDefaultIsScenesSlugToml) {
   const Scene a = load_scene("");
-  const Scene b = load_scene("builtin:pile");
-  const Scene c = load_scene(std::string(SLUGFLOW_SOURCE_DIR) + "/scenes/pile.toml");
+  const Scene b = load_scene("builtin:slug");
+  const Scene c = load_scene(std::string(SLUGFLOW_SOURCE_DIR) + "/scenes/slug.toml");
   EXPECT_EQ(a.resolved, b.resolved);
   EXPECT_EQ(a.resolved, c.resolved);
 }
@@ -141,7 +141,7 @@ TEST(Scene, UnknownBuiltinAndMissingFileAreRefused) {
 // ---- --set overrides ----------------------------------------------------------
 
 TEST(Scene, SetOverrideChangesValueAndResolvedTable) {
-  const Scene s = load_scene("", {"time.dt=1e-6", "insert[0].count=200", "physics.rolling_friction=false",
+  const Scene s = load_scene("builtin:pile", {"time.dt=1e-6", "insert[0].count=200", "physics.rolling_friction=false",
                                   "scene.name=renamed"});
   EXPECT_DOUBLE_EQ(s.dt, 1e-6);
   EXPECT_EQ(s.particle_count(), 200);
@@ -158,7 +158,7 @@ TEST(Scene, SetOverrideChangesValueAndResolvedTable) {
 // An override is checked exactly like the file: a bad value is refused.
 TEST(Scene, SetOverrideIsValidated) {
   try {
-    (void)load_scene("", {"time.dt=-1"});
+    (void)load_scene("builtin:pile", {"time.dt=-1"});
     ADD_FAILURE() << "time.dt=-1 accepted";
   } catch (const SceneError& e) {
     const std::string msg = e.what();
@@ -167,7 +167,7 @@ TEST(Scene, SetOverrideIsValidated) {
   }
   expect_refused({"insert[3].count=5"}, {"insert", "[3]"});  // no such region
   try {  // not an assignment
-    (void)load_scene("", {"time.dt"});
+    (void)load_scene("builtin:pile", {"time.dt"});
     ADD_FAILURE() << "--set time.dt (no value) accepted";
   } catch (const SceneError& e) {
     EXPECT_NE(std::string(e.what()).find("time.dt: expected key=value"), std::string::npos) << e.what();
@@ -180,7 +180,7 @@ TEST(Scene, SetOverrideIsValidated) {
 // after throwing an instance of 'std::invalid_argument' what(): stol") instead
 // of exiting 1 with a SceneError naming the key.
 TEST(Scene, SetOverrideWithNonNumericIndexIsSceneError) {
-  EXPECT_THROW((void)load_scene("", {"insert[x].count=5"}), SceneError);
+  EXPECT_THROW((void)load_scene("builtin:pile", {"insert[x].count=5"}), SceneError);
 }
 
 // QUESTIONABLE (engine/scene.cpp:339, apply_override): an index on the last
@@ -263,7 +263,7 @@ void expect_same_scene(const Scene& a, const Scene& b) {
 // run (scene.hpp). Exact equality: the values include 0.1 + 0.2 =
 // 0.30000000000000004, which only a 17-digit serialisation preserves.
 TEST(Scene, ResolvedTableRoundTripsExactly) {
-  const Scene a = load_scene("", {"time.dt=1e-6", "material.sliding_friction=0.30000000000000004",
+  const Scene a = load_scene("builtin:pile", {"time.dt=1e-6", "material.sliding_friction=0.30000000000000004",
                                   "insert[0].count=1234", "physics.gravity_vector=[0.1, 0.0, -9.80665]"});
   ASSERT_EQ(a.material.sliding_friction, 0.1 + 0.2);
   std::ostringstream os;
@@ -522,7 +522,7 @@ TEST(Scene, SkinTooLargeForPeriodicThicknessIsRefused) {
                    0.0059);
   // the default channel is 0.013 m thick: d + skin = 6 mm < 6.5 mm; skin 2.5 mm is refused
   std::ostringstream channel;
-  channel << load_scene("").resolved;
+  channel << load_scene("builtin:pile").resolved;
   expect_refused(channel.str(), {"neighbor.skin=0.0025"}, {"neighbor.skin = 0.0025", "domain.length[1]/2 = 0.0065"});
 }
 
