@@ -67,13 +67,13 @@ ImpactResult measure_impact(const Scene& scene, double speed, bool wall) {
 // Independent reference: m δ'' = −(4/3) E* √R δ^{3/2} − γ √(6 m E* √(R δ)) δ',
 // δ(0) = 0, δ'(0) = v, integrated by adaptive Dormand–Prince 5(4) to the
 // return δ = 0 (located by halving the last step). Returns −δ'/v there.
+// The ODE is autonomous, so the Butcher nodes c_i are not needed.
 double reference_restitution(double e_star, double r_eff, double m_eff, double gamma, double v) {
   const double k = 4.0 / 3.0 * e_star * std::sqrt(r_eff);
   auto f = [&](double d, double dv, double& a) {
     const double dp = std::max(d, 0.0);
     a = (-k * dp * std::sqrt(dp) - gamma * std::sqrt(6.0 * m_eff * e_star * std::sqrt(r_eff * dp)) * dv) / m_eff;
   };
-  static constexpr double c[7] = {0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1};
   static constexpr double a[7][6] = {{},
                                      {1.0 / 5},
                                      {3.0 / 40, 9.0 / 40},
