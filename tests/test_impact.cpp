@@ -146,6 +146,8 @@ TEST(Impact, UndampedSphereSphereMatchesHertz) {
   for (double v : speeds) {
     const ImpactResult res = measure_impact(scene, v, false);
     const HertzImpact hz = hertz_impact(cp.e_star, 0.5 * r, 0.5 * m, v);
+    std::printf("  %.1f m/s: contact time %+.2e, max overlap %+.2e relative to Hertz\n", v,
+                res.contact_time / hz.contact_time - 1, res.max_overlap / hz.max_overlap - 1);
     EXPECT_NEAR(res.contact_time, hz.contact_time, 0.01 * hz.contact_time) << v << " m/s";
     EXPECT_NEAR(res.max_overlap, hz.max_overlap, 0.01 * hz.max_overlap) << v << " m/s";
     EXPECT_NEAR(res.restitution, 1.0, 1e-3) << "undamped impact must be elastic, " << v << " m/s";
