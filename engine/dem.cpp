@@ -133,6 +133,7 @@ void DemSystem::init() {
   wall_contacts_.assign(n, 0);
   pair_overlap_.assign(n, 0.0);
   wall_overlap_.assign(n, 0.0);
+  wall_force_x_.assign(n, 0.0);
   rebuild_neighbors();
   refresh_forces();
 }
@@ -161,7 +162,7 @@ void DemSystem::compute_forces() {
   }
   if (!walls_.empty()) {
     ScopedPhase t(phases_.walls);
-    const ContactDiagnosticsView diag{wall_contacts_.data(), wall_overlap_.data()};
+    const ContactDiagnosticsView diag{wall_contacts_.data(), wall_overlap_.data(), wall_force_x_.data()};
     for_blocks(n, [&](std::size_t b, std::size_t e) {
       kernels_.walls(v, walls_.data(), walls_.size(), wall_history_ptrs_.data(), params_, b, e, diag);
     });

@@ -78,6 +78,9 @@ class DemSystem {
   const Box& box() const { return box_; }
   const std::vector<Wall>& walls() const { return walls_; }
   double time() const { return time_; }
+  // x component of each particle's wall-contact force of the last evaluation [N]
+  // (the store's fx holds walls + particles; the difference is the particle part).
+  const std::vector<double>& wall_force_x() const { return wall_force_x_; }
   std::int64_t step_count() const { return steps_; }
   const PhaseTimes& phase_times() const { return phases_; }
   PhaseTimes& phase_times() { return phases_; }
@@ -105,7 +108,7 @@ class DemSystem {
   NeighborBuilder builder_;
   NeighborList list_;
   std::vector<std::int32_t> pair_contacts_, wall_contacts_;
-  std::vector<double> pair_overlap_, wall_overlap_;
+  std::vector<double> pair_overlap_, wall_overlap_, wall_force_x_;
   std::vector<double*> wall_history_ptrs_;
   double time_ = 0;
   std::int64_t steps_ = 0;

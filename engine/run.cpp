@@ -77,7 +77,8 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     for (const char* c : {"gas_on", "pressure_drop", "dp_axial_1.00_1.04", "dp_radial_1.00", "min_porosity",
                           "simple_iterations", "gas_mass_flow", "slugs", "slug_front", "slug_tail", "slug_length",
                           "slug_concentration", "slug_front_unwrapped", "slug_velocity",
-                          "slug_mean_particle_velocity", "solid_flowrate_1.00"})
+                          "slug_mean_particle_velocity", "solid_flowrate_1.00", "slug_fluid_force_over_weight",
+                          "slug_wall_force_over_weight", "slug_particle_force_over_weight"})
       columns.emplace_back(c);
   // Slugs by the paper's rule on the gas columns' cross-sections (SPEC §5).
   std::unique_ptr<SlugTracker> slugs;
@@ -127,9 +128,15 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
       const SlugSample ss = slugs->sample(dem.particles(), dem.time());
       const Slug none{};
       const Slug& big = ss.slugs.empty() ? none : ss.slugs[0];
+      const double g = std::sqrt(scene.gravity_vector[0] * scene.gravity_vector[0] +
+                                 scene.gravity_vector[1] * scene.gravity_vector[1] +
+                                 scene.gravity_vector[2] * scene.gravity_vector[2]);
+      const SlugForces sf = ss.slugs.empty() || g == 0
+                                ? SlugForces{}
+                                : slug_axial_forces(dem.particles(), big, scene.domain_length[0], dem.wall_force_x(), g);
       row.insert(row.end(), {static_cast<double>(ss.slugs.size()), big.front, big.tail, big.length,
                              big.concentration, ss.front_unwrapped, ss.slug_velocity, big.mean_particle_velocity,
-                             ss.solid_flowrate});
+                             ss.solid_flowrate, sf.fluid, sf.wall, sf.particle});
     }
     series.add_row(row);
   };

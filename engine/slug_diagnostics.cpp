@@ -10,6 +10,30 @@ namespace slugflow {
 SlugTracker::SlugTracker(double length_x, double area_yz, int bins, double threshold, double x_count)
     : lx_(length_x), area_(area_yz), bins_(bins), threshold_(threshold), x_count_(x_count), conc_(bins, 0.0) {}
 
+SlugForces slug_axial_forces(const ParticleStore& p, const Slug& slug, double lx, const std::vector<double>& wall_fx,
+                             double gravity) {
+  SlugForces f;
+  std::int64_t n = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const double x = p.x[i] - lx * std::floor(p.x[i] / lx);
+    const double rel = std::fmod(x - slug.tail + lx, lx);
+    if (!(rel < slug.length || slug.length >= lx)) continue;
+    const double weight = p.mass[i] * gravity;
+    const double wall = i < wall_fx.size() ? wall_fx[i] : 0.0;
+    f.fluid += p.fluid_fx[i] / weight;
+    f.wall += wall / weight;
+    f.particle += (p.fx[i] - wall) / weight;
+    ++n;
+  }
+  if (n > 0) {
+    f.fluid /= static_cast<double>(n);
+    f.wall /= static_cast<double>(n);
+    f.particle /= static_cast<double>(n);
+  }
+  f.total = f.fluid + f.wall + f.particle;
+  return f;
+}
+
 SlugSample SlugTracker::sample(const ParticleStore& p, double t) {
   const double h = lx_ / bins_;
   std::fill(conc_.begin(), conc_.end(), 0.0);

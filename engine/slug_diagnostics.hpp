@@ -34,6 +34,14 @@ struct SlugSample {
   double max_concentration = 0;
 };
 
+// Mean axial forces on the particles of a slug over their weight (the paper's
+// eqs. 17–19): particle–fluid, particle–wall, particle–particle, and their sum.
+struct SlugForces {
+  double fluid = 0, wall = 0, particle = 0, total = 0;
+};
+SlugForces slug_axial_forces(const ParticleStore& p, const Slug& slug, double length_x,
+                             const std::vector<double>& wall_force_x, double gravity);
+
 class SlugTracker {
  public:
   SlugTracker(double length_x, double area_yz, int bins, double threshold = 0.4, double x_count = 1.0);

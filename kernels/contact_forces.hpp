@@ -143,6 +143,7 @@ void wall_contact_forces(ParticleView p, const Wall* walls, std::size_t wall_cou
     p.tx[i] += torque.x;
     p.ty[i] += torque.y;
     p.tz[i] += torque.z;
+    if (diag.force_x) diag.force_x[i] = force.x;
     diag.contacts[i] = touching;
     diag.max_overlap[i] = max_overlap;
   }

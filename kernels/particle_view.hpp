@@ -29,6 +29,7 @@ struct ConstParticleView {
 struct ContactDiagnosticsView {
   std::int32_t* contacts;  // number of touching partners (particles and walls)
   double* max_overlap;     // largest δn over those contacts [m]
+  double* force_x = nullptr;  // x force of these contacts on the particle [N], when asked for
 };
 
 }  // namespace slugflow

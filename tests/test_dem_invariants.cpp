@@ -185,5 +185,24 @@ TEST(DemInvariants, FluidForceEntersTheKickOnlyWhenEnabled) {
   EXPECT_NEAR(dem.particles().vz[0], -2e-4 / m * t, 1e-12);
 }
 
+
+// The wall part of the contact force is kept apart for the slug force balance:
+// a sphere sliding on the floor (no partners) feels only the wall, whose axial
+// force is Coulomb friction −µs |f_n| ≈ −µs m g (SPEC §2), within 1 %.
+TEST(DemInvariants, WallForceIsReportedApartFromPairForces) {
+  const Scene scene = test_scene({"domain.periodic=[true, true, false]", "physics.gravity=true", "time.dt=2.5e-6"},
+                                 test::z_walls);
+  const ContactParams cp = derive_contact_params(scene.material, scene.dt);
+  const double r = 0.002, m = particle_mass(scene.material);
+  const double overlap = std::pow(m * 9.81 / (4.0 / 3.0 * cp.e_star * std::sqrt(r)), 2.0 / 3.0);
+  ParticleStore p;
+  p.add(0.05, 0.05, r - overlap, r, 922.0);
+  p.vx[0] = 0.5;
+  DemSystem dem(scene, std::move(p));
+  dem.run_steps(4000);  // 10 ms: still sliding (rolling starts at 49 ms)
+  EXPECT_EQ(dem.wall_force_x()[0], dem.particles().fx[0]);
+  EXPECT_NEAR(dem.wall_force_x()[0], -0.3 * m * 9.81, 0.01 * 0.3 * m * 9.81);
+}
+
 }  // namespace
 }  // namespace slugflow

@@ -97,5 +97,37 @@ TEST(SlugDiagnostics, TracksTheFrontAcrossThePeriodAndCountsTheSolidFlow) {
   EXPECT_NEAR(mass_flow_sum, expected, 1e-12 * expected);
 }
 
+
+// Eqs. 17–19: the means over the slug's particles of the axial particle–fluid,
+// particle–wall and particle–particle forces over the weight, from the store's
+// fluid force, the wall-contact force and the rest of the contact force.
+TEST(SlugDiagnostics, AxialForcesOverWeightAreMeansOverTheSlugParticles) {
+  ParticleStore p = block(0.5, 0.42);
+  SlugTracker tracker(lx, ly * lz, 180);
+  const SlugSample s = tracker.sample(p, 0.0);
+  ASSERT_EQ(s.slugs.size(), 1u);
+  std::vector<double> wall(p.size(), 0.0);
+  const double g = 9.81, w = p.mass[0] * g;
+  double fluid_sum = 0, wall_sum = 0, particle_sum = 0;
+  std::int64_t n = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    p.fluid_fx[i] = (1.0 + 0.001 * static_cast<double>(i % 7)) * w;
+    wall[i] = -0.25 * w * static_cast<double>(i % 3);
+    p.fx[i] = wall[i] + 0.1 * w;  // contacts: wall part plus a particle part of 0.1 w
+    const double x = p.x[i];
+    if (x >= s.slugs[0].tail && x < s.slugs[0].tail + s.slugs[0].length) {
+      fluid_sum += p.fluid_fx[i] / w;
+      wall_sum += wall[i] / w;
+      particle_sum += 0.1;
+      ++n;
+    }
+  }
+  const SlugForces f = slug_axial_forces(p, s.slugs[0], lx, wall, g);
+  EXPECT_NEAR(f.fluid, fluid_sum / n, 1e-12);
+  EXPECT_NEAR(f.wall, wall_sum / n, 1e-12);
+  EXPECT_NEAR(f.particle, particle_sum / n, 1e-12);
+  EXPECT_NEAR(f.total, f.fluid + f.wall + f.particle, 1e-12);
+}
+
 }  // namespace
 }  // namespace slugflow
