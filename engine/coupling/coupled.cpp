@@ -1,6 +1,8 @@
 #include "engine/coupling/coupled.hpp"
 
 #include <fmt/format.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <chrono>
@@ -28,7 +30,8 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   gradient_ = LsqGradient(lattice_);
   porosity_options_ = {g.porosity == "centroid" ? PorosityModel::centroid : PorosityModel::spherical_cell,
                        g.measuring_diameter};
-  interpolation_ = g.interpolation == "nearest_cell" ? InterpolationModel::nearest_cell : InterpolationModel::least_squares;
+  interpolation_ =
+      g.interpolation == "nearest_cell" ? InterpolationModel::nearest_cell : InterpolationModel::least_squares;
   drag_ = {g.density, g.viscosity};
   formulation_ = g.formulation == "I" ? 1 : g.formulation == "II" ? 2 : 3;
 
@@ -87,39 +90,43 @@ void CoupledSystem::particle_forces() {
   const std::size_t nc = lattice_.cells();
   for (std::size_t c = 0; c < nc; ++c) pstar_[c] = s.p[c];
   const bool has_v = lattice_.n[1] > 1;
-  for (std::size_t i = 0; i < n; ++i) {
-    const Vec3d pos{p.x[i], p.y[i], p.z[i]};
-    int idx[3];
-    const std::size_t c = cell_of(lattice_, pos, idx);
-    const Vec3d u{interpolate(lattice_, gradient_, interpolation_, s.u, pos),
-                  has_v ? interpolate(lattice_, gradient_, interpolation_, s.v, pos) : 0.0,
-                  interpolate(lattice_, gradient_, interpolation_, s.w, pos)};
-    const double eps = std::clamp(interpolate(lattice_, gradient_, interpolation_, eps_, pos),
-                                  scene_.gas.min_porosity, 1.0);
-    // ∇P = ∇p* + ρ g − G x̂ (the cell's least-squares gradient of p*)
-    Vec3d gradp = gradient_.gradient(pstar_, c);
-    gradp += Vec3d{rho * gvec[0] - G, rho * gvec[1], rho * gvec[2]};
-    const Vec3d v{p.vx[i], p.vy[i], p.vz[i]};
-    const double r = p.radius[i];
-    const double vp = 4.0 / 3.0 * std::numbers::pi * r * r * r;
-    const Vec3d fd = di_felice_drag(drag_, r, eps, u, v);
-    Vec3d f, reaction;
-    if (formulation_ == 3) {
-      f = (1.0 / eps) * fd - Vec3d{rho * vp * gvec[0], rho * vp * gvec[1], rho * vp * gvec[2]};
-      reaction = (1.0 / eps) * fd;
-    } else {
-      f = fd - vp * gradp;
-      reaction = formulation_ == 1 ? f : fd;
+  // Each particle reads the gas fields and writes only its own entries: parallel
+  // over blocks, identical for any thread count.
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const tbb::blocked_range<std::size_t>& range) {
+    for (std::size_t i = range.begin(); i != range.end(); ++i) {
+      const Vec3d pos{p.x[i], p.y[i], p.z[i]};
+      int idx[3];
+      const std::size_t c = cell_of(lattice_, pos, idx);
+      const Vec3d u{interpolate(lattice_, gradient_, interpolation_, s.u, pos),
+                    has_v ? interpolate(lattice_, gradient_, interpolation_, s.v, pos) : 0.0,
+                    interpolate(lattice_, gradient_, interpolation_, s.w, pos)};
+      const double eps =
+          std::clamp(interpolate(lattice_, gradient_, interpolation_, eps_, pos), scene_.gas.min_porosity, 1.0);
+      // ∇P = ∇p* + ρ g − G x̂ (the cell's least-squares gradient of p*)
+      Vec3d gradp = gradient_.gradient(pstar_, c);
+      gradp += Vec3d{rho * gvec[0] - G, rho * gvec[1], rho * gvec[2]};
+      const Vec3d v{p.vx[i], p.vy[i], p.vz[i]};
+      const double r = p.radius[i];
+      const double vp = 4.0 / 3.0 * std::numbers::pi * r * r * r;
+      const Vec3d fd = di_felice_drag(drag_, r, eps, u, v);
+      Vec3d f, reaction;
+      if (formulation_ == 3) {
+        f = (1.0 / eps) * fd - Vec3d{rho * vp * gvec[0], rho * vp * gvec[1], rho * vp * gvec[2]};
+        reaction = (1.0 / eps) * fd;
+      } else {
+        f = fd - vp * gradp;
+        reaction = formulation_ == 1 ? f : fd;
+      }
+      if (p.inv_mass[i] == 0.0) f = {0, 0, 0};  // a fixed particle feels nothing, but still resists the gas
+      p.fluid_fx[i] = f.x;
+      p.fluid_fy[i] = f.y;
+      p.fluid_fz[i] = f.z;
+      reaction_x_[i] = reaction.x;
+      reaction_y_[i] = reaction.y;
+      reaction_z_[i] = reaction.z;
+      drag_x_[i] = fd.x;
     }
-    if (p.inv_mass[i] == 0.0) f = {0, 0, 0};  // a fixed particle feels nothing, but still resists the gas
-    p.fluid_fx[i] = f.x;
-    p.fluid_fy[i] = f.y;
-    p.fluid_fz[i] = f.z;
-    reaction_x_[i] = reaction.x;
-    reaction_y_[i] = reaction.y;
-    reaction_z_[i] = reaction.z;
-    drag_x_[i] = fd.x;
-  }
+  });
 }
 
 void CoupledSystem::couple() {
@@ -148,10 +155,11 @@ void CoupledSystem::couple() {
   }
   stats_.min_porosity = emin;
   if (!(emin >= scene_.gas.min_porosity))
-    throw StabilityError(fmt::format("porosity {:.4g} at step {} (t = {:.6g} s) is below gas.min_porosity = {:g}: the "
-                                     "gas cells are finer than the packing allows (coarsen gas.cells or enlarge "
-                                     "gas.measuring_diameter)",
-                                     emin, dem_.step_count(), dem_.time(), scene_.gas.min_porosity));
+    throw StabilityError(
+        fmt::format("porosity {:.4g} at step {} (t = {:.6g} s) is below gas.min_porosity = {:g}: the "
+                    "gas cells are finer than the packing allows (coarsen gas.cells or enlarge "
+                    "gas.measuring_diameter)",
+                    emin, dem_.step_count(), dem_.time(), scene_.gas.min_porosity));
   stats_.seconds_porosity += since(t0);
   t0 = std::chrono::steady_clock::now();
   particle_forces();
@@ -175,15 +183,14 @@ void CoupledSystem::couple() {
   ++stats_.gas_steps;
   stats_.seconds_gas += since(t0);
   if (!stats_.last.converged)
-    throw StabilityError(fmt::format("gas solve did not converge at step {} (t = {:.6g} s): {} SIMPLE iterations, "
-                                     "mass residual {:.3g}, momentum residual {:.3g} (gas.tolerance = {:g})",
-                                     dem_.step_count(), dem_.time(), stats_.last.iterations,
-                                     stats_.last.mass_residual, stats_.last.momentum_residual, scene_.gas.tolerance));
+    throw StabilityError(
+        fmt::format("gas solve did not converge at step {} (t = {:.6g} s): {} SIMPLE iterations, "
+                    "mass residual {:.3g}, momentum residual {:.3g} (gas.tolerance = {:g})",
+                    dem_.step_count(), dem_.time(), stats_.last.iterations, stats_.last.mass_residual,
+                    stats_.last.momentum_residual, scene_.gas.tolerance));
 }
 
-double CoupledSystem::pressure_drop() const {
-  return gas_->state().mean_pressure_gradient * scene_.domain_length[0];
-}
+double CoupledSystem::pressure_drop() const { return gas_->state().mean_pressure_gradient * scene_.domain_length[0]; }
 
 double CoupledSystem::pressure_at(int i, int j, int k) const { return gas_->full_pressure(i, j, k); }
 
