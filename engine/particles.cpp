@@ -46,8 +46,12 @@ void ParticleStore::fix(std::size_t i) {
 
 void ParticleStore::permute(std::span<const std::int32_t> order) {
   if (order.size() != size()) throw std::logic_error("ParticleStore::permute: order has the wrong length");
-  for_each_field([order](auto& field) {
-    std::remove_reference_t<decltype(field)> moved(field.size());
+  // Each field is gathered into a scratch vector of its type, then swapped in;
+  // the scratch keeps the old storage for the next field of that type, so a
+  // re-sort allocates nothing once the scratch has grown to the store's size.
+  for_each_field([this, order](auto& field) {
+    auto& moved = scratch_for(field);
+    moved.resize(field.size());
     for (std::size_t i = 0; i < order.size(); ++i) moved[i] = field[static_cast<std::size_t>(order[i])];
     field.swap(moved);
   });

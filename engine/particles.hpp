@@ -90,6 +90,12 @@ class ParticleStore {
 
  private:
   void resize(std::size_t n);
+  aligned_vector<double>& scratch_for(const aligned_vector<double>&) { return scratch_double_; }
+  aligned_vector<std::int32_t>& scratch_for(const aligned_vector<std::int32_t>&) { return scratch_int32_; }
+  aligned_vector<std::int64_t>& scratch_for(const aligned_vector<std::int64_t>&) { return scratch_int64_; }
+  aligned_vector<double> scratch_double_;
+  aligned_vector<std::int32_t> scratch_int32_;
+  aligned_vector<std::int64_t> scratch_int64_;
 };
 
 }  // namespace slugflow
