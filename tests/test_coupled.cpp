@@ -69,5 +69,22 @@ TEST(CoupledFixedBed, PressureDropEqualsSummedDiFeliceDragSetII) {
   EXPECT_NEAR(G, predicted, 1e-7 * predicted);
 }
 
+
+// Near packing the drag law is out of its range: the coupling stops with an
+// error naming the bound instead of running on (the slug scene's bed reaches
+// ε ≈ 0.34 in its cells; a bound of 0.5 must trip at the first coupling step).
+TEST(CoupledGuards, PorosityBelowTheBoundStopsWithAClearError) {
+  const Scene scene = load_scene(std::string(SLUGFLOW_SOURCE_DIR) + "/scenes/slug.toml",
+                                 {"gas.min_porosity=0.5", "gas.start_time=0.0"});
+  DemSystem dem(scene);
+  CoupledSystem coupled(dem, scene);
+  try {
+    coupled.step();
+    FAIL() << "no StabilityError";
+  } catch (const StabilityError& e) {
+    EXPECT_NE(std::string(e.what()).find("gas.min_porosity = 0.5"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace slugflow

@@ -526,5 +526,20 @@ TEST(Scene, SkinTooLargeForPeriodicThicknessIsRefused) {
   expect_refused(channel.str(), {"neighbor.skin=0.0025"}, {"neighbor.skin = 0.0025", "domain.length[1]/2 = 0.0065"});
 }
 
+
+// A gas grid finer than the particles makes no sense for the unresolved model:
+// refused with the key, the cell size and the largest allowed count.
+TEST(Scene, GasCellsFinerThanAParticleAreRefused) {
+  try {
+    (void)load_scene("builtin:slug", {"gas.cells=[900, 1, 7]"});
+    ADD_FAILURE() << "accepted";
+  } catch (const SceneError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("gas.cells[0] = 900"), std::string::npos) << m;
+    EXPECT_NE(m.find("allowed up to 450 cells"), std::string::npos) << m;
+  }
+  EXPECT_NO_THROW((void)load_scene("builtin:slug", {"gas.cells=[450, 1, 7]"}));
+}
+
 }  // namespace
 }  // namespace slugflow
