@@ -498,6 +498,7 @@ Scene read_scene(toml::table& root, const std::string& source) {
     g.min_porosity = r.number("gas.min_porosity", 0.2, Range{0, 1, true, true});
     g.max_iterations = static_cast<int>(r.integer("gas.max_iterations", 200, 1, 100000));
     g.tolerance = r.number("gas.tolerance", 1e-6, Range{0, 1, true, true});
+    g.solve = r.boolean("gas.solve", true);
     g.alpha_u = r.number("gas.alpha_u", 1.0, Range{0, 1, true, false});
     g.alpha_p = r.number("gas.alpha_p", 1.0, Range{0, 1, true, false});
     if (g.enabled) {

@@ -53,6 +53,8 @@ struct GasSpec {
   double min_porosity = 0.2;          // below this the run stops: the drag law is out of range
   int max_iterations = 200;           // SIMPLE iterations per gas step
   double tolerance = 1e-6;            // SIMPLE residual tolerance
+  bool solve = true;                  // false: the gas is held at its initial state (still, or
+                                      // uniform at the superficial velocity): one-way coupling
   double alpha_u = 1.0;               // momentum under-relaxation: 1 suits the paper's tiny Δt
   double alpha_p = 1.0;               // pressure under-relaxation
 };

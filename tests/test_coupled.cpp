@@ -86,5 +86,46 @@ TEST(CoupledGuards, PorosityBelowTheBoundStopsWithAClearError) {
   }
 }
 
+
+// A single sphere settling in still gas held fixed (gas.solve = false, one-way),
+// centroid porosity and nearest-cell interpolation, so the porosity it sees is
+// exactly ε = 1 − V_p / V_cell. A viscous gas (η = 0.1 Pa s) keeps Re_p ≈ 0.004,
+// in the Re_p → 0 regime of the drag law. Terminal velocity from the force
+// balance solved here by bisection: (m − ρf V_p) g = β(ε, v) v, with the drag
+// evaluated from SPEC §4's formula written literally (no engine code). 0.1 %.
+TEST(CoupledSettling, SingleSphereReachesTheDiFeliceTerminalVelocity) {
+  const Scene scene = test::test_scene(
+      {"domain.length=[0.1, 0.013, 0.05]", "domain.periodic=[true, true, false]", "walls[1].position=0.05",
+       "physics.gravity=true", "time.dt=2e-5", "gas.enabled=true", "gas.cells=[10, 1, 5]", "gas.start_time=0.0",
+       "gas.superficial_velocity=0.0", "gas.solve=false", "gas.porosity=\"centroid\"",
+       "gas.interpolation=\"nearest_cell\"", "gas.viscosity=0.1"},
+      test::z_walls);
+  ParticleStore p;
+  p.add(0.055, 0.0065, 0.0478, 0.002, 922.0);
+  DemSystem dem(scene, std::move(p));
+  CoupledSystem coupled(dem, scene);
+  coupled.run_steps(4000);  // 0.08 s ≈ 9 relaxation times m/β: within 1e-4 of terminal
+  const double vz = dem.particles().vz[0];
+  ASSERT_GT(dem.particles().z[0], 0.04) << "must stay in its gas cell (z in [0.04, 0.05))";
+
+  const double r = 0.002, vp = 4.0 / 3.0 * std::numbers::pi * r * r * r, m = 922.0 * vp;
+  const double eps = 1.0 - vp / (0.01 * 0.013 * 0.01);
+  auto literal_beta = [&](double w) {
+    const double re = 2 * 1.205 * r * eps * w / 0.1;
+    const double cd0 = std::pow(0.63 + 4.8 / std::sqrt(re), 2);
+    const double chi = 3.7 - 0.65 * std::exp(-std::pow(1.5 - std::log10(re), 2) / 2);
+    return 0.5 * cd0 * 1.205 * std::numbers::pi * r * r * eps * eps * w * std::pow(eps, -chi);
+  };
+  const double weight = (m - 1.205 * vp) * 9.81;
+  double lo = 1e-6, hi = 10;
+  for (int it = 0; it < 200; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (literal_beta(mid) * mid < weight ? lo : hi) = mid;
+  }
+  const double vt = 0.5 * (lo + hi);
+  std::printf("  terminal velocity: engine %.6f m/s, force balance %.6f m/s (eps = %.4f)\n", -vz, vt, eps);
+  EXPECT_NEAR(-vz, vt, 0.001 * vt);
+}
+
 }  // namespace
 }  // namespace slugflow

@@ -178,6 +178,11 @@ void CoupledSystem::couple() {
     }
     gas_->reset_fluxes();
   }
+  if (!scene_.gas.solve) {  // one-way: the particles feel the held gas, the gas feels nothing
+    ++stats_.gas_steps;
+    stats_.seconds_gas += since(t0);
+    return;
+  }
   gas::ForceField F{Fx_, Fy_, Fz_, {}};
   stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
   ++stats_.gas_steps;
