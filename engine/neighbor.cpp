@@ -117,7 +117,7 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
   std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
   order_.resize(n);
   {
-    std::vector<std::int32_t>& fill = count_;
+    std::vector<std::int32_t>& fill = cell_fill_;
     fill.assign(cell_start_.begin(), cell_start_.end() - 1);
     for (std::size_t i = 0; i < n; ++i) order_[fill[rank_[i]]++] = static_cast<std::int32_t>(i);
   }

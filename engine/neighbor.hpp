@@ -94,7 +94,7 @@ class NeighborBuilder {
   std::vector<std::int32_t> old_offsets_;
   std::vector<std::int64_t> old_partner_id_;
   aligned_vector<double> old_hx_, old_hy_, old_hz_;
-  std::vector<std::int32_t> count_;
+  std::vector<std::int32_t> cell_fill_;  // counting-sort cursors, one per cell
 };
 
 }  // namespace slugflow

@@ -69,10 +69,4 @@ ParticleView ParticleStore::view() {
           inv_mass.data(), inv_inertia.data()};
 }
 
-ConstParticleView ParticleStore::view() const {
-  return {size(), x.data(), y.data(), z.data(), vx.data(), vy.data(), vz.data(), wx.data(), wy.data(), wz.data(),
-          fx.data(), fy.data(), fz.data(), tx.data(), ty.data(), tz.data(), radius.data(), mass.data(),
-          inv_mass.data(), inv_inertia.data()};
-}
-
 }  // namespace slugflow

@@ -82,7 +82,6 @@ class ParticleStore {
   }
 
   ParticleView view();
-  ConstParticleView view() const;
   void rebuild_id_map();
 
   // Holds particle i fixed: infinite mass and inertia, zero velocity.

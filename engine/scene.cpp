@@ -77,6 +77,27 @@ std::vector<Segment> split_path(const std::string& path) {
   return out;
 }
 
+// The table that holds the last segment of a path, creating missing tables on
+// the way; `fail(why)` reports a step through a missing array element or a
+// non-table (it must throw).
+template <class Fail>
+toml::table& parent_table(toml::table& root, const std::vector<Segment>& segs, Fail&& fail) {
+  toml::table* t = &root;
+  for (std::size_t i = 0; i + 1 < segs.size(); ++i) {
+    toml::node* child = t->get(segs[i].key);
+    if (!child) child = &t->insert_or_assign(segs[i].key, toml::table{}).first->second;
+    if (segs[i].index >= 0) {
+      auto* arr = child->as_array();
+      if (!arr || static_cast<std::size_t>(segs[i].index) >= arr->size())
+        fail(fmt::format("{} has no element [{}]", segs[i].key, segs[i].index));
+      child = arr->get(static_cast<std::size_t>(segs[i].index));
+    }
+    t = child->as_table();
+    if (!t) fail(fmt::format("{} is not a table", segs[i].key));
+  }
+  return *t;
+}
+
 // "insert[3].count" -> "insert[].count": the schema does not depend on the index.
 std::string schema_key(const std::string& path) {
   std::string out;
@@ -129,16 +150,9 @@ class SceneReader {
   // Writes a default into the table so that the resolved scene is complete.
   template <class V>
   void put(const std::string& path, V&& value) {
-    auto segs = split_path(path);
-    toml::table* t = &root_;
-    for (std::size_t i = 0; i + 1 < segs.size(); ++i) {
-      toml::node* child = t->get(segs[i].key);
-      if (!child) child = &t->insert_or_assign(segs[i].key, toml::table{}).first->second;
-      if (segs[i].index >= 0) child = child->as_array()->get(static_cast<std::size_t>(segs[i].index));
-      t = child->as_table();
-      if (!t) fail(fmt::format("{} must be a table", segs[i].key));
-    }
-    t->insert_or_assign(segs.back().key, std::forward<V>(value));
+    const auto segs = split_path(path);
+    parent_table(root_, segs, [&](const std::string& why) { fail(fmt::format("{}: {}", path, why)); })
+        .insert_or_assign(segs.back().key, std::forward<V>(value));
   }
 
   double number(const std::string& key, std::optional<double> def, Range range, const char* unit = "") {
@@ -346,24 +360,14 @@ void apply_override(toml::table& root, const std::string& assignment, const std:
     parsed = toml::table{{"v", text}};  // a bare word is a string
   }
   toml::node& value = *parsed.get("v");
-  auto segs = split_path(key);
-  toml::table* t = &root;
-  for (std::size_t i = 0; i + 1 < segs.size(); ++i) {
-    toml::node* child = t->get(segs[i].key);
-    if (!child) child = &t->insert_or_assign(segs[i].key, toml::table{}).first->second;
-    if (segs[i].index >= 0) {
-      auto* arr = child->as_array();
-      if (!arr || static_cast<std::size_t>(segs[i].index) >= arr->size())
-        throw SceneError(fmt::format("{}: --set {}: {} has no element [{}]", source, assignment, segs[i].key, segs[i].index));
-      child = arr->get(static_cast<std::size_t>(segs[i].index));
-    }
-    t = child->as_table();
-    if (!t) throw SceneError(fmt::format("{}: --set {}: {} is not a table", source, assignment, segs[i].key));
-  }
+  const auto segs = split_path(key);
+  toml::table& t = parent_table(root, segs, [&](const std::string& why) {
+    throw SceneError(fmt::format("{}: --set {}: {}", source, assignment, why));
+  });
   if (segs.back().index >= 0)
     throw SceneError(fmt::format("{}: --set {}: '{}' indexes into a value; set a key inside it, e.g. {}[{}].count=...",
                                  source, assignment, key, segs.back().key, segs.back().index));
-  t->insert_or_assign(segs.back().key, std::move(value));
+  t.insert_or_assign(segs.back().key, std::move(value));
 }
 
 int axis_index(const std::string& a) { return a == "x" ? 0 : a == "y" ? 1 : 2; }
@@ -417,10 +421,6 @@ Scene read_scene(toml::table& root, const std::string& source) {
   s.gravity_vector = r.vec3("physics.gravity_vector", std::array<double, 3>{0, 0, -9.81}, any_finite);
   s.rolling_friction = r.boolean("physics.rolling_friction", true);
   s.tangential_history = r.boolean("physics.tangential_history", true);
-  if (m.sliding_friction == 0.0 && s.tangential_history) {
-    // δt,max = 0: every contact slides with zero force; history adds nothing.
-  }
-
   const std::size_t ni = r.array_length("insert");
   for (std::size_t k = 0; k < ni; ++k) {
     const std::string p = fmt::format("insert[{}].", k);

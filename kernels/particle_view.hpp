@@ -15,16 +15,6 @@ struct ParticleView {
   const double *radius, *mass, *inv_mass, *inv_inertia;
 };
 
-struct ConstParticleView {
-  std::size_t n = 0;
-  const double *x, *y, *z;
-  const double *vx, *vy, *vz;
-  const double *wx, *wy, *wz;
-  const double *fx, *fy, *fz;
-  const double *tx, *ty, *tz;
-  const double *radius, *mass, *inv_mass, *inv_inertia;
-};
-
 // Per-particle contact diagnostics written by the contact kernels.
 struct ContactDiagnosticsView {
   std::int32_t* contacts;  // number of touching partners (particles and walls)

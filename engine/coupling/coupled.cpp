@@ -63,7 +63,6 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   Fx_.assign(nc, 0.0);
   Fy_.assign(nc, 0.0);
   Fz_.assign(nc, 0.0);
-  pstar_.assign(nc, 0.0);
 }
 
 void CoupledSystem::step() {
@@ -82,13 +81,10 @@ void CoupledSystem::particle_forces() {
   reaction_x_.resize(n);
   reaction_y_.resize(n);
   reaction_z_.resize(n);
-  drag_x_.resize(n);
   const gas::GasState& s = gas_->state();
   const double rho = scene_.gas.density;
   const std::array<double, 3> gvec = scene_.gravity ? scene_.gravity_vector : std::array<double, 3>{0, 0, 0};
   const double G = s.mean_pressure_gradient;  // P = p* + ρ g·r − G x
-  const std::size_t nc = lattice_.cells();
-  for (std::size_t c = 0; c < nc; ++c) pstar_[c] = s.p[c];
   const bool has_v = lattice_.n[1] > 1;
   // Each particle reads the gas fields and writes only its own entries: parallel
   // over blocks, identical for any thread count.
@@ -103,7 +99,7 @@ void CoupledSystem::particle_forces() {
       const double eps =
           std::clamp(interpolate(lattice_, gradient_, interpolation_, eps_, pos), scene_.gas.min_porosity, 1.0);
       // ∇P = ∇p* + ρ g − G x̂ (the cell's least-squares gradient of p*)
-      Vec3d gradp = gradient_.gradient(pstar_, c);
+      Vec3d gradp = gradient_.gradient(s.p, c);
       gradp += Vec3d{rho * gvec[0] - G, rho * gvec[1], rho * gvec[2]};
       const Vec3d v{p.vx[i], p.vy[i], p.vz[i]};
       const double r = p.radius[i];
@@ -124,7 +120,6 @@ void CoupledSystem::particle_forces() {
       reaction_x_[i] = reaction.x;
       reaction_y_[i] = reaction.y;
       reaction_z_[i] = reaction.z;
-      drag_x_[i] = fd.x;
     }
   });
 }

@@ -56,8 +56,6 @@ class CoupledSystem {
   double pressure_drop() const;
   // Full pressure P at a cell centre (eq. 8: includes −G x).
   double pressure_at(int i, int j, int k) const;
-  // Per-particle drag of the last coupling step [N] (diagnostics, tests).
-  const std::vector<double>& drag_x() const { return drag_x_; }
 
  private:
   void particle_forces();
@@ -72,8 +70,7 @@ class CoupledSystem {
   int formulation_ = 1;
   std::unique_ptr<gas::GasSolver> gas_;
   PorosityField porosity_;
-  std::vector<double> eps_, Fx_, Fy_, Fz_, reaction_x_, reaction_y_, reaction_z_, drag_x_;
-  std::vector<double> pstar_;
+  std::vector<double> eps_, Fx_, Fy_, Fz_, reaction_x_, reaction_y_, reaction_z_;
   bool gas_on_ = false;
   double reference_porosity_sum_ = 0;
   CouplingStats stats_;

@@ -51,11 +51,7 @@ Vec3d LsqGradient::gradient(std::span<const double> phi, std::size_t c) const {
 
 std::size_t cell_of(const CellLattice& g, Vec3d pos, int idx[3]) {
   const double p[3] = {pos.x, pos.y, pos.z};
-  for (int a = 0; a < 3; ++a) {
-    const int c = static_cast<int>(std::floor((p[a] - g.lo[a]) / g.h[a]));
-    idx[a] = g.periodic[a] ? ((c % g.n[a]) + g.n[a]) % g.n[a] : std::clamp(c, 0, g.n[a] - 1);
-  }
-  return g.index(idx[0], idx[1], idx[2]);
+  return g.cell_of(p, idx);
 }
 
 double interpolate(const CellLattice& g, const LsqGradient& grad, InterpolationModel model,

@@ -66,11 +66,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     for (std::size_t q = 0; q < p.size(); ++q) {
       const double pos[3] = {p.x[q], p.y[q], p.z[q]};
       int idx[3];
-      for (int a = 0; a < 3; ++a) {
-        int c = static_cast<int>(std::floor((pos[a] - g.lo[a]) / g.h[a]));
-        idx[a] = g.periodic[a] ? ((c % g.n[a]) + g.n[a]) % g.n[a] : std::clamp(c, 0, g.n[a] - 1);
-      }
-      const std::size_t c = g.index(idx[0], idx[1], idx[2]);
+      const std::size_t c = g.cell_of(pos, idx);
       out.solid_volume[c] += 4.0 / 3.0 * std::numbers::pi * p.radius[q] * p.radius[q] * p.radius[q];
       out.cell.push_back(static_cast<std::int32_t>(c));
       out.weight.push_back(1.0);
@@ -146,11 +142,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         } else {
           const double pos[3] = {p.x[q], p.y[q], p.z[q]};
           int idx[3];
-          for (int a = 0; a < 3; ++a) {
-            const int c = static_cast<int>(std::floor((pos[a] - g.lo[a]) / g.h[a]));
-            idx[a] = g.periodic[a] ? ((c % g.n[a]) + g.n[a]) % g.n[a] : std::clamp(c, 0, g.n[a] - 1);
-          }
-          out.cell[e] = static_cast<std::int32_t>(g.index(idx[0], idx[1], idx[2]));
+          out.cell[e] = static_cast<std::int32_t>(g.cell_of(pos, idx));
           out.lens[e] = 0.0;
           out.weight[e] = 1.0;
         }

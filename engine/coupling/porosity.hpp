@@ -13,6 +13,8 @@
 // Measuring spheres overlap and leave gaps, so Σ_c a_i(c) ≠ 1: the force
 // weights are normalised per particle, w_ic = a_i(c) / Σ_c a_i(c), which
 // makes Σ_c F_c V_c = Σ_i f_i exactly (Newton's third law for the exchange).
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -33,6 +35,14 @@ struct CellLattice {
     return static_cast<std::size_t>(i) + static_cast<std::size_t>(n[0]) * (j + static_cast<std::size_t>(n[1]) * k);
   }
   double centre(int axis, int i) const { return lo[axis] + (i + 0.5) * h[axis]; }
+  // The cell holding a point: wrapped on periodic axes, clamped on bounded ones.
+  std::size_t cell_of(const double pos[3], int idx[3]) const {
+    for (int a = 0; a < 3; ++a) {
+      const int c = static_cast<int>(std::floor((pos[a] - lo[a]) / h[a]));
+      idx[a] = periodic[a] ? ((c % n[a]) + n[a]) % n[a] : std::clamp(c, 0, n[a] - 1);
+    }
+    return index(idx[0], idx[1], idx[2]);
+  }
 };
 
 enum class PorosityModel { spherical_cell, centroid };

@@ -23,15 +23,10 @@
 #include <vector>
 
 #include "engine/gas/gas_solver.hpp"
+#include "gas_test_util.hpp"
 
 using namespace slugflow::gas;
 
-// Test properties in scientific notation (std::to_string would print 0.000000).
-[[maybe_unused]] static std::string sci(double v) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.4e", v);
-  return b;
-}
 
 namespace {
 
