@@ -5,6 +5,8 @@ project(slugflow VERSION 0.1.0 LANGUAGES CXX)
 option(SLUGFLOW_NATIVE "Compile with -march=native (AVX-512 on the reference machine)" ON)
 option(SLUGFLOW_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SLUGFLOW_BUILD_BENCH "Build the Google Benchmark suite" ON)
+set(SLUGFLOW_SANITIZE "" CACHE STRING "Sanitizers for every target, e.g. address,undefined (empty: none)")
+option(SLUGFLOW_FUZZ "Build the libFuzzer target fuzz/fuzz_scene (needs clang)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -24,10 +26,20 @@ target_compile_options(slugflow_options INTERFACE -Wall -Wextra -Wpedantic -fno-
 if(SLUGFLOW_NATIVE)
   target_compile_options(slugflow_options INTERFACE -march=native)
 endif()
+# Sanitizers apply to every target (engine, tests, the binary), so a report
+# from the hostile-input tests points into the code that misbehaved. UBSan is
+# made fatal (-fno-sanitize-recover) so that ctest sees it as a failure.
+if(SLUGFLOW_SANITIZE)
+  add_compile_options(-fsanitize=${SLUGFLOW_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${SLUGFLOW_SANITIZE})
+endif()
 
 add_subdirectory(kernels)
 add_subdirectory(engine)
 add_subdirectory(apps)
+if(SLUGFLOW_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 if(SLUGFLOW_BUILD_TESTS)
   enable_testing()

@@ -1,9 +1,14 @@
 // slugflow: the command.
-//   slugflow run   [SCENE.toml] [--out DIR] [--threads N] [--set key=value]...
+//   slugflow run   [SCENE.toml] [--out DIR] [--threads N] [--set key=value]... [--trace FILE [--trace-steps N]]
+//   slugflow run   --resume DIR [--threads N]
 //   slugflow check [SCENE.toml] [--set key=value]...
 //   slugflow scenes
 // Exit status: 0 success, 1 bad input (scene or command line), 2 I/O failure,
-// 3 the run stopped on a stability check (outputs of the last good state kept).
+// 3 the run stopped on a stability check (outputs of the last good state kept),
+// 4 interrupted by SIGINT/SIGTERM after writing a checkpoint and the outputs
+// (continue with --resume DIR; a second SIGINT exits at once with 130).
+// A checkpoint that cannot be resumed from (corrupt, truncated, another
+// version or scene) is bad input: 1.
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <unistd.h>
@@ -12,6 +17,7 @@
 #include <cstdio>
 #include <iostream>
 
+#include "engine/checkpoint.hpp"
 #include "engine/contact_model.hpp"
 #include "engine/dem.hpp"
 #include "engine/output.hpp"
@@ -25,6 +31,7 @@ using namespace slugflow;
 constexpr int exit_bad_input = 1;
 constexpr int exit_io = 2;
 constexpr int exit_unstable = 3;
+constexpr int exit_interrupted = 4;
 
 void print_check(const Scene& s) {
   const Material& m = s.material;
@@ -76,12 +83,23 @@ int main(int argc, char** argv) {
   std::vector<std::string> overrides;
   std::string out_dir;
   int threads = 0;
+  std::string trace_path;
+  std::int64_t trace_steps = 2000;
 
   auto* run = app.add_subcommand("run", "run a scene (the built-in default when none is given)");
   run->add_option("scene", scene_path, "scene file (.toml) or builtin:NAME");
   run->add_option("--out", out_dir, "output directory (default out/<scene name>)");
   run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   run->add_option("--set", overrides, "override a scene key, e.g. --set time.dt=1e-5")->take_all();
+  std::string resume_dir;
+  run->add_option("--resume", resume_dir,
+                  "continue the run in DIR from its newest usable checkpoint (scene from DIR/scene.resolved.toml)")
+      ->excludes("scene")
+      ->excludes("--out")
+      ->excludes("--set");
+  run->add_option("--trace", trace_path, "write a per-step phase trace (Chrome trace-event JSON, ui.perfetto.dev)");
+  run->add_option("--trace-steps", trace_steps, "steps the trace covers, from the start (default 2000)")
+      ->check(CLI::Range(std::int64_t{1}, std::int64_t{1000000}));
 
   auto* check = app.add_subcommand("check", "validate a scene and print what it derives");
   check->add_option("scene", scene_path, "scene file (.toml) or builtin:NAME");
@@ -100,34 +118,75 @@ int main(int argc, char** argv) {
     return 0;
   }
   try {
-    const Scene scene = load_scene(scene_path, overrides);
+    // A resumed run reads its scene back from the run directory (or, if that
+    // file is gone, from the newest checkpoint, which embeds it).
+    const bool resume = !resume_dir.empty();
+    const std::filesystem::path resolved_file = std::filesystem::path(resume_dir) / "scene.resolved.toml";
+    const Scene scene = !resume ? load_scene(scene_path, overrides)
+                        : std::filesystem::exists(resolved_file)
+                            ? load_scene(resolved_file.string())
+                            : [&] {
+                                const auto all = list_checkpoints(resume_dir);
+                                if (all.empty())
+                                  throw CheckpointError(fmt::format("{}: no scene.resolved.toml and no checkpoint to "
+                                                                    "resume from", resume_dir));
+                                return load_scene_from_string(checkpoint_scene_text(all.front()),
+                                                              all.front().string());
+                              }();
     if (*check) {
       print_check(scene);
       return 0;
     }
     RunOptions opt;
-    opt.out_dir = out_dir.empty() ? std::filesystem::path("out") / scene.name : std::filesystem::path(out_dir);
+    opt.out_dir = resume                ? std::filesystem::path(resume_dir)
+                  : out_dir.empty() ? std::filesystem::path("out") / scene.name
+                                    : std::filesystem::path(out_dir);
+    opt.resume = resume;
     opt.threads = threads;
+    opt.trace_path = trace_path;
+    opt.trace_steps = trace_steps;
     opt.progress = true;
     const bool tty = ::isatty(STDOUT_FILENO);
     if (tty) fmt::print("slugflow: running {} ({} particles) into {}\n", scene.name, scene.particle_count(), opt.out_dir.string());
+    install_interrupt_handlers();
     const RunReport rep = run_scene(scene, opt);
+    for (const auto& w : rep.warnings) std::fprintf(stderr, "slugflow: warning: %s\n", w.c_str());
+    if (!rep.resumed_from.empty()) fmt::print("resumed from {}\n", rep.resumed_from);
     fmt::print("{}: {} steps, {:.4g} s simulated, {:.3f} s wall ({:.1f} ns per particle-step), outputs in {}\n",
                rep.status, rep.steps, rep.simulated_time, rep.wall_time, rep.ns_per_particle_step, opt.out_dir.string());
     const PhaseTimes& ph = rep.phases;
     const double total = ph.total();
     const double ps = static_cast<double>(rep.steps) * static_cast<double>(rep.particles);
     const auto rows = ph.rows();
+    auto per = [&](std::size_t b) { return rep.particles > 0 ? static_cast<double>(b) / rep.particles : 0.0; };
     fmt::print("  {:<12} {:>10} {:>7} {:>12}\n", "phase", "seconds", "%", "ns/p-step");
     for (const auto& [name, t] : rows)
       fmt::print("  {:<12} {:>10.3f} {:>7.1f} {:>12.2f}\n", name, t, total > 0 ? 100 * t / total : 0.0,
                  ps > 0 ? 1e9 * t / ps : 0.0);
+    const MemoryReport& mem = rep.memory;
+    fmt::print("  memory       {:.0f} bytes per particle (store {:.0f}, list {:.0f}, history {:.0f}, coupling {:.0f}, "
+               "gas {:.0f}); peak RSS {:.1f} MiB\n",
+               mem.bytes_per_particle(), per(mem.particle_store_bytes), per(mem.neighbor_list_bytes),
+               per(mem.history_bytes), per(mem.coupling_bytes), per(mem.gas_bytes),
+               static_cast<double>(mem.peak_rss_bytes) / (1024.0 * 1024.0));
+    if (!trace_path.empty()) fmt::print("  trace        {} (the first {} steps at most)\n", trace_path, trace_steps);
+    if (!rep.checkpoint.empty())
+      fmt::print("  checkpoint   {} ({} bytes, {:.1f} ms)\n", rep.checkpoint, rep.checkpoint_bytes,
+                 1e3 * rep.checkpoint_seconds);
+    if (rep.status == "interrupted") {
+      std::fprintf(stderr, "slugflow: interrupted at step %lld; continue with: slugflow run --resume %s\n",
+                   static_cast<long long>(rep.steps), opt.out_dir.string().c_str());
+      return exit_interrupted;
+    }
     if (rep.status != "completed") {
       std::fprintf(stderr, "slugflow: run stopped: %s\n", rep.error.c_str());
       return exit_unstable;
     }
     return 0;
   } catch (const SceneError& e) {
+    std::fprintf(stderr, "slugflow: %s\n", e.what());
+    return exit_bad_input;
+  } catch (const CheckpointError& e) {
     std::fprintf(stderr, "slugflow: %s\n", e.what());
     return exit_bad_input;
   } catch (const IoError& e) {

@@ -15,20 +15,36 @@
 //
 // Counters: list_pairs_per_s (listed neighbour pairs, touching or not),
 // contacts_per_s (touching pairs), ns_per_particle.
+//
+// Second part, the sweep (BM_Sweep_*): every kernel of the step as a rate over
+// particle count (1k, 10k, 100k, 1M) and packing, on a jittered simple-cubic
+// lattice of the paper's particles (d = 4 mm) between two z walls, periodic in x, y:
+//   dense:  spacing 0.995 d, jitter ±0.01 d: solid fraction 0.53, ~4 contacts and
+//           18 list entries per particle (the settled pile has 4.7 and 13);
+//   dilute: spacing 1.6 d, jitter ±0.32 d: solid fraction 0.13, contacts rare.
+// Small random velocities and spins (±0.01 m/s, ±1 rad/s) so that the tangential
+// and rolling paths run. Particles Morton-sorted (the engine's order after a build).
+// One configuration is built at a time (the sweep is registered configuration by
+// configuration), outside the timed loops; one thread, timed in CPU time (rates too).
 // Run: bench_kernels --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+//      bench_kernels --benchmark_filter=BM_Sweep    (the sweep alone)
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
+#include "engine/coupling/porosity.hpp"
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
 #include "kernels/contact_forces.hpp"
 #include "kernels/contact_forces_simd.hpp"
+#include "kernels/drag.hpp"
+#include "kernels/integrate.hpp"
 
 namespace {
 
@@ -176,6 +192,251 @@ SLUGFLOW_PAIR_BENCH(MindlinTangential, NoRolling)
 SLUGFLOW_PAIR_BENCH(NoHistoryTangential, ConstantTorqueRolling)
 SLUGFLOW_PAIR_BENCH(NoHistoryTangential, NoRolling)
 
+// ---- the sweep -------------------------------------------------------------
+
+struct SweepConfig {
+  std::size_t n;
+  bool dense;
+  std::string label() const { return std::to_string(n) + (dense ? "/dense" : "/dilute"); }
+};
+
+// A DemSystem on the jittered lattice (its neighbour list, walls and contact
+// parameters), a copy of the initial history, and the coupling inputs.
+struct SweepData {
+  SweepConfig config{};
+  std::unique_ptr<DemSystem> dem;
+  std::vector<double> hist0_x, hist0_y, hist0_z;
+  std::vector<std::int32_t> contacts;
+  std::vector<double> overlap;
+  std::int64_t touching = 0;
+  CellLattice lattice;
+  PorosityField porosity;
+  std::vector<double> eps, ux;  // per particle: porosity and gas velocity at the particle (drag inputs)
+  std::vector<double> dfx, dfy, dfz, Fx, Fy, Fz;
+
+  void reset_history() {
+    NeighborList& nl = dem->neighbor_list();
+    std::copy(hist0_x.begin(), hist0_x.end(), nl.hist_x.begin());
+    std::copy(hist0_y.begin(), hist0_y.end(), nl.hist_y.begin());
+    std::copy(hist0_z.begin(), hist0_z.end(), nl.hist_z.begin());
+  }
+};
+
+SweepData& sweep_data(const SweepConfig& c) {
+  static std::unique_ptr<SweepData> cache;
+  if (cache && cache->config.n == c.n && cache->config.dense == c.dense) return *cache;
+  cache.reset();  // one configuration in memory at a time (1M dense is ~1.5 GB)
+  const double d = 0.004, s = (c.dense ? 0.995 : 1.6) * d, jitter = (c.dense ? 0.01 : 0.32) * d;
+  const auto side = static_cast<std::size_t>(std::ceil(std::cbrt(static_cast<double>(c.n))));
+  const std::size_t nz = (c.n + side * side - 1) / (side * side);
+  const double lx = side * s, lz = nz * s;
+  const Scene scene = load_scene(
+      "builtin:pile", {"domain.length=[" + std::to_string(lx) + ", " + std::to_string(lx) + ", " + std::to_string(lz) + "]",
+                       "walls[1].position=" + std::to_string(lz), "insert[0].height=" + std::to_string(lz),
+                       "insert[0].count=1"});  // the scene's insertion is not used: the lattice replaces it
+  std::mt19937_64 rng(2008 + c.n + c.dense);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  ParticleStore p;
+  for (std::size_t q = 0; q < c.n; ++q) {
+    const std::size_t i = q % side, j = (q / side) % side, k = q / (side * side);
+    const double z = std::clamp((k + 0.5) * s + jitter * u(rng), 0.49 * d, lz - 0.49 * d);
+    const std::size_t id = p.add((i + 0.5) * s + jitter * u(rng), (j + 0.5) * s + jitter * u(rng), z, 0.5 * d, 922.0);
+    p.vx[id] = 0.01 * u(rng), p.vy[id] = 0.01 * u(rng), p.vz[id] = 0.01 * u(rng);
+    p.wx[id] = u(rng), p.wy[id] = u(rng), p.wz[id] = u(rng);
+  }
+  auto data = std::make_unique<SweepData>();
+  data->config = c;
+  data->dem = std::make_unique<DemSystem>(scene, std::move(p));  // builds (sorts) the list, evaluates forces
+  const NeighborList& nl = data->dem->neighbor_list();
+  data->hist0_x.assign(nl.hist_x.begin(), nl.hist_x.end());
+  data->hist0_y.assign(nl.hist_y.begin(), nl.hist_y.end());
+  data->hist0_z.assign(nl.hist_z.begin(), nl.hist_z.end());
+  data->touching = 2 * data->dem->snapshot().pair_contacts;  // list entries that touch (both directions)
+  data->contacts.assign(c.n, 0);
+  data->overlap.assign(c.n, 0.0);
+  // the paper's gas cells (0.01 m; 0.0125 m here so they tile the lattice box evenly enough), 3 d spheres
+  CellLattice& g = data->lattice;
+  for (int a = 0; a < 3; ++a) {
+    const double len = a == 2 ? lz : lx;
+    g.n[a] = std::max(1, static_cast<int>(std::lround(len / 0.01)));
+    g.h[a] = len / g.n[a];
+    g.periodic[a] = a != 2;
+  }
+  data->eps.assign(c.n, c.dense ? 0.47 : 0.87);
+  data->ux.assign(c.n, 2.09 / data->eps[0]);
+  for (auto* v : {&data->dfx, &data->dfy, &data->dfz}) v->assign(c.n, 0.0);
+  for (auto* v : {&data->Fx, &data->Fy, &data->Fz}) v->assign(g.cells(), 0.0);
+  cache = std::move(data);
+  return *cache;
+}
+
+void set_rates(benchmark::State& state, double particles, double pairs = 0, double contacts = 0) {
+  const double it = static_cast<double>(state.iterations());
+  state.counters["particles_per_s"] = benchmark::Counter(it * particles, benchmark::Counter::kIsRate);
+  state.counters["ns_per_particle"] =
+      benchmark::Counter(it * particles * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  if (pairs > 0) {
+    state.counters["pairs_per_s"] = benchmark::Counter(it * pairs, benchmark::Counter::kIsRate);
+    state.counters["contacts_per_s"] = benchmark::Counter(it * contacts, benchmark::Counter::kIsRate);
+    state.counters["list_per_particle"] = pairs / particles;
+    state.counters["contacts_per_particle"] = contacts / particles;
+  }
+}
+
+// Pair contacts (Mindlin + rolling, the paper's), all particles per iteration;
+// history reset every 64 calls with the timer paused, as above.
+template <PairKernel kernel>
+void BM_Sweep_Pair(benchmark::State& state, SweepConfig c) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
+  SweepData& d = sweep_data(c);
+  DemSystem& dem = *d.dem;
+  d.reset_history();
+  const ParticleView pv = dem.particles().view();
+  const NeighborView nl = dem.neighbor_list().view();
+  const ContactDiagnosticsView diag{d.contacts.data(), d.overlap.data()};
+  std::int64_t calls = 0;
+  for (auto _ : state) {
+    kernel(pv, nl, dem.box(), dem.contact_params(), 0, c.n, diag);
+    benchmark::ClobberMemory();
+    if (++calls % 64 == 0) {
+      state.PauseTiming();
+      d.reset_history();
+      state.ResumeTiming();
+    }
+  }
+  d.reset_history();
+  // the kernel counts each touching pair from both sides: the same count as the engine's
+  std::int64_t touching = 0;
+  for (std::int32_t k : d.contacts) touching += k;
+  if (touching != d.touching) state.SkipWithError("contact count differs from the engine's");
+  set_rates(state, static_cast<double>(c.n), static_cast<double>(dem.neighbor_list().pairs()),
+            static_cast<double>(d.touching));
+}
+
+// Wall contacts (two z walls, Mindlin + rolling): every particle tests both walls.
+void BM_Sweep_Walls(benchmark::State& state, SweepConfig c) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
+  SweepData& d = sweep_data(c);
+  ParticleStore& p = d.dem->particles();
+  std::vector<double*> hist;
+  for (auto& h : p.wall_history) hist.push_back(h.data());
+  const std::vector<Wall>& walls = d.dem->walls();
+  const ContactDiagnosticsView diag{d.contacts.data(), d.overlap.data()};
+  for (auto _ : state) {
+    wall_contact_forces<MindlinTangential, ConstantTorqueRolling>(p.view(), walls.data(), walls.size(), hist.data(),
+                                                                  d.dem->contact_params(), 0, c.n, diag);
+    benchmark::ClobberMemory();
+  }
+  set_rates(state, static_cast<double>(c.n));
+}
+
+// Velocity Verlet: both half kicks (gravity) and the drift with the displacement
+// test, per particle-step (Δt = 0 so the positions, and the other benchmarks' data, stay).
+void BM_Sweep_Integration(benchmark::State& state, SweepConfig c) {
+  SweepData& d = sweep_data(c);
+  ParticleStore& p = d.dem->particles();
+  const ParticleView v = p.view();
+  double disp = 0;
+  for (auto _ : state) {
+    half_kick(v, 0.0, Gravity{}, 0, c.n);
+    disp += drift(v, p.x_build.data(), p.y_build.data(), p.z_build.data(), 0.0, 0, c.n);
+    half_kick(v, 0.0, Gravity{}, 0, c.n);
+    benchmark::DoNotOptimize(disp);
+  }
+  set_rates(state, static_cast<double>(c.n));
+}
+
+// Di Felice drag at every particle (ε and u given: the interpolation is not in it).
+void BM_Sweep_Drag(benchmark::State& state, SweepConfig c) {
+  SweepData& d = sweep_data(c);
+  const ParticleStore& p = d.dem->particles();
+  const DragParams dp{};
+  for (auto _ : state) {
+    for (std::size_t i = 0; i < c.n; ++i) {
+      const Vec3d f = di_felice_drag(dp, p.radius[i], d.eps[i], {d.ux[i], 0, 0}, {p.vx[i], p.vy[i], p.vz[i]});
+      d.dfx[i] = f.x, d.dfy[i] = f.y, d.dfz[i] = f.z;
+    }
+    benchmark::ClobberMemory();
+  }
+  set_rates(state, static_cast<double>(c.n));
+}
+
+// Porosity (spherical cell, 3 d measuring spheres) and the particle→cell weights.
+void BM_Sweep_Porosity(benchmark::State& state, SweepConfig c) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
+  SweepData& d = sweep_data(c);
+  const PorosityOptions opt{PorosityModel::spherical_cell, 0.012};
+  for (auto _ : state) compute_porosity(d.dem->particles(), d.lattice, opt, d.porosity);
+  set_rates(state, static_cast<double>(c.n));
+  state.counters["cells_per_s"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * static_cast<double>(d.lattice.cells()), benchmark::Counter::kIsRate);
+  state.counters["weights_per_particle"] = static_cast<double>(d.porosity.cell.size()) / static_cast<double>(c.n);
+}
+
+// Spreading the particle forces onto the cells with those weights.
+void BM_Sweep_Spread(benchmark::State& state, SweepConfig c) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
+  SweepData& d = sweep_data(c);
+  compute_porosity(d.dem->particles(), d.lattice, {PorosityModel::spherical_cell, 0.012}, d.porosity);
+  for (auto _ : state) {
+    spread_particle_forces(d.porosity, d.lattice, d.dfx, d.dfy, d.dfz, d.Fx, d.Fy, d.Fz);
+    benchmark::ClobberMemory();
+  }
+  set_rates(state, static_cast<double>(c.n));
+  state.counters["cells_per_s"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * static_cast<double>(d.lattice.cells()), benchmark::Counter::kIsRate);
+}
+
+// The neighbour build (wrap, bin, Morton re-sort, CSR fill, history carry-over).
+// Last in each configuration: it re-sorts the store (a no-op order on sorted data).
+void BM_Sweep_NeighborBuild(benchmark::State& state, SweepConfig c) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
+  SweepData& d = sweep_data(c);
+  for (auto _ : state) d.dem->rebuild_neighbors();
+  set_rates(state, static_cast<double>(c.n));
+  d.reset_history();
+}
+
+void register_sweep() {
+  using Fn = void (*)(benchmark::State&, SweepConfig);
+  struct Kernel {
+    const char* name;
+    Fn fn;
+  };
+  const std::vector<Kernel> kernels = {
+      {"BM_Sweep_PairScalar", &BM_Sweep_Pair<&pair_contact_forces<MindlinTangential, ConstantTorqueRolling>>},
+#if XSIMD_WITH_AVX512F
+      {"BM_Sweep_PairSimdAvx512",
+       &BM_Sweep_Pair<&pair_contact_forces_simd<xsimd::avx512f, MindlinTangential, ConstantTorqueRolling>>},
+#elif XSIMD_WITH_AVX2
+      {"BM_Sweep_PairSimdAvx2",
+       &BM_Sweep_Pair<&pair_contact_forces_simd<xsimd::avx2, MindlinTangential, ConstantTorqueRolling>>},
+#endif
+      {"BM_Sweep_Walls", &BM_Sweep_Walls},
+      {"BM_Sweep_Integration", &BM_Sweep_Integration},
+      {"BM_Sweep_Drag", &BM_Sweep_Drag},
+      {"BM_Sweep_Porosity", &BM_Sweep_Porosity},
+      {"BM_Sweep_Spread", &BM_Sweep_Spread},
+      {"BM_Sweep_NeighborBuild", &BM_Sweep_NeighborBuild},
+  };
+  for (std::size_t n : {1000, 10000, 100000, 1000000})
+    for (bool dense : {false, true})
+      for (const Kernel& k : kernels) {
+        const SweepConfig c{n, dense};
+        // CPU time, not real time: one thread, and on this shared machine the thread is
+        // often descheduled (load 4-10 on 2 cores), which real time would count
+        benchmark::RegisterBenchmark((std::string(k.name) + "/" + c.label()).c_str(), k.fn, c)
+            ->Unit(benchmark::kMicrosecond);
+      }
+}
+
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  register_sweep();  // after the pile benchmarks above (static registration), in configuration order
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -1,20 +1,85 @@
 #!/usr/bin/env bash
-# Runs the headline DEM benchmarks (medians of 5 repetitions) and writes
-# bench/results.json and a Markdown table to stdout.
+# Runs the headline benchmarks, each as the median of 5 repetitions, and writes
+#   OUT.json  every aggregate (mean, median, stddev, cv) of every benchmark, merged
+#   OUT.md    a Markdown table of the medians, plus the ratios the issue-5 targets ask for
+# and prints the table. The set:
+#   bench_dem      the DEM step on the paper's settled pile (11 000; 1 and 2 threads; scalar, SIMD)
+#   bench_kernels  the pair kernel on the pile section, and the kernel sweep (1k-1M, dilute/dense)
+#   bench_coupled  the coupled slug step and the DEM-only step on the same particles (1 and 2 threads)
+# Usage: bash bench/run_benchmarks.sh [BUILD_DIR=build] [OUT=bench-results.json]
+# Env:   BENCH_FILTER (a --benchmark_filter for all three; default: the set above),
+#        BENCH_REPETITIONS (default 5), BENCH_MIN_TIME (seconds per repetition, default 0.5)
+# Takes ~15-20 minutes on the 2-core reference machine (the 1M sweep and the pile's settling).
 set -euo pipefail
 build=${1:-build}
 out=${2:-bench-results.json}
-"$build/bench/bench_dem" --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
-  --benchmark_out="$out" --benchmark_out_format=json
-python3 - "$out" <<'PY'
-import json, sys
-d = json.load(open(sys.argv[1]))
-print("| benchmark | median time (us) | ns / particle-step | rate |")
-print("|---|---|---|---|")
-for b in d["benchmarks"]:
-    if b.get("aggregate_name") != "median":
-        continue
-    ns = b.get("ns_per_particle_step", "")
-    rate = b.get("particle_steps_per_s") or b.get("particles_per_s") or ""
-    print(f"| {b['run_name']} | {b['real_time']:.1f} | {ns if ns == '' else f'{ns:.1f}'} | {rate if rate == '' else f'{rate:.3g}/s'} |")
+reps=${BENCH_REPETITIONS:-5}
+min_time=${BENCH_MIN_TIME:-0.5}
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+run() {  # run NAME FILTER
+  local name=$1 filter=${BENCH_FILTER:-$2}
+  echo "== $name ($filter)" >&2
+  "$build/bench/$name" --benchmark_filter="$filter" --benchmark_repetitions="$reps" \
+    --benchmark_report_aggregates_only=true --benchmark_min_time="$min_time" \
+    --benchmark_out="$tmp/$name.json" --benchmark_out_format=json >&2
+}
+run bench_dem 'BM_DemStep_SettledPile/11000/'
+run bench_kernels '.'
+run bench_coupled '.'
+
+python3 - "$tmp" "$out" <<'PY'
+import json, os, sys
+tmp, out = sys.argv[1], sys.argv[2]
+merged = {"context": None, "benchmarks": []}
+for name in ("bench_dem", "bench_kernels", "bench_coupled"):
+    with open(os.path.join(tmp, name + ".json")) as f:
+        d = json.load(f)
+    merged["context"] = merged["context"] or d["context"]
+    for b in d["benchmarks"]:
+        b["executable"] = name
+        merged["benchmarks"].append(b)
+with open(out, "w") as f:
+    json.dump(merged, f, indent=1)
+
+med = {b["run_name"]: b for b in merged["benchmarks"] if b.get("aggregate_name") == "median"}
+cv = {b["run_name"]: b for b in merged["benchmarks"] if b.get("aggregate_name") == "cv"}
+def fmt(v, spec):
+    return "" if v is None else format(v, spec)
+lines = ["| benchmark | median time (µs) | cv | ns / particle(-step) | rate |", "|---|---|---|---|---|"]
+for run, b in med.items():
+    ns = b.get("ns_per_particle_step", b.get("ns_per_particle"))
+    rate = ""
+    for key, unit in (("pairs_per_s", "pairs/s"), ("particle_steps_per_s", "particle-steps/s"),
+                      ("particles_per_s", "particles/s"), ("list_pairs_per_s", "pairs/s")):
+        if key in b:
+            rate = f"{b[key]:.3g} {unit}"
+            if key == "pairs_per_s" and "contacts_per_s" in b:
+                rate += f", {b['contacts_per_s']:.3g} contacts/s"
+            break
+    if "cells_per_s" in b:
+        rate += f", {b['cells_per_s']:.3g} cells/s"
+    c = cv.get(run, {}).get("real_time")
+    lines.append(f"| {run} | {b['real_time']:.1f} | {fmt(c and 100 * c, '.1f')}{'%' if c else ''} | {fmt(ns, '.1f')} | {rate} |")
+
+def ratio(num, den, what):
+    if num in med and den in med:
+        r = med[num]["real_time"] / med[den]["real_time"]
+        lines.append(f"| ratio: {what} | {r:.2f}× | | | |")
+for t in ("1", "2"):
+    ratio(f"BM_CoupledStep_Slug/{t}/real_time", f"BM_DemStep_Slug/{t}/real_time", f"coupled / DEM-only step, {t} thread(s) (target ≤ 2)")
+for s in ("0", "1"):
+    ratio(f"BM_DemStep_SettledPile/11000/1/{s}/real_time", f"BM_DemStep_SettledPile/11000/2/{s}/real_time",
+          f"pile step 1 / 2 threads, {'SIMD' if s == '1' else 'scalar'} (target ≥ 1.8)")
+for n in ("1000", "10000", "100000", "1000000"):
+    for p in ("dilute", "dense"):
+        for arch in ("Avx512", "Avx2"):
+            ratio(f"BM_Sweep_PairScalar/{n}/{p}/real_time", f"BM_Sweep_PairSimd{arch}/{n}/{p}/real_time",
+                  f"pair kernel scalar / SIMD {arch}, {n} {p} (target ≥ 3)")
+table = "\n".join(lines) + "\n"
+base = out[:-5] if out.endswith(".json") else out
+with open(base + ".md", "w") as f:
+    f.write(table)
+print(table, end="")
 PY

@@ -10,6 +10,8 @@
 
 #include "engine/insertion.hpp"
 #include "kernels/contact_forces_simd.hpp"
+#include "kernels/integrate_simd.hpp"
+#include "kernels/walls_simd.hpp"
 
 namespace slugflow {
 
@@ -62,20 +64,35 @@ constexpr auto simd_pair_table(Policies<T...>) {
 }
 constexpr auto simd_pair_kernels = simd_pair_table(TangentialPolicies{});
 constexpr auto wall_kernels = wall_table(TangentialPolicies{});
-
-template <class G, class F>
-void kick_entry(ParticleView p, double h, const Gravity& g, const FluidForce& f, std::size_t b, std::size_t e) {
-  if constexpr (std::is_same_v<G, Gravity>) {
-    if constexpr (std::is_same_v<F, FluidForce>) half_kick(p, h, g, b, e, f);
-    else half_kick(p, h, g, b, e, NoFluidForce{});
-  } else {
-    if constexpr (std::is_same_v<F, FluidForce>) half_kick(p, h, NoGravity{}, b, e, f);
-    else half_kick(p, h, NoGravity{}, b, e, NoFluidForce{});
-  }
+// The wall kernel and the integrator over batches of particles, same
+// instruction set (kernels/walls_simd.hpp, kernels/integrate_simd.hpp; tested
+// lane by lane in tests/test_kernels_simd.cpp).
+template <class T, class... R>
+constexpr auto simd_wall_row(Policies<R...>) {
+  return std::array<WallKernelFn, sizeof...(R)>{&wall_contact_forces_simd<PairArch, T, R>...};
 }
-// [gravity on/off][fluid force on/off]
-constexpr KickFn kick_kernels[2][2] = {{&kick_entry<Gravity, FluidForce>, &kick_entry<Gravity, NoFluidForce>},
-                                       {&kick_entry<NoGravity, FluidForce>, &kick_entry<NoGravity, NoFluidForce>}};
+template <class... T>
+constexpr auto simd_wall_table(Policies<T...>) {
+  return std::array{simd_wall_row<T>(RollingPolicies{})...};
+}
+constexpr auto simd_wall_kernels = simd_wall_table(TangentialPolicies{});
+
+template <bool Simd, class G, class F>
+void kick_entry(ParticleView p, double h, const Gravity& g, const FluidForce& f, std::size_t b, std::size_t e) {
+  using Gp = std::conditional_t<std::is_same_v<G, Gravity>, Gravity, NoGravity>;
+  using Fp = std::conditional_t<std::is_same_v<F, FluidForce>, FluidForce, NoFluidForce>;
+  Gp gp{};
+  if constexpr (std::is_same_v<Gp, Gravity>) gp = g;
+  Fp fp{};
+  if constexpr (std::is_same_v<Fp, FluidForce>) fp = f;
+  if constexpr (Simd) half_kick_simd<PairArch>(p, h, gp, b, e, fp);
+  else half_kick(p, h, gp, b, e, fp);
+}
+// [scalar/SIMD][gravity on/off][fluid force on/off]
+template <bool Simd>
+constexpr std::array<std::array<KickFn, 2>, 2> kick_table = {
+    {{&kick_entry<Simd, Gravity, FluidForce>, &kick_entry<Simd, Gravity, NoFluidForce>},
+     {&kick_entry<Simd, NoGravity, FluidForce>, &kick_entry<Simd, NoGravity, NoFluidForce>}}};
 
 // One block runs inline: a task round trip costs more than a small system's step.
 template <class F>
@@ -99,8 +116,10 @@ Box box_of(const Scene& s) {
 
 DemKernels select_kernels(const KernelChoice& k) {
   const std::size_t t = k.tangential_history ? 0 : 1, r = k.rolling_friction ? 0 : 1;
-  return {k.simd ? simd_pair_kernels[t][r] : pair_kernels[t][r], wall_kernels[t][r],
-          kick_kernels[k.gravity ? 0 : 1][k.fluid_force ? 0 : 1]};
+  const std::size_t g = k.gravity ? 0 : 1, f = k.fluid_force ? 0 : 1;
+  if (k.simd)
+    return {simd_pair_kernels[t][r], simd_wall_kernels[t][r], kick_table<true>[g][f], &drift_simd<PairArch>};
+  return {pair_kernels[t][r], wall_kernels[t][r], kick_table<false>[g][f], &drift};
 }
 
 const char* simd_architecture() { return PairArch::name(); }
@@ -128,6 +147,7 @@ void DemSystem::init() {
   for (double r : particles_.radius) rmax = std::max(rmax, r);
   if (rmax == 0) rmax = 0.5 * scene_.material.diameter;
   builder_ = NeighborBuilder(box_, rmax, scene_.skin, scene_.sort_interval);
+  builder_.set_simd(scene_.simd);
   const std::size_t n = particles_.size();
   pair_contacts_.assign(n, 0);
   wall_contacts_.assign(n, 0);
@@ -178,7 +198,8 @@ void DemSystem::step() {
     ScopedPhase t(phases_.integration);
     auto kick_drift = [&](std::size_t b, std::size_t e) {
       kernels_.kick(v, half, gravity_, fluid_view(), b, e);
-      return drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(), dt, b, e);
+      return kernels_.drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(), dt, b,
+                            e);
     };
     // max is exact and associative: the reduction is thread-count independent
     max_disp2 = n <= grain ? kick_drift(0, n)

@@ -24,19 +24,22 @@ using PairKernelFn = void (*)(ParticleView, NeighborView, const Box&, const Cont
 using WallKernelFn = void (*)(ParticleView, const Wall*, std::size_t, double* const*, const ContactParams&,
                               std::size_t, std::size_t, ContactDiagnosticsView);
 using KickFn = void (*)(ParticleView, double, const Gravity&, const FluidForce&, std::size_t, std::size_t);
+using DriftFn = double (*)(ParticleView, const double*, const double*, const double*, double, std::size_t,
+                           std::size_t);
 
 // The kernels one scene runs, chosen once at load from the physics switches.
 struct DemKernels {
   PairKernelFn pairs;
   WallKernelFn walls;
   KickFn kick;
+  DriftFn drift;
 };
 struct KernelChoice {
   bool tangential_history = true;
   bool rolling_friction = true;
   bool gravity = true;
   bool fluid_force = false;
-  bool simd = true;  // vectorised pair kernel (false: the scalar reference)
+  bool simd = true;  // vectorised pair, wall, integration kernels (false: the scalar references)
 };
 DemKernels select_kernels(const KernelChoice& choice);
 // Instruction set of the vectorised pair kernel in this build ("avx512f", "avx2", ...).
@@ -91,6 +94,26 @@ class DemSystem {
   // Adds the store's fluid_f* to every kick from now on (the coupling turns it
   // on; without gas the kick never reads those fields).
   void enable_fluid_force(bool on);
+
+  // Checkpoints: the state between two steps, the last force evaluation's
+  // diagnostics included (recomputing forces would advance the contact history).
+  // The kernels follow the scene and enable_fluid_force (CoupledSystem restores it).
+  template <class Ar>
+  void serialize(Ar& ar) {
+    ar(particles_);
+    ar(list_);
+    ar(builder_);
+    ar(pair_contacts_);
+    ar(wall_contacts_);
+    ar(pair_overlap_);
+    ar(wall_overlap_);
+    ar(wall_force_x_);
+    ar(time_);
+    ar(steps_);
+    ar(phases_);
+    wall_history_ptrs_.clear();  // the store's arrays may have been replaced
+    for (auto& h : particles_.wall_history) wall_history_ptrs_.push_back(h.data());
+  }
 
  private:
   void init();

@@ -20,8 +20,11 @@ ParticleStore insert_particles(const Scene& scene) {
   const Box box = make_box(lo, len, per);
 
   // Hash grid of placed centres, cell side ≥ d, so a candidate checks 27 cells.
+  // At most 1024 cells per axis (larger cells stay correct, only slower): a
+  // sparse scene in a long domain must not allocate a cell per diameter
+  // (estimate_memory in engine/scene.cpp counts the same grid).
   int n[3];
-  for (int a = 0; a < 3; ++a) n[a] = std::max(1, static_cast<int>(std::floor(len[a] / (2.0 * r))));
+  for (int a = 0; a < 3; ++a) n[a] = static_cast<int>(std::clamp(std::floor(len[a] / (2.0 * r)), 1.0, 1024.0));
   const double cell[3] = {len[0] / n[0], len[1] / n[1], len[2] / n[2]};
   std::vector<std::vector<std::int32_t>> grid(static_cast<std::size_t>(n[0]) * n[1] * n[2]);
   auto coord = [&](double v, int a) {

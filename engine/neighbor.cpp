@@ -1,5 +1,7 @@
 #include "engine/neighbor.hpp"
 
+#include "kernels/neighbor_simd.hpp"
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -12,6 +14,16 @@ namespace slugflow {
 
 namespace {
 constexpr std::size_t grain = 512;
+
+// The widest instruction set of this build for the SIMD distance test (as the
+// pair kernel's in engine/dem.cpp).
+#if XSIMD_WITH_AVX512F
+using BuildArch = xsimd::avx512f;
+#elif XSIMD_WITH_AVX2
+using BuildArch = xsimd::avx2;
+#else
+using BuildArch = xsimd::default_arch;
+#endif
 
 std::uint32_t spread_bits(std::uint32_t v) {  // 10 bits -> every third bit of 30
   v &= 0x3ffu;
@@ -153,33 +165,48 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
 
   // 5. Two passes over the stencil (count, then fill) keep the build parallel and
   //    the order of each list independent of the thread count.
-  const double skin = skin_;
-  auto visit = [&](std::size_t i, auto&& emit) {
-    const double xi = p.x[i], yi = p.y[i], zi = p.z[i], ri = p.radius[i];
-    const std::int32_t r = rank_[i];
-    for (const std::int32_t* s = grid_.stencil_begin(r); s != grid_.stencil_end(r); ++s) {
-      for (std::int32_t k = cell_start_[*s]; k < cell_start_[*s + 1]; ++k) {
-        const std::int32_t j = cell_particles_[k];
-        if (static_cast<std::size_t>(j) == i) continue;
-        const double dx = box_.min_image(p.x[j] - xi, 0);
-        const double dy = box_.min_image(p.y[j] - yi, 1);
-        const double dz = box_.min_image(p.z[j] - zi, 2);
-        const double cut = ri + p.radius[j] + skin;
-        if (dx * dx + dy * dy + dz * dz < cut * cut) emit(j);
+  //    The distance test is kernels/neighbor_simd.hpp: the scalar reference cell
+  //    by cell, or the SIMD kernel over runs of cells whose particles are adjacent
+  //    in cell_particles_ (the stencil is sorted by rank, so neighbouring ranks
+  //    merge into longer runs and fewer lanes idle). Same candidates, same order:
+  //    the same list. After a re-sort cell_particles_ is the identity, and the SIMD
+  //    kernel loads the candidates' fields contiguously instead of gathering them.
+  const CandidateFields fields{p.x.data(), p.y.data(), p.z.data(), p.radius.data()};
+  const std::int32_t* simd_index = sort_now ? nullptr : cell_particles_.data();
+  auto visit = [&](std::size_t i, std::int32_t* out) {  // out == nullptr: count only
+    const NeighborQuery q{p.x[i], p.y[i], p.z[i], p.radius[i], static_cast<std::int32_t>(i), skin_};
+    const std::int32_t* s = grid_.stencil_begin(rank_[i]);
+    const std::int32_t* const s_end = grid_.stencil_end(rank_[i]);
+    std::int32_t found = 0;
+    if (simd_) {
+      while (s != s_end) {
+        const std::size_t kb = static_cast<std::size_t>(cell_start_[*s]);
+        std::int32_t ke = cell_start_[*s + 1];
+        for (++s; s != s_end && cell_start_[*s] == ke; ++s) ke = cell_start_[*s + 1];
+        found += accept_candidates_simd<BuildArch>(fields, box_, q, simd_index, kb, static_cast<std::size_t>(ke),
+                                                   out ? out + found : nullptr);
       }
+    } else {
+      for (; s != s_end; ++s)
+        found += accept_candidates(fields, box_, q, cell_particles_.data(), static_cast<std::size_t>(cell_start_[*s]),
+                                   static_cast<std::size_t>(cell_start_[*s + 1]), out ? out + found : nullptr);
     }
+    return found;
   };
   list.offsets.resize(n + 1);
   list.offsets[0] = 0;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain), [&](const auto& r) {
-    for (std::size_t i = r.begin(); i != r.end(); ++i) {
-      std::int32_t c = 0;
-      visit(i, [&](std::int32_t) { ++c; });
-      list.offsets[i + 1] = c;
-    }
+    for (std::size_t i = r.begin(); i != r.end(); ++i) list.offsets[i + 1] = visit(i, nullptr);
   });
   std::partial_sum(list.offsets.begin(), list.offsets.end(), list.offsets.begin());
   const std::size_t pairs = static_cast<std::size_t>(list.offsets[n]);
+  // Grow with 1/8 slack: a settling or settled packing's pair count creeps up by a few
+  // pairs per build, and assign() beyond the capacity reallocates to exactly the new
+  // size, i.e. at every new high, inside the time loop (tests/test_no_alloc.cpp). The
+  // hist_* buffers swap with old_h* at every build, so both of them get the slack.
+  if (pairs > list.hist_x.capacity())
+    for (auto* h : {&list.hist_x, &list.hist_y, &list.hist_z}) h->reserve(pairs + pairs / 8);
+  if (pairs > list.neighbor.capacity()) list.neighbor.reserve(pairs + pairs / 8);
   list.neighbor.resize(pairs);
   list.hist_x.assign(pairs, 0.0);
   list.hist_y.assign(pairs, 0.0);
@@ -187,8 +214,7 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
 
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain), [&](const auto& r) {
     for (std::size_t i = r.begin(); i != r.end(); ++i) {
-      std::int32_t k = list.offsets[i];
-      visit(i, [&](std::int32_t j) { list.neighbor[k++] = j; });
+      visit(i, list.neighbor.data() + list.offsets[i]);
       if (!have_old) continue;
       // 6. Carry history over: partners are few (~15), a linear scan is cheapest.
       const std::int32_t oi = old_index_[i];

@@ -59,6 +59,14 @@ struct NeighborList {
   aligned_vector<double> hist_x, hist_y, hist_z;
 
   std::size_t pairs() const { return neighbor.size(); }
+  template <class Ar>
+  void serialize(Ar& ar) {  // checkpoints
+    ar(offsets);
+    ar(neighbor);
+    ar(hist_x);
+    ar(hist_y);
+    ar(hist_z);
+  }
   NeighborView view() {
     return {offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
   }
@@ -80,14 +88,26 @@ class NeighborBuilder {
   bool displacement_exceeds_half_skin(double max_disp2) const { return max_disp2 > 0.25 * skin_ * skin_; }
 
   double skin() const { return skin_; }
+  // The candidate distance test over xsimd batches (kernels/neighbor_simd.hpp)
+  // or the scalar reference; both give the same list, entry for entry.
+  void set_simd(bool on) { simd_ = on; }
+  bool simd() const { return simd_; }
   const CellGrid& grid() const { return grid_; }
   const NeighborStats& stats() const { return stats_; }
+  // Checkpoints: the counters decide when the next re-sort is due; the grid
+  // comes from the scene, the rest is scratch.
+  template <class Ar>
+  void serialize(Ar& ar) {
+    ar(stats_.builds);
+    ar(stats_.sorts);
+  }
 
  private:
   Box box_;
   CellGrid grid_;
   double skin_ = 0;
   int sort_interval_ = 1;
+  bool simd_ = false;
   NeighborStats stats_;
   // scratch, kept between builds so a build allocates only when N or the pair count grows
   std::vector<std::int32_t> rank_, order_, cell_start_, cell_particles_, old_index_;

@@ -39,12 +39,22 @@ class PvdSeries {
   void add(double time, const std::string& file, int part = 0);
   void write() const;
   std::size_t size() const { return entries_.size(); }
+  template <class Ar>
+  void serialize(Ar& ar) {  // checkpoints
+    ar(entries_);
+  }
 
  private:
   struct Entry {
     double time;
     std::string file;
     int part;
+    template <class Ar>
+    void serialize(Ar& ar) {
+      ar(time);
+      ar(file);
+      ar(part);
+    }
   };
   std::filesystem::path path_;
   std::vector<Entry> entries_;
@@ -57,6 +67,10 @@ class CsvSeries {
   void add_row(const std::vector<double>& values);
   void flush() const;
   std::size_t rows() const { return rows_.size(); }
+  template <class Ar>
+  void serialize(Ar& ar) {  // checkpoints: the rows so far (the header is the run's)
+    ar(rows_);
+  }
 
  private:
   std::filesystem::path path_;

@@ -81,6 +81,16 @@ class ParticleStore {
     for (auto& h : wall_history) f(h);
   }
 
+  // Checkpoints (engine/checkpoint.hpp): every field, wall history, id map.
+  template <class Ar>
+  void serialize(Ar& ar) {
+#define SLUGFLOW_SERIALIZE_FIELD(type, name, doc) ar(name);
+    SLUGFLOW_PARTICLE_FIELDS(SLUGFLOW_SERIALIZE_FIELD)
+#undef SLUGFLOW_SERIALIZE_FIELD
+    ar(wall_history);
+    ar(index_of_id);
+  }
+
   ParticleView view();
   void rebuild_id_map();
 

@@ -1,5 +1,6 @@
 #pragma once
-// Wall time per phase of the step, accumulated over a run.
+// Wall time per phase of the step, accumulated over a run; optionally also a
+// per-step trace of every phase interval (engine/trace.hpp).
 #include <array>
 #include <chrono>
 #include <utility>
@@ -24,11 +25,30 @@ struct PhaseTimes {
   }
 };
 
-// Adds the time between construction and destruction to `slot`.
+class PhaseTrace;  // engine/trace.hpp
+// The trace ScopedPhase records into, or null (the default: no tracing). Set
+// only by PhaseTrace::Step on the thread that runs the time loop, which is the
+// thread every ScopedPhase runs on (the kernels' worker threads run inside a
+// phase, never around one), so a plain pointer suffices.
+inline PhaseTrace* active_phase_trace = nullptr;
+// Appends [begin, end) of the phase `slot` to the trace (engine/trace.cpp);
+// out of line so the inlined destructor below stays a load, a test and a branch.
+void record_phase(PhaseTrace& trace, const double* slot, std::chrono::steady_clock::time_point begin,
+                  std::chrono::steady_clock::time_point end);
+
+// Adds the time between construction and destruction to `slot` and, while a
+// trace is active, records the interval. Tracing off costs one load of
+// active_phase_trace and a branch predicted not taken per phase (~10 phases per
+// step against ≥ 10 µs per step): not measurable.
 class ScopedPhase {
  public:
   explicit ScopedPhase(double& slot) : slot_(slot), start_(std::chrono::steady_clock::now()) {}
-  ~ScopedPhase() { slot_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+  ~ScopedPhase() {
+    const auto end = std::chrono::steady_clock::now();
+    slot_ += std::chrono::duration<double>(end - start_).count();
+    if (PhaseTrace* t = active_phase_trace) [[unlikely]]
+      record_phase(*t, &slot_, start_, end);
+  }
   ScopedPhase(const ScopedPhase&) = delete;
   ScopedPhase& operator=(const ScopedPhase&) = delete;
 

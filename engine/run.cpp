@@ -6,16 +6,19 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <csignal>
 #include <cmath>
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "engine/checkpoint.hpp"
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 #include "engine/output.hpp"
 #include "engine/slug_diagnostics.hpp"
+#include "engine/trace.hpp"
 
 namespace slugflow {
 
@@ -24,6 +27,20 @@ namespace {
 using clock_type = std::chrono::steady_clock;
 double seconds_since(clock_type::time_point t0) {
   return std::chrono::duration<double>(clock_type::now() - t0).count();
+}
+
+// Set by the first SIGINT/SIGTERM, read by the time loop after each step.
+volatile std::sig_atomic_t interrupt_flag = 0;
+
+extern "C" void on_interrupt(int sig) {
+  if (sig == SIGINT && interrupt_flag) ::_exit(130);  // the second Ctrl-C: at once (async-signal-safe)
+  if (!interrupt_flag) {  // write(2) is async-signal-safe; fprintf is not
+    static constexpr char msg[] =
+        "\nslugflow: interrupted: finishing the step, writing a checkpoint and the outputs (Ctrl-C again: exit at "
+        "once)\n";
+    [[maybe_unused]] const ssize_t w = ::write(STDERR_FILENO, msg, sizeof msg - 1);
+  }
+  interrupt_flag = 1;
 }
 
 std::int64_t steps_for(double interval, double dt) { return std::max<std::int64_t>(1, std::llround(interval / dt)); }
@@ -48,7 +65,7 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   std::error_code ec;
   std::filesystem::create_directories(opt.out_dir, ec);
   if (ec) throw IoError(fmt::format("cannot create output directory {}: {}", opt.out_dir.string(), ec.message()));
-  {
+  if (!opt.resume) {  // a resumed run's scene was read from this file
     std::ostringstream os;
     os << "# Resolved scene: the input with --set applied and every default filled in.\n"
        << "# Source: " << scene.source << "\n"
@@ -64,6 +81,8 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   report.setup_time = seconds_since(t_setup);
   dem.phase_times() = PhaseTimes{};  // the first build and forces are set-up, not the time loop
   report.particles = static_cast<std::int64_t>(dem.particles().size());
+  std::unique_ptr<PhaseTrace> trace;  // --trace: the first opt.trace_steps steps, written by finish()
+  if (!opt.trace_path.empty()) trace = std::make_unique<PhaseTrace>(dem.phase_times(), opt.trace_steps);
 
   const double dt = scene.dt;
   const std::int64_t total_steps = std::llround(scene.end_time / dt);
@@ -92,14 +111,43 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   if (ec) throw IoError(fmt::format("cannot create {}: {}", (opt.out_dir / "frames").string(), ec.message()));
   // Frames of an earlier run into the same directory would sit beside this
   // run's series without being in its .pvd: remove them (only our own pattern).
-  for (const auto& entry : std::filesystem::directory_iterator(opt.out_dir / "frames", ec)) {
-    const std::string name = entry.path().filename().string();
-    if ((name.rfind("particles_", 0) == 0 && entry.path().extension() == ".vtp") ||
-        (name.rfind("gas_", 0) == 0 && entry.path().extension() == ".vti"))
-      std::filesystem::remove(entry.path(), ec);
+  // A resumed run keeps them: its .pvd lists them, and it rewrites the later ones.
+  // So are an earlier run's checkpoints: a resume must find this run's only.
+  if (!opt.resume) {
+    for (const auto& entry : std::filesystem::directory_iterator(opt.out_dir / "frames", ec)) {
+      const std::string name = entry.path().filename().string();
+      if ((name.rfind("particles_", 0) == 0 && entry.path().extension() == ".vtp") ||
+          (name.rfind("gas_", 0) == 0 && entry.path().extension() == ".vti"))
+        std::filesystem::remove(entry.path(), ec);
+    }
+    for (const auto& old : list_checkpoints(opt.out_dir)) std::filesystem::remove(old, ec);
   }
 
-  const auto t0 = clock_type::now();
+  // Checkpoints: the resolved scene text is embedded and its hash checked on resume.
+  const std::string scene_text = [&] {
+    std::ostringstream os;
+    os << scene.resolved;
+    return os.str();
+  }();
+  RunProgress run_progress;
+  run_progress.threads = threads;
+  const CheckpointParts parts{&dem, coupled.get(), slugs.get(), &series, &pvd, &run_progress};
+  if (opt.resume) {
+    const auto path = load_latest_checkpoint(opt.out_dir, scene_text, parts, &report.warnings);
+    report.resumed_from = path.string();
+    frames_written = run_progress.frames_written;
+    if (run_progress.threads != threads)
+      report.warnings.push_back(fmt::format("{} was written with {} threads, resuming with {}: the continuation is "
+                                            "bitwise identical only at the same thread count",
+                                            path.string(), run_progress.threads, threads));
+    run_progress.threads = threads;
+  }
+  const std::int64_t checkpoint_every =
+      scene.checkpoint.interval > 0 ? steps_for(scene.checkpoint.interval, dt) : 0;
+  // The time-loop clock continues from the checkpoint's wall time.
+  const auto t0 = clock_type::now() - std::chrono::duration_cast<clock_type::duration>(
+                                          std::chrono::duration<double>(run_progress.wall_seconds));
+  auto last_checkpoint_wall = clock_type::now();
   // Full pressure P(x) at mid-height, linear between cell centres along x.
   auto pressure_at_x = [&](double x, int k) {
     const auto& lat = coupled->lattice();
@@ -210,6 +258,7 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     j["neighbor_builds"] = dem.neighbor_builds();
     j["morton_sorts"] = dem.neighbor_builder().stats().sorts;
     j["pairs_in_list"] = dem.neighbor_list().pairs();
+    j["memory"] = memory_json(report.memory);
     if (report.status == "failed") {  // the state in memory failed its checks: do not report it
       write_atomic(opt.out_dir / "summary.json", j.dump(2) + "\n");
       return;
@@ -233,11 +282,27 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     }
     const double ps = static_cast<double>(report.steps) * static_cast<double>(report.particles);
     report.ns_per_particle_step = ps > 0 ? 1e9 * report.wall_time / ps : 0.0;
+    report.memory = measure_memory(dem, coupled.get());
+    if (trace) write_atomic(opt.trace_path, trace->json());
     series.flush();
     write_summary();
   };
 
-  {
+  // Of a state that passed the stability checks only (the caller checks).
+  auto checkpoint = [&] {
+    ScopedPhase t(dem.phase_times().output);
+    const auto tw = clock_type::now();
+    run_progress.frames_written = frames_written;
+    run_progress.wall_seconds = seconds_since(t0);
+    report.checkpoint =
+        write_checkpoint(opt.out_dir, dem.step_count(), scene_text, parts, scene.checkpoint.keep, &report.checkpoint_bytes)
+            .string();
+    report.checkpoint_seconds = seconds_since(tw);
+    last_checkpoint_wall = clock_type::now();
+  };
+
+  if (!opt.resume) {
+    PhaseTrace::Step traced(trace.get(), 0);  // "step 0": the output of the initial state
     ScopedPhase t(dem.phase_times().output);
     add_series_row();
     write_frame();
@@ -247,8 +312,12 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   auto last_progress = clock_type::now();
   try {
     while (dem.step_count() < total_steps) {
+      PhaseTrace::Step traced(trace.get(), dem.step_count() + 1);  // this iteration, output included
       if (coupled) coupled->step();
       else dem.step();
+      if (trace && coupled)
+        trace->add_coupling(coupled->stats().seconds_porosity, coupled->stats().seconds_drag,
+                            coupled->stats().seconds_gas);
       const std::int64_t k = dem.step_count();
       const bool series_due = k % series_every == 0 || k == total_steps;
       const bool frame_due = k % frame_every == 0 || k == total_steps;
@@ -263,6 +332,23 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
           write_frame();
           series.flush();
         }
+      }
+      const bool interrupted = interrupt_flag != 0 || k == opt.stop_at_step;
+      const bool checkpoint_due =
+          k < total_steps && (interrupted || (checkpoint_every > 0 && k % checkpoint_every == 0) ||
+                              (scene.checkpoint.wall_interval > 0 &&
+                               seconds_since(last_checkpoint_wall) >= scene.checkpoint.wall_interval));
+      if (checkpoint_due) {
+        {
+          ScopedPhase tc(dem.phase_times().other);
+          dem.check_stability();
+        }
+        checkpoint();
+      }
+      if (interrupted && k < total_steps) {
+        if (progress) std::fprintf(stderr, "\n");
+        finish("interrupted");
+        return report;
       }
       if (progress && seconds_since(last_progress) > 0.5) {
         last_progress = clock_type::now();
@@ -280,8 +366,24 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     return report;
   }
   if (progress) std::fprintf(stderr, "\n");
+  {
+    PhaseTrace::Step traced(trace.get(), dem.step_count() + 1, PhaseTrace::Step::Kind::end);
+    checkpoint();  // the end state passed the checks at k == total_steps above
+  }
   finish("completed");
   return report;
 }
+
+void install_interrupt_handlers() {
+  struct sigaction sa {};
+  sa.sa_handler = on_interrupt;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESTART;  // file writes in progress complete; the loop polls the flag
+  ::sigaction(SIGINT, &sa, nullptr);
+  ::sigaction(SIGTERM, &sa, nullptr);
+}
+
+bool interrupt_requested() { return interrupt_flag != 0; }
+void clear_interrupt() { interrupt_flag = 0; }
 
 }  // namespace slugflow

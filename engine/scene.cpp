@@ -1,6 +1,7 @@
 #include "engine/scene.hpp"
 
 #include <fmt/format.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -10,6 +11,7 @@
 #include <sstream>
 
 #include "engine/builtin_scenes.hpp"
+#include "engine/particles.hpp"
 
 namespace slugflow {
 
@@ -60,6 +62,8 @@ std::vector<Segment> split_path(const std::string& path) {
   std::string part;
   while (std::getline(ss, part, '.')) {
     Segment s;
+    if (part.empty() || part[0] == '[')  // "time..dt", ".x", "[0].x": a name is missing
+      throw SceneError(fmt::format("key '{}': empty name in the path (expected section.key or section[N].key)", path));
     const auto br = part.find('[');
     if (br != std::string::npos && part.back() == ']') {
       s.key = part.substr(0, br);
@@ -74,6 +78,8 @@ std::vector<Segment> split_path(const std::string& path) {
     }
     out.push_back(s);
   }
+  if (!path.empty() && path.back() == '.')
+    throw SceneError(fmt::format("key '{}': empty name in the path (expected section.key or section[N].key)", path));
   return out;
 }
 
@@ -276,6 +282,14 @@ class SceneReader {
     const std::string name = dot == std::string::npos ? path : path.substr(dot + 1);
     const toml::node* node = parent.empty() ? &root_ : find_raw(parent);
     const toml::table* t = node ? node->as_table() : nullptr;
+    if (!t && !node && !parent.empty() && parent.find_first_of(".[") == std::string::npos) {
+      // the whole section is missing: a misspelt [section] instead?
+      for (const auto& [k, v] : root_) {
+        const std::string cand(k.str());
+        if (edit_distance(cand, parent) <= std::max<std::size_t>(2, parent.size() / 4))
+          return fmt::format("; the scene has '{}'{}: did you mean '{}'?", cand, line_of(v), parent);
+      }
+    }
     if (!t) return "";
     for (const auto& [k, v] : *t) {
       const std::string cand(k.str());
@@ -347,12 +361,18 @@ class SceneReader {
   std::set<std::string> known_;
 };
 
+void refuse_non_ascii(const std::string& text, const std::string& source);  // below, with parse_or_throw
+
 void apply_override(toml::table& root, const std::string& assignment, const std::string& source) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0)
     throw SceneError(fmt::format("--set {}: expected key=value (e.g. --set time.dt=1e-5)", assignment));
   const std::string key = assignment.substr(0, eq);
   const std::string text = assignment.substr(eq + 1);
+  refuse_non_ascii(text, "--set " + assignment);
+  // "v = 1\n[x]\ny = 2" parses, and all but v would be dropped silently
+  if (text.find_first_of("\r\n") != std::string::npos)
+    throw SceneError(fmt::format("--set {}: the value spans several lines; give one TOML value", key));
   toml::table parsed;
   try {
     parsed = toml::parse("v = " + text, "--set " + assignment);  // the source names the override in errors
@@ -371,6 +391,14 @@ void apply_override(toml::table& root, const std::string& assignment, const std:
 }
 
 int axis_index(const std::string& a) { return a == "x" ? 0 : a == "y" ? 1 : 2; }
+
+// [checkpoint]: intervals in simulated and wall-clock seconds (0 = off) and
+// how many files to keep (the newest; at least one, so a resume always has one).
+void read_checkpoint_section(SceneReader& r, CheckpointSpec& c) {
+  c.interval = r.number("checkpoint.interval", 0.0, non_negative, " s (simulated; 0 = off)");
+  c.wall_interval = r.number("checkpoint.wall_interval", 0.0, non_negative, " s (wall clock; 0 = off)");
+  c.keep = static_cast<int>(r.integer("checkpoint.keep", 2, 1, 1000));
+}
 
 Scene read_scene(toml::table& root, const std::string& source) {
   SceneReader r(root, source);
@@ -475,6 +503,7 @@ Scene read_scene(toml::table& root, const std::string& source) {
 
   s.check_impact_speed = r.number("check.impact_speed", 1.0, positive, " m/s");
   s.simd = r.boolean("kernels.simd", true);
+  s.memory_limit = r.number("memory.limit", 0.0, non_negative, " bytes (0: the physical memory)");
 
   GasSpec& g = s.gas;
   g.enabled = r.boolean("gas.enabled", false);
@@ -516,12 +545,40 @@ Scene read_scene(toml::table& root, const std::string& source) {
                              a, g.cells[a], h, m.diameter, static_cast<int>(s.domain_length[a] / m.diameter)));
       }
       if (g.cells[0] < 3) r.fail(fmt::format("gas.cells[0] = {} must be >= 3 for the periodic x axis", g.cells[0]));
+      // Bounded by the shortest domain side: a larger sphere would reach cells
+      // through several periodic images (porosity.cpp takes the nearest only),
+      // and a huge one overflows its cell-index range.
+      const double shortest = *std::min_element(s.domain_length.begin(), s.domain_length.end());
+      if (!(g.measuring_diameter <= shortest))
+        r.fail(fmt::format("gas.measuring_diameter = {:g} m is outside (0, {:g}] m (up to the shortest domain side)",
+                           g.measuring_diameter, shortest));
     }
   }
 
+  read_checkpoint_section(r, s.checkpoint);
   r.reject_unknown_keys();
 
   // ---- cross-key checks ------------------------------------------------------
+  // Far from the origin a double cannot resolve a contact overlap (~1e-5 d):
+  // at 1e6 m its spacing is 1.2e-10 m, beyond that it quickly grows past it.
+  for (int a = 0; a < 3; ++a)
+    if (!(std::abs(s.domain_lo[a]) + s.domain_length[a] <= 1e6))
+      r.fail(fmt::format("domain.lo[{0}] = {1:g} m, domain.length[{0}] = {2:g} m: the domain must lie within "
+                         "[-1e6, 1e6] m of the origin", a, s.domain_lo[a], s.domain_length[a]));
+  // Cell indices are ints (neighbour grid, insertion, gas lattice): a side of
+  // more than 2^30 diameters would overflow them before any cap applies.
+  for (int a = 0; a < 3; ++a)
+    if (!(s.domain_length[a] / m.diameter <= 1073741824.0))
+      r.fail(fmt::format("material.diameter = {:g} m: domain.length[{}] = {:g} m is {:.3g} diameters; allowed up to "
+                         "2^30 = 1073741824", m.diameter, a, s.domain_length[a], s.domain_length[a] / m.diameter));
+  // Step counts are 64-bit integers (run.cpp rounds interval / dt); 1e15 steps
+  // is far beyond any run and well inside their range.
+  constexpr double max_steps = 1e15;
+  for (const auto& [key, t] : {std::pair{"time.end", s.end_time}, std::pair{"output.frame_interval", s.frame_interval},
+                               std::pair{"output.series_interval", s.series_interval}})
+    if (t / s.dt > max_steps)
+      r.fail(fmt::format("{} = {:g} s is {:.3g} steps of time.dt = {:g} s; allowed up to {:g} steps", key, t,
+                         t / s.dt, s.dt, max_steps));
   const double t_ray = rayleigh_time_step(m);
   if (s.dt > s.max_rayleigh_fraction * t_ray && !s.allow_unsafe_dt)
     r.fail(fmt::format("time.dt = {:g} s is {:.1f} % of the Rayleigh time step {:.4g} s; allowed up to "
@@ -553,16 +610,109 @@ Scene read_scene(toml::table& root, const std::string& source) {
       centre_volume *= extent;
     }
     const double phi = static_cast<double>(reg.count) * vp / centre_volume;
+    if (reg.lattice) {
+      // At most as many sites as engine/insertion.cpp lays out (it skips some
+      // shifted sites at a bounded x end): spacing d (1 + gap) in x and y,
+      // √3/2 of it in z, a whole number of sites along a periodic axis spanned.
+      const double s0 = m.diameter * (1 + reg.lattice_gap);
+      double sites = 1;
+      for (int a = 0; a < 3; ++a) {
+        const bool spans_periodic = s.periodic[a] && reg.lo[a] <= s.domain_lo[a] &&
+                                    reg.hi[a] >= s.domain_lo[a] + s.domain_length[a];
+        const double span = reg.hi[a] - reg.lo[a] - (spans_periodic ? 0.0 : m.diameter);
+        const double want = a == 2 ? s0 * std::sqrt(3.0) / 2 : s0;
+        sites *= spans_periodic ? std::max(1.0, std::floor(span / want)) : std::floor(span / want) + 1;
+      }
+      if (static_cast<double>(reg.count) > sites)
+        r.fail(fmt::format("insert[{}].count = {}: the lattice (spacing d (1 + insert[{}].lattice_gap = {:g})) has at "
+                           "most {:.0f} sites in this region (allowed count <= {:.0f})",
+                           k, reg.count, k, reg.lattice_gap, sites, sites));
+    }
     if (!reg.lattice && phi > 0.38)
       r.fail(fmt::format("insert[{}].count = {} is {:.3f} particle volumes per volume reachable by the centres; random "
                          "insertion reaches at most 0.38 (allowed count <= {})",
                          k, reg.count, phi, static_cast<std::int64_t>(0.38 * centre_volume / vp)));
   }
+  // Refused before anything is allocated (issue 6): the estimate against
+  // memory.limit, by default the machine's physical memory.
+  const MemoryEstimate mem = estimate_memory(s);
+  const double limit = s.memory_limit > 0 ? s.memory_limit : physical_memory_bytes();
+  if (limit > 0 && !(mem.total() <= limit))
+    r.fail(fmt::format("the scene needs an estimated {:.3g} bytes ({:.3g} GB): {} particles x {:.0f} bytes = {:.3g} B, "
+                       "insertion grid {:.3g} B, neighbour cells {:.3g} B, gas {:.3g} B; allowed up to "
+                       "memory.limit = {:.3g} bytes{} (lower insert[].count, coarsen gas.cells or shrink the domain)",
+                       mem.total(), mem.total() / 1e9, s.particle_count(), mem.per_particle, mem.particle_bytes,
+                       mem.insertion_grid_bytes, mem.neighbor_grid_bytes, mem.gas_bytes, limit,
+                       s.memory_limit > 0 ? "" : " (the physical memory)"));
   s.resolved = root;
   return s;
 }
 
+// toml++ 3.3 (Debian 12) reaches __builtin_unreachable (undefined behaviour)
+// when it asks whether certain non-ASCII code points (U+00A1-U+0499,
+// U+2C6E-U+3067, U+FB46-U+FEFE: Latin-1, Greek, Cyrillic, ...) are whitespace:
+// in a key, right after a value, after a backslash in a multi-line string
+// (impl/unicode_autogenerated.h, is_non_ascii_horizontal_whitespace; found by
+// fuzz/fuzz_scene). Every key and value slugflow reads is ASCII, so non-ASCII
+// text is refused before the parser sees it, except in comments, which toml++
+// reads without that question. The lexer knows only comments and the four
+// string kinds: enough to tell a '#' in a string from a comment.
+void refuse_non_ascii(const std::string& text, const std::string& source) {
+  enum class St { code, comment, basic, literal, ml_basic, ml_literal } st = St::code;
+  bool escaped = false;
+  std::size_t line = 1, col = 0;
+  const std::size_t start = text.rfind("\xEF\xBB\xBF", 0) == 0 ? 3 : 0;  // a UTF-8 byte-order mark
+  // Three quotes open a multi-line string; a run of 3 to 5 closes it (up to 2
+  // belong to the string). Moves i to the last quote taken.
+  auto triple = [&](std::size_t& i, char q, std::size_t most) {
+    if (text.compare(i, 3, std::string(3, q)) != 0) return false;
+    std::size_t k = 3;
+    while (k < most && i + k < text.size() && text[i + k] == q) ++k;
+    i += k - 1;
+    col += k - 1;
+    return true;
+  };
+  for (std::size_t i = start; i < text.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(text[i]);
+    ++col;
+    if (c >= 0x80 && st != St::comment)
+      throw SceneError(fmt::format("{}: TOML error at line {}, column {}: non-ASCII byte 0x{:02X} outside a comment "
+                                   "(scene keys and values are ASCII)",
+                                   source, line, col, c));
+    if (c == '\n') {
+      ++line;
+      col = 0;
+      if (st == St::comment || st == St::basic || st == St::literal) st = St::code;  // toml++ reports an open string
+      escaped = false;
+      continue;
+    }
+    switch (st) {
+      case St::code:
+        if (c == '#') st = St::comment;
+        else if (c == '"') st = triple(i, '"', 3) ? St::ml_basic : St::basic;
+        else if (c == '\'') st = triple(i, '\'', 3) ? St::ml_literal : St::literal;
+        break;
+      case St::comment:
+        break;
+      case St::basic:
+      case St::ml_basic:
+        if (escaped) escaped = false;
+        else if (c == '\\') escaped = true;
+        else if (st == St::basic && c == '"') st = St::code;
+        else if (st == St::ml_basic && triple(i, '"', 5)) st = St::code;
+        break;
+      case St::literal:
+        if (c == '\'') st = St::code;
+        break;
+      case St::ml_literal:
+        if (triple(i, '\'', 5)) st = St::code;
+        break;
+    }
+  }
+}
+
 toml::table parse_or_throw(const std::string& text, const std::string& source) {
+  refuse_non_ascii(text, source);
   try {
     return toml::parse(text, source);
   } catch (const toml::parse_error& e) {
@@ -577,6 +727,50 @@ std::int64_t Scene::particle_count() const {
   std::int64_t n = 0;
   for (const auto& r : inserts) n += r.count;
   return n;
+}
+
+double physical_memory_bytes() {
+  const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGE_SIZE);
+  return pages > 0 && page > 0 ? static_cast<double>(pages) * static_cast<double>(page) : 0.0;
+}
+
+// Doubles throughout: a hostile scene's cell counts overflow any integer type.
+MemoryEstimate estimate_memory(const Scene& s) {
+  MemoryEstimate e;
+  const double d = s.material.diameter, rc = d + s.skin;
+  double store = 0;
+#define SLUGFLOW_FIELD_BYTES(type, name, doc) store += sizeof(type);
+  SLUGFLOW_PARTICLE_FIELDS(SLUGFLOW_FIELD_BYTES)
+#undef SLUGFLOW_FIELD_BYTES
+  store += 3.0 * sizeof(double) * static_cast<double>(s.walls.size());  // wall history
+  store += sizeof(std::int32_t);                                          // index_of_id
+  store += sizeof(double) + sizeof(std::int32_t) + sizeof(std::int64_t);  // permute scratch, one per type
+  // centres within rc of a centre at φ = 0.64: φ (rc / r)^3 (full list: both directions)
+  e.neighbor_entries = 0.64 * std::pow(rc / (0.5 * d), 3);
+  // entry: partner index + 3 history doubles; builder's copy: partner id + 3 doubles
+  const double entry = sizeof(std::int32_t) + 3 * sizeof(double) + sizeof(std::int64_t) + 3 * sizeof(double);
+  const double per_particle_scratch = 7 * sizeof(std::int32_t);  // offsets, rank, order, old index, cell lists
+  const double coupling = s.gas.enabled ? 3 * sizeof(double) + 8 * (sizeof(std::int32_t) + sizeof(double)) : 0.0;
+  e.per_particle = store + e.neighbor_entries * entry + per_particle_scratch + coupling;
+  e.particle_bytes = static_cast<double>(s.particle_count()) * e.per_particle;
+  double hash_cells = 1, list_cells = 1;
+  for (int a = 0; a < 3; ++a) {
+    hash_cells *= std::clamp(std::floor(s.domain_length[a] / d), 1.0, 1024.0);  // as engine/insertion.cpp
+    list_cells *= std::clamp(std::floor(s.domain_length[a] / rc), 1.0, 1024.0);
+  }
+  e.insertion_grid_bytes = hash_cells * sizeof(std::vector<std::int32_t>);
+  for (const auto& reg : s.inserts)  // lattice fill: every site of the region, 3 doubles each
+    if (reg.lattice) {
+      const double a = d * (1 + reg.lattice_gap);
+      double sites = 1;
+      for (int k = 0; k < 3; ++k) sites *= (reg.hi[k] - reg.lo[k]) / (k == 2 ? a * std::sqrt(3.0) / 2 : a) + 1;
+      e.insertion_grid_bytes += sites * 3 * sizeof(double);
+    }
+  // Morton rank, code, inverse, stencil offset and up to 27 stencil entries, cell start and fill
+  e.neighbor_grid_bytes = list_cells * (4 + 8 + 4 + 4 + 27 * 4 + 4 + 4);
+  if (s.gas.enabled)  // velocity, pressure, porosity, old values, face fluxes, 7-point coefficients, SIP factors
+    e.gas_bytes = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2] * 64 * sizeof(double);
+  return e;
 }
 
 std::vector<std::string> builtin_scene_names() {

@@ -59,6 +59,14 @@ struct GasSpec {
   double alpha_p = 1.0;               // pressure under-relaxation
 };
 
+// [checkpoint]: when `slugflow run` writes a checkpoint (engine/checkpoint.hpp);
+// one is always written at the end of a run and on SIGINT/SIGTERM.
+struct CheckpointSpec {
+  double interval = 0;       // simulated seconds between checkpoints (0: off)
+  double wall_interval = 0;  // wall-clock seconds between checkpoints (0: off)
+  int keep = 2;              // newest checkpoints kept; older ones are removed
+};
+
 struct Scene {
   std::string source;  // file name, or "<built-in NAME>"
   std::string name;
@@ -100,11 +108,36 @@ struct Scene {
   bool simd = true;  // kernels.simd: the vectorised pair kernel (false: the scalar reference)
 
   GasSpec gas;
+  // memory.limit [bytes]: the most the scene may need by estimate_memory();
+  // 0 (the default) means the machine's physical memory (sysconf).
+  double memory_limit = 0;
+  CheckpointSpec checkpoint;
 
   toml::table resolved;  // the input with --set applied and every default filled in
 
   std::int64_t particle_count() const;
 };
+
+// What a run of the scene will hold, estimated from the scene alone so that a
+// scene that cannot fit is refused at load, before anything is allocated.
+// Per particle: every ParticleStore field (SLUGFLOW_PARTICLE_FIELDS, wall
+// history, id map, permute scratch) and the neighbour list entries within the
+// cutoff d + skin at random close packing (φ = 0.64), each entry with its
+// tangential history and the builder's carry-over copy. Per cell: the
+// insertion hash grid (cells of side d), the neighbour cell grid (side d + skin,
+// at most 1024 per axis) and, with gas, the gas fields and coefficients.
+struct MemoryEstimate {
+  double particle_bytes = 0;       // N x per_particle
+  double per_particle = 0;         // bytes per particle (store + neighbour list)
+  double neighbor_entries = 0;     // list entries per particle assumed
+  double insertion_grid_bytes = 0;
+  double neighbor_grid_bytes = 0;
+  double gas_bytes = 0;
+  double total() const { return particle_bytes + insertion_grid_bytes + neighbor_grid_bytes + gas_bytes; }
+};
+MemoryEstimate estimate_memory(const Scene& s);
+// Physical memory of the machine [bytes] (sysconf; 0 if unknown).
+double physical_memory_bytes();
 
 // Names of the scenes compiled into the binary (the first is the default).
 std::vector<std::string> builtin_scene_names();

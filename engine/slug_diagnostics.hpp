@@ -51,6 +51,16 @@ class SlugTracker {
 
   const std::vector<double>& concentration() const { return conc_; }
 
+  template <class Ar>
+  void serialize(Ar& ar) {  // checkpoints: what the next sample's rates depend on
+    ar(conc_);
+    ar(have_previous_);
+    ar(prev_time_);
+    ar(prev_front_);
+    ar(front_unwrapped_);
+    ar(crossings_by_id_);
+  }
+
  private:
   double lx_, area_;
   int bins_;

@@ -57,6 +57,31 @@ class CoupledSystem {
   // Full pressure P at a cell centre (eq. 8: includes −G x).
   double pressure_at(int i, int j, int k) const;
 
+  // Checkpoints: the coupling's held state and the gas solver's (the DEM is
+  // serialised on its own). Reading turns the fluid force back on if it was.
+  template <class Ar>
+  void serialize(Ar& ar) {
+    ar(gas_on_);
+    ar(reference_porosity_sum_);
+    ar(stats_);
+    ar(eps_);
+    ar(Fx_);
+    ar(Fy_);
+    ar(Fz_);
+    ar(reaction_x_);
+    ar(reaction_y_);
+    ar(reaction_z_);
+    ar(porosity_.porosity);
+    ar(porosity_.solid_volume);
+    ar(porosity_.measuring_volume);
+    ar(porosity_.offsets);
+    ar(porosity_.cell);
+    ar(porosity_.weight);
+    ar(porosity_.lens);
+    ar(*gas_);
+    dem_.enable_fluid_force(gas_on_);
+  }
+
  private:
   void particle_forces();
 

@@ -62,6 +62,13 @@ struct GasState {
   double mean_pressure_gradient = 0.0;
 
   void resize(const Grid& g);
+
+  template <class Ar>
+  void serialize(Ar& ar) {  // checkpoints (engine/checkpoint.hpp)
+    for (auto* f : {&u, &v, &w, &p, &eps, &u_old, &v_old, &w_old, &eps_old}) ar(*f);
+    ar(flux);
+    ar(mean_pressure_gradient);
+  }
 };
 
 struct SimpleStats {
@@ -113,6 +120,23 @@ class GasSolver {
   // The matrices of the last SIMPLE iteration (for the SIP-vs-Eigen test).
   const StencilMatrix& momentum_matrix() const { return mom_; }
   const StencilMatrix& pressure_matrix() const { return pc_; }
+
+  // Checkpoints: the state and every array that outlives a step. cell_gradient
+  // reads the previous step's interpolation weights wgt_ at a step's first
+  // iteration; the other arrays are rewritten before use but are kept too, so
+  // that a resumed run cannot depend on what a fresh solver holds. The SIP
+  // factorisations are recomputed at every use.
+  template <class Ar>
+  void serialize(Ar& ar) {
+    ar(s_);
+    ar(dt_);
+    for (auto* a : {&dcoef_, &gradp_, &pcoef_, &wgt_, &ratio0_, &flux_n_, &start_}) ar(*a);
+    for (auto* f : {&b0_, &b1_, &pp0_, &pp1_, &ug_}) ar(*f);
+    for (auto* m : {&mom_, &pc_})
+      for (auto* f : {&m->aP, &m->aW, &m->aE, &m->aS, &m->aN, &m->aB, &m->aT, &m->b}) ar(*f);
+    ar(plin_);
+    ar(last_pstats_);
+  }
 
  private:
   [[nodiscard]] std::size_t face_index(int d, int i, int j, int k) const;

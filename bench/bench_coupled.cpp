@@ -1,0 +1,91 @@
+// The full coupled CFD-DEM step on the paper's slug scene (builtin:slug, SPEC §1:
+// 11 000 particles, the 180 x 1 x 7 gas grid, gas solved every DEM step at
+// Δt = 2.5e-6 s), and the DEM-only step on the same particles, for the issue-5
+// target "coupled step ≤ 2x the DEM-only step".
+//
+// The scene is loaded as the command loads it, with the gas on from t = 0 (the
+// scene itself settles 0.4 s without gas first: 160 000 steps, too long to set up
+// a benchmark). After the set-up, 50 coupled steps warm up the gas solution,
+// the caches and the contact history; then each iteration is one step. The
+// DEM-only benchmark copies the particles of that warmed-up state into a
+// DemSystem without gas. Both report ns per particle-step; the coupled one also
+// the share of its time in porosity, drag (+ spreading) and the gas solve, and
+// the mean SIMPLE iterations per gas step.
+//   Arg 0: threads
+// Run: bench_coupled --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include <benchmark/benchmark.h>
+#include <tbb/global_control.h>
+
+#include <memory>
+
+#include "engine/coupling/coupled.hpp"
+#include "engine/dem.hpp"
+#include "engine/scene.hpp"
+
+namespace {
+
+using namespace slugflow;
+
+const Scene& slug_scene() {
+  static const Scene scene = load_scene("builtin:slug", {"gas.start_time=0.0"});
+  return scene;
+}
+
+// The warmed-up coupled state, made once per process (the DEM-only benchmark
+// starts from its particles).
+struct Coupled {
+  std::unique_ptr<DemSystem> dem;
+  std::unique_ptr<CoupledSystem> coupled;
+};
+Coupled& warmed_up() {
+  static Coupled c;
+  if (!c.dem) {
+    c.dem = std::make_unique<DemSystem>(slug_scene());
+    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene());
+    c.coupled->run_steps(50);
+  }
+  return c;
+}
+
+void set_counters(benchmark::State& state, std::size_t particles) {
+  const double ps = static_cast<double>(state.iterations()) * static_cast<double>(particles);
+  state.counters["particle_steps_per_s"] = benchmark::Counter(ps, benchmark::Counter::kIsRate);
+  state.counters["ns_per_particle_step"] =
+      benchmark::Counter(ps * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+
+void BM_CoupledStep_Slug(benchmark::State& state) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
+  Coupled& c = warmed_up();
+  const CouplingStats s0 = c.coupled->stats();
+  std::int64_t simple_iterations = 0;
+  for (auto _ : state) {
+    c.coupled->step();
+    simple_iterations += c.coupled->stats().last.iterations;
+  }
+  const CouplingStats& s1 = c.coupled->stats();
+  set_counters(state, c.dem->particles().size());
+  const double it = static_cast<double>(state.iterations());
+  // shares of the wall time (the rest is the DEM step)
+  auto share = [](double a, double b) { return benchmark::Counter(b - a, benchmark::Counter::kIsRate); };
+  state.counters["porosity_share"] = share(s0.seconds_porosity, s1.seconds_porosity);
+  state.counters["drag_share"] = share(s0.seconds_drag, s1.seconds_drag);
+  state.counters["gas_share"] = share(s0.seconds_gas, s1.seconds_gas);
+  state.counters["simple_iterations"] = static_cast<double>(simple_iterations) / it;
+  if (s1.gas_steps - s0.gas_steps != state.iterations()) state.SkipWithError("not one gas step per DEM step");
+  if (!s1.last.converged) state.SkipWithError("the gas solve did not converge");
+}
+BENCHMARK(BM_CoupledStep_Slug)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+void BM_DemStep_Slug(benchmark::State& state) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
+  DemSystem dem(slug_scene(), warmed_up().dem->particles());  // same particles, no gas
+  dem.run_steps(10);
+  for (auto _ : state) dem.step();
+  set_counters(state, dem.particles().size());
+}
+BENCHMARK(BM_DemStep_Slug)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();

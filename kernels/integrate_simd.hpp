@@ -1,0 +1,181 @@
+#pragma once
+// Velocity Verlet over xsimd batches of particles (STYLE §8): the same contract,
+// policies and expressions as the scalar reference half_kick / drift
+// (kernels/integrate.hpp), W particles per batch, the last batch of a range
+// masked (masked loads read nothing past `end`, masked stores write nothing
+// past it). Tested lane by lane in tests/test_kernels_simd.cpp.
+//
+// Per particle the half kick streams 15 doubles in (f, τ, v, ω, m, 1/m, 1/I;
+// +3 with the fluid force) and 6 out, ~12 flops; the drift 9 in, 3 out, ~12
+// flops and a max. Both are memory-streaming loops: for the pile (11 000
+// particles, ~2.3 MB of fields) they run from L2/L3, for 100 000 from DRAM.
+//
+// Why an explicit version at all: GCC 12 -O3 does not vectorise either scalar
+// loop. half_kick touches 15–18 distinct pointers, more runtime alias checks
+// than GCC versions a loop for (--param vect-max-version-for-alias-checks=10,
+// "number of versioning for alias run-time tests exceeds 10"), and drift's
+// `d2 > max ? d2 : max` reduction is refused ("unsupported use in stmt"): both
+// compile to scalar vmulsd/vfmadd…sd code (-fopt-info-vec-missed, GCC 12.2,
+// -O3 -march=native). Measured ratios: PERFORMANCE.md.
+//
+// Rounding: the expressions are the scalar ones, in the same order; GCC
+// contracts a·b + c into an FMA in the same places for double and for a batch
+// (except |x − x_build|², spelled out below), so the results are bitwise equal
+// to the scalar reference (tested bitwise).
+// GCC 12's AVX-512 intrinsics start from _mm512_undefined_*() (see
+// kernels/contact_forces_simd.hpp).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
+#include <xsimd/xsimd.hpp>
+#pragma GCC diagnostic pop
+
+#include <algorithm>
+#include <cstddef>
+#include <type_traits>
+
+#include "kernels/contact_forces_simd.hpp"  // simd_detail::Batch, lane_bits, FusedMultiplyAdd for batches
+#include "kernels/integrate.hpp"
+#include "kernels/particle_view.hpp"
+
+namespace slugflow {
+
+namespace simd_detail {
+
+// The lanes of `valid` (bit l: lane l) from src[0..W); the others are 0 and
+// their memory is not read. Used for the masked tail of a particle range
+// (here and in kernels/walls_simd.hpp).
+template <class Arch>
+inline Batch<Arch> load_lanes(const double* src, unsigned valid) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) return _mm512_maskz_loadu_pd(static_cast<__mmask8>(valid), src);
+#endif
+#if XSIMD_WITH_AVX
+  if constexpr (std::is_base_of_v<xsimd::avx, Arch>) {
+    const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
+    const __m256i mask = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(valid), bit), bit);
+    return _mm256_maskload_pd(src, mask);
+  }
+#endif
+  constexpr std::size_t W = Batch<Arch>::size;
+  alignas(64) double lane[W];
+  for (std::size_t l = 0; l < W; ++l) lane[l] = ((valid >> l) & 1u) ? src[l] : 0.0;
+  return Batch<Arch>::load_aligned(lane);
+}
+
+// dst[l] = v[l] for the lanes l in `lanes`; the other slots are not touched.
+template <class Arch>
+inline void store_lanes(double* dst, unsigned lanes, const Batch<Arch>& v) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
+    _mm512_mask_storeu_pd(dst, static_cast<__mmask8>(lanes), v);
+    return;
+  }
+#endif
+#if XSIMD_WITH_AVX
+  if constexpr (std::is_base_of_v<xsimd::avx, Arch>) {
+    const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
+    const __m256i mask = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(lanes), bit), bit);
+    _mm256_maskstore_pd(dst, mask, v);
+    return;
+  }
+#endif
+  constexpr std::size_t W = Batch<Arch>::size;
+  alignas(64) double lane[W];
+  v.store_aligned(lane);
+  for (std::size_t l = 0; l < W; ++l)
+    if ((lanes >> l) & 1u) dst[l] = lane[l];
+}
+
+// W particles from i on, or the `valid` ones of them in the tail batch.
+template <class Arch>
+struct LaneRange {
+  static constexpr std::size_t W = Batch<Arch>::size;
+  std::size_t i;
+  unsigned valid;  // bit l: particle i + l is in the range
+  bool full;
+  Batch<Arch> load(const double* src) const {
+    return full ? Batch<Arch>::load_unaligned(src + i) : load_lanes<Arch>(src + i, valid);
+  }
+  void store(double* dst, const Batch<Arch>& v) const {
+    if (full) v.store_unaligned(dst + i);
+    else store_lanes<Arch>(dst + i, valid, v);
+  }
+};
+
+template <class Arch>
+inline LaneRange<Arch> lanes_at(std::size_t i, std::size_t end) {
+  constexpr std::size_t W = Batch<Arch>::size;
+  const std::size_t m = std::min(W, end - i);
+  return {i, m == W ? (1u << W) - 1u : (1u << m) - 1u, m == W};
+}
+
+}  // namespace simd_detail
+
+// v ← v + ½Δt (f/m + g [+ f_pf/m]), ω ← ω + ½Δt τ/I for particles [begin, end).
+template <class Arch, class G, class F = NoFluidForce>
+void half_kick_simd(ParticleView p, double half_dt, const G& g, std::size_t begin, std::size_t end,
+                    const F& fluid = {}) {
+  using B = simd_detail::Batch<Arch>;
+  constexpr std::size_t W = B::size;
+  for (std::size_t i = begin; i < end; i += W) {
+    const simd_detail::LaneRange<Arch> r = simd_detail::lanes_at<Arch>(i, end);
+    const B s = half_dt * r.load(p.inv_mass);
+    B ax = r.load(p.fx), ay = r.load(p.fy), az = r.load(p.fz);
+    if constexpr (std::is_same_v<G, Gravity>) {
+      const B m = r.load(p.mass);
+      ax += m * g.gx;
+      ay += m * g.gy;
+      az += m * g.gz;
+    }
+    if constexpr (std::is_same_v<F, FluidForce>) {
+      ax += r.load(fluid.fx);
+      ay += r.load(fluid.fy);
+      az += r.load(fluid.fz);
+    }
+    r.store(p.vx, r.load(p.vx) + s * ax);
+    r.store(p.vy, r.load(p.vy) + s * ay);
+    r.store(p.vz, r.load(p.vz) + s * az);
+    const B q = half_dt * r.load(p.inv_inertia);
+    r.store(p.wx, r.load(p.wx) + q * r.load(p.tx));
+    r.store(p.wy, r.load(p.wy) + q * r.load(p.ty));
+    r.store(p.wz, r.load(p.wz) + q * r.load(p.tz));
+  }
+}
+
+// x ← x + Δt v; returns the largest squared displacement since the last build.
+template <class Arch>
+double drift_simd(ParticleView p, const double* x_build, const double* y_build, const double* z_build, double dt,
+                  std::size_t begin, std::size_t end) {
+  using B = simd_detail::Batch<Arch>;
+  constexpr std::size_t W = B::size;
+  B max_disp2(0.0);  // the tail's idle lanes load 0: their d2 is 0 and cannot win
+  for (std::size_t i = begin; i < end; i += W) {
+    const simd_detail::LaneRange<Arch> r = simd_detail::lanes_at<Arch>(i, end);
+    const B x = r.load(p.x) + dt * r.load(p.vx);
+    const B y = r.load(p.y) + dt * r.load(p.vy);
+    const B z = r.load(p.z) + dt * r.load(p.vz);
+    r.store(p.x, x);
+    r.store(p.y, y);
+    r.store(p.z, z);
+    const B dx = x - r.load(x_build), dy = y - r.load(y_build), dz = z - r.load(z_build);
+    // GCC contracts the scalar dx·dx + dy·dy + dz·dz as fma(dz, dz, fma(dx, dx,
+    // dy·dy)) but the batch expression otherwise: spelled out, so both round alike.
+#ifdef FP_FAST_FMA
+    const B d2 = FusedMultiplyAdd<B>::apply(dz, dz, FusedMultiplyAdd<B>::apply(dx, dx, dy * dy));
+#else
+    const B d2 = dx * dx + dy * dy + dz * dz;
+#endif
+    max_disp2 = xsimd::select(d2 > max_disp2, d2, max_disp2);
+  }
+  // max is exact: the lane order of the final reduction does not matter
+  alignas(64) double lane[W];
+  max_disp2.store_aligned(lane);
+  double m = 0.0;
+  for (std::size_t l = 0; l < W; ++l) m = lane[l] > m ? lane[l] : m;
+  return m;
+}
+
+}  // namespace slugflow

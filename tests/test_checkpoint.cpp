@@ -1,0 +1,280 @@
+// Checkpoint / resume (issue 6 items 1–2), in process through run_scene.
+//
+// Invariant checked: a run of 2N steps straight and the same run stopped
+// after N steps (checkpoint) and resumed for N more end in the same state,
+// bit for bit — every particle field, the neighbour list with its contact
+// history, the gas fields, the slug tracker — and write the same frames, the
+// same .pvd and the same series.csv byte for byte (its wall_time column,
+// wall-clock seconds, excepted). And every damaged checkpoint is refused with
+// a message naming the file and what is wrong.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <fstream>
+
+#include "checkpoint_support.hpp"
+#include "engine/run.hpp"
+
+namespace slugflow {
+namespace {
+
+namespace fs = std::filesystem;
+using test::slurp;
+
+void spit(const fs::path& p, const std::string& bytes) {
+  std::ofstream out(p, std::ios::binary | std::ios::trunc);
+  out << bytes;
+}
+
+#define EXPECT_CONTAINS(hay, needle) EXPECT_NE(std::string(hay).find(needle), std::string::npos) << "in: " << (hay)
+
+// DEM only: the small scene's 1200 particles (checkpoint_support.hpp) without
+// gas, pressed into contact by 300 g (gravity 3000 m/s^2) so that contacts
+// form, history accumulates and the list is rebuilt (skin 0.2 mm, about 30
+// builds, a Morton re-sort every third) within 2N = 600 steps of 2.5 µs. A
+// series row every 10 steps, a frame every 100, a checkpoint every 100 (two kept).
+std::vector<std::string> dem_overrides(const std::string& count = "600") {
+  auto o = test::small_coupled_overrides();
+  o[2] = "insert[0].count=" + count;
+  for (const char* s : {"gas.enabled=false", "physics.gravity_vector=[0, 0, -3000]", "neighbor.skin=2e-4",
+                        "neighbor.sort_interval=3", "time.end=0.0015", "output.series_interval=2.5e-5",
+                        "output.frame_interval=2.5e-4", "checkpoint.interval=2.5e-4"})
+    o.emplace_back(s);
+  return o;
+}
+Scene dem_scene() { return load_scene("builtin:slug", dem_overrides()); }
+
+// The small coupled scene (checkpoint_support.hpp): 2N = 120 steps, gas every step.
+Scene coupled_scene() {
+  auto o = test::small_coupled_overrides();
+  for (const char* s :
+       {"time.end=3e-4", "output.series_interval=2.5e-5", "output.frame_interval=1e-4", "checkpoint.interval=7.5e-5"})
+    o.emplace_back(s);
+  return load_scene("builtin:slug", o);
+}
+
+RunReport run(const Scene& s, const fs::path& dir, bool resume = false, std::int64_t stop = -1) {
+  RunOptions o;
+  o.out_dir = dir;
+  o.threads = 2;
+  o.resume = resume;
+  o.stop_at_step = stop;
+  return run_scene(s, o);
+}
+
+fs::path final_checkpoint(const fs::path& dir) {
+  const auto all = list_checkpoints(dir);
+  EXPECT_FALSE(all.empty());
+  return all.empty() ? fs::path() : all.front();
+}
+
+void straight_vs_resumed(const Scene& scene, std::int64_t stop, bool dem_only = false) {
+  test::TempDir a("slugflow_ckpt_a"), b("slugflow_ckpt_b");
+  const RunReport ra = run(scene, a.path());
+  ASSERT_EQ(ra.status, "completed") << ra.error;
+  const RunReport rb1 = run(scene, b.path(), false, stop);
+  ASSERT_EQ(rb1.status, "interrupted") << rb1.error;
+  EXPECT_EQ(rb1.steps, stop);
+  const RunReport rb2 = run(scene, b.path(), true);
+  ASSERT_EQ(rb2.status, "completed") << rb2.error;
+  EXPECT_EQ(fs::path(rb2.resumed_from).filename(), fmt::format("ckpt_{:012d}.bin", stop));
+  EXPECT_TRUE(rb2.warnings.empty());
+  EXPECT_EQ(ra.steps, rb2.steps);
+
+  test::RestoredRun sa(scene, final_checkpoint(a.path())), sb(scene, final_checkpoint(b.path()));
+  EXPECT_EQ(sa.dem->step_count(), ra.steps);
+  if (dem_only) {  // the case exercises what a resume must carry over
+    EXPECT_GT(sa.dem->neighbor_builds(), 10);
+    EXPECT_GT(sa.dem->neighbor_builder().stats().sorts, 3);
+    const auto& h = sa.dem->neighbor_list().hist_x;
+    EXPECT_GT(std::count_if(h.begin(), h.end(), [](double v) { return v != 0.0; }), 100) << "contact history";
+  }
+  test::expect_same_state(sa, sb);
+  test::expect_same_outputs(a.path(), b.path());
+}
+
+TEST(Checkpoint, DemOnlyResumeIsBitwiseIdentical) { straight_vs_resumed(dem_scene(), 300, true); }
+
+// Stopped between two periodic checkpoints (the stop writes its own).
+TEST(Checkpoint, DemOnlyResumeBetweenCheckpoints) { straight_vs_resumed(dem_scene(), 137, true); }
+
+TEST(Checkpoint, CoupledResumeIsBitwiseIdentical) { straight_vs_resumed(coupled_scene(), 60); }
+
+// The round trip itself: encode → decode into fresh systems → encode again gives the same bytes.
+TEST(Checkpoint, EncodeDecodeRoundTrip) {
+  const Scene scene = coupled_scene();
+  test::TempDir d("slugflow_ckpt_rt");
+  ASSERT_EQ(run(scene, d.path(), false, 30).status, "interrupted");
+  const fs::path p = final_checkpoint(d.path());
+  test::RestoredRun r(scene, p);
+  EXPECT_EQ(r.dem->step_count(), 30);
+  EXPECT_TRUE(encode_checkpoint(test::scene_text(scene), r.parts()) == slurp(p));
+}
+
+class Damaged : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const RunReport rep = run(scene_, dir_.path(), false, 150);  // checkpoints at 100 and 150
+    ASSERT_EQ(rep.status, "interrupted");
+    all_ = list_checkpoints(dir_.path());
+    ASSERT_EQ(all_.size(), 2u);
+    latest_ = all_[0];
+    bytes_ = slurp(latest_);
+  }
+  std::string refusal(const std::string& bytes, const std::string& text) {
+    const fs::path p = dir_.path() / "damaged.bin";
+    spit(p, bytes);
+    test::RestoredRun probe(scene_, all_[1]);  // a valid state to decode into
+    try {
+      decode_checkpoint(slurp(p), p, text, probe.parts());
+    } catch (const CheckpointError& e) {
+      EXPECT_CONTAINS(e.what(), p.string());
+      return e.what();
+    }
+    ADD_FAILURE() << "accepted";
+    return "";
+  }
+  const Scene scene_ = dem_scene();
+  test::TempDir dir_{"slugflow_ckpt_bad"};
+  std::vector<fs::path> all_;
+  fs::path latest_;
+  std::string bytes_;
+};
+
+TEST_F(Damaged, TruncatedIsRefused) {
+  const std::string text = test::scene_text(scene_);
+  EXPECT_CONTAINS(refusal(bytes_.substr(0, bytes_.size() / 2), text), "truncated");
+  EXPECT_CONTAINS(refusal(bytes_.substr(0, bytes_.size() - 1), text), "truncated");
+  EXPECT_CONTAINS(refusal(bytes_.substr(0, 17), text), "truncated");
+  EXPECT_CONTAINS(refusal("", text), "truncated");
+}
+
+TEST_F(Damaged, FlippedBitIsRefusedByTheChecksum) {
+  const std::string text = test::scene_text(scene_);
+  for (std::size_t at : {std::size_t{40}, bytes_.size() / 3, bytes_.size() - 1}) {
+    std::string b = bytes_;
+    b[at] ^= 0x10;
+    EXPECT_CONTAINS(refusal(b, text), "checksum");
+  }
+}
+
+TEST_F(Damaged, OtherVersionAndBadMagicAreRefused) {
+  const std::string text = test::scene_text(scene_);
+  std::string b = bytes_;
+  const std::uint32_t v = 99;
+  std::memcpy(b.data() + 8, &v, sizeof v);
+  EXPECT_CONTAINS(refusal(b, text), "version 99");
+  b = bytes_;
+  b[0] = 'X';
+  EXPECT_CONTAINS(refusal(b, text), "not a slugflow checkpoint");
+}
+
+TEST_F(Damaged, CheckpointOfAnotherSceneIsRefused) {
+  const Scene other = load_scene("builtin:slug", dem_overrides("599"));
+  EXPECT_CONTAINS(refusal(bytes_, test::scene_text(other)), "another scene");
+  // and through the run: a resume with another scene refuses every candidate
+  RunOptions o;
+  o.out_dir = dir_.path();
+  o.threads = 2;
+  o.resume = true;
+  try {
+    run_scene(other, o);
+    ADD_FAILURE() << "resumed another scene";
+  } catch (const CheckpointError& e) {
+    EXPECT_CONTAINS(e.what(), "no usable checkpoint");
+    EXPECT_CONTAINS(e.what(), latest_.string());
+    EXPECT_CONTAINS(e.what(), "another scene");
+  }
+}
+
+// A corrupt newest checkpoint: the resume falls back to the previous one, says
+// so, and still ends bitwise where the straight run ends.
+TEST_F(Damaged, CorruptLatestFallsBackToThePrevious) {
+  std::string b = bytes_;
+  b[b.size() / 2] ^= 0x01;
+  spit(latest_, b);
+  const RunReport rep = run(scene_, dir_.path(), true);
+  ASSERT_EQ(rep.status, "completed") << rep.error;
+  EXPECT_EQ(fs::path(rep.resumed_from), all_[1]);
+  ASSERT_EQ(rep.warnings.size(), 1u);
+  EXPECT_CONTAINS(rep.warnings[0], latest_.string());
+  EXPECT_CONTAINS(rep.warnings[0], "checksum");
+
+  test::TempDir a("slugflow_ckpt_ref");
+  ASSERT_EQ(run(scene_, a.path()).status, "completed");
+  test::RestoredRun sa(scene_, final_checkpoint(a.path())), sb(scene_, final_checkpoint(dir_.path()));
+  test::expect_same_state(sa, sb);
+  test::expect_same_outputs(a.path(), dir_.path());
+}
+
+TEST_F(Damaged, NoUsableCheckpointIsRefused) {
+  for (const auto& p : all_) spit(p, slurp(p).substr(0, 100));
+  RunOptions o;
+  o.out_dir = dir_.path();
+  o.resume = true;
+  try {
+    run_scene(scene_, o);
+    ADD_FAILURE() << "resumed from truncated checkpoints";
+  } catch (const CheckpointError& e) {
+    for (const auto& p : all_) EXPECT_CONTAINS(e.what(), p.string());
+    EXPECT_CONTAINS(e.what(), "truncated");
+  }
+  fs::remove_all(dir_.path() / "checkpoints");
+  try {
+    run_scene(scene_, o);
+    ADD_FAILURE() << "resumed without a checkpoint";
+  } catch (const CheckpointError& e) {
+    EXPECT_CONTAINS(e.what(), "no checkpoint");
+  }
+}
+
+TEST(Checkpoint, KeepsTheNewestN) {
+  test::TempDir d("slugflow_ckpt_keep");
+  Scene s = load_scene("builtin:pile", {"insert[0].count=200", "time.end=2.5e-4", "checkpoint.interval=2.5e-5",
+                                        "checkpoint.keep=3", "output.frames=false"});
+  ASSERT_EQ(run(s, d.path()).status, "completed");
+  const auto all = list_checkpoints(d.path());
+  ASSERT_EQ(all.size(), 3u);  // of 10 written: steps 80, 90 and the end, 100
+  EXPECT_EQ(all[0].filename(), "ckpt_000000000100.bin");
+  EXPECT_EQ(all[2].filename(), "ckpt_000000000080.bin");
+}
+
+// checkpoint.wall_interval: any positive interval shorter than a step gives a
+// checkpoint after every step (the wall clock is read once per step).
+TEST(Checkpoint, WallIntervalWritesCheckpoints) {
+  test::TempDir d("slugflow_ckpt_wall");
+  Scene s = load_scene("builtin:pile", {"insert[0].count=200", "time.end=5e-5", "checkpoint.wall_interval=1e-9",
+                                        "checkpoint.keep=1000", "output.frames=false"});
+  ASSERT_EQ(run(s, d.path()).status, "completed");
+  EXPECT_EQ(list_checkpoints(d.path()).size(), 20u);  // steps 1 … 19 and the end, 20
+}
+
+TEST(Checkpoint, SceneKeysAreChecked) {
+  auto refused = [](const std::string& set) {
+    try {
+      load_scene("builtin:pile", {set});
+    } catch (const SceneError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_CONTAINS(refused("checkpoint.interval=-1"), "checkpoint.interval = -1 is outside [0, inf)");
+  EXPECT_CONTAINS(refused("checkpoint.wall_interval=nan"), "checkpoint.wall_interval");
+  EXPECT_CONTAINS(refused("checkpoint.keep=0"), "checkpoint.keep = 0 is outside [1, 1000]");
+  EXPECT_CONTAINS(refused("checkpoint.intervall=1"), "did you mean 'checkpoint.interval'");
+  const Scene s = load_scene("builtin:pile");
+  EXPECT_EQ(s.checkpoint.interval, 0.0);
+  EXPECT_EQ(s.checkpoint.wall_interval, 0.0);
+  EXPECT_EQ(s.checkpoint.keep, 2);
+}
+
+// fnv1a64 against the published FNV-1a 64 test vectors (Fowler/Noll/Vo).
+TEST(Checkpoint, Fnv1a64KnownValues) {
+  EXPECT_EQ(fnv1a64(""), 0xcbf29ce484222325ull);
+  EXPECT_EQ(fnv1a64("a"), 0xaf63dc4c8601ec8cull);
+  EXPECT_EQ(fnv1a64("foobar"), 0x85944171f73967e8ull);
+}
+
+}  // namespace
+}  // namespace slugflow

@@ -1,0 +1,165 @@
+// The per-step phase trace (slugflow run --trace, engine/trace.hpp): a tiny DEM
+// run and a tiny coupled run write Chrome trace-event JSON; the tests parse it
+// with nlohmann::json and check that
+//   - every event is well formed ("X" events: name, ph, ts, dur, pid, tid, args.step);
+//   - each traced step has exactly one "step" event, and its phases lie inside it
+//     in time and do not overlap one another;
+//   - per phase, the traced durations sum to the phase table of summary.json.
+// Tolerances: ts and dur are written in µs with 3 decimals, i.e. whole ns, the
+// same clock readings ScopedPhase adds to the table, so the sums agree to rounding:
+// 1 ns per event (the coupling's phases are rounded to the ns once per event) plus
+// 1e-12 s of floating-point summation. Nesting is checked exactly (integer ns).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+
+#include "engine/run.hpp"
+#include "engine/scene.hpp"
+#include "test_files.hpp"
+
+namespace slugflow {
+namespace {
+
+using nlohmann::json;
+
+// ts / dur in integer ns (they are written with exactly 3 decimals of µs)
+std::int64_t ns(const json& v) { return std::llround(v.get<double>() * 1000.0); }
+
+struct Parsed {
+  json trace, summary;
+  std::map<std::int64_t, json> steps;                  // step -> its "step" event
+  std::map<std::int64_t, std::vector<json>> phases;    // step -> its phase events
+  std::map<std::string, std::pair<std::int64_t, int>> total_ns;  // phase -> (Σ dur, events)
+};
+
+// Runs the scene with a trace, parses trace and summary into `p` and checks the events.
+void run_traced(const Scene& scene, const std::filesystem::path& dir, std::int64_t trace_steps, Parsed& p) {
+  RunOptions opt;
+  opt.out_dir = dir / "out";
+  opt.threads = 2;
+  opt.trace_path = dir / "trace.json";
+  opt.trace_steps = trace_steps;
+  const RunReport rep = run_scene(scene, opt);
+  EXPECT_EQ(rep.status, "completed") << rep.error;
+  EXPECT_FALSE(std::filesystem::exists(dir / "trace.json.tmp"));  // written atomically
+  p.trace = json::parse(test::slurp(opt.trace_path));
+  p.summary = json::parse(test::slurp(opt.out_dir / "summary.json"));
+  const std::set<std::string> names = {"neighbor", "contacts", "walls", "integration", "porosity", "drag",
+                                       "gas",      "output",   "other", "step",        "end"};
+  EXPECT_TRUE(p.trace.at("traceEvents").is_array());
+  for (const json& e : p.trace.at("traceEvents")) {
+    ASSERT_TRUE(e.at("name").is_string() && e.at("ph").is_string()) << e.dump();
+    EXPECT_EQ(e.at("pid"), 1);
+    EXPECT_EQ(e.at("tid"), 1);
+    if (e.at("ph") == "M") continue;  // process / thread names
+    ASSERT_EQ(e.at("ph"), "X") << e.dump();
+    const std::string name = e.at("name");
+    EXPECT_TRUE(names.count(name)) << name;
+    ASSERT_TRUE(e.at("ts").is_number() && e.at("dur").is_number()) << e.dump();
+    EXPECT_GE(e.at("ts").get<double>(), 0.0);
+    EXPECT_GE(e.at("dur").get<double>(), 0.0);
+    const std::int64_t step = e.at("args").at("step");
+    if (name == "step" || name == "end") {  // "end": the final output, as step = last + 1
+      EXPECT_FALSE(p.steps.count(step)) << "two step events for step " << step;
+      p.steps[step] = e;
+    } else {
+      p.phases[step].push_back(e);
+      auto& [sum, count] = p.total_ns[name];
+      sum += ns(e.at("dur"));
+      ++count;
+    }
+  }
+  // nesting: the phases of a step inside it, back to back at most
+  for (auto& [step, list] : p.phases) {
+    ASSERT_TRUE(p.steps.count(step)) << "phase events of step " << step << " without its step event";
+    const std::int64_t s0 = ns(p.steps[step].at("ts")), s1 = s0 + ns(p.steps[step].at("dur"));
+    std::sort(list.begin(), list.end(), [](const json& a, const json& b) { return ns(a.at("ts")) < ns(b.at("ts")); });
+    std::int64_t last_end = s0;
+    for (const json& e : list) {
+      const std::int64_t b = ns(e.at("ts")), end = b + ns(e.at("dur"));
+      EXPECT_GE(b, last_end) << "step " << step << ": " << e.dump() << " overlaps the phase before it";
+      EXPECT_LE(end, s1) << "step " << step << ": " << e.dump() << " ends after its step";
+      last_end = end;
+    }
+  }
+}
+
+void expect_sums_match_table(const Parsed& p, const std::vector<std::string>& phases) {
+  for (const std::string& name : phases) {
+    const double table = p.summary.at("phases").at(name).at("seconds");
+    const auto it = p.total_ns.find(name);
+    const double traced = it == p.total_ns.end() ? 0.0 : 1e-9 * static_cast<double>(it->second.first);
+    const int events = it == p.total_ns.end() ? 0 : it->second.second;
+    EXPECT_NEAR(traced, table, 1e-9 * events + 1e-12) << name << " over " << events << " events";
+  }
+}
+
+TEST(Trace, DemRunPhasesNestInStepsAndSumToThePhaseTable) {
+  test::TempDir dir("slugflow_test_trace");
+  // 200 particles of the paper's pile, 400 steps, a frame every 100: output inside steps too
+  const Scene scene = load_scene("builtin:pile", {"domain.length=[0.05, 0.013, 0.05]", "insert[0].count=200",
+                                                  "time.end=0.001", "output.frame_interval=0.00025",
+                                                  "output.series_interval=0.00025"});
+  Parsed p;
+  ASSERT_NO_FATAL_FAILURE(run_traced(scene, dir.path(), 10000, p));
+  const std::int64_t steps = p.summary.at("steps");
+  ASSERT_EQ(steps, 400);
+  ASSERT_EQ(static_cast<std::int64_t>(p.steps.size()), steps + 2);  // 0 (initial output) .. 400, 401 "end"
+  EXPECT_EQ(p.steps.begin()->first, 0);
+  EXPECT_EQ(p.steps.rbegin()->second.at("name"), "end");
+  EXPECT_EQ(p.steps.rbegin()->first, steps + 1);
+  EXPECT_EQ(p.trace.at("otherData").at("dropped_events"), 0);
+  // every step has its two kicks, its pair and wall contacts
+  for (std::int64_t s = 1; s <= steps; ++s) {
+    std::map<std::string, int> count;
+    for (const json& e : p.phases.at(s)) ++count[e.at("name").get<std::string>()];
+    EXPECT_EQ(count["integration"], 2) << "step " << s;
+    EXPECT_EQ(count["contacts"], 1) << "step " << s;
+    EXPECT_EQ(count["walls"], 1) << "step " << s;
+  }
+  EXPECT_GE(p.total_ns.at("output").second, 1 + 4);  // initial state + 4 frames (+ the end checkpoint)
+  expect_sums_match_table(p, {"neighbor", "contacts", "walls", "integration", "output", "other"});
+}
+
+TEST(Trace, TraceStepsBoundsTheTrace) {
+  test::TempDir dir("slugflow_test_trace");
+  const Scene scene = load_scene("builtin:pile", {"domain.length=[0.05, 0.013, 0.05]", "insert[0].count=200",
+                                                  "time.end=0.0001"});
+  Parsed p;
+  ASSERT_NO_FATAL_FAILURE(run_traced(scene, dir.path(), 5, p));
+  ASSERT_EQ(p.summary.at("steps"), 40);
+  ASSERT_EQ(p.steps.size(), 6u);  // 0..5
+  EXPECT_EQ(p.steps.rbegin()->first, 5);
+  EXPECT_EQ(p.phases.rbegin()->first, 5);
+  EXPECT_EQ(p.trace.at("otherData").at("traced_steps"), 5);
+}
+
+TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
+  test::TempDir dir("slugflow_test_trace");
+  // the slug scene on a 0.2 m period (0.01 m gas cells, 20 x 1 x 7), gas every step from t = 0
+  const Scene scene = load_scene(
+      "builtin:slug", {"domain.length=[0.2, 0.013, 0.05]", "insert[0].count=629", "insert[1].count=640",
+                       "insert[1].min=[0.05, 0.0, 0.018]", "insert[1].max=[0.15, 0.013, 0.05]",
+                       "gas.cells=[20, 1, 7]", "gas.start_time=0.0", "time.end=0.00005"});
+  Parsed p;
+  ASSERT_NO_FATAL_FAILURE(run_traced(scene, dir.path(), 1000, p));
+  const std::int64_t steps = p.summary.at("steps");
+  ASSERT_EQ(steps, 20);
+  for (std::int64_t s = 1; s <= steps; ++s) {
+    std::map<std::string, int> count;
+    for (const json& e : p.phases.at(s)) ++count[e.at("name").get<std::string>()];
+    EXPECT_EQ(count["porosity"], 1) << "step " << s;
+    EXPECT_EQ(count["drag"], 1) << "step " << s;
+    EXPECT_EQ(count["gas"], 1) << "step " << s;
+  }
+  expect_sums_match_table(p, {"neighbor", "contacts", "walls", "integration", "porosity", "drag", "gas", "output",
+                              "other"});
+}
+
+}  // namespace
+}  // namespace slugflow
