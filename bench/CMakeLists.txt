@@ -6,6 +6,8 @@ add_executable(bench_kernels_simd bench_kernels_simd.cpp)  # walls, integrator, 
 target_link_libraries(bench_kernels_simd PRIVATE slugflow_engine benchmark::benchmark)
 add_executable(bench_coupled bench_coupled.cpp)
 target_link_libraries(bench_coupled PRIVATE slugflow_engine benchmark::benchmark)
+add_executable(bench_coupling bench_coupling.cpp)
+target_link_libraries(bench_coupling PRIVATE slugflow_engine benchmark::benchmark)
 add_subdirectory(gas)
 
 # A short smoke run of the benchmarks in the test suite (CI): small pile, few
@@ -21,4 +23,6 @@ if(SLUGFLOW_BUILD_TESTS)
   # the coupled and DEM-only slug steps (11 000 particles: set-up and warm-up dominate)
   add_test(NAME bench_coupled_smoke COMMAND bench_coupled --benchmark_filter=/2/ --benchmark_min_time=0.01)
   set_tests_properties(bench_coupled_smoke PROPERTIES LABELS "bench;smoke" TIMEOUT 300)
+  add_test(NAME bench_coupling_smoke COMMAND bench_coupling --benchmark_filter=BM_DragBeta --benchmark_min_time=0.05)
+  set_tests_properties(bench_coupling_smoke PROPERTIES LABELS "bench;smoke" TIMEOUT 300)
 endif()

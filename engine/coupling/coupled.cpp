@@ -55,6 +55,7 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   prm.tolerance = g.tolerance;
   prm.alpha_u = g.alpha_u;
   prm.alpha_p = g.alpha_p;
+  prm.pressure_solve.rel_tol = g.pressure_tolerance;
   prm.velocity_scale = std::max(g.superficial_velocity, 0.1);
   gas_ = std::make_unique<gas::GasSolver>(grid, bc, prm);
 
@@ -75,51 +76,100 @@ void CoupledSystem::step() {
   dem_.step();
 }
 
+void CoupledSystem::cell_gradients() {
+  // Eq. 5 needs ∇φ_c of the cell holding each particle: evaluate the
+  // least-squares gradients once per cell and coupling step (a few thousand
+  // cells) instead of once per particle and field.
+  const gas::GasState& s = gas_->state();
+  const std::size_t nc = lattice_.cells();
+  const bool has_v = lattice_.n[1] > 1;
+  const bool lsq = interpolation_ == InterpolationModel::least_squares;
+  for (auto* g : {&grad_u_, &grad_v_, &grad_w_, &grad_eps_, &grad_p_}) g->assign(nc, Vec3d{0, 0, 0});
+  for (std::size_t c = 0; c < nc; ++c) {
+    grad_p_[c] = gradient_.gradient(s.p, c);  // the pressure-gradient force needs it in either model
+    if (!lsq) continue;                        // nearest cell: φ_p = φ_c (zero gradient)
+    grad_u_[c] = gradient_.gradient(s.u, c);
+    if (has_v) grad_v_[c] = gradient_.gradient(s.v, c);
+    grad_w_[c] = gradient_.gradient(s.w, c);
+    grad_eps_[c] = gradient_.gradient(eps_, c);
+  }
+}
+
 void CoupledSystem::particle_forces() {
   ParticleStore& p = dem_.particles();
   const std::size_t n = p.size();
   reaction_x_.resize(n);
   reaction_y_.resize(n);
   reaction_z_.resize(n);
+  cell_gradients();
   const gas::GasState& s = gas_->state();
   const double rho = scene_.gas.density;
   const std::array<double, 3> gvec = scene_.gravity ? scene_.gravity_vector : std::array<double, 3>{0, 0, 0};
   const double G = s.mean_pressure_gradient;  // P = p* + ρ g·r − G x
   const bool has_v = lattice_.n[1] > 1;
+  const double eps_min = scene_.gas.min_porosity;
+  const CellLattice& g = lattice_;
   // Each particle reads the gas fields and writes only its own entries: parallel
-  // over blocks, identical for any thread count.
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const tbb::blocked_range<std::size_t>& range) {
-    for (std::size_t i = range.begin(); i != range.end(); ++i) {
-      const Vec3d pos{p.x[i], p.y[i], p.z[i]};
-      int idx[3];
-      const std::size_t c = cell_of(lattice_, pos, idx);
-      const Vec3d u{interpolate(lattice_, gradient_, interpolation_, s.u, pos),
-                    has_v ? interpolate(lattice_, gradient_, interpolation_, s.v, pos) : 0.0,
-                    interpolate(lattice_, gradient_, interpolation_, s.w, pos)};
-      const double eps =
-          std::clamp(interpolate(lattice_, gradient_, interpolation_, eps_, pos), scene_.gas.min_porosity, 1.0);
-      // ∇P = ∇p* + ρ g − G x̂ (the cell's least-squares gradient of p*)
-      Vec3d gradp = gradient_.gradient(s.p, c);
-      gradp += Vec3d{rho * gvec[0] - G, rho * gvec[1], rho * gvec[2]};
-      const Vec3d v{p.vx[i], p.vy[i], p.vz[i]};
-      const double r = p.radius[i];
-      const double vp = 4.0 / 3.0 * std::numbers::pi * r * r * r;
-      const Vec3d fd = di_felice_drag(drag_, r, eps, u, v);
-      Vec3d f, reaction;
-      if (formulation_ == 3) {
-        f = (1.0 / eps) * fd - Vec3d{rho * vp * gvec[0], rho * vp * gvec[1], rho * vp * gvec[2]};
-        reaction = (1.0 / eps) * fd;
-      } else {
-        f = fd - vp * gradp;
-        reaction = formulation_ == 1 ? f : fd;
+  // over blocks, identical for any thread count. Per sub-block of kBlock
+  // particles: (1) interpolate u, ε and take ∇P of the particle's cell into
+  // SoA scratch; (2) the drag coefficients β over the scratch, SIMD;
+  // (3) f_d = β (u − v) and the formulation's force and reaction.
+  constexpr std::size_t kBlock = 256;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kBlock), [&](const tbb::blocked_range<std::size_t>& range) {
+    alignas(64) double radius[kBlock], eps[kBlock], slip_speed[kBlock], beta[kBlock];
+    alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
+    std::size_t cell[kBlock];
+    for (std::size_t b0 = range.begin(); b0 < range.end(); b0 += kBlock) {
+      const std::size_t m = std::min(kBlock, range.end() - b0);
+      for (std::size_t l = 0; l < m; ++l) {
+        const std::size_t i = b0 + l;
+        const double pos[3] = {p.x[i], p.y[i], p.z[i]};
+        int idx[3];
+        const std::size_t c = g.cell_of(pos, idx);
+        double d[3];  // Δr = x_p − x_c, minimum image on periodic axes
+        for (int a = 0; a < 3; ++a) {
+          d[a] = pos[a] - g.centre(a, idx[a]);
+          if (g.periodic[a]) {
+            const double len = g.n[a] * g.h[a];
+            d[a] -= len * std::round(d[a] / len);
+          }
+        }
+        const Vec3d dr{d[0], d[1], d[2]};
+        const double ux = s.u[c] + dot(grad_u_[c], dr);
+        const double uy = has_v ? s.v[c] + dot(grad_v_[c], dr) : 0.0;
+        const double uz = s.w[c] + dot(grad_w_[c], dr);
+        cell[l] = c;
+        eps[l] = std::clamp(eps_[c] + dot(grad_eps_[c], dr), eps_min, 1.0);
+        radius[l] = p.radius[i];
+        sx[l] = ux - p.vx[i];
+        sy[l] = uy - p.vy[i];
+        sz[l] = uz - p.vz[i];
+        slip_speed[l] = std::sqrt(sx[l] * sx[l] + sy[l] * sy[l] + sz[l] * sz[l]);
       }
-      if (p.inv_mass[i] == 0.0) f = {0, 0, 0};  // a fixed particle feels nothing, but still resists the gas
-      p.fluid_fx[i] = f.x;
-      p.fluid_fy[i] = f.y;
-      p.fluid_fz[i] = f.z;
-      reaction_x_[i] = reaction.x;
-      reaction_y_[i] = reaction.y;
-      reaction_z_[i] = reaction.z;
+      di_felice_beta_batch<DragArch>(drag_, radius, eps, slip_speed, beta, m);
+      for (std::size_t l = 0; l < m; ++l) {
+        const std::size_t i = b0 + l;
+        const Vec3d fd = beta[l] * Vec3d{sx[l], sy[l], sz[l]};
+        const double r = radius[l];
+        const double vp = 4.0 / 3.0 * std::numbers::pi * r * r * r;
+        Vec3d f, reaction;
+        if (formulation_ == 3) {
+          f = (1.0 / eps[l]) * fd - Vec3d{rho * vp * gvec[0], rho * vp * gvec[1], rho * vp * gvec[2]};
+          reaction = (1.0 / eps[l]) * fd;
+        } else {
+          // ∇P = ∇p* + ρ g − G x̂ (the cell's least-squares gradient of p*)
+          const Vec3d gradp = grad_p_[cell[l]] + Vec3d{rho * gvec[0] - G, rho * gvec[1], rho * gvec[2]};
+          f = fd - vp * gradp;
+          reaction = formulation_ == 1 ? f : fd;
+        }
+        if (p.inv_mass[i] == 0.0) f = {0, 0, 0};  // a fixed particle feels nothing, but still resists the gas
+        p.fluid_fx[i] = f.x;
+        p.fluid_fy[i] = f.y;
+        p.fluid_fz[i] = f.z;
+        reaction_x_[i] = reaction.x;
+        reaction_y_[i] = reaction.y;
+        reaction_z_[i] = reaction.z;
+      }
     }
   });
 }
@@ -155,16 +205,11 @@ void CoupledSystem::couple() {
                     "gas cells are finer than the packing allows (coarsen gas.cells or enlarge "
                     "gas.measuring_diameter)",
                     emin, dem_.step_count(), dem_.time(), scene_.gas.min_porosity));
-  stats_.seconds_porosity += since(t0);
-  t0 = std::chrono::steady_clock::now();
-  particle_forces();
-  spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
-  stats_.seconds_drag += since(t0);
-  t0 = std::chrono::steady_clock::now();
   if (stats_.gas_steps == 0) {
     // The gas starts from the particles' porosity (not from ε = 1, which would
     // ask the incompressible gas to vacate the solid volume in one step) and
-    // at the imposed superficial velocity along x.
+    // at the imposed superficial velocity along x; the first forces on the
+    // particles are those of this initial gas.
     gas::GasState& s = gas_->state();
     const double u0 = scene_.gas.superficial_velocity;
     for (std::size_t c = 0; c < eps_.size(); ++c) {
@@ -173,6 +218,12 @@ void CoupledSystem::couple() {
     }
     gas_->reset_fluxes();
   }
+  stats_.seconds_porosity += since(t0);
+  t0 = std::chrono::steady_clock::now();
+  particle_forces();
+  spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
+  stats_.seconds_drag += since(t0);
+  t0 = std::chrono::steady_clock::now();
   if (!scene_.gas.solve) {  // one-way: the particles feel the held gas, the gas feels nothing
     ++stats_.gas_steps;
     stats_.seconds_gas += since(t0);

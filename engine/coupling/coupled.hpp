@@ -21,6 +21,7 @@
 #include "engine/dem.hpp"
 #include "engine/gas/gas_solver.hpp"
 #include "kernels/drag.hpp"
+#include "kernels/drag_simd.hpp"
 
 namespace slugflow {
 
@@ -83,6 +84,7 @@ class CoupledSystem {
   }
 
  private:
+  void cell_gradients();
   void particle_forces();
 
   DemSystem& dem_;
@@ -96,6 +98,7 @@ class CoupledSystem {
   std::unique_ptr<gas::GasSolver> gas_;
   PorosityField porosity_;
   std::vector<double> eps_, Fx_, Fy_, Fz_, reaction_x_, reaction_y_, reaction_z_;
+  std::vector<Vec3d> grad_u_, grad_v_, grad_w_, grad_eps_, grad_p_;  // per cell, of the last coupling step
   bool gas_on_ = false;
   double reference_porosity_sum_ = 0;
   CouplingStats stats_;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <numbers>
 #include <numeric>
+#include <stdexcept>
 
 #include "engine/analysis.hpp"
 
@@ -73,81 +74,119 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
       out.offsets[q + 1] = static_cast<std::int32_t>(out.cell.size());
     }
   } else {
-    for (int k = 0; k < g.n[2]; ++k)
-      for (int j = 0; j < g.n[1]; ++j)
-        for (int i = 0; i < g.n[0]; ++i) out.measuring_volume[g.index(i, j, k)] = measuring_volume(g, i, j, k, rm);
-    // Calls emit(cell, lens volume) for every measuring sphere particle q meets.
-    auto visit = [&](std::size_t q, auto&& emit) {
-      const double pos[3] = {p.x[q], p.y[q], p.z[q]};
-      const double reach = rm + p.radius[q];
-      int lo[3], hi[3];  // cell index range whose centres can lie within `reach`
-      for (int a = 0; a < 3; ++a) {
-        lo[a] = static_cast<int>(std::floor((pos[a] - reach - g.lo[a]) / g.h[a] - 0.5));
-        hi[a] = static_cast<int>(std::ceil((pos[a] + reach - g.lo[a]) / g.h[a] - 0.5));
-        if (!g.periodic[a]) {
-          lo[a] = std::max(lo[a], 0);
-          hi[a] = std::min(hi[a], g.n[a] - 1);
-        } else if (hi[a] - lo[a] + 1 > g.n[a]) {  // range wraps onto itself: visit each cell once
-          lo[a] = 0;
-          hi[a] = g.n[a] - 1;
-        }
-      }
-      for (int k = lo[2]; k <= hi[2]; ++k)
-        for (int j = lo[1]; j <= hi[1]; ++j)
-          for (int i = lo[0]; i <= hi[0]; ++i) {
-            const int w[3] = {i, j, k};
-            int c[3];
-            double d2 = 0;
-            for (int a = 0; a < 3; ++a) {
-              c[a] = g.periodic[a] ? ((w[a] % g.n[a]) + g.n[a]) % g.n[a] : w[a];
-              const double d = min_image(g, a, g.centre(a, c[a]) - pos[a]);
-              d2 += d * d;
-            }
-            const double vol = sphere_intersection_volume(rm, p.radius[q], std::sqrt(d2));
-            if (vol > 0) emit(g.index(c[0], c[1], c[2]), vol);
-          }
-    };
-    // Two parallel passes (count, fill) build the CSR in particle order, so the
-    // result does not depend on the thread count; the solid volumes are then
-    // summed serially in that order (cheap beside the lens evaluations).
+    // The measuring volumes depend on the lattice and the sphere only.
+    const bool same = out.cached_sphere_radius == rm && out.measuring_volume.size() == nc &&
+                      std::equal(g.n, g.n + 3, out.cached_n) && std::equal(g.h, g.h + 3, out.cached_h) &&
+                      std::equal(g.lo, g.lo + 3, out.cached_lo);
+    if (!same) {
+      for (int k = 0; k < g.n[2]; ++k)
+        for (int j = 0; j < g.n[1]; ++j)
+          for (int i = 0; i < g.n[0]; ++i) out.measuring_volume[g.index(i, j, k)] = measuring_volume(g, i, j, k, rm);
+      out.cached_sphere_radius = rm;
+      std::copy(g.n, g.n + 3, out.cached_n);
+      std::copy(g.h, g.h + 3, out.cached_h);
+      std::copy(g.lo, g.lo + 3, out.cached_lo);
+    }
     const std::size_t n = p.size();
+    // One pass over the particles, each writing its lens volumes into S fixed
+    // slots (S bounds the cells any particle's reach can span), then a
+    // compaction into the CSR. The cell range is separable: per axis, the
+    // wrapped cell index and the squared minimum-image distance of its centre,
+    // so the inner loop is an add, a compare and (for the cells the particle
+    // meets) the lens formula — no integer division, no recomputed centres.
+    double r_max = 0;
+    for (std::size_t q = 0; q < n; ++q) r_max = std::max(r_max, p.radius[q]);
+    constexpr int kAxisMax = 8;  // cells per axis a reach can span; checked below
+    int span[3];
+    for (int a = 0; a < 3; ++a) {
+      span[a] = std::min(g.n[a], static_cast<int>(std::ceil(2.0 * (rm + r_max) / g.h[a])) + 3);
+      if (span[a] > kAxisMax)
+        throw std::invalid_argument("porosity: the measuring sphere spans more than 8 gas cells along an axis");
+    }
+    const std::size_t slots = static_cast<std::size_t>(span[0]) * span[1] * span[2];
+    out.slot_cell.resize(n * slots);
+    out.slot_lens.resize(n * slots);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
       for (std::size_t q = r.begin(); q != r.end(); ++q) {
-        std::int32_t count = 0;
-        visit(q, [&](std::size_t, double) { ++count; });
-        out.offsets[q + 1] = std::max<std::int32_t>(count, 1);  // 1: the centroid fallback below
+        const double pos[3] = {p.x[q], p.y[q], p.z[q]};
+        const double radius = p.radius[q];
+        const double reach = rm + radius, reach2 = reach * reach;
+        int cells[3][kAxisMax];
+        double dist2[3][kAxisMax];
+        int count[3];
+        for (int a = 0; a < 3; ++a) {
+          int lo = static_cast<int>(std::floor((pos[a] - reach - g.lo[a]) / g.h[a] - 0.5));
+          int hi = static_cast<int>(std::ceil((pos[a] + reach - g.lo[a]) / g.h[a] - 0.5));
+          if (!g.periodic[a]) {
+            lo = std::max(lo, 0);
+            hi = std::min(hi, g.n[a] - 1);
+          } else if (hi - lo + 1 > g.n[a]) {  // the range wraps onto itself: visit each cell once
+            lo = 0;
+            hi = g.n[a] - 1;
+          }
+          count[a] = std::max(0, hi - lo + 1);  // ≤ 2 reach / h + 3 ≤ span[a]
+          for (int m = 0; m < count[a]; ++m) {
+            const int c = g.periodic[a] ? g.wrap(a, lo + m) : lo + m;
+            const double d = min_image(g, a, g.centre(a, c) - pos[a]);
+            cells[a][m] = c;
+            dist2[a][m] = d * d;
+          }
+        }
+        std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
+        double* slot_lens = out.slot_lens.data() + q * slots;
+        std::int32_t e = 0;
+        double total = 0;
+        for (int k = 0; k < count[2]; ++k)
+          for (int j = 0; j < count[1]; ++j) {
+            const std::size_t row = g.index(0, cells[1][j], cells[2][k]);
+            for (int i = 0; i < count[0]; ++i) {
+              const double d2 = dist2[0][i] + dist2[1][j] + dist2[2][k];
+              if (d2 >= reach2) continue;  // misses (~1/3 of the range) skip the sqrt and the division
+              const double vol = sphere_intersection_volume(rm, radius, std::sqrt(d2));
+              if (vol > 0) {
+                slot_cell[e] = static_cast<std::int32_t>(row + static_cast<std::size_t>(cells[0][i]));
+                slot_lens[e++] = vol;
+                total += vol;
+              }
+            }
+          }
+        if (total == 0) {
+          // The measuring spheres do not cover the domain: in the paper's
+          // channel (spheres of 6 mm radius on a 10 x 7.1 mm lattice, centred in
+          // a 13 mm thickness) a particle near y = 0 can miss all of them. Its
+          // volume is then absent from ε, as in eq. 6, but its force must still
+          // reach the gas: it goes whole to the cell holding its centre (the
+          // centroid rule).
+          int idx[3];
+          slot_cell[0] = static_cast<std::int32_t>(g.cell_of(pos, idx));
+          slot_lens[0] = 0.0;
+          e = 1;
+        }
+        out.offsets[q + 1] = e;
       }
     });
     std::partial_sum(out.offsets.begin(), out.offsets.end(), out.offsets.begin());
     out.cell.resize(static_cast<std::size_t>(out.offsets[n]));
     out.weight.resize(out.cell.size());
     out.lens.resize(out.cell.size());
+    // Compact and normalise the force weights, w_ic = a_i(c) / Σ_c a_i(c).
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
       for (std::size_t q = r.begin(); q != r.end(); ++q) {
-        std::int32_t e = out.offsets[q];
+        const std::int32_t b = out.offsets[q], m = out.offsets[q + 1] - b;
+        const std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
+        const double* slot_lens = out.slot_lens.data() + q * slots;
         double total = 0;
-        visit(q, [&](std::size_t cell, double vol) {
-          out.cell[e] = static_cast<std::int32_t>(cell);
-          out.lens[e++] = vol;
-          total += vol;
-        });
-        // Normalise the force weights. The measuring spheres do not cover the
-        // domain: in the paper's channel (spheres of 6 mm radius on a 10 x 7.1 mm
-        // lattice, centred in a 13 mm thickness) a particle near y = 0 can miss
-        // all of them. Its volume is then absent from ε, as in eq. 6, but its
-        // force must still reach the gas: it goes whole to the cell holding its
-        // centre (the centroid rule).
-        if (total > 0) {
-          for (std::int32_t k = out.offsets[q]; k < out.offsets[q + 1]; ++k) out.weight[k] = out.lens[k] / total;
-        } else {
-          const double pos[3] = {p.x[q], p.y[q], p.z[q]};
-          int idx[3];
-          out.cell[e] = static_cast<std::int32_t>(g.cell_of(pos, idx));
-          out.lens[e] = 0.0;
-          out.weight[e] = 1.0;
+        for (std::int32_t e = 0; e < m; ++e) total += slot_lens[e];
+        const double inv = total > 0 ? 1.0 / total : 0.0;
+        for (std::int32_t e = 0; e < m; ++e) {
+          out.cell[b + e] = slot_cell[e];
+          out.lens[b + e] = slot_lens[e];
+          out.weight[b + e] = total > 0 ? slot_lens[e] * inv : 1.0;
         }
       }
     });
+    // Solid volumes summed serially in particle order: independent of the
+    // thread count (and cheap beside the lens evaluations).
     for (std::size_t e = 0; e < out.cell.size(); ++e) out.solid_volume[static_cast<std::size_t>(out.cell[e])] += out.lens[e];
   }
   for (std::size_t c = 0; c < nc; ++c) out.porosity[c] = 1.0 - out.solid_volume[c] / out.measuring_volume[c];

@@ -35,11 +35,22 @@ struct CellLattice {
     return static_cast<std::size_t>(i) + static_cast<std::size_t>(n[0]) * (j + static_cast<std::size_t>(n[1]) * k);
   }
   double centre(int axis, int i) const { return lo[axis] + (i + 0.5) * h[axis]; }
+  // Cell index i wrapped into [0, n) on a periodic axis. Particles are wrapped
+  // at every neighbour build and drift less than a skin in between, so one
+  // compare-and-shift almost always suffices; the integer division (~25
+  // cycles, which dominated the coupling when it ran per lookup) is the rare
+  // fallback.
+  int wrap(int axis, int i) const {
+    if (i < 0) i += n[axis];
+    else if (i >= n[axis]) i -= n[axis];
+    if (i < 0 || i >= n[axis]) i = ((i % n[axis]) + n[axis]) % n[axis];
+    return i;
+  }
   // The cell holding a point: wrapped on periodic axes, clamped on bounded ones.
   std::size_t cell_of(const double pos[3], int idx[3]) const {
     for (int a = 0; a < 3; ++a) {
       const int c = static_cast<int>(std::floor((pos[a] - lo[a]) / h[a]));
-      idx[a] = periodic[a] ? ((c % n[a]) + n[a]) % n[a] : std::clamp(c, 0, n[a] - 1);
+      idx[a] = periodic[a] ? wrap(a, c) : std::clamp(c, 0, n[a] - 1);
     }
     return index(idx[0], idx[1], idx[2]);
   }
@@ -59,6 +70,11 @@ struct PorosityField {
   std::vector<std::int32_t> cell;           // cell of each weight
   std::vector<double> weight;               // normalised w_ic, Σ_c w_ic = 1 per particle
   std::vector<double> lens;                 // a_i V_p,i per weight [m³] (0 for the centroid fallback)
+  // Scratch and cache of compute_porosity (kept so the time loop does not allocate).
+  std::vector<std::int32_t> slot_cell;
+  std::vector<double> slot_lens;
+  double cached_sphere_radius = -1, cached_h[3] = {}, cached_lo[3] = {};
+  int cached_n[3] = {};
 };
 
 struct PorosityOptions {

@@ -1,0 +1,81 @@
+#pragma once
+// Di Felice drag coefficients over xsimd batches (STYLE §8): the same contract
+// as the scalar reference di_felice_beta (kernels/drag.hpp), one lane per
+// particle, so the coupling can evaluate the drag of a block of particles from
+// SoA spans. Tested lane by lane against the scalar reference, masked tails
+// included (tests/test_coupling_simd.cpp).
+//
+// Per particle the scalar law costs two square roots, a division, log10, exp
+// and pow (= exp·log): ~150 cycles of libm calls that do not vectorise. xsimd's
+// batch versions of the same functions (Cephes-style polynomials, ~1 ulp) run
+// 8 lanes (AVX-512) or 4 (AVX2) at a time. The finite form at w → 0 carries
+// over: log10(0) = −∞ in xsimd as in libm, so χ → 3.7 and β stays finite.
+//
+// Tail: the last n mod W lanes are loaded from a padded copy whose idle lanes
+// hold a harmless particle (R = 1, ε = 1, w = 1) and are not stored back.
+// xsimd's AVX-512 math starts from _mm512_undefined_*(), which GCC 12 reports
+// as used uninitialised wherever it is inlined: silence it for this header.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#include <xsimd/xsimd.hpp>
+
+#include <algorithm>
+#include <cstddef>
+#include <numbers>
+
+#include "kernels/drag.hpp"
+
+namespace slugflow {
+
+// β for lanes of (radius, porosity, slip speed) batches; see di_felice_beta.
+template <class Arch>
+xsimd::batch<double, Arch> di_felice_beta(const DragParams& p, xsimd::batch<double, Arch> radius,
+                                          xsimd::batch<double, Arch> porosity,
+                                          xsimd::batch<double, Arch> slip_speed) {
+  using B = xsimd::batch<double, Arch>;
+  const B a = B(2.0 * p.gas_density / p.gas_viscosity) * radius * porosity;  // Re_p = a w
+  const B re_p = a * slip_speed;
+  const B root = B(0.63) * xsimd::sqrt(slip_speed) + B(4.8) / xsimd::sqrt(a);
+  const B l = B(1.5) - xsimd::log10(re_p);
+  const B chi = B(3.7) - B(0.65) * xsimd::exp(B(-0.5) * l * l);
+  return B(0.5 * p.gas_density * std::numbers::pi) * radius * radius * xsimd::pow(porosity, B(2.0) - chi) * root *
+         root;
+}
+
+// beta[i] = di_felice_beta(p, radius[i], porosity[i], slip_speed[i]) for i < n.
+template <class Arch>
+void di_felice_beta_batch(const DragParams& p, const double* radius, const double* porosity,
+                          const double* slip_speed, double* beta, std::size_t n) {
+  using B = xsimd::batch<double, Arch>;
+  constexpr std::size_t W = B::size;
+  std::size_t i = 0;
+  for (; i + W <= n; i += W)
+    di_felice_beta<Arch>(p, B::load_unaligned(radius + i), B::load_unaligned(porosity + i),
+                         B::load_unaligned(slip_speed + i))
+        .store_unaligned(beta + i);
+  if (i == n) return;
+  alignas(64) double r[W], e[W], w[W], out[W];
+  std::fill(r, r + W, 1.0);
+  std::fill(e, e + W, 1.0);
+  std::fill(w, w + W, 1.0);
+  const std::size_t m = n - i;
+  std::copy(radius + i, radius + n, r);
+  std::copy(porosity + i, porosity + n, e);
+  std::copy(slip_speed + i, slip_speed + n, w);
+  di_felice_beta<Arch>(p, B::load_aligned(r), B::load_aligned(e), B::load_aligned(w)).store_aligned(out);
+  std::copy(out, out + m, beta + i);
+}
+
+// The widest instruction set of this build (AVX-512 on the reference machine).
+#if XSIMD_WITH_AVX512F
+using DragArch = xsimd::avx512f;
+#elif XSIMD_WITH_AVX2
+using DragArch = xsimd::avx2;
+#else
+using DragArch = xsimd::default_arch;
+#endif
+
+}  // namespace slugflow
+
+#pragma GCC diagnostic pop

@@ -1,0 +1,152 @@
+// The SIMD Di Felice kernel (kernels/drag_simd.hpp) against its scalar
+// reference di_felice_beta (kernels/drag.hpp), lane by lane (STYLE §9), for each
+// instruction set built, every tail length, and the Re_p → 0 limit; and the
+// coupling's block-wise particle forces against the per-particle formula.
+//
+// Tolerance: xsimd's exp/log/pow are ~1 ulp polynomials, libm's are correctly
+// rounded or nearly so; chained through pow(ε, 2 − χ(log10 Re)) the two differ
+// by a few 1e-16 relative. We allow 1e-13 relative: a wrong coefficient or a
+// lane mix-up is off by orders of magnitude more.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "engine/coupling/coupled.hpp"
+#include "engine/insertion.hpp"
+#include "kernels/drag.hpp"
+#include "kernels/drag_simd.hpp"
+#include "test_support.hpp"
+
+namespace slugflow {
+namespace {
+
+struct DragData {
+  std::vector<double> radius, eps, slip, beta;
+};
+
+DragData random_drag_data(std::size_t n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> r(0.001, 0.003), e(0.36, 1.0), lw(-9.0, 1.5);
+  DragData d;
+  for (std::size_t i = 0; i < n; ++i) {
+    d.radius.push_back(r(rng));
+    d.eps.push_back(e(rng));
+    d.slip.push_back(i % 7 == 3 ? 0.0 : std::pow(10.0, lw(rng)));  // Re_p from 0 to ~10⁴
+  }
+  d.beta.assign(n, -1.0);
+  return d;
+}
+
+template <class Arch>
+void check_against_scalar() {
+  const DragParams prm{1.205, 1.0e-5};
+  constexpr std::size_t W = xsimd::batch<double, Arch>::size;
+  for (std::size_t n = 1; n <= 4 * W + W - 1; ++n) {  // every tail length, several full batches
+    DragData d = random_drag_data(n, 7 + n);
+    d.beta.push_back(-1.0);  // a sentinel past the end: the tail must not store beyond n
+    di_felice_beta_batch<Arch>(prm, d.radius.data(), d.eps.data(), d.slip.data(), d.beta.data(), n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double ref = di_felice_beta(prm, d.radius[i], d.eps[i], d.slip[i]);
+      ASSERT_TRUE(std::isfinite(d.beta[i])) << "lane " << i << " of " << n;
+      EXPECT_NEAR(d.beta[i], ref, 1e-13 * ref) << "lane " << i << " of " << n << ", w = " << d.slip[i];
+    }
+    EXPECT_EQ(d.beta[n], -1.0) << "the tail wrote past the end, n = " << n;
+  }
+}
+
+TEST(DragSimd, MatchesScalarLaneByLane) {
+#if XSIMD_WITH_AVX512F
+  if (xsimd::available_architectures().avx512f) check_against_scalar<xsimd::avx512f>();
+#endif
+#if XSIMD_WITH_AVX2
+  if (xsimd::available_architectures().avx2) check_against_scalar<xsimd::avx2>();
+#endif
+  check_against_scalar<DragArch>();
+}
+
+TEST(DragSimd, StokesLimitAtZeroSlip) {
+  // w = 0: β = 5.76 π η R ε^{1−χ} with χ = 3.7 (the kernel header's limit).
+  const DragParams prm{1.205, 1.0e-5};
+  std::vector<double> r(9, 0.002), e(9, 0.5), w(9, 0.0), b(9);
+  di_felice_beta_batch<DragArch>(prm, r.data(), e.data(), w.data(), b.data(), 9);
+  const double expected = 5.76 * M_PI * 1.0e-5 * 0.002 * std::pow(0.5, 1.0 - 3.7);
+  for (double v : b) EXPECT_NEAR(v, expected, 1e-12 * expected);
+}
+
+// The coupling's block-wise forces (interpolation from per-cell gradients,
+// SIMD β) against the per-particle formula evaluated here from the public
+// pieces (compute_porosity, interpolate(), LsqGradient, scalar drag), for
+// formulation I: f = f_d − V_p ∇P. The gas is held (gas.solve = false), so its
+// state is the one the forces were computed from.
+TEST(CoupledForces, BlockwiseMatchesPerParticleFormula) {
+  const std::string toml = R"(
+[[walls]]
+axis = "z"
+position = 0.0
+normal = 1
+[[walls]]
+axis = "z"
+position = 0.05
+normal = -1
+[[insert]]
+region = "block"
+min = [0.0, 0.0, 0.0]
+max = [0.2, 0.013, 0.02]
+count = 400
+seed = 5
+[gas]
+enabled = true
+cells = [20, 1, 7]
+start_time = 0.0
+solve = false
+)";
+  Scene scene = test::test_scene({"domain.length=[0.2, 0.013, 0.05]", "domain.periodic=[true, true, false]",
+                                  "physics.gravity=true", "time.dt=2.5e-6"},
+                                 toml);
+  DemSystem dem(scene);
+  CoupledSystem coupled(dem, scene);
+  coupled.run_steps(400);  // the particles fall and move: ε differs from the first coupling's
+  coupled.couple();
+  const ParticleStore& p = dem.particles();
+  const CellLattice& g = coupled.lattice();
+  const LsqGradient grad(g);
+  const gas::GasState& s = coupled.gas().state();  // held since the first coupling
+  const DragParams prm{scene.gas.density, scene.gas.viscosity};
+  // ε as couple() builds it: the porosity plus the hand-back of its drift from
+  // the first coupling's total (which the held gas still carries in s.eps)
+  PorosityField pf;
+  compute_porosity(p, g, {PorosityModel::spherical_cell, scene.gas.measuring_diameter}, pf);
+  double ref_total = 0, total = 0, solid = 0;
+  for (std::size_t c = 0; c < g.cells(); ++c) {
+    ref_total += s.eps[c];
+    total += pf.porosity[c];
+    solid += 1.0 - pf.porosity[c];
+  }
+  std::vector<double> eps(g.cells());
+  for (std::size_t c = 0; c < g.cells(); ++c)
+    eps[c] = pf.porosity[c] + (ref_total - total) * (1.0 - pf.porosity[c]) / solid;
+  const double G = s.mean_pressure_gradient;
+  double worst = 0, scale = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const Vec3d pos{p.x[i], p.y[i], p.z[i]};
+    const Vec3d u{interpolate(g, grad, InterpolationModel::least_squares, s.u, pos), 0.0,
+                  interpolate(g, grad, InterpolationModel::least_squares, s.w, pos)};
+    const double e =
+        std::clamp(interpolate(g, grad, InterpolationModel::least_squares, eps, pos), scene.gas.min_porosity, 1.0);
+    int idx[3];
+    const std::size_t c = cell_of(g, pos, idx);
+    const Vec3d gradp = grad.gradient(s.p, c) + Vec3d{-G, 0.0, scene.gas.density * scene.gravity_vector[2]};
+    const double r = p.radius[i];
+    const Vec3d f = di_felice_drag(prm, r, e, u, {p.vx[i], p.vy[i], p.vz[i]}) - (4.0 / 3.0 * M_PI * r * r * r) * gradp;
+    worst = std::max({worst, std::abs(f.x - p.fluid_fx[i]), std::abs(f.y - p.fluid_fy[i]),
+                      std::abs(f.z - p.fluid_fz[i])});
+    scale = std::max(scale, std::sqrt(norm2(f)));
+  }
+  ASSERT_GT(scale, 0.0);
+  EXPECT_LT(worst, 1e-12 * scale) << "largest force " << scale << " N";
+}
+
+}  // namespace
+}  // namespace slugflow
