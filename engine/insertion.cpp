@@ -45,6 +45,109 @@ ParticleStore insert_particles(const Scene& scene) {
                                      "xyz"[a]));
     }
     std::uniform_real_distribution<double> ux(a_lo[0], a_hi[0]), uy(a_lo[1], a_hi[1]), uz(a_lo[2], a_hi[2]);
+    if (reg.packed) {
+      // Random dense packing by overlap relaxation: `count` centres uniform in
+      // the region, then repeated Gauss–Seidel sweeps that move every
+      // overlapping pair apart along its normal, each particle by 0.9 of the
+      // overlap (over-relaxed: plain halves, which just close the gap, took 4x
+      // more sweeps in a 4 d thick layer at φ = 0.555), a whole overlap against
+      // particles of earlier regions, which stay put, keeping the centres
+      // inside the region, until a pass without moves on a fresh cell list
+      // finds no overlap above 1e-4 d (a Hertz force of a fifth of the particle
+      // weight for the paper's spheres). Each sweep is a cell-list pass over
+      // the new centres, O(count); the scene loader refuses counts above 0.62
+      // of the region, where the sweeps stall.
+      const std::size_t m = static_cast<std::size_t>(reg.count);
+      std::vector<std::array<double, 3>> c(m);
+      for (auto& q : c) q = {ux(rng), uy(rng), uz(rng)};
+      const std::size_t ncell = grid.size();
+      std::vector<std::int32_t> head(ncell), next(m);
+      const double dd = 2 * r, tol = 1e-4 * dd;
+      constexpr int kMaxSweeps = 20000;
+      double worst = 0;
+      int sweep = 0;
+      bool verify = false;
+      for (; sweep < kMaxSweeps; ++sweep) {
+        std::fill(head.begin(), head.end(), -1);
+        for (std::size_t i = 0; i < m; ++i) {
+          const std::size_t cc = coord(c[i][0], 0) + static_cast<std::size_t>(n[0]) * (coord(c[i][1], 1) + static_cast<std::size_t>(n[1]) * coord(c[i][2], 2));
+          next[i] = head[cc];
+          head[cc] = static_cast<std::int32_t>(i);
+        }
+        worst = 0;
+        for (std::size_t i = 0; i < m; ++i) {
+          const int ci[3] = {coord(c[i][0], 0), coord(c[i][1], 1), coord(c[i][2], 2)};
+          for (int dz = -1; dz <= 1; ++dz)
+            for (int dy = -1; dy <= 1; ++dy)
+              for (int dx = -1; dx <= 1; ++dx) {
+                int q[3] = {ci[0] + dx, ci[1] + dy, ci[2] + dz};
+                bool skip = false;
+                for (int a = 0; a < 3; ++a) {
+                  if (per[a]) q[a] = ((q[a] % n[a]) + n[a]) % n[a];
+                  else if (q[a] < 0 || q[a] >= n[a]) skip = true;
+                }
+                if (skip) continue;
+                const std::size_t cc = q[0] + static_cast<std::size_t>(n[0]) * (q[1] + static_cast<std::size_t>(n[1]) * q[2]);
+                // the other new centres (each pair once: j > i), moved both ways
+                for (std::int32_t j = head[cc]; j >= 0; j = next[static_cast<std::size_t>(j)]) {
+                  if (static_cast<std::size_t>(j) <= i) continue;
+                  const Vec3d d = box.min_image(Vec3d{c[i][0] - c[j][0], c[i][1] - c[j][1], c[i][2] - c[j][2]});
+                  const double dist2 = norm2(d);
+                  if (dist2 >= dd * dd) continue;
+                  const double dist = std::sqrt(dist2);
+                  const double overlap = dd - dist;
+                  worst = std::max(worst, overlap);
+                  // coincident centres: separate them along x
+                  const Vec3d nrm = dist > 0 ? (1.0 / dist) * d : Vec3d{1, 0, 0};
+                  const double move = 0.9 * overlap;
+                  for (int a = 0; a < 3; ++a) {
+                    const double v = move * (a == 0 ? nrm.x : a == 1 ? nrm.y : nrm.z);
+                    if (verify) continue;
+                    c[i][a] += v;
+                    c[static_cast<std::size_t>(j)][a] -= v;
+                  }
+                }
+                // particles of earlier regions: obstacles
+                for (std::int32_t j : grid[cc]) {
+                  const Vec3d d = box.min_image(Vec3d{c[i][0] - p.x[j], c[i][1] - p.y[j], c[i][2] - p.z[j]});
+                  const double s = r + p.radius[j];
+                  const double dist2 = norm2(d);
+                  if (dist2 >= s * s) continue;
+                  const double dist = std::sqrt(dist2);
+                  const double overlap = s - dist;
+                  worst = std::max(worst, overlap);
+                  const Vec3d nrm = dist > 0 ? (1.0 / dist) * d : Vec3d{0, 0, 1};
+                  if (verify) continue;
+                  c[i][0] += 1.01 * overlap * nrm.x;
+                  c[i][1] += 1.01 * overlap * nrm.y;
+                  c[i][2] += 1.01 * overlap * nrm.z;
+                }
+              }
+        }
+        if (verify) {  // a pass without moves, on a fresh cell list
+          if (worst < tol) break;
+          verify = false;
+          continue;
+        }
+        verify = worst < tol;
+        for (std::size_t i = 0; i < m; ++i)
+          for (int a = 0; a < 3; ++a) {
+            const double v = c[i][a];
+            const bool spans_periodic = per[a] && reg.lo[a] <= lo[a] && reg.hi[a] >= lo[a] + len[a];
+            c[i][a] = spans_periodic ? v - len[a] * std::floor((v - lo[a]) / len[a]) : std::clamp(v, a_lo[a], a_hi[a]);
+          }
+      }
+      if (worst >= tol)
+        throw SceneError(fmt::format("{}: insert[{}].count = {}: fill = \"packed\" still has overlaps of {:.3g} d after "
+                                     "{} sweeps; lower the count or enlarge the region",
+                                     scene.source, k, reg.count, worst / dd, kMaxSweeps));
+      for (const auto& q : c) {
+        const std::size_t i = p.add(q[0], q[1], q[2], r, scene.material.density);
+        grid[coord(q[0], 0) + static_cast<std::size_t>(n[0]) * (coord(q[1], 1) + static_cast<std::size_t>(n[1]) * coord(q[2], 2))]
+            .push_back(static_cast<std::int32_t>(i));
+      }
+      continue;
+    }
     // Lattice fill: triangular in x–z (rows along x, alternate rows shifted by
     // half a spacing), layers stacked along y; every spacing ≥ d (1 + gap), a
     // periodic axis spanned whole gets a whole number of sites. The sites are

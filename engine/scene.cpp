@@ -478,7 +478,9 @@ Scene read_scene(toml::table& root, const std::string& source) {
       }
     }
     reg.count = r.integer(p + "count", std::nullopt, 1, 50'000'000);
-    reg.lattice = r.choice(p + "fill", "random", {"random", "lattice"}) == "lattice";
+    const std::string fill = r.choice(p + "fill", "random", {"random", "lattice", "packed"});
+    reg.lattice = fill == "lattice";
+    reg.packed = fill == "packed";
     reg.lattice_gap = r.number(p + "lattice_gap", 0.02, Range{0, 1, true, false}, " (fraction of d)");
     reg.seed = static_cast<std::uint64_t>(r.integer(p + "seed", 1, 0, std::numeric_limits<std::int64_t>::max()));
     reg.max_attempts_per_particle = r.integer(p + "max_attempts_per_particle", 2000, 1, 1'000'000);
@@ -530,6 +532,7 @@ Scene read_scene(toml::table& root, const std::string& source) {
     g.solve = r.boolean("gas.solve", true);
     g.alpha_u = r.number("gas.alpha_u", 1.0, Range{0, 1, true, false});
     g.alpha_p = r.number("gas.alpha_p", 1.0, Range{0, 1, true, false});
+    g.pressure_tolerance = r.number("gas.pressure_tolerance", 1e-3, Range{0, 1, true, true});
     if (g.enabled) {
       if (!s.periodic[0] || s.periodic[2])
         r.fail("gas.enabled = true needs domain.periodic = [true, *, false]: the gas solver is periodic along x "
@@ -610,6 +613,17 @@ Scene read_scene(toml::table& root, const std::string& source) {
       centre_volume *= extent;
     }
     const double phi = static_cast<double>(reg.count) * vp / centre_volume;
+    if (reg.packed) {
+      // Pushing random centres apart reaches random close packing (0.64) only
+      // asymptotically; above 0.62 of the region it stalls.
+      const double region_volume = (reg.hi[0] - reg.lo[0]) * (reg.hi[1] - reg.lo[1]) * (reg.hi[2] - reg.lo[2]);
+      const double phi_region = static_cast<double>(reg.count) * vp / region_volume;
+      if (phi_region > 0.62)
+        r.fail(fmt::format("insert[{}].count = {} fills {:.3f} of the region; fill = \"packed\" reaches at most 0.62 "
+                           "(allowed count <= {})",
+                           k, reg.count, phi_region, static_cast<std::int64_t>(0.62 * region_volume / vp)));
+      continue;
+    }
     if (reg.lattice) {
       // At most as many sites as engine/insertion.cpp lays out (it skips some
       // shifted sites at a bounded x end): spacing d (1 + gap) in x and y,

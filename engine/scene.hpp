@@ -32,6 +32,9 @@ struct InsertRegion {
   // "lattice": a random choice of `count` sites of a triangular lattice in x–z
   // stacked along y (dense, up to φ ≈ 0.55), jittered within the site gap.
   bool lattice = false;
+  // "packed": `count` random centres pushed apart until no two overlap (a
+  // random dense packing, up to φ ≈ 0.62 of the region; see insertion.cpp).
+  bool packed = false;
   double lattice_gap = 0.02;  // site spacing = d (1 + gap)
 };
 
@@ -57,6 +60,11 @@ struct GasSpec {
                                       // uniform at the superficial velocity): one-way coupling
   double alpha_u = 1.0;               // momentum under-relaxation: 1 suits the paper's tiny Δt
   double alpha_p = 1.0;               // pressure under-relaxation
+  // Relative residual of each pressure-correction solve inside a SIMPLE
+  // iteration (SIMPLE itself iterates to gas.tolerance). Measured on the slug
+  // scene, 2000 coupled steps: 1e-3 instead of 1e-10 changes the pressure drop
+  // by 3.5e-10 relative and takes 0.44x the gas time; looser gains nothing more.
+  double pressure_tolerance = 1e-3;
 };
 
 // [checkpoint]: when `slugflow run` writes a checkpoint (engine/checkpoint.hpp);
