@@ -1,4 +1,5 @@
 #pragma once
+#include "test_support.hpp"
 // Shared by the checkpoint and signal tests: a run's state read back from a
 // checkpoint into freshly built systems, and bitwise comparisons of two runs
 // (state, frames, .pvd, series).
@@ -31,16 +32,8 @@ inline std::string scene_text(const Scene& s) {
 }
 
 // The small coupled scene of the tests: the slug scene's channel cut to
-// 0.2 m (20 gas columns), 1200 particles in a bed and a plug, gas on at t = 0.
-inline std::vector<std::string> small_coupled_overrides() {
-  return {"domain.length=[0.2, 0.013, 0.05]",
-          "gas.cells=[20, 1, 7]",
-          "insert[0].count=600",
-          "insert[1].min=[0.05, 0.0, 0.018]",
-          "insert[1].max=[0.15, 0.013, 0.05]",
-          "insert[1].count=600",
-          "gas.start_time=0.0"};
-}
+// 0.2 m (20 gas columns), 1420 particles in a plug and a layer, gas on at t = 0.
+inline std::vector<std::string> small_coupled_overrides() { return small_slug_overrides(); }
 
 // A run's state as a checkpoint holds it, restored into systems built from the scene.
 struct RestoredRun {

@@ -29,14 +29,15 @@ void spit(const fs::path& p, const std::string& bytes) {
 
 #define EXPECT_CONTAINS(hay, needle) EXPECT_NE(std::string(hay).find(needle), std::string::npos) << "in: " << (hay)
 
-// DEM only: the small scene's 1200 particles (checkpoint_support.hpp) without
+// DEM only: the small scene (checkpoint_support.hpp) with 600 in its plug, without
 // gas, pressed into contact by 300 g (gravity 3000 m/s^2) so that contacts
 // form, history accumulates and the list is rebuilt (skin 0.2 mm, about 30
 // builds, a Morton re-sort every third) within 2N = 600 steps of 2.5 µs. A
 // series row every 10 steps, a frame every 100, a checkpoint every 100 (two kept).
 std::vector<std::string> dem_overrides(const std::string& count = "600") {
   auto o = test::small_coupled_overrides();
-  o[2] = "insert[0].count=" + count;
+  for (auto& s : o)
+    if (s.rfind("insert[0].count=", 0) == 0) s = "insert[0].count=" + count;
   for (const char* s : {"gas.enabled=false", "physics.gravity_vector=[0, 0, -3000]", "neighbor.skin=2e-4",
                         "neighbor.sort_interval=3", "time.end=0.0015", "output.series_interval=2.5e-5",
                         "output.frame_interval=2.5e-4", "checkpoint.interval=2.5e-4"})

@@ -477,7 +477,9 @@ TEST(HostileInput, GasGridAndKeysOutOfRange) {
       {"alpha_u 0", slug, {"gas.alpha_u=0"}, {"gas.alpha_u = 0", "(0, 1]"}},
       {"alpha_p 1.5", slug, {"gas.alpha_p=1.5"}, {"gas.alpha_p = 1.5", "(0, 1]"}},
       {"gas with a bounded x", slug, {"domain.periodic=[false, true, false]"}, {"gas.enabled = true", "domain.periodic"}},
-      {"gas in a domain off the origin", slug, {"domain.lo=[0.1, 0.0, 0.0]"}, {"domain.lo[0] = 0.1", "start at 0"}},
+      {"gas in a domain off the origin", slug,
+       {"domain.lo=[0.1, 0.0, 0.0]", "insert[1].min=[0.1, 0.0, 0.0]"},  // the layer block starts at x = 0: move it in
+       {"domain.lo[0] = 0.1", "start at 0"}},
   };
   EXPECT_ALL_REFUSED(cases);
 }

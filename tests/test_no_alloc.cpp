@@ -27,6 +27,7 @@
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
+#include "test_support.hpp"
 
 namespace {
 std::atomic<bool> counting{false};
@@ -130,9 +131,7 @@ TEST(NoAlloc, DemStepAllocatesNothingAfterWarmUp) {
 TEST(NoAlloc, CoupledStepAllocatesNothingAfterWarmUp) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
   const Scene scene = load_scene(
-      "builtin:slug", {"domain.length=[0.2, 0.013, 0.05]", "insert[0].count=629", "insert[1].count=640",
-                       "insert[1].min=[0.05, 0.0, 0.018]", "insert[1].max=[0.15, 0.013, 0.05]",
-                       "gas.cells=[20, 1, 7]", "gas.start_time=0.0"});
+      "builtin:slug", test::small_slug_overrides());
   DemSystem dem(scene);
   CoupledSystem coupled(dem, scene);
   coupled.run_steps(200);

@@ -38,6 +38,18 @@ end = 0.01
   return load_scene_from_string(text, "<test scene>", all);
 }
 
+// builtin:slug cut to a 0.2 m period (20 x 1 x 7 gas cells of 0.01 m): the
+// packed plug 0.1 m long from floor to roof (1076 particles, the scene's 0.555)
+// and the 0.016 m layer either side (172 + 172), gas on from t = 0.
+inline std::vector<std::string> small_slug_overrides() {
+  return {"domain.length=[0.2, 0.013, 0.05]",    "gas.cells=[20, 1, 7]",
+          "insert[0].min=[0.05, 0.0, 0.0]",      "insert[0].max=[0.15, 0.013, 0.05]",
+          "insert[0].count=1076",                "insert[1].max=[0.05, 0.013, 0.016]",
+          "insert[1].count=172",                 "insert[2].min=[0.15, 0.0, 0.0]",
+          "insert[2].max=[0.2, 0.013, 0.016]",   "insert[2].count=172",
+          "gas.start_time=0.0"};
+}
+
 // The walls z = 0 and z = 0.1 for a box made bounded in z.
 inline const std::string z_walls = R"(
 [[walls]]

@@ -20,6 +20,7 @@
 
 #include "engine/run.hpp"
 #include "engine/scene.hpp"
+#include "test_support.hpp"
 #include "test_files.hpp"
 
 namespace slugflow {
@@ -143,9 +144,11 @@ TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
   test::TempDir dir("slugflow_test_trace");
   // the slug scene on a 0.2 m period (0.01 m gas cells, 20 x 1 x 7), gas every step from t = 0
   const Scene scene = load_scene(
-      "builtin:slug", {"domain.length=[0.2, 0.013, 0.05]", "insert[0].count=629", "insert[1].count=640",
-                       "insert[1].min=[0.05, 0.0, 0.018]", "insert[1].max=[0.15, 0.013, 0.05]",
-                       "gas.cells=[20, 1, 7]", "gas.start_time=0.0", "time.end=0.00005"});
+      "builtin:slug", [] {
+        auto o = test::small_slug_overrides();
+        o.emplace_back("time.end=0.00005");
+        return o;
+      }());
   Parsed p;
   ASSERT_NO_FATAL_FAILURE(run_traced(scene, dir.path(), 1000, p));
   const std::int64_t steps = p.summary.at("steps");

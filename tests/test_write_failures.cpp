@@ -179,6 +179,30 @@ TEST(WriteFailures, DiskFullExits2NamingThePath) {
   EXPECT_NO_THROW((void)load_scene((out / "scene.resolved.toml").string()));
 }
 
+// A full device at the second checkpoint: its .tmp name is a link to
+// /dev/full. The run exits 2 naming it; the first checkpoint stays intact (its
+// checksum verifies when --resume loads it) and the run resumes from it to the
+// end. Checkpoints every 0.002 s = 800 steps of the pile's Δt = 2.5e-6 s.
+TEST(WriteFailures, FailedCheckpointWriteKeepsTheLastGoodOne) {
+  test::TempDir d("slugflow_test_write");
+  const fs::path out = d.path() / "out";
+  fs::create_directories(out / "checkpoints");
+  const fs::path second = out / "checkpoints" / "ckpt_000000001600.bin.tmp";
+  fs::create_symlink("/dev/full", second);
+  std::vector<std::string> args = small_run(out);
+  args.insert(args.end(), {"--set", "checkpoint.interval=0.002"});
+  const Result r = run_child(args, d.path());
+  ASSERT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find(second.string()), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(std::strerror(ENOSPC)), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(fs::symlink_status(second)));
+  ASSERT_TRUE(fs::exists(out / "checkpoints" / "ckpt_000000000800.bin"));
+  const Result resumed = run_child({"run", "--resume", out.string(), "--threads", "1"}, d.path());
+  ASSERT_EQ(resumed.code, 0) << resumed.err;
+  EXPECT_NE(slurp(out / "summary.json").find("\"completed\""), std::string::npos);
+  EXPECT_TRUE(fs::exists(out / "checkpoints" / "ckpt_000000004000.bin"));  // the end, step 4000
+}
+
 // --out through a regular file (ENOTDIR), and frames/ taken by a file.
 TEST(WriteFailures, OutputPathThroughAFileExits2) {
   test::TempDir d("slugflow_test_write");

@@ -166,9 +166,15 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
       }
     });
     std::partial_sum(out.offsets.begin(), out.offsets.end(), out.offsets.begin());
-    out.cell.resize(static_cast<std::size_t>(out.offsets[n]));
-    out.weight.resize(out.cell.size());
-    out.lens.resize(out.cell.size());
+    // The entry count moves with the particles: grow with 1/8 slack, so a new
+    // maximum by a few entries does not reallocate in the time loop.
+    const std::size_t entries = static_cast<std::size_t>(out.offsets[n]);
+    for (auto* v : {&out.weight, &out.lens})
+      if (entries > v->capacity()) v->reserve(entries + entries / 8);
+    if (entries > out.cell.capacity()) out.cell.reserve(entries + entries / 8);
+    out.cell.resize(entries);
+    out.weight.resize(entries);
+    out.lens.resize(entries);
     // Compact and normalise the force weights, w_ic = a_i(c) / Σ_c a_i(c).
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
       for (std::size_t q = r.begin(); q != r.end(); ++q) {
