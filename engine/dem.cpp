@@ -11,6 +11,7 @@
 #include "engine/insertion.hpp"
 #include "kernels/contact_forces_simd.hpp"
 #include "kernels/integrate_simd.hpp"
+#include "kernels/simd_arch.hpp"
 #include "kernels/walls_simd.hpp"
 
 namespace slugflow {
@@ -47,13 +48,7 @@ constexpr auto pair_kernels = pair_table(TangentialPolicies{});
 // The vectorised pair kernel for the widest instruction set this build has
 // (AVX-512 on the reference machine, AVX2 otherwise), same semantics as the
 // scalar reference and tested against it lane by lane (tests/test_contact_simd.cpp).
-#if XSIMD_WITH_AVX512F
-using PairArch = xsimd::avx512f;
-#elif XSIMD_WITH_AVX2
-using PairArch = xsimd::avx2;
-#else
-using PairArch = xsimd::default_arch;
-#endif
+using PairArch = NativeArch;  // kernels/simd_arch.hpp
 template <class T, class... R>
 constexpr auto simd_pair_row(Policies<R...>) {
   return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces_simd<PairArch, T, R>...};

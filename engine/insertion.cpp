@@ -31,6 +31,18 @@ ParticleStore insert_particles(const Scene& scene) {
     int c = static_cast<int>(std::floor((v - lo[a]) / cell[a]));
     return per[a] ? ((c % n[a]) + n[a]) % n[a] : std::clamp(c, 0, n[a] - 1);
   };
+  auto cell_index = [&](double x, double y, double z) {
+    return coord(x, 0) + static_cast<std::size_t>(n[0]) * (coord(y, 1) + static_cast<std::size_t>(n[1]) * coord(z, 2));
+  };
+  // The cell at offset (dx, dy, dz) from ci, wrapped on periodic axes; −1 past a bounded one.
+  auto offset_cell = [&](const int ci[3], int dx, int dy, int dz) -> std::ptrdiff_t {
+    int q[3] = {ci[0] + dx, ci[1] + dy, ci[2] + dz};
+    for (int a = 0; a < 3; ++a) {
+      if (per[a]) q[a] = ((q[a] % n[a]) + n[a]) % n[a];
+      else if (q[a] < 0 || q[a] >= n[a]) return -1;
+    }
+    return q[0] + static_cast<std::ptrdiff_t>(n[0]) * (q[1] + static_cast<std::ptrdiff_t>(n[1]) * q[2]);
+  };
 
   for (std::size_t k = 0; k < scene.inserts.size(); ++k) {
     const InsertRegion& reg = scene.inserts[k];
@@ -70,7 +82,7 @@ ParticleStore insert_particles(const Scene& scene) {
       for (; sweep < kMaxSweeps; ++sweep) {
         std::fill(head.begin(), head.end(), -1);
         for (std::size_t i = 0; i < m; ++i) {
-          const std::size_t cc = coord(c[i][0], 0) + static_cast<std::size_t>(n[0]) * (coord(c[i][1], 1) + static_cast<std::size_t>(n[1]) * coord(c[i][2], 2));
+          const std::size_t cc = cell_index(c[i][0], c[i][1], c[i][2]);
           next[i] = head[cc];
           head[cc] = static_cast<std::int32_t>(i);
         }
@@ -80,14 +92,9 @@ ParticleStore insert_particles(const Scene& scene) {
           for (int dz = -1; dz <= 1; ++dz)
             for (int dy = -1; dy <= 1; ++dy)
               for (int dx = -1; dx <= 1; ++dx) {
-                int q[3] = {ci[0] + dx, ci[1] + dy, ci[2] + dz};
-                bool skip = false;
-                for (int a = 0; a < 3; ++a) {
-                  if (per[a]) q[a] = ((q[a] % n[a]) + n[a]) % n[a];
-                  else if (q[a] < 0 || q[a] >= n[a]) skip = true;
-                }
-                if (skip) continue;
-                const std::size_t cc = q[0] + static_cast<std::size_t>(n[0]) * (q[1] + static_cast<std::size_t>(n[1]) * q[2]);
+                const std::ptrdiff_t oc = offset_cell(ci, dx, dy, dz);
+                if (oc < 0) continue;
+                const std::size_t cc = static_cast<std::size_t>(oc);
                 // the other new centres (each pair once: j > i), moved both ways
                 for (std::int32_t j = head[cc]; j >= 0; j = next[static_cast<std::size_t>(j)]) {
                   if (static_cast<std::size_t>(j) <= i) continue;
@@ -143,8 +150,7 @@ ParticleStore insert_particles(const Scene& scene) {
                                      scene.source, k, reg.count, worst / dd, kMaxSweeps));
       for (const auto& q : c) {
         const std::size_t i = p.add(q[0], q[1], q[2], r, scene.material.density);
-        grid[coord(q[0], 0) + static_cast<std::size_t>(n[0]) * (coord(q[1], 1) + static_cast<std::size_t>(n[1]) * coord(q[2], 2))]
-            .push_back(static_cast<std::int32_t>(i));
+        grid[cell_index(q[0], q[1], q[2])].push_back(static_cast<std::int32_t>(i));
       }
       continue;
     }
@@ -200,14 +206,9 @@ ParticleStore insert_particles(const Scene& scene) {
       for (int dz = -1; dz <= 1 && free; ++dz)
         for (int dy = -1; dy <= 1 && free; ++dy)
           for (int dx = -1; dx <= 1 && free; ++dx) {
-            int q[3] = {ci[0] + dx, ci[1] + dy, ci[2] + dz};
-            bool skip = false;
-            for (int a = 0; a < 3; ++a) {
-              if (per[a]) q[a] = ((q[a] % n[a]) + n[a]) % n[a];
-              else if (q[a] < 0 || q[a] >= n[a]) skip = true;
-            }
-            if (skip) continue;
-            for (std::int32_t j : grid[q[0] + static_cast<std::size_t>(n[0]) * (q[1] + static_cast<std::size_t>(n[1]) * q[2])]) {
+            const std::ptrdiff_t oc = offset_cell(ci, dx, dy, dz);
+            if (oc < 0) continue;
+            for (std::int32_t j : grid[static_cast<std::size_t>(oc)]) {
               const Vec3d d = box.min_image(Vec3d{p.x[j] - c[0], p.y[j] - c[1], p.z[j] - c[2]});
               const double s = r + p.radius[j];
               if (norm2(d) < s * s) {
@@ -218,8 +219,7 @@ ParticleStore insert_particles(const Scene& scene) {
           }
       if (!free) continue;
       const std::size_t i = p.add(c[0], c[1], c[2], r, scene.material.density);
-      grid[ci[0] + static_cast<std::size_t>(n[0]) * (ci[1] + static_cast<std::size_t>(n[1]) * ci[2])].push_back(
-          static_cast<std::int32_t>(i));
+      grid[cell_index(c[0], c[1], c[2])].push_back(static_cast<std::int32_t>(i));
       ++placed;
     }
     if (placed < reg.count && reg.lattice)

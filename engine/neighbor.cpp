@@ -1,6 +1,7 @@
 #include "engine/neighbor.hpp"
 
 #include "kernels/neighbor_simd.hpp"
+#include "kernels/simd_arch.hpp"
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -15,15 +16,7 @@ namespace slugflow {
 namespace {
 constexpr std::size_t grain = 512;
 
-// The widest instruction set of this build for the SIMD distance test (as the
-// pair kernel's in engine/dem.cpp).
-#if XSIMD_WITH_AVX512F
-using BuildArch = xsimd::avx512f;
-#elif XSIMD_WITH_AVX2
-using BuildArch = xsimd::avx2;
-#else
-using BuildArch = xsimd::default_arch;
-#endif
+using BuildArch = NativeArch;  // the SIMD distance test's instruction set (kernels/simd_arch.hpp)
 
 std::uint32_t spread_bits(std::uint32_t v) {  // 10 bits -> every third bit of 30
   v &= 0x3ffu;

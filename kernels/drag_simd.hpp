@@ -25,6 +25,7 @@
 #include <numbers>
 
 #include "kernels/drag.hpp"
+#include "kernels/simd_arch.hpp"
 
 namespace slugflow {
 
@@ -67,14 +68,7 @@ void di_felice_beta_batch(const DragParams& p, const double* radius, const doubl
   std::copy(out, out + m, beta + i);
 }
 
-// The widest instruction set of this build (AVX-512 on the reference machine).
-#if XSIMD_WITH_AVX512F
-using DragArch = xsimd::avx512f;
-#elif XSIMD_WITH_AVX2
-using DragArch = xsimd::avx2;
-#else
-using DragArch = xsimd::default_arch;
-#endif
+using DragArch = NativeArch;  // the coupling's instruction set (kernels/simd_arch.hpp)
 
 }  // namespace slugflow
 

@@ -81,15 +81,7 @@ TEST(DragSimd, StokesLimitAtZeroSlip) {
 // formulation I: f = f_d − V_p ∇P. The gas is held (gas.solve = false), so its
 // state is the one the forces were computed from.
 TEST(CoupledForces, BlockwiseMatchesPerParticleFormula) {
-  const std::string toml = R"(
-[[walls]]
-axis = "z"
-position = 0.0
-normal = 1
-[[walls]]
-axis = "z"
-position = 0.05
-normal = -1
+  const std::string toml = test::channel_walls + R"(
 [[insert]]
 region = "block"
 min = [0.0, 0.0, 0.0]

@@ -15,17 +15,6 @@
 namespace slugflow {
 namespace {
 
-const std::string kWalls = R"(
-[[walls]]
-axis = "z"
-position = 0.0
-normal = 1
-[[walls]]
-axis = "z"
-position = 0.05
-normal = -1
-)";
-
 std::string packed_block(double x0, double x1, double z1, int count, int seed, const char* fill = "packed") {
   return "[[insert]]\nregion = \"block\"\nmin = [" + std::to_string(x0) + ", 0.0, 0.0]\nmax = [" +
          std::to_string(x1) + ", 0.013, " + std::to_string(z1) + "]\ncount = " + std::to_string(count) +
@@ -34,7 +23,7 @@ std::string packed_block(double x0, double x1, double z1, int count, int seed, c
 
 Scene channel_scene(const std::string& inserts) {
   return test::test_scene({"domain.length=[0.3, 0.013, 0.05]", "domain.periodic=[true, true, false]"},
-                          kWalls + inserts);
+                          test::channel_walls + inserts);
 }
 
 // Largest overlap over all pairs (O(N²), independent of the insertion's cell list).

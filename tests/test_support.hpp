@@ -62,4 +62,16 @@ position = 0.1
 normal = -1
 )";
 
+// The walls z = 0 and z = 0.05 of the paper's channel (SPEC §1).
+inline const std::string channel_walls = R"(
+[[walls]]
+axis = "z"
+position = 0.0
+normal = 1
+[[walls]]
+axis = "z"
+position = 0.05
+normal = -1
+)";
+
 }  // namespace slugflow::test
