@@ -130,7 +130,9 @@ inline void expect_same_outputs(const fs::path& a, const fs::path& b) {
   EXPECT_EQ(fa, fb);
   EXPECT_FALSE(fa.empty());
   for (const auto& n : fa)
-    if (fb.count(n)) EXPECT_TRUE(slurp(a / "frames" / n) == slurp(b / "frames" / n)) << n << " differs";
+    if (fb.count(n)) {
+      EXPECT_TRUE(slurp(a / "frames" / n) == slurp(b / "frames" / n)) << n << " differs";
+    }
   EXPECT_EQ(slurp(a / "particles.pvd"), slurp(b / "particles.pvd"));
   const std::string sa = slurp(a / "series.csv"), sb = slurp(b / "series.csv");
   EXPECT_FALSE(sa.empty());

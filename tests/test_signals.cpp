@@ -104,6 +104,25 @@ bool wait_until(const std::function<bool()>& cond, std::chrono::milliseconds tim
 
 int run_to_end(std::vector<std::string> args, const fs::path& log) { return wait_for(spawn(args, log)); }
 
+// Step of the newest checkpoint in DIR (ckpt_<step>.bin), −1 if none.
+std::int64_t newest_checkpoint_step(const fs::path& dir) {
+  const auto all = list_checkpoints(dir);
+  if (all.empty()) return -1;
+  return std::stoll(all.front().stem().string().substr(5));
+}
+
+// Waits until the run in DIR has checkpointed step `step` or later, or until
+// the child has exited (it is then reaped by the caller's wait_for). Progress,
+// not wall time, places the signals: a quiet machine runs the 1200 steps in
+// well under a second, a loaded one in several.
+void wait_for_progress(pid_t pid, const fs::path& dir, std::int64_t step) {
+  wait_until([&] {
+    if (newest_checkpoint_step(dir) >= step) return true;
+    siginfo_t info{};  // exited? (WNOWAIT: leave it for wait_for to reap)
+    return ::waitid(P_PID, static_cast<id_t>(pid), &info, WEXITED | WNOHANG | WNOWAIT) == 0 && info.si_pid == pid;
+  });
+}
+
 std::vector<std::string> with(std::vector<std::string> a, std::initializer_list<std::string> more) {
   a.insert(a.end(), more);
   return a;
@@ -170,10 +189,10 @@ class Signals : public ::testing::Test {
 
   // Starts the run, waits for its time loop (the first series row), lets it
   // run `after`, sends `sig`.
-  int interrupt(int sig, std::chrono::milliseconds after) {
+  // Sends `sig` once the run has checkpointed step `step` (of 1200).
+  int interrupt(int sig, std::int64_t step) {
     const pid_t pid = spawn(with(scene_args(), {"--out", run_dir().string(), "--threads", "2"}), log_);
-    EXPECT_TRUE(wait_until([&] { return fs::exists(run_dir() / "series.csv"); }));
-    std::this_thread::sleep_for(after);
+    wait_for_progress(pid, run_dir(), step);
     ::kill(pid, sig);
     return wait_for(pid);
   }
@@ -201,13 +220,13 @@ void signal_then_resume(int sig, int code, const fs::path& dir, const fs::path& 
 }
 
 TEST_F(Signals, SigintCheckpointsExitsWith4AndResumesBitwise) {
-  const int code = interrupt(SIGINT, 400ms);
+  const int code = interrupt(SIGINT, 200);
   signal_then_resume(SIGINT, code, run_dir(), log_);
   expect_same_as_reference(run_dir());
 }
 
 TEST_F(Signals, SigtermCheckpointsExitsWith4AndResumesBitwise) {
-  const int code = interrupt(SIGTERM, 700ms);
+  const int code = interrupt(SIGTERM, 600);
   signal_then_resume(SIGTERM, code, run_dir(), log_);
   expect_same_as_reference(run_dir());
 }
@@ -228,8 +247,13 @@ TEST_F(Signals, SecondSigintExitsAtOnce) {
 }
 
 TEST_F(Signals, KillNineAtRandomMomentsLosesNothing) {
-  std::mt19937 rng(6);  // seeded: the same kill points every run
-  std::uniform_int_distribution<int> delay_ms(150, 1100);
+  // Seeded kill points: once the run has checkpointed a random step between
+  // its progress so far and the end (1200 steps, checkpoints every 20), plus a
+  // random 0–15 ms, so a kill lands in a step, in an output write or in a
+  // checkpoint write, whatever the machine's speed.
+  std::mt19937 rng(6);
+  std::uniform_real_distribution<double> fraction(0.1, 0.7);
+  std::uniform_int_distribution<int> extra_ms(0, 15);
   int killed = 0;
   std::string points;
   for (int round = 0; round < 5; ++round) {
@@ -237,13 +261,16 @@ TEST_F(Signals, KillNineAtRandomMomentsLosesNothing) {
     const auto args = resume ? std::vector<std::string>{"run", "--resume", run_dir().string(), "--threads", "2"}
                              : with(scene_args(), {"--out", run_dir().string(), "--threads", "2"});
     const pid_t pid = spawn(args, log_);
-    const int ms = delay_ms(rng);
+    const std::int64_t done = std::max<std::int64_t>(0, newest_checkpoint_step(run_dir()));
+    const auto target = done + static_cast<std::int64_t>(fraction(rng) * static_cast<double>(1200 - done));
+    const int ms = extra_ms(rng);
+    wait_for_progress(pid, run_dir(), target);
     std::this_thread::sleep_for(std::chrono::milliseconds(ms));
     ::kill(pid, SIGKILL);
     const int code = wait_for(pid);
     if (code == 128 + SIGKILL) ++killed;
     const auto all = list_checkpoints(run_dir());
-    points += fmt::format(" {} ms{} -> {};", ms, resume ? " (resumed)" : "",
+    points += fmt::format(" step {} + {} ms{} -> {};", target, ms, resume ? " (resumed)" : "",
                           all.empty() ? std::string("no checkpoint") : all.front().filename().string());
     if (fs::exists(run_dir())) expect_no_half_written_file(run_dir());
   }
