@@ -50,28 +50,13 @@ inline std::vector<std::string> small_slug_overrides() {
           "gas.start_time=0.0"};
 }
 
-// The walls z = 0 and z = 0.1 for a box made bounded in z.
-inline const std::string z_walls = R"(
-[[walls]]
-axis = "z"
-position = 0.0
-normal = 1
-[[walls]]
-axis = "z"
-position = 0.1
-normal = -1
-)";
-
-// The walls z = 0 and z = 0.05 of the paper's channel (SPEC §1).
-inline const std::string channel_walls = R"(
-[[walls]]
-axis = "z"
-position = 0.0
-normal = 1
-[[walls]]
-axis = "z"
-position = 0.05
-normal = -1
-)";
+// The walls z = 0 and z = `top` (TOML for extra_toml).
+inline std::string z_walls_to(const std::string& top) {
+  return "\n[[walls]]\naxis = \"z\"\nposition = 0.0\nnormal = 1\n[[walls]]\naxis = \"z\"\nposition = " + top +
+         "\nnormal = -1\n";
+}
+// For a box made bounded in z, and for the paper's channel (SPEC §1).
+inline const std::string z_walls = z_walls_to("0.1");
+inline const std::string channel_walls = z_walls_to("0.05");
 
 }  // namespace slugflow::test
