@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "engine/builtin_scenes.hpp"
+#include "engine/coupling/porosity.hpp"
 #include "engine/particles.hpp"
 
 namespace slugflow {
@@ -555,6 +556,17 @@ Scene read_scene(toml::table& root, const std::string& source) {
       if (!(g.measuring_diameter <= shortest))
         r.fail(fmt::format("gas.measuring_diameter = {:g} m is outside (0, {:g}] m (up to the shortest domain side)",
                            g.measuring_diameter, shortest));
+      // The spherical-cell porosity keeps each particle's cell range per axis
+      // in fixed scratch (engine/coupling/porosity.hpp): refuse what exceeds it.
+      if (g.porosity == "spherical_cell")
+        for (int a = 0; a < 3; ++a) {
+          const double h = s.domain_length[a] / g.cells[a];
+          if (reach_span(0.5 * (g.measuring_diameter + m.diameter), h, g.cells[a]) > kMaxReachSpan)
+            r.fail(fmt::format("gas.measuring_diameter = {:g} m: with the particles' diameter it spans more than {} "
+                               "gas cells of {:g} m along {} (allowed up to {:g} m, or coarser gas.cells)",
+                               g.measuring_diameter, kMaxReachSpan, h, "xyz"[a],
+                               (kMaxReachSpan - 3) * h - m.diameter));
+        }
     }
   }
 

@@ -23,6 +23,7 @@
 #include "engine/insertion.hpp"
 #include "engine/particles.hpp"
 #include "engine/scene.hpp"
+#include "mini_scene.hpp"
 #include "test_files.hpp"
 
 namespace slugflow {
@@ -30,43 +31,11 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// A small scene of the paper's particles (the same as test_scene's): a 4 x 2 x 4
-// cm box, periodic in x and y, one floor wall; 50 particles.
-const std::string kBase = R"([scene]
-name = "base"
-[domain]
-lo = [0.0, 0.0, 0.0]
-length = [0.04, 0.02, 0.04]
-periodic = [true, true, false]
-[[walls]]
-axis = "z"
-position = 0.0
-normal = 1
-[material]
-diameter = 0.004
-density = 922.0
-youngs_modulus = 1.0e7
-poisson_ratio = 0.33
-sliding_friction = 0.3
-damping = 0.1
-[[insert]]
-region = "layer"
-height = 0.04
-count = 50
-[time]
-dt = 2.5e-6
-end = 0.01
-)";
-
-// The base with `line` replaced by `with` ("" deletes it); the line must occur once.
+// The scene loader tests' small scene (mini_scene.hpp), and its line editor
+// with the text last so that most cases read edit(line, with).
+const std::string& kBase = test::mini_scene;
 std::string edit(const std::string& line, const std::string& with, const std::string& text = kBase) {
-  const std::string needle = line + "\n";
-  const auto at = text.find(needle);
-  if (at == std::string::npos || text.find(needle, at + 1) != std::string::npos) {
-    ADD_FAILURE() << "edit: line '" << line << "' not found exactly once";
-    return text;
-  }
-  return text.substr(0, at) + (with.empty() ? "" : with + "\n") + text.substr(at + needle.size());
+  return test::edit_line(text, line, with);
 }
 
 // A coupled scene: the paper's channel with gas, shortened (builtin:slug).
@@ -130,9 +99,9 @@ TEST(HostileInput, MalformedToml) {
   std::string deep_inline = "[scene]\nname = ";
   for (int i = 0; i < 20000; ++i) deep_inline += "{a = ";
   const std::vector<Case> cases = {
-      {"unterminated basic string", edit("name = \"base\"", "name = \"base"), {}, {"TOML error at line 2"}},
-      {"unterminated literal string", edit("name = \"base\"", "name = 'base"), {}, {"TOML error at line 2"}},
-      {"unterminated multi-line string", edit("name = \"base\"", "name = \"\"\"base"), {}, {"TOML error at line"}},
+      {"unterminated basic string", edit("name = \"mini\"", "name = \"mini"), {}, {"TOML error at line 2"}},
+      {"unterminated literal string", edit("name = \"mini\"", "name = 'mini"), {}, {"TOML error at line 2"}},
+      {"unterminated multi-line string", edit("name = \"mini\"", "name = \"\"\"mini"), {}, {"TOML error at line"}},
       {"unterminated array", edit("length = [0.04, 0.02, 0.04]", "length = [0.04, 0.02, 0.04"), {},
        {"TOML error at line"}},
       {"unterminated table header", edit("[material]", "[material"), {}, {"TOML error at line 11"}},
@@ -145,9 +114,9 @@ TEST(HostileInput, MalformedToml) {
       {"value without a key", edit("density = 922.0", "= 922.0"), {}, {"TOML error at line 13"}},
       {"key without a value", edit("density = 922.0", "density ="), {}, {"TOML error at line 13"}},
       {"two values on a line", edit("density = 922.0", "density = 922.0 923.0"), {}, {"TOML error at line 13"}},
-      {"invalid escape", edit("name = \"base\"", "name = \"ba\\qse\""), {}, {"TOML error at line 2"}},
+      {"invalid escape", edit("name = \"mini\"", "name = \"ba\\qse\""), {}, {"TOML error at line 2"}},
       {"integer overflow", edit("count = 50", "count = 99999999999999999999"), {}, {"TOML error at line 21"}},
-      {"NUL byte in a value", edit("name = \"base\"", std::string("name = \"ba\0se\"", 14)), {}, {"TOML error at line 2"}},
+      {"NUL byte in a value", edit("name = \"mini\"", std::string("name = \"ba\0se\"", 14)), {}, {"TOML error at line 2"}},
       {"binary garbage", garbage, {}, {"TOML error"}},
       {"10 MB unterminated string", long_line, {}, {"TOML error at line 2"}},
       {"10 MB integer", long_number, {}, {"TOML error at line 2"}},
@@ -160,7 +129,7 @@ TEST(HostileInput, MalformedToml) {
       {"non-ASCII after a value", edit("density = 922.0", "density = 922.0 \xCF\x86"), {}, {"line 13", "non-ASCII"}},
       {"non-ASCII in a quoted key", edit("density = 922.0", "\"\xCF\x86\" = 922.0"), {}, {"line 13", "non-ASCII"}},
       {"non-ASCII after a backslash in a multi-line string",
-       edit("name = \"base\"", "name = \"\"\"a\\\n\xCF\x86\"\"\""), {}, {"line 3", "non-ASCII"}},
+       edit("name = \"mini\"", "name = \"\"\"a\\\n\xCF\x86\"\"\""), {}, {"line 3", "non-ASCII"}},
       {"non-ASCII in a --set value", kBase, {"scene.name=\xCF\x86"}, {"--set scene.name=", "non-ASCII"}},
       {"empty file", "", {}, {"missing required key 'domain.length'"}},
       {"only a comment", "# nothing here\n", {}, {"missing required key 'domain.length'"}},
@@ -169,7 +138,7 @@ TEST(HostileInput, MalformedToml) {
   // positive controls: non-ASCII in comments, a BOM, "#" inside strings, and
   // multi-line strings ending in extra quotes are fine
   const std::string fine = "\xEF\xBB\xBF# \xCF\x86 = 0.64, \xC2\xA7 1\n" +
-                           edit("name = \"base\"", "name = \"\"\"a # b\"\"\"\"\" # \xCF\x86 \xC3\xA9") +
+                           edit("name = \"mini\"", "name = \"\"\"a # b\"\"\"\"\" # \xCF\x86 \xC3\xA9") +
                            "# \xE2\x80\x94 the end\n";
   Scene s;
   ASSERT_NO_THROW(s = load_scene_from_string(fine, "fine.toml"));
@@ -379,6 +348,10 @@ TEST(HostileInput, LatticeBoundMatchesInsertion) {
   const Scene s = load_scene_from_string(kBase, "hostile.toml", {"insert[0].fill=\"lattice\"", "insert[0].count=" + most});
   const ParticleStore p = insert_particles(s);
   EXPECT_EQ(static_cast<std::int64_t>(p.size()), std::stoll(most));
+  EXPECT_THROW((void)load_scene_from_string(kBase, "hostile.toml",
+                                            {"insert[0].fill=\"lattice\"",
+                                             "insert[0].count=" + std::to_string(std::stoll(most) + 1)}),
+               SceneError);
 }
 
 // ---- memory ----------------------------------------------------------------------------------------
@@ -477,6 +450,11 @@ TEST(HostileInput, GasGridAndKeysOutOfRange) {
       {"alpha_u 0", slug, {"gas.alpha_u=0"}, {"gas.alpha_u = 0", "(0, 1]"}},
       {"alpha_p 1.5", slug, {"gas.alpha_p=1.5"}, {"gas.alpha_p = 1.5", "(0, 1]"}},
       {"gas with a bounded x", slug, {"domain.periodic=[false, true, false]"}, {"gas.enabled = true", "domain.periodic"}},
+      // reach (0.02 + 0.004) / 2 m over 4 mm cells: 9 cells along x, above the
+      // porosity's per-axis scratch of 8 (was accepted, then aborted the run)
+      {"measuring sphere over too many cells", slug,
+       {"domain.length=[1.8, 0.05, 0.05]", "gas.cells=[450, 1, 7]", "gas.measuring_diameter=0.02"},
+       {"gas.measuring_diameter = 0.02", "spans more than 8 gas cells", "along x", "allowed up to 0.016 m"}},
       {"gas in a domain off the origin", slug,
        {"domain.lo=[0.1, 0.0, 0.0]", "insert[1].min=[0.1, 0.0, 0.0]"},  // the layer block starts at x = 0: move it in
        {"domain.lo[0] = 0.1", "start at 0"}},
@@ -562,7 +540,9 @@ TEST(HostileInput, CommandExitsOneAndNamesTheFile) {
       if (c.args.find("insert[x]") == std::string::npos) {  // --set syntax errors name the key, not the file
         EXPECT_NE(r.err.find(scene.string()), std::string::npos) << r.err;
       }
-      EXPECT_FALSE(fs::exists(out)) << "run created its output before refusing the scene";
+      if (std::string(cmd) == "run") {  // check is given no output directory
+        EXPECT_FALSE(fs::exists(out)) << "run created its output before refusing the scene";
+      }
     }
   }
 }

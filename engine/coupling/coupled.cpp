@@ -127,13 +127,7 @@ void CoupledSystem::particle_forces() {
         int idx[3];
         const std::size_t c = g.cell_of(pos, idx);
         double d[3];  // Δr = x_p − x_c, minimum image on periodic axes
-        for (int a = 0; a < 3; ++a) {
-          d[a] = pos[a] - g.centre(a, idx[a]);
-          if (g.periodic[a]) {
-            const double len = g.n[a] * g.h[a];
-            d[a] -= len * std::round(d[a] / len);
-          }
-        }
+        for (int a = 0; a < 3; ++a) d[a] = g.min_image(a, pos[a] - g.centre(a, idx[a]));
         const Vec3d dr{d[0], d[1], d[2]};
         const double ux = s.u[c] + dot(grad_u_[c], dr);
         const double uy = has_v ? s.v[c] + dot(grad_v_[c], dr) : 0.0;

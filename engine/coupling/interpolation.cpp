@@ -61,13 +61,7 @@ double interpolate(const CellLattice& g, const LsqGradient& grad, InterpolationM
   if (model == InterpolationModel::nearest_cell) return phi[c];
   const double p[3] = {pos.x, pos.y, pos.z};
   double d[3];
-  for (int a = 0; a < 3; ++a) {
-    d[a] = p[a] - g.centre(a, idx[a]);
-    if (g.periodic[a]) {
-      const double len = g.n[a] * g.h[a];
-      d[a] -= len * std::round(d[a] / len);
-    }
-  }
+  for (int a = 0; a < 3; ++a) d[a] = g.min_image(a, p[a] - g.centre(a, idx[a]));
   return phi[c] + dot(grad.gradient(phi, c), Vec3d{d[0], d[1], d[2]});
 }
 

@@ -40,13 +40,6 @@ double measuring_volume(const CellLattice& g, int i, int j, int k, double radius
   return v;
 }
 
-// Positions are wrapped at every neighbour build and drift less than skin/2
-// between builds, so |d| < 1.5 L and one compare-and-shift is the minimum image.
-double min_image(const CellLattice& g, int a, double d) {
-  if (!g.periodic[a]) return d;
-  const double len = g.n[a] * g.h[a];
-  return d > 0.5 * len ? d - len : (d < -0.5 * len ? d + len : d);
-}
 
 }  // namespace
 
@@ -96,11 +89,11 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     // meets) the lens formula — no integer division, no recomputed centres.
     double r_max = 0;
     for (std::size_t q = 0; q < n; ++q) r_max = std::max(r_max, p.radius[q]);
-    constexpr int kAxisMax = 8;  // cells per axis a reach can span; checked below
+    constexpr int kAxisMax = kMaxReachSpan;
     int span[3];
     for (int a = 0; a < 3; ++a) {
-      span[a] = std::min(g.n[a], static_cast<int>(std::ceil(2.0 * (rm + r_max) / g.h[a])) + 3);
-      if (span[a] > kAxisMax)
+      span[a] = reach_span(rm + r_max, g.h[a], g.n[a]);
+      if (span[a] > kAxisMax)  // the scene loader refuses such grids; a direct caller gets this
         throw std::invalid_argument("porosity: the measuring sphere spans more than 8 gas cells along an axis");
     }
     const std::size_t slots = static_cast<std::size_t>(span[0]) * span[1] * span[2];
@@ -127,7 +120,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
           count[a] = std::max(0, hi - lo + 1);  // ≤ 2 reach / h + 3 ≤ span[a]
           for (int m = 0; m < count[a]; ++m) {
             const int c = g.periodic[a] ? g.wrap(a, lo + m) : lo + m;
-            const double d = min_image(g, a, g.centre(a, c) - pos[a]);
+            const double d = g.min_image(a, g.centre(a, c) - pos[a]);
             cells[a][m] = c;
             dist2[a][m] = d * d;
           }

@@ -46,6 +46,14 @@ struct CellLattice {
     if (i < 0 || i >= n[axis]) i = ((i % n[axis]) + n[axis]) % n[axis];
     return i;
   }
+  // Minimum image of a separation along a periodic axis (d itself otherwise).
+  // Positions are wrapped at every neighbour build and drift less than skin/2
+  // between builds, so |d| < 1.5 L and one compare-and-shift suffices.
+  double min_image(int axis, double d) const {
+    if (!periodic[axis]) return d;
+    const double len = n[axis] * h[axis];
+    return d > 0.5 * len ? d - len : (d < -0.5 * len ? d + len : d);
+  }
   // The cell holding a point: wrapped on periodic axes, clamped on bounded ones.
   std::size_t cell_of(const double pos[3], int idx[3]) const {
     for (int a = 0; a < 3; ++a) {
@@ -57,6 +65,14 @@ struct CellLattice {
 };
 
 enum class PorosityModel { spherical_cell, centroid };
+
+// Cells along one axis that a particle's reach (measuring radius + particle
+// radius) can span: the size of compute_porosity's per-axis scratch, at most
+// kMaxReachSpan (the scene loader refuses more).
+constexpr int kMaxReachSpan = 8;
+inline int reach_span(double reach, double cell_size, int cells) {
+  return std::min(cells, static_cast<int>(std::ceil(2.0 * reach / cell_size)) + 3);
+}
 
 // Exact volume of the intersection of two spheres (radii ra, rb, centres d apart).
 double sphere_intersection_volume(double ra, double rb, double d);
