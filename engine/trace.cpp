@@ -52,11 +52,9 @@ PhaseTrace::Step::Step(PhaseTrace* trace, std::int64_t step, Kind kind) {
   if (trace->first_step_ < 0) trace->first_step_ = step;
   if (step - trace->first_step_ > trace->max_steps_) return;
   trace_ = trace;
-  step_ = step;
   kind_ = kind;
   begin_ = std::chrono::steady_clock::now();
   trace->current_step_ = step;
-  trace->step_begin_ = begin_;
   trace->coupling_cursor_ns_ = trace->ns(begin_);
   active_phase_trace = trace;
 }

@@ -58,7 +58,6 @@ class PhaseTrace {
 
    private:
     PhaseTrace* trace_ = nullptr;  // null when not recording
-    std::int64_t step_ = 0;
     Kind kind_ = Kind::step;
     time_point begin_;
   };
@@ -91,7 +90,6 @@ class PhaseTrace {
   std::size_t dropped_ = 0;
   std::int64_t first_step_ = -1;  // set by the first Step
   std::int64_t current_step_ = 0;
-  time_point step_begin_;
   std::int64_t coupling_cursor_ns_ = 0;  // where the next coupling event starts
   double coupling_last_[3] = {0, 0, 0};
 };
