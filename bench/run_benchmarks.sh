@@ -47,7 +47,11 @@ med = {b["run_name"]: b for b in merged["benchmarks"] if b.get("aggregate_name")
 cv = {b["run_name"]: b for b in merged["benchmarks"] if b.get("aggregate_name") == "cv"}
 def fmt(v, spec):
     return "" if v is None else format(v, spec)
-lines = ["| benchmark | median time (µs) | cv | ns / particle(-step) | rate |", "|---|---|---|---|---|"]
+# Benchmarks registered with UseRealTime() carry a /real_time suffix; the others
+# (the kernel sweep) are timed in CPU time.
+def time_key(run):
+    return "real_time" if run.endswith("/real_time") else "cpu_time"
+lines = ["| benchmark | median time (µs; real, or CPU for the sweep) | cv | ns / particle(-step) | rate |", "|---|---|---|---|---|"]
 for run, b in med.items():
     ns = b.get("ns_per_particle_step", b.get("ns_per_particle"))
     rate = ""
@@ -60,13 +64,16 @@ for run, b in med.items():
             break
     if "cells_per_s" in b:
         rate += f", {b['cells_per_s']:.3g} cells/s"
-    c = cv.get(run, {}).get("real_time")
-    lines.append(f"| {run} | {b['real_time']:.1f} | {fmt(c and 100 * c, '.1f')}{'%' if c else ''} | {fmt(ns, '.1f')} | {rate} |")
+    key = time_key(run)
+    c = cv.get(run, {}).get(key)
+    lines.append(f"| {run} | {b[key]:.1f} | {fmt(c and 100 * c, '.1f')}{'%' if c else ''} | {fmt(ns, '.1f')} | {rate} |")
 
 def ratio(num, den, what):
     if num in med and den in med:
-        r = med[num]["real_time"] / med[den]["real_time"]
+        r = med[num][time_key(num)] / med[den][time_key(den)]
         lines.append(f"| ratio: {what} | {r:.2f}× | | | |")
+    else:
+        lines.append(f"| ratio: {what} | missing ({num if num not in med else den} not run) | | | |")
 for t in ("1", "2"):
     ratio(f"BM_CoupledStep_Slug/{t}/real_time", f"BM_DemStep_Slug/{t}/real_time", f"coupled / DEM-only step, {t} thread(s) (target ≤ 2)")
 for s in ("0", "1"):
@@ -75,7 +82,7 @@ for s in ("0", "1"):
 for n in ("1000", "10000", "100000", "1000000"):
     for p in ("dilute", "dense"):
         for arch in ("Avx512", "Avx2"):
-            ratio(f"BM_Sweep_PairScalar/{n}/{p}/real_time", f"BM_Sweep_PairSimd{arch}/{n}/{p}/real_time",
+            ratio(f"BM_Sweep_PairScalar/{n}/{p}", f"BM_Sweep_PairSimd{arch}/{n}/{p}",
                   f"pair kernel scalar / SIMD {arch}, {n} {p} (target ≥ 3)")
 table = "\n".join(lines) + "\n"
 base = out[:-5] if out.endswith(".json") else out
