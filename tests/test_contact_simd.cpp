@@ -20,6 +20,7 @@
 #include "engine/contact_model.hpp"
 #include "kernels/contact_forces.hpp"
 #include "kernels/contact_forces_simd.hpp"
+#include "simd_test_archs.hpp"
 #include "test_support.hpp"
 
 namespace slugflow {
@@ -264,13 +265,7 @@ ContactParams paper_params() { return derive_contact_params(Material{}, 2.5e-6);
 template <class Arch>
 class ContactSimd : public ::testing::Test {};
 
-#if XSIMD_WITH_AVX512F && XSIMD_WITH_AVX2
-using Archs = ::testing::Types<xsimd::avx512f, xsimd::avx2>;
-#elif XSIMD_WITH_AVX2
-using Archs = ::testing::Types<xsimd::avx2>;
-#else
-using Archs = ::testing::Types<xsimd::default_arch>;
-#endif
+using Archs = test::BuiltArchs;
 TYPED_TEST_SUITE(ContactSimd, Archs);
 
 template <class Arch, class Tangential, class Rolling>

@@ -17,6 +17,7 @@
 #include "engine/insertion.hpp"
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
+#include "simd_test_archs.hpp"
 #include "test_support.hpp"
 
 namespace slugflow {
@@ -58,10 +59,10 @@ void check_against_scalar() {
 
 TEST(DragSimd, MatchesScalarLaneByLane) {
 #if XSIMD_WITH_AVX512F
-  if (xsimd::available_architectures().avx512f) check_against_scalar<xsimd::avx512f>();
+  if (test::cpu_runs<xsimd::avx512f>()) check_against_scalar<xsimd::avx512f>();
 #endif
 #if XSIMD_WITH_AVX2
-  if (xsimd::available_architectures().avx2) check_against_scalar<xsimd::avx2>();
+  if (test::cpu_runs<xsimd::avx2>()) check_against_scalar<xsimd::avx2>();
 #endif
   check_against_scalar<DragArch>();
 }

@@ -35,6 +35,7 @@
 #include "kernels/integrate_simd.hpp"
 #include "kernels/neighbor_simd.hpp"
 #include "kernels/walls_simd.hpp"
+#include "simd_test_archs.hpp"
 #include "test_support.hpp"
 
 namespace slugflow {
@@ -44,25 +45,11 @@ template <class Arch>
 class KernelsSimd : public ::testing::Test {
  protected:
   void SetUp() override {
-    const auto cpu = xsimd::available_architectures();
-    bool ok = true;
-#if XSIMD_WITH_AVX512F
-    if constexpr (std::is_same_v<Arch, xsimd::avx512f>) ok = cpu.avx512f;
-#endif
-#if XSIMD_WITH_AVX2
-    if constexpr (std::is_same_v<Arch, xsimd::avx2>) ok = cpu.avx2;
-#endif
-    if (!ok) GTEST_SKIP() << Arch::name() << " is not available on this CPU";
+    if (!test::cpu_runs<Arch>()) GTEST_SKIP() << Arch::name() << " is not available on this CPU";
   }
 };
 
-#if XSIMD_WITH_AVX512F && XSIMD_WITH_AVX2
-using Archs = ::testing::Types<xsimd::avx512f, xsimd::avx2>;
-#elif XSIMD_WITH_AVX2
-using Archs = ::testing::Types<xsimd::avx2>;
-#else
-using Archs = ::testing::Types<xsimd::default_arch>;
-#endif
+using Archs = test::BuiltArchs;
 TYPED_TEST_SUITE(KernelsSimd, Archs);
 
 bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
@@ -351,16 +338,6 @@ TYPED_TEST(KernelsSimd, NeighborCandidatesIdentical) {
 }
 
 // ---- neighbour build: scalar vs SIMD vs O(N²) ----------------------------------------
-ParticleStore channel_particles(std::size_t n, const Box& box, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  ParticleStore p;
-  for (std::size_t i = 0; i < n; ++i)
-    p.add(box.lo[0] + u(rng) * box.len[0], box.lo[1] + u(rng) * box.len[1], box.lo[2] + u(rng) * box.len[2],
-          0.0015 + 0.001 * u(rng), 922.0);
-  return p;
-}
-
 // Three builds with the particles moved (and wrapped) between them, for the
 // re-sort intervals 0 (never: the gather path), 1 (always: contiguous) and 2
 // (both): the SIMD list equals the scalar list entry for entry, and both equal
@@ -372,7 +349,7 @@ TEST(NeighborBuildSimd, IdenticalToScalarAndBruteForce) {
   const double skin = 0.002;
   for (int sort_interval : {0, 1, 2}) {
     SCOPED_TRACE(::testing::Message() << "sort_interval " << sort_interval);
-    ParticleStore ps = channel_particles(3000, box, 41), pv = ps;
+    ParticleStore ps = test::random_particles(3000, box, 41), pv = ps;
     NeighborBuilder scalar(box, 0.0025, skin, sort_interval), simd(box, 0.0025, skin, sort_interval);
     simd.set_simd(true);
     NeighborList ls, lv;

@@ -44,15 +44,7 @@ TEST(CellGrid, StencilVisitsEachCellOnceWithTwoPeriodicCells) {
   }
 }
 
-ParticleStore random_particles(std::size_t n, const Box& box, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  ParticleStore p;
-  for (std::size_t i = 0; i < n; ++i)
-    p.add(box.lo[0] + u(rng) * box.len[0], box.lo[1] + u(rng) * box.len[1], box.lo[2] + u(rng) * box.len[2],
-          0.0015 + 0.001 * u(rng), 922.0);
-  return p;
-}
+using test::random_particles;
 
 // Every pair within r_i + r_j + skin (minimum image) is listed, and no other:
 // compared with an O(N²) search, with and without the Morton re-sort.

@@ -16,48 +16,14 @@
 #include "engine/contact_model.hpp"
 #include "engine/insertion.hpp"
 #include "engine/scene.hpp"
+#include "mini_scene.hpp"
 
 namespace slugflow {
 namespace {
 
-// A small scene of the paper's particles: a 4 x 2 x 4 cm box, periodic in x and
-// y (2 cm = 5 d thick, so the default cutoff d + skin = 6 mm is below half of
-// it), one floor wall. Tests edit it line by line with `edit`.
-const std::string kMini = R"([scene]
-name = "mini"
-[domain]
-lo = [0.0, 0.0, 0.0]
-length = [0.04, 0.02, 0.04]
-periodic = [true, true, false]
-[[walls]]
-axis = "z"
-position = 0.0
-normal = 1
-[material]
-diameter = 0.004
-density = 922.0
-youngs_modulus = 1.0e7
-poisson_ratio = 0.33
-sliding_friction = 0.3
-damping = 0.1
-[[insert]]
-region = "layer"
-height = 0.04
-count = 50
-[time]
-dt = 2.5e-6
-end = 0.01
-)";
-
-// Replaces the one line of `text` equal to `line` by `with` ("" deletes it).
+const std::string& kMini = test::mini_scene;
 std::string edit(const std::string& text, const std::string& line, const std::string& with) {
-  const std::string needle = line + "\n";
-  const auto at = text.find(needle);
-  if (at == std::string::npos || text.find(needle, at + 1) != std::string::npos) {
-    ADD_FAILURE() << "edit: line '" << line << "' not found exactly once";
-    return text;
-  }
-  return text.substr(0, at) + (with.empty() ? "" : with + "\n") + text.substr(at + needle.size());
+  return test::edit_line(text, line, with);
 }
 
 // 17 significant digits: a double printed so that it reads back exactly.

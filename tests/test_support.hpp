@@ -1,11 +1,14 @@
 #pragma once
 // Small scenes for tests: the paper's particles (SPEC §1) in a box that the test
 // shapes with --set-style overrides and extra TOML (walls).
+#include <cstdint>
+#include <random>
 #include <string>
 #include <vector>
 
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
+#include "kernels/box.hpp"
 
 namespace slugflow::test {
 
@@ -36,6 +39,18 @@ end = 0.01
     damping_given |= o.rfind("material.damping=", 0) == 0 || o.rfind("material.restitution=", 0) == 0;
   if (!damping_given) all.insert(all.begin(), "material.damping=0.1");
   return load_scene_from_string(text, "<test scene>", all);
+}
+
+// n particles of radius 1.5–2.5 mm at uniform random positions in the box
+// (overlaps allowed: for neighbour-search tests), density 922 kg/m³.
+inline ParticleStore random_particles(std::size_t n, const Box& box, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  ParticleStore p;
+  for (std::size_t i = 0; i < n; ++i)
+    p.add(box.lo[0] + u(rng) * box.len[0], box.lo[1] + u(rng) * box.len[1], box.lo[2] + u(rng) * box.len[2],
+          0.0015 + 0.001 * u(rng), 922.0);
+  return p;
 }
 
 // builtin:slug cut to a 0.2 m period (20 x 1 x 7 gas cells of 0.01 m): the

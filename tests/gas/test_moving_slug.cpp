@@ -24,16 +24,11 @@
 #include <vector>
 
 #include "engine/gas/gas_solver.hpp"
+#include "gas_test_util.hpp"
 
 using namespace slugflow::gas;
 
 namespace {
-
-std::string sci(double v) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.4e", v);
-  return b;
-}
 
 constexpr double kRho = 1.205, kMu = 1.0e-5;  // SPEC §1 table
 constexpr double kLa = 1.8, kLth = 0.013, kH = 0.05;
