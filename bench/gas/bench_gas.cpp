@@ -17,11 +17,13 @@
 // 7-array streaming kernel of the same size, to tell memory- from latency-bound.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <stdexcept>
 #include <vector>
 
+#include "engine/gas/gas_solver.hpp"
 #include "engine/gas/reference_solvers.hpp"
 #include "engine/gas/sip.hpp"
 
@@ -181,6 +183,94 @@ void BM_Stream(benchmark::State& st) {
   st.counters["GB_s"] = benchmark::Counter(8.0 * 8.0 * static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// One SIMPLE time step of the slug scene's gas (what the coupled step calls
+// every DEM step at the paper's settings): the paper grid 180×1×7, periodic x,
+// walls in z, the paper's gas and superficial velocity 2.09 m/s, Δt = 2.5e-6 s,
+// gas.tolerance 1e-6 and gas.pressure_tolerance 1e-3 as scenes/slug.toml. The
+// particles are a slug of ε = 0.445 over x ∈ [0.5, 1.15] (cell-averaged) on a settled layer (ε = 0.45 in the bottom cell), moving at 1.76 m/s
+// (the base case's slug velocity): ε changes every step as in the coupled run.
+// Their drag on the gas is a volumetric force 8e3 (1 − ε)/0.555 N/m³ along x,
+// the size of the base case's slug pressure gradient. 400 steps of warm-up
+// from the uniform flow, then 20 timed steps per iteration from that state;
+// counters: SIMPLE and linear iterations per step, µs per step, ns per cell
+// and SIMPLE iteration.
+void BM_SimpleStep(benchmark::State& st) {
+  const Grid g{180, 1, 7, 1.8, 0.013, 0.05};
+  GasParams prm;
+  prm.mass_flow = prm.rho * 2.09 * g.ly * g.lz;
+  prm.tolerance = 1e-6;
+  prm.pressure_solve.rel_tol = 1e-3;
+  prm.velocity_scale = 2.09;
+  GasSolver gas(g, Boundaries::periodic_channel(), prm);
+  const std::size_t n = g.cells();
+  const double dt = 2.5e-6, slug_velocity = 1.76;
+  std::vector<double> eps(n), fx(n);
+  double t = 0.0;
+  auto particles_at = [&](double time) {
+    for (int k = 0; k < g.nz; ++k)
+      for (int i = 0; i < g.nx; ++i) {
+        // the fraction of the cell the slug covers: Σ ε stays constant, as the
+        // coupling's porosity-drift correction holds it (engine/coupling/coupled.cpp)
+        const double lo = std::fmod(g.xc(i) - 0.5 * g.dx() - slug_velocity * time + 10 * g.lx, g.lx);
+        double inside = 0.0;
+        for (double shift : {-g.lx, 0.0, g.lx})
+          inside += std::max(0.0, std::min(lo + g.dx(), 1.15 + shift) - std::max(lo, 0.5 + shift)) / g.dx();
+        const double solid = k == 0 ? 0.55 : inside * 0.555;
+        const std::size_t c = g.index(i, 0, k);
+        eps[c] = 1.0 - solid;
+        fx[c] = 8e3 * solid / 0.555;
+      }
+  };
+  particles_at(0.0);
+  GasState& s = gas.state();
+  for (std::size_t c = 0; c < n; ++c) {
+    s.eps[c] = s.eps_old[c] = eps[c];
+    s.u[c] = s.u_old[c] = 2.09 / eps[c];
+  }
+  gas.reset_fluxes();
+  const ForceField F{fx, {}, {}, {}};
+  SimpleStats last;
+  auto one_step = [&] {
+    t += dt;
+    particles_at(t);
+    last = gas.step(dt, eps, F);
+    if (!last.converged)
+      throw std::runtime_error("BM_SimpleStep: SIMPLE did not converge: mass residual " +
+                               std::to_string(last.mass_residual) + ", momentum " + std::to_string(last.momentum_residual));
+  };
+  for (int w = 0; w < 400; ++w) one_step();
+  // Every repetition restarts from this state: SIMPLE's iteration count drifts
+  // upward on this synthetic slug over thousands of steps (9 at step 400, 21 at
+  // step 3500; the coupled slug run takes 4–7), so a fixed window of steps
+  // keeps the timed work the same whatever the iteration count of the run.
+  const GasSolver warm = gas;
+  const double t_warm = t;
+  constexpr int kSteps = 20;
+  double simple = 0, mlin = 0, plin = 0, steps = 0;
+  for (auto _ : st) {
+    st.PauseTiming();
+    gas = warm;
+    t = t_warm;
+    st.ResumeTiming();
+    for (int r = 0; r < kSteps; ++r) {
+      one_step();
+      simple += last.iterations;
+      mlin += last.momentum_linear_iterations;
+      plin += last.pressure_linear_iterations;
+      ++steps;
+    }
+  }
+  st.counters["simple_iters"] = simple / steps;
+  st.counters["momentum_lin"] = mlin / steps;
+  st.counters["pressure_lin"] = plin / steps;
+  st.counters["pressure_drop"] = last.pressure_drop;
+  st.counters["us_step"] = benchmark::Counter(1e-6 * kSteps, benchmark::Counter::kIsIterationInvariantRate |
+                                                                  benchmark::Counter::kInvert);
+  st.counters["ns_cell_simple_iter"] =
+      benchmark::Counter(1e-9 * static_cast<double>(n) * simple / st.iterations(),
+                         benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+
 }  // namespace
 
 // range(0): 0 = paper grid 180×1×7, 1 = 128×32×32.
@@ -190,6 +280,7 @@ BENCHMARK(BM_Adi)->Args({0, 1})->Args({1, 1})->Args({0, 0})->Unit(benchmark::kMi
 BENCHMARK(BM_BiCGSTAB)->Args({0})->Args({1})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_SipFactorize)->Args({0})->Args({1})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_SipSweep)->Args({0, 1})->Args({0, 0})->Args({1, 1})->Args({1, 0})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_SimpleStep)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Stream)->Args({0})->Args({1})->Unit(benchmark::kMicrosecond);
 
 BENCHMARK_MAIN();

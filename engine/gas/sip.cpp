@@ -6,6 +6,56 @@
 
 namespace slugflow::gas {
 
+namespace {
+
+// Skewed line groups (a wavefront over x-lines). Cell i of x-line L depends,
+// in both the factorisation and the forward sweep, only on cell i − 1 of the
+// same line and on cell i of earlier lines (S: line L − 1, B: line L − ny).
+// So a group of G consecutive lines can advance together if line L0 + g runs
+// g cells behind line L0: at step t, line g visits i = t − g. The G cells of
+// one step are independent, which gives the core G dependency chains to
+// overlap instead of one (each cell's chain is a few dependent flops, or a
+// division in the factorisation). Every cell still computes the same
+// expression from the same inputs, so results are bitwise those of the
+// natural order. Lines stay contiguous streams.
+constexpr std::size_t kLineGroup = 8;
+
+// visit(line, i) for every cell, each after its W, S and B neighbours.
+template <class Visit>
+inline void skewed_forward(std::size_t nx, std::size_t lines, Visit&& visit) {
+  for (std::size_t L0 = 0; L0 < lines; L0 += kLineGroup) {
+    const std::size_t gl = std::min(kLineGroup, lines - L0);
+    for (std::size_t t = 0; t < nx + gl - 1; ++t) {
+      if (t >= gl - 1 && t < nx) {  // all lines of the group active
+        for (std::size_t g = 0; g < gl; ++g) visit(L0 + g, t - g);
+      } else {
+        for (std::size_t g = 0; g < gl; ++g)
+          if (t >= g && t - g < nx) visit(L0 + g, t - g);
+      }
+    }
+  }
+}
+
+// visit(line, i) for every cell, each after its E, N and T neighbours: groups
+// from the last line down, line Ltop − g running g cells behind.
+template <class Visit>
+inline void skewed_backward(std::size_t nx, std::size_t lines, Visit&& visit) {
+  for (std::size_t done = 0; done < lines; done += kLineGroup) {
+    const std::size_t gl = std::min(kLineGroup, lines - done);
+    const std::size_t top = lines - 1 - done;  // highest line of the group
+    for (std::size_t t = 0; t < nx + gl - 1; ++t) {
+      if (t >= gl - 1 && t < nx) {
+        for (std::size_t g = 0; g < gl; ++g) visit(top - g, nx - 1 - (t - g));
+      } else {
+        for (std::size_t g = 0; g < gl; ++g)
+          if (t >= g && t - g < nx) visit(top - g, nx - 1 - (t - g));
+      }
+    }
+  }
+}
+
+}  // namespace
+
 // Factorisation, written with Ferziger & Perić's signed coefficients
 // (A_nb = −a_nb, so A_P φ_P + Σ A_nb φ_nb = b). For cell P with lower
 // neighbours W (i−1), S (j−1), B (k−1):
@@ -21,57 +71,62 @@ namespace slugflow::gas {
 // A neighbour outside the domain has no factors; factors that would point
 // outside the domain are set to zero, which is SIP applied to the matrix of the
 // interior unknowns alone. The periodic wrap couplings are left out here.
+// The cells are visited in skewed line groups (see skewed_forward): the
+// natural order is one chain of ~4 dependent flops and a division per cell.
 template <bool HasY>
 void SipSolver::factorize_impl() {
   const StencilMatrix& A = *A_;
   const Grid& g = A.grid;
   const double al = opt_.alpha;
+  const std::size_t nx = static_cast<std::size_t>(g.nx), ny = static_cast<std::size_t>(g.ny);
+  const std::size_t nz = static_cast<std::size_t>(g.nz);
   const std::size_t sy = g.stride(1), sz = g.stride(2);
-  for (int k = 0; k < g.nz; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nx; ++i) {
-        const std::size_t c = g.index(i, j, k);
-        double ueW = 0, unW = 0, utW = 0, ueS = 0, unS = 0, utS = 0, ueB = 0, unB = 0, utB = 0;
-        double AW = 0, AS = 0, AB = 0;
-        if (i > 0) {
-          ueW = ue_[c - 1];
-          utW = ut_[c - 1];
-          if constexpr (HasY) unW = un_[c - 1];
-          AW = -A.aW[c];
-        }
-        if constexpr (HasY) {
-          if (j > 0) {
-            ueS = ue_[c - sy];
-            unS = un_[c - sy];
-            utS = ut_[c - sy];
-            AS = -A.aS[c];
-          }
-        }
-        if (k > 0) {
-          ueB = ue_[c - sz];
-          utB = ut_[c - sz];
-          if constexpr (HasY) unB = un_[c - sz];
-          AB = -A.aB[c];
-        }
-        const double LB = AB / (1.0 + al * (ueB + unB));
-        const double LS = AS / (1.0 + al * (ueS + utS));
-        const double LW = AW / (1.0 + al * (unW + utW));
-        const double P1 = al * (LB * ueB + LS * ueS);
-        const double P2 = al * (LB * unB + LW * unW);
-        const double P3 = al * (LS * utS + LW * utW);
-        const double D = A.aP[c] + P1 + P2 + P3 - (LB * utB + LS * unS + LW * ueW);
-        if (!(std::abs(D) > 0.0)) throw std::runtime_error("SipSolver::factorize: zero pivot");
-        const double bp = 1.0 / D;
-        lw_[c] = LW;
-        lb_[c] = LB;
-        bp_[c] = bp;
-        ue_[c] = (i < g.nx - 1) ? (-A.aE[c] - P1) * bp : 0.0;
-        ut_[c] = (k < g.nz - 1) ? (-A.aT[c] - P3) * bp : 0.0;
-        if constexpr (HasY) {
-          ls_[c] = LS;
-          un_[c] = (j < g.ny - 1) ? (-A.aN[c] - P2) * bp : 0.0;
-        }
+  bool zero_pivot = false;
+  skewed_forward(nx, ny * nz, [&](std::size_t line, std::size_t i) {
+    const std::size_t c = line * nx + i;
+    const std::size_t j = HasY ? line % ny : 0, k = HasY ? line / ny : line;
+    double ueW = 0, unW = 0, utW = 0, ueS = 0, unS = 0, utS = 0, ueB = 0, unB = 0, utB = 0;
+    double AW = 0, AS = 0, AB = 0;
+    if (i > 0) {
+      ueW = ue_[c - 1];
+      utW = ut_[c - 1];
+      if constexpr (HasY) unW = un_[c - 1];
+      AW = -A.aW[c];
+    }
+    if constexpr (HasY) {
+      if (j > 0) {
+        ueS = ue_[c - sy];
+        unS = un_[c - sy];
+        utS = ut_[c - sy];
+        AS = -A.aS[c];
       }
+    }
+    if (k > 0) {
+      ueB = ue_[c - sz];
+      utB = ut_[c - sz];
+      if constexpr (HasY) unB = un_[c - sz];
+      AB = -A.aB[c];
+    }
+    const double LB = AB / (1.0 + al * (ueB + unB));
+    const double LS = AS / (1.0 + al * (ueS + utS));
+    const double LW = AW / (1.0 + al * (unW + utW));
+    const double P1 = al * (LB * ueB + LS * ueS);
+    const double P2 = al * (LB * unB + LW * unW);
+    const double P3 = al * (LS * utS + LW * utW);
+    const double D = A.aP[c] + P1 + P2 + P3 - (LB * utB + LS * unS + LW * ueW);
+    zero_pivot |= !(std::abs(D) > 0.0);
+    const double bp = 1.0 / D;
+    lw_[c] = LW;
+    lb_[c] = LB;
+    bp_[c] = bp;
+    ue_[c] = (i < nx - 1) ? (-A.aE[c] - P1) * bp : 0.0;
+    ut_[c] = (k < nz - 1) ? (-A.aT[c] - P3) * bp : 0.0;
+    if constexpr (HasY) {
+      ls_[c] = LS;
+      un_[c] = (j < ny - 1) ? (-A.aN[c] - P2) * bp : 0.0;
+    }
+  });
+  if (zero_pivot) throw std::runtime_error("SipSolver::factorize: zero pivot");
 }
 
 void SipSolver::factorize(const StencilMatrix& A) {
@@ -80,11 +135,12 @@ void SipSolver::factorize(const StencilMatrix& A) {
   n_ = A.size();
   pad_ = g.stride(2);  // ≥ any backward/forward neighbour offset
   const bool hy = g.has_y();
-  for (auto* v : {&lw_, &lb_, &ue_, &ut_, &bp_}) v->assign(n_, 0.0);
-  ls_.assign(hy ? n_ : 0, 0.0);
-  un_.assign(hy ? n_ : 0, 0.0);
-  work_.assign(n_ + 2 * pad_, 0.0);
-  r_.assign(n_, 0.0);
+  // factorize_impl writes every factor of every cell and solve() every entry
+  // of r_, so only a new size needs storage (and the zero pads of work_).
+  for (auto* v : {&lw_, &lb_, &ue_, &ut_, &bp_, &r_}) v->resize(n_);
+  ls_.resize(hy ? n_ : 0);
+  un_.resize(hy ? n_ : 0);
+  if (work_.size() != n_ + 2 * pad_) work_.assign(n_ + 2 * pad_, 0.0);
   if (hy)
     factorize_impl<true>();
   else
@@ -115,17 +171,10 @@ void SipSolver::factorize(const StencilMatrix& A) {
 // not bandwidth-bound: R_P needs R_W of the previous cell, a chain of
 // ~3 dependent floating-point operations (≈ 12 cycles) per cell.
 //
-// Skewed line groups (a wavefront over x-lines): R on line L at x-index i
-// depends only on earlier lines at the same i (S: line L−1, B: line L−ny) and
-// on the same line at i−1. So a group of G consecutive x-lines can advance
-// together if line L0+g runs g cells behind line L0: at step t, line g works on
-// i = t − g. The G cells of one step are independent, which gives the core G
-// chains to overlap. Every cell still computes exactly the same expression from
-// the same inputs, so the result is bitwise that of the natural-order sweep.
-// Lines stay contiguous streams; G = 8 keeps 8 × 6 (2D) or 8 × 8 (3D) streams.
+// So the cells are visited in skewed line groups (skewed_forward/backward
+// above); a group of 8 lines keeps 8 × 6 (2D) or 8 × 8 (3D) streams.
 template <bool HasY>
 void SipSolver::sweep_impl(double* R) {
-  constexpr std::size_t G = 8;
   const std::size_t n = n_;
   const std::size_t nx = static_cast<std::size_t>(A_->grid.nx);
   const std::size_t nl = n / nx;
@@ -152,31 +201,8 @@ void SipSolver::sweep_impl(double* R) {
     for (std::size_t c = n; c-- > 0;) bwd(c);
     return;
   }
-  for (std::size_t L0 = 0; L0 < nl; L0 += G) {
-    const std::size_t gl = std::min(G, nl - L0);
-    const std::size_t base = L0 * nx;
-    for (std::size_t t = 0; t < nx + gl - 1; ++t) {
-      if (t >= gl - 1 && t < nx) {  // all lines of the group active
-        for (std::size_t g = 0; g < gl; ++g) fwd(base + g * nx + (t - g));
-      } else {
-        for (std::size_t g = 0; g < gl; ++g)
-          if (t >= g && t - g < nx) fwd(base + g * nx + (t - g));
-      }
-    }
-  }
-  // Backward: groups from the last line down; line Ltop − g runs g cells behind.
-  for (std::size_t done = 0; done < nl; done += G) {
-    const std::size_t gl = std::min(G, nl - done);
-    const std::size_t top = nl - 1 - done;  // highest line of the group
-    for (std::size_t t = 0; t < nx + gl - 1; ++t) {
-      if (t >= gl - 1 && t < nx) {
-        for (std::size_t g = 0; g < gl; ++g) bwd((top - g) * nx + (nx - 1 - (t - g)));
-      } else {
-        for (std::size_t g = 0; g < gl; ++g)
-          if (t >= g && t - g < nx) bwd((top - g) * nx + (nx - 1 - (t - g)));
-      }
-    }
-  }
+  skewed_forward(nx, nl, [&](std::size_t line, std::size_t i) { fwd(line * nx + i); });
+  skewed_backward(nx, nl, [&](std::size_t line, std::size_t i) { bwd(line * nx + i); });
 }
 
 void SipSolver::apply_preconditioner(std::span<double> r) {
