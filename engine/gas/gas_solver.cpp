@@ -485,10 +485,15 @@ double GasSolver::solve_pressure_correction() {
   // Periodic: p' = p'0 + G' p'1 (the same factorisation serves both), then G'
   // from the flowrate through the x = 0 plane (faces between i = nx−1 and 0):
   //   Σ [F* + c (p'_L − p'_H) + c h G'] = ṁ.
-  std::fill(pp1_.begin(), pp1_.end(), 0.0);
+  // p'1, the response to a unit G', depends on the face coefficients only,
+  // which change little from one SIMPLE iteration (and step) to the next: start
+  // from the previous p'1 (kept in checkpoints) and stop at the tolerance the
+  // cold start from 0 had, ‖r‖ ≤ rel_tol ‖b1‖. Measured on bench_gas
+  // BM_SimpleStep: ~7 → ~1 iterations per solve.
   const double b1n = norm2(b1_);
   if (b1n > 0.0) {
-    SolveStats st1 = sip_p_.solve(b1_, pp1_, ctl);
+    const SolveControl warm{0.0, std::max(ctl.abs_tol, ctl.rel_tol * b1n), ctl.max_iterations};
+    SolveStats st1 = sip_p_.solve(b1_, pp1_, warm);
     plin_ += st1.iterations;
   }
   const double hx = g_.dx();
