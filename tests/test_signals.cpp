@@ -137,7 +137,7 @@ void expect_no_half_written_file(const fs::path& dir) {
     if (ext == ".tmp") continue;  // a write the kill interrupted: never renamed into place
     const std::string b = slurp(p);
     if (ext == ".json") {
-      EXPECT_NO_THROW((void)nlohmann::json::parse(b)) << name;
+      EXPECT_FALSE(nlohmann::json::parse(b, nullptr, false).is_discarded()) << name;  // parse without throwing
     } else if (ext == ".vtp" || ext == ".vti" || ext == ".pvd") {
       const std::string end = "</VTKFile>\n";
       EXPECT_TRUE(b.size() > end.size() && b.compare(b.size() - end.size(), end.size(), end) == 0) << name;

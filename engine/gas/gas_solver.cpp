@@ -195,6 +195,9 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
 // from the previous iterate (deferred_quick). D_f = μ ε_f A_f / h.
 // Sources: −V κ_P ∂p/∂x_m (+ V κ_P G for m = x, periodic), ρ ε_P g_m V,
 // −F_pf,m V. Under-relaxation (Patankar): a_P ← a_P/α, b += (1−α) a_P φ_prev.
+// Cost: ~2 divisions per cell (the interpolation weight and 1/a_P); the
+// per-direction factors μA/h and ρV/dt are taken out of the loop (a division
+// has ~13 cycles of latency; the loop was divider-bound with ~10 per cell).
 void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
   StencilMatrix& M = mom_;
   const auto h = g_.h();
@@ -206,17 +209,24 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
   std::vector<double>* lo_arr[3] = {&M.aW, &M.aS, &M.aB};
   std::vector<double>* hi_arr[3] = {&M.aE, &M.aN, &M.aT};
   const double G = s_.mean_pressure_gradient;
+  const double storage = rho * V / dt;  // a0 = ρ ε⁰ V/dt
+  std::array<double, 3> face_diffusion{}, wall_diffusion{};  // μA/h (× ε_f), μA/(h/2) (× ε_P)
+  for (int d = 0; d < 3; ++d) {
+    face_diffusion[d] = mu * g_.area(d) / h[d];
+    wall_diffusion[d] = mu * g_.area(d) / (0.5 * h[d]);
+  }
+  const double inv_alpha = 1.0 / prm_.alpha_u;
+  const double gravity_source = prm_.pressure_form == PressureForm::GradP ? rho * prm_.gravity[m] * V : 0.0;
   for (int k = 0; k < g_.nz; ++k)
     for (int j = 0; j < g_.ny; ++j)
       for (int i = 0; i < g_.nx; ++i) {
         const int q[3] = {i, j, k};
         const std::size_t c = g_.index(i, j, k);
-        const double a0 = rho * s_.eps_old[c] * V / dt;
+        const double a0 = storage * s_.eps_old[c];
         double aP = a0;
         double b = a0 * phi0[c];
         for (int a = 0; a < nactive_; ++a) {
           const int d = active_[a];
-          const double A = g_.area(d);
           for (int s = 0; s < 2; ++s) {
             const Side sd = side_of(g_, per, d, s, q, c);
             int f[3] = {i, j, k};
@@ -224,7 +234,7 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
             const double Fout = (s ? 1.0 : -1.0) * s_.flux[d][face_index(d, f[0], f[1], f[2])];
             std::vector<double>& coef = s ? *hi_arr[d] : *lo_arr[d];
             if (sd.interior) {
-              const double D = mu * 0.5 * (s_.eps[c] + s_.eps[sd.nb]) * A / h[d];
+              const double D = face_diffusion[d] * 0.5 * (s_.eps[c] + s_.eps[sd.nb]);
               const double anb = D + std::max(-Fout, 0.0);
               coef[c] = anb;
               aP += anb;
@@ -232,7 +242,7 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
             }
             coef[c] = 0.0;
             const FaceBc& bcf = bc_.faces[d][s];
-            const double Db = mu * s_.eps[c] * A / (0.5 * h[d]);
+            const double Db = wall_diffusion[d] * s_.eps[c];
             switch (bcf.type) {
               case BcType::Wall:  // no slip: φ_b = wall velocity (normal part 0)
                 aP += Db;
@@ -261,7 +271,7 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
         //   −ε∇P + ρ ε g = −ε∇p*                 (EpsGradP)
         // so particle-free gas carries no body force at all and a hydrostatic
         // P is represented exactly whatever the interpolation weights.
-        if (prm_.pressure_form == PressureForm::GradP) b -= rho * (1.0 - s_.eps[c]) * prm_.gravity[m] * V;
+        b -= (1.0 - s_.eps[c]) * gravity_source;
         if (!force.empty()) b -= force[c] * V;
         if (!fpf.drag_coefficient.empty()) aP += fpf.drag_coefficient[c] * V;
         // Interpolation weight of the cell pressure gradient: ε Vκ over the
@@ -269,12 +279,13 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
         // weighted face pressures, and with them a steady state, do not depend
         // on dt or α.
         wgt_[m][c] = s_.eps[c] * V * kap / std::max(aP - a0, 1e-300);
-        aP /= prm_.alpha_u;
+        aP *= inv_alpha;
         b += (1.0 - prm_.alpha_u) * aP * phi[c];
+        const double inv_aP = 1.0 / aP;
         M.aP[c] = aP;
         M.b[c] = b;
-        dcoef_[m][c] = V * kap / aP;
-        ratio0_[m][c] = a0 / aP;
+        dcoef_[m][c] = V * kap * inv_aP;
+        ratio0_[m][c] = a0 * inv_aP;
       }
 }
 
