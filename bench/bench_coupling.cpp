@@ -3,14 +3,22 @@
 // (BM_DragBeta/1) on the same data (the paper's radius, a porosity 0.36–1 and
 // slip speeds from 0 to 30 m/s), one thread. The whole coupled step and the
 // porosity kernel are in bench_coupled and bench_kernels' sweep.
+// BM_SphereLens: the porosity's lens volumes, scalar sphere_intersection_volume
+// (/0; /2 with GCC's vectoriser off) vs the xsimd kernel (/1), 88 000 pairs (11 000 particles × the ~8
+// measuring spheres each meets), the paper's 6 mm sphere and 2 mm particle,
+// distances uniform over the reach (~10 % inside, the rest lenses).
 // Run: bench_coupling --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <cmath>
 #include <random>
 #include <vector>
 
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
+#include "kernels/simd_arch.hpp"
+#include "kernels/sphere_lens_simd.hpp"
 
 namespace {
 
@@ -41,6 +49,40 @@ void BM_DragBeta(benchmark::State& state) {
   state.SetLabel(simd ? DragArch::name() : "scalar");
 }
 BENCHMARK(BM_DragBeta)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
+
+// The scalar loop with GCC's vectoriser off: GCC 12 if-converts and
+// vectorises the flat reference loop itself (/0 runs as fast as /1).
+__attribute__((optimize("no-tree-vectorize"))) void lens_volumes_unvectorised(double ra, double rb, double* values,
+                                                                               std::size_t n) {
+  for (std::size_t e = 0; e < n; ++e) values[e] = sphere_intersection_volume(ra, rb, std::sqrt(values[e]));
+}
+
+// range(0): 0 = scalar reference as compiled (auto-vectorised), 1 = xsimd, 2 = scalar, vectoriser off.
+void BM_SphereLens(benchmark::State& state) {
+  const int variant = static_cast<int>(state.range(0));
+  const bool simd = variant == 1;
+  const std::size_t n = 88000;
+  const double ra = 0.006, rb = 0.002;
+  std::mt19937_64 rng(2);
+  std::uniform_real_distribution<double> d(0.0, ra + rb);
+  std::vector<double> dist2(n), values(n);
+  for (auto& v : dist2) v = std::pow(d(rng), 2);
+  for (auto _ : state) {
+    std::copy(dist2.begin(), dist2.end(), values.begin());
+    if (simd) {
+      sphere_intersection_volumes_from_dist2<NativeArch>(ra, rb, values.data(), n);
+    } else if (variant == 2) {
+      lens_volumes_unvectorised(ra, rb, values.data(), n);
+    } else {
+      for (std::size_t e = 0; e < n; ++e) values[e] = sphere_intersection_volume(ra, rb, std::sqrt(values[e]));
+    }
+    benchmark::DoNotOptimize(values.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["pairs_per_s"] = benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(simd ? NativeArch::name() : variant == 2 ? "scalar, no vectoriser" : "scalar");
+}
+BENCHMARK(BM_SphereLens)->Arg(0)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

@@ -113,7 +113,7 @@ struct Scene {
 
   double check_impact_speed = 1.0;
 
-  bool simd = true;  // kernels.simd: the vectorised pair kernel (false: the scalar reference)
+  bool simd = true;  // kernels.simd: the vectorised kernels (false: every scalar reference)
 
   GasSpec gas;
   // memory.limit [bytes]: the most the scene may need by estimate_memory();

@@ -1,7 +1,10 @@
 // The SIMD Di Felice kernel (kernels/drag_simd.hpp) against its scalar
 // reference di_felice_beta (kernels/drag.hpp), lane by lane (STYLE §9), for each
 // instruction set built, every tail length, and the Re_p → 0 limit; and the
-// coupling's block-wise particle forces against the per-particle formula.
+// coupling's block-wise particle forces against the per-particle formula; the
+// SIMD sphere-intersection volumes (kernels/sphere_lens_simd.hpp) lane by lane
+// against sphere_intersection_volume, and compute_porosity with them against
+// compute_porosity with the scalar reference.
 //
 // Tolerance: xsimd's exp/log/pow are ~1 ulp polynomials, libm's are correctly
 // rounded or nearly so; chained through pow(ε, 2 − χ(log10 Re)) the two differ
@@ -17,6 +20,7 @@
 #include "engine/insertion.hpp"
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
+#include "kernels/sphere_lens_simd.hpp"
 #include "simd_test_archs.hpp"
 #include "test_support.hpp"
 
@@ -74,6 +78,80 @@ TEST(DragSimd, StokesLimitAtZeroSlip) {
   di_felice_beta_batch<DragArch>(prm, r.data(), e.data(), w.data(), b.data(), 9);
   const double expected = 5.76 * M_PI * 1.0e-5 * 0.002 * std::pow(0.5, 1.0 - 3.7);
   for (double v : b) EXPECT_NEAR(v, expected, 1e-12 * expected);
+}
+
+// Lens volumes: every regime of the piecewise law (inside, lens, apart, and
+// the two boundaries d = |ra − rb| and d = ra + rb), every tail length, and no
+// store past the end. Same expression in both (kernels/sphere_lens.hpp); the
+// compiler may contract differently, so 1e-14 relative (a lane mix-up or a
+// wrong branch is off by 1e-3 or more: neighbouring distances differ by that).
+template <class Arch>
+void check_lens_against_scalar() {
+  constexpr std::size_t W = xsimd::batch<double, Arch>::size;
+  const double ra = 0.006, rb = 0.002;  // the paper's measuring sphere and particle
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> dist(0.0, 1.2 * (ra + rb));
+  for (std::size_t n = 1; n <= 4 * W + W - 1; ++n) {
+    std::vector<double> d(n);
+    for (std::size_t e = 0; e < n; ++e) d[e] = dist(rng);
+    d[0] = (n % 3 == 0) ? ra - rb : (n % 3 == 1) ? ra + rb : 0.0;  // the boundaries and d = 0
+    std::vector<double> values(n + 1);
+    for (std::size_t e = 0; e < n; ++e) values[e] = d[e] * d[e];
+    values[n] = -1.0;  // sentinel
+    sphere_intersection_volumes_from_dist2<Arch>(ra, rb, values.data(), n);
+    for (std::size_t e = 0; e < n; ++e) {
+      const double ref = sphere_intersection_volume(ra, rb, std::sqrt(d[e] * d[e]));
+      ASSERT_TRUE(std::isfinite(values[e])) << "lane " << e << " of " << n << ", d = " << d[e];
+      EXPECT_NEAR(values[e], ref, 1e-14 * 4.0 / 3.0 * M_PI * rb * rb * rb) << "lane " << e << " of " << n << ", d = " << d[e];
+    }
+    EXPECT_EQ(values[n], -1.0) << "the tail wrote past the end, n = " << n;
+  }
+}
+
+template <class Arch>
+class LensSimd : public ::testing::Test {};
+TYPED_TEST_SUITE(LensSimd, test::BuiltArchs);
+
+TYPED_TEST(LensSimd, MatchesScalarLaneByLane) {
+  if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
+  check_lens_against_scalar<TypeParam>();
+}
+
+// compute_porosity with kernels.simd on and off, on a random dense block in a
+// periodic channel section with the paper's gas cells: the same cells per
+// particle (the SIMD lanes keep the vol > 0 filter), and porosities and
+// weights within 1e-14 (the lens tolerance above, summed over ~50 lenses per
+// cell).
+TEST(PorositySimd, MatchesScalarReference) {
+  const std::string toml = test::channel_walls + R"(
+[[insert]]
+region = "block"
+min = [0.0, 0.0, 0.0]
+max = [0.2, 0.013, 0.05]
+count = 1200
+seed = 9
+)";
+  Scene scene = test::test_scene({"domain.length=[0.2, 0.013, 0.05]", "domain.periodic=[true, true, false]"}, toml);
+  DemSystem dem(scene);
+  CellLattice g;
+  for (int a = 0; a < 3; ++a) {
+    g.n[a] = a == 0 ? 20 : a == 1 ? 1 : 7;
+    g.lo[a] = scene.domain_lo[a];
+    g.h[a] = scene.domain_length[a] / g.n[a];
+    g.periodic[a] = scene.periodic[a];
+  }
+  PorosityField scalar, simd;
+  compute_porosity(dem.particles(), g, {PorosityModel::spherical_cell, 0.012, false}, scalar);
+  compute_porosity(dem.particles(), g, {PorosityModel::spherical_cell, 0.012, true}, simd);
+  ASSERT_EQ(simd.offsets, scalar.offsets);
+  ASSERT_EQ(simd.cell, scalar.cell);
+  double min_eps = 1.0;
+  for (std::size_t c = 0; c < g.cells(); ++c) {
+    EXPECT_NEAR(simd.porosity[c], scalar.porosity[c], 1e-14) << "cell " << c;
+    min_eps = std::min(min_eps, scalar.porosity[c]);
+  }
+  EXPECT_LT(min_eps, 0.8);  // the block is dense enough for the lenses to matter
+  for (std::size_t e = 0; e < scalar.weight.size(); ++e) EXPECT_NEAR(simd.weight[e], scalar.weight[e], 1e-14) << e;
 }
 
 // The coupling's block-wise forces (interpolation from per-cell gradients,

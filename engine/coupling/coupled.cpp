@@ -29,7 +29,7 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   }
   gradient_ = LsqGradient(lattice_);
   porosity_options_ = {g.porosity == "centroid" ? PorosityModel::centroid : PorosityModel::spherical_cell,
-                       g.measuring_diameter};
+                       g.measuring_diameter, scene.simd};
   interpolation_ =
       g.interpolation == "nearest_cell" ? InterpolationModel::nearest_cell : InterpolationModel::least_squares;
   drag_ = {g.density, g.viscosity};

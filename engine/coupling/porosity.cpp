@@ -10,17 +10,10 @@
 #include <stdexcept>
 
 #include "engine/analysis.hpp"
+#include "kernels/simd_arch.hpp"
+#include "kernels/sphere_lens_simd.hpp"
 
 namespace slugflow {
-
-double sphere_intersection_volume(double ra, double rb, double d) {
-  if (d >= ra + rb) return 0.0;
-  const double rmin = std::min(ra, rb);
-  if (d <= std::abs(ra - rb)) return 4.0 / 3.0 * std::numbers::pi * rmin * rmin * rmin;
-  // Lens: two caps. V = π (ra + rb − d)² (d² + 2d(ra + rb) − 3(ra − rb)²) / (12 d)
-  const double s = ra + rb - d;
-  return std::numbers::pi * s * s * (d * d + 2.0 * d * (ra + rb) - 3.0 * (ra - rb) * (ra - rb)) / (12.0 * d);
-}
 
 namespace {
 
@@ -127,22 +120,36 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         }
         std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
         double* slot_lens = out.slot_lens.data() + q * slots;
-        std::int32_t e = 0;
-        double total = 0;
+        // The cells the particle's reach meets, with their squared distances;
+        // misses (~1/3 of the range) are left out before the lens volumes.
+        std::int32_t met = 0;
         for (int k = 0; k < count[2]; ++k)
           for (int j = 0; j < count[1]; ++j) {
             const std::size_t row = g.index(0, cells[1][j], cells[2][k]);
             for (int i = 0; i < count[0]; ++i) {
               const double d2 = dist2[0][i] + dist2[1][j] + dist2[2][k];
-              if (d2 >= reach2) continue;  // misses (~1/3 of the range) skip the sqrt and the division
-              const double vol = sphere_intersection_volume(rm, radius, std::sqrt(d2));
-              if (vol > 0) {
-                slot_cell[e] = static_cast<std::int32_t>(row + static_cast<std::size_t>(cells[0][i]));
-                slot_lens[e++] = vol;
-                total += vol;
-              }
+              if (d2 >= reach2) continue;
+              slot_cell[met] = static_cast<std::int32_t>(row + static_cast<std::size_t>(cells[0][i]));
+              slot_lens[met++] = d2;
             }
           }
+        if (opt.simd) {
+          sphere_intersection_volumes_from_dist2<NativeArch>(rm, radius, slot_lens, static_cast<std::size_t>(met));
+        } else {
+          for (std::int32_t e = 0; e < met; ++e)
+            slot_lens[e] = sphere_intersection_volume(rm, radius, std::sqrt(slot_lens[e]));
+        }
+        // Keep the cells with a positive volume (√d² may round up to the reach).
+        std::int32_t e = 0;
+        double total = 0;
+        for (std::int32_t m = 0; m < met; ++m) {
+          const double vol = slot_lens[m];
+          if (vol > 0) {
+            slot_cell[e] = slot_cell[m];
+            slot_lens[e++] = vol;
+            total += vol;
+          }
+        }
         if (total == 0) {
           // The measuring spheres do not cover the domain: in the paper's
           // channel (spheres of 6 mm radius on a 10 x 7.1 mm lattice, centred in

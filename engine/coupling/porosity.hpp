@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "engine/particles.hpp"
+#include "kernels/sphere_lens.hpp"  // sphere_intersection_volume
 
 namespace slugflow {
 
@@ -74,8 +75,6 @@ inline int reach_span(double reach, double cell_size, int cells) {
   return std::min(cells, static_cast<int>(std::ceil(2.0 * reach / cell_size)) + 3);
 }
 
-// Exact volume of the intersection of two spheres (radii ra, rb, centres d apart).
-double sphere_intersection_volume(double ra, double rb, double d);
 
 // Particle → cell weights in CSR form (per particle, in cell order), plus ε.
 struct PorosityField {
@@ -96,6 +95,7 @@ struct PorosityField {
 struct PorosityOptions {
   PorosityModel model = PorosityModel::spherical_cell;
   double sphere_diameter = 0.012;  // 3 d
+  bool simd = true;  // the lens volumes with xsimd (kernels.simd; false: the scalar reference)
 };
 
 // Fills `out` (reusing its storage). Parallel; the result is thread-count independent.

@@ -1,0 +1,53 @@
+#pragma once
+// Sphere-intersection volumes over xsimd batches (STYLE §8): the same contract
+// as the scalar reference sphere_intersection_volume (kernels/sphere_lens.hpp),
+// one lane per (measuring sphere, particle) pair, for the porosity of SPEC §4.
+//
+// Why: compute_porosity evaluates ~8 lenses per particle (3 d measuring
+// spheres on the paper's 10 × 7.1 mm cells), each a square root and a
+// division whose latency the scalar loop waits on one at a time; W lanes
+// per instruction overlap them.
+//
+// In and out in place: values[e] holds the squared centre distance d² on entry
+// and the volume on return. Tail: the last count mod W lanes go through a
+// padded copy whose idle lanes hold a miss (d² = (ra + rb)², volume 0) and are
+// not stored back.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <xsimd/xsimd.hpp>
+#pragma GCC diagnostic pop
+
+#include <algorithm>
+#include <cstddef>
+#include <numbers>
+
+#include "kernels/sphere_lens.hpp"
+
+namespace slugflow {
+
+template <class Arch>
+inline xsimd::batch<double, Arch> sphere_intersection_volume(double ra, double rb, xsimd::batch<double, Arch> d) {
+  using B = xsimd::batch<double, Arch>;
+  const double rmin = std::min(ra, rb);
+  const B whole(4.0 / 3.0 * std::numbers::pi * rmin * rmin * rmin);
+  const B lens = lens_volume(B(ra), B(rb), d);  // junk (inf at d = 0) where a branch below takes over
+  return xsimd::select(d >= B(ra + rb), B(0.0), xsimd::select(d <= B(std::abs(ra - rb)), whole, lens));
+}
+
+// values[e] = sphere_intersection_volume(ra, rb, √values[e]) for e < count.
+template <class Arch>
+void sphere_intersection_volumes_from_dist2(double ra, double rb, double* values, std::size_t count) {
+  using B = xsimd::batch<double, Arch>;
+  constexpr std::size_t W = B::size;
+  std::size_t e = 0;
+  for (; e + W <= count; e += W)
+    sphere_intersection_volume<Arch>(ra, rb, xsimd::sqrt(B::load_unaligned(values + e))).store_unaligned(values + e);
+  if (e == count) return;
+  alignas(64) double tail[W];
+  std::fill(tail, tail + W, (ra + rb) * (ra + rb));
+  std::copy(values + e, values + count, tail);
+  sphere_intersection_volume<Arch>(ra, rb, xsimd::sqrt(B::load_aligned(tail))).store_aligned(tail);
+  std::copy(tail, tail + (count - e), values + e);
+}
+
+}  // namespace slugflow
