@@ -58,19 +58,21 @@ void BM_CoupledStep_Slug(benchmark::State& state) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
   Coupled& c = warmed_up();
   const CouplingStats s0 = c.coupled->stats();
+  const PhaseTimes t0 = c.dem->phase_times();
   std::int64_t simple_iterations = 0;
   for (auto _ : state) {
     c.coupled->step();
     simple_iterations += c.coupled->stats().last.iterations;
   }
   const CouplingStats& s1 = c.coupled->stats();
+  const PhaseTimes& t1 = c.dem->phase_times();
   set_counters(state, c.dem->particles().size());
   const double it = static_cast<double>(state.iterations());
   // shares of the wall time (the rest is the DEM step)
   auto share = [](double a, double b) { return benchmark::Counter(b - a, benchmark::Counter::kIsRate); };
-  state.counters["porosity_share"] = share(s0.seconds_porosity, s1.seconds_porosity);
-  state.counters["drag_share"] = share(s0.seconds_drag, s1.seconds_drag);
-  state.counters["gas_share"] = share(s0.seconds_gas, s1.seconds_gas);
+  state.counters["porosity_share"] = share(t0.porosity, t1.porosity);
+  state.counters["drag_share"] = share(t0.drag, t1.drag);
+  state.counters["gas_share"] = share(t0.gas, t1.gas);
   state.counters["simple_iterations"] = static_cast<double>(simple_iterations) / it;
   if (s1.gas_steps - s0.gas_steps != state.iterations()) state.SkipWithError("not one gas step per DEM step");
   if (!s1.last.converged) state.SkipWithError("the gas solve did not converge");

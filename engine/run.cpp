@@ -275,11 +275,6 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     report.simulated_time = dem.time();
     report.wall_time = seconds_since(t0);
     report.phases = dem.phase_times();
-    if (coupled) {
-      report.phases.porosity = coupled->stats().seconds_porosity;
-      report.phases.drag = coupled->stats().seconds_drag;
-      report.phases.gas = coupled->stats().seconds_gas;
-    }
     const double ps = static_cast<double>(report.steps) * static_cast<double>(report.particles);
     report.ns_per_particle_step = ps > 0 ? 1e9 * report.wall_time / ps : 0.0;
     report.memory = measure_memory(dem, coupled.get());
@@ -315,9 +310,6 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
       PhaseTrace::Step traced(trace.get(), dem.step_count() + 1);  // this iteration, output included
       if (coupled) coupled->step();
       else dem.step();
-      if (trace && coupled)
-        trace->add_coupling(coupled->stats().seconds_porosity, coupled->stats().seconds_drag,
-                            coupled->stats().seconds_gas);
       const std::int64_t k = dem.step_count();
       const bool series_due = k % series_every == 0 || k == total_steps;
       const bool frame_due = k % frame_every == 0 || k == total_steps;

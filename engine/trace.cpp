@@ -55,7 +55,6 @@ PhaseTrace::Step::Step(PhaseTrace* trace, std::int64_t step, Kind kind) {
   kind_ = kind;
   begin_ = std::chrono::steady_clock::now();
   trace->current_step_ = step;
-  trace->coupling_cursor_ns_ = trace->ns(begin_);
   active_phase_trace = trace;
 }
 
@@ -64,18 +63,6 @@ PhaseTrace::Step::~Step() {
   const time_point end = std::chrono::steady_clock::now();
   active_phase_trace = nullptr;
   trace_->push(kind_ == Kind::end ? end_phase : step_phase, trace_->ns(begin_), trace_->ns(end));
-}
-
-void PhaseTrace::add_coupling(double porosity, double drag, double gas) {
-  const double now[3] = {porosity, drag, gas};
-  for (int k = 0; k < 3; ++k) {
-    const double d = now[k] - coupling_last_[k];
-    coupling_last_[k] = now[k];
-    if (active_phase_trace != this || !(d > 0)) continue;  // untraced step, or no coupling in this one
-    const auto d_ns = static_cast<std::int64_t>(d * 1e9 + 0.5);
-    push(4 + k, coupling_cursor_ns_, coupling_cursor_ns_ + d_ns);
-    coupling_cursor_ns_ += d_ns;
-  }
 }
 
 std::string PhaseTrace::json() const {

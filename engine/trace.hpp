@@ -16,13 +16,8 @@
 // traced, which bounds the file (~100 bytes per event). The intervals are the very
 // clock readings ScopedPhase adds to PhaseTimes, so per phase the traced durations
 // sum to the phase table's seconds (test_trace checks this).
-//
-// The coupling's porosity, drag and gas phases are timed inside CoupledSystem by
-// their own clocks (CouplingStats seconds_*), not by ScopedPhase: add_coupling()
-// turns the growth of those totals over a step into events placed back to back from
-// the start of the step, which is where couple() runs (before the DEM step). Their
-// durations are exact; their start times are exact up to the few ns between the
-// step's start and couple()'s own clock readings.
+// The coupling's porosity, drag and gas phases are ScopedPhases on the same
+// PhaseTimes (CoupledSystem::couple), so they are events like the others.
 #include <chrono>
 #include <cstdint>
 #include <string>
@@ -62,9 +57,6 @@ class PhaseTrace {
     time_point begin_;
   };
 
-  // The coupling's cumulative phase seconds after the step (see the top of the file).
-  void add_coupling(double porosity_seconds, double drag_seconds, double gas_seconds);
-
   void record(const double* slot, time_point begin, time_point end);
 
   std::size_t events() const { return events_.size(); }
@@ -90,8 +82,6 @@ class PhaseTrace {
   std::size_t dropped_ = 0;
   std::int64_t first_step_ = -1;  // set by the first Step
   std::int64_t current_step_ = 0;
-  std::int64_t coupling_cursor_ns_ = 0;  // where the next coupling event starts
-  double coupling_last_[3] = {0, 0, 0};
 };
 
 }  // namespace slugflow

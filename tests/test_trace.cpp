@@ -7,7 +7,7 @@
 //   - per phase, the traced durations sum to the phase table of summary.json.
 // Tolerances: ts and dur are written in µs with 3 decimals, i.e. whole ns, the
 // same clock readings ScopedPhase adds to the table, so the sums agree to rounding:
-// 1 ns per event (the coupling's phases are rounded to the ns once per event) plus
+// 1 ns per event (each duration is rounded to the ns once) plus
 // 1e-12 s of floating-point summation. Nesting is checked exactly (integer ns).
 #include <gtest/gtest.h>
 
@@ -39,8 +39,10 @@ struct Parsed {
 };
 
 // Runs the scene with a trace, parses trace and summary into `p` and checks the events.
-void run_traced(const Scene& scene, const std::filesystem::path& dir, std::int64_t trace_steps, Parsed& p) {
+void run_traced(const Scene& scene, const std::filesystem::path& dir, std::int64_t trace_steps, Parsed& p,
+                bool resume = false) {
   RunOptions opt;
+  opt.resume = resume;
   opt.out_dir = dir / "out";
   opt.threads = 2;
   opt.trace_path = dir / "trace.json";
@@ -140,15 +142,17 @@ TEST(Trace, TraceStepsBoundsTheTrace) {
   EXPECT_EQ(p.trace.at("otherData").at("traced_steps"), 5);
 }
 
+// The slug scene on a 0.2 m period (0.01 m gas cells, 20 x 1 x 7), gas every
+// step from t = 0, 20 steps.
+Scene small_coupled_scene() {
+  auto o = test::small_slug_overrides();
+  o.emplace_back("time.end=0.00005");
+  return load_scene("builtin:slug", o);
+}
+
 TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
   test::TempDir dir("slugflow_test_trace");
-  // the slug scene on a 0.2 m period (0.01 m gas cells, 20 x 1 x 7), gas every step from t = 0
-  const Scene scene = load_scene(
-      "builtin:slug", [] {
-        auto o = test::small_slug_overrides();
-        o.emplace_back("time.end=0.00005");
-        return o;
-      }());
+  const Scene scene = small_coupled_scene();
   Parsed p;
   ASSERT_NO_FATAL_FAILURE(run_traced(scene, dir.path(), 1000, p));
   const std::int64_t steps = p.summary.at("steps");
@@ -162,6 +166,34 @@ TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
   }
   expect_sums_match_table(p, {"neighbor", "contacts", "walls", "integration", "porosity", "drag", "gas", "output",
                               "other"});
+}
+
+// After --resume the phase totals come back from the checkpoint; the trace must
+// hold only the resumed steps' own intervals. (Before the coupling timed its
+// phases with ScopedPhase, the first resumed step got one porosity, drag and
+// gas event as long as all the coupling time before the checkpoint: the
+// nesting check in run_traced failed on it.)
+TEST(Trace, ResumedCoupledRunTracesOnlyItsOwnSteps) {
+  test::TempDir dir("slugflow_test_trace");
+  const Scene scene = small_coupled_scene();
+  RunOptions first;
+  first.out_dir = dir.path() / "out";
+  first.threads = 2;
+  first.stop_at_step = 10;
+  ASSERT_EQ(run_scene(scene, first).status, "interrupted");
+  Parsed p;
+  ASSERT_NO_FATAL_FAILURE(run_traced(scene, dir.path(), 1000, p, true));
+  ASSERT_EQ(p.summary.at("steps"), 20);
+  EXPECT_EQ(p.steps.begin()->first, 11);  // the first step after the checkpoint
+  const double table_gas = p.summary.at("phases").at("gas").at("seconds");
+  for (std::int64_t s = 11; s <= 20; ++s) {
+    std::map<std::string, int> count;
+    for (const json& e : p.phases.at(s)) ++count[e.at("name").get<std::string>()];
+    EXPECT_EQ(count["porosity"], 1) << "step " << s;
+    EXPECT_EQ(count["gas"], 1) << "step " << s;
+  }
+  // the resumed steps' gas time is part of the table's (which includes steps 1–10)
+  EXPECT_LT(1e-9 * static_cast<double>(p.total_ns.at("gas").first), table_gas);
 }
 
 }  // namespace

@@ -5,17 +5,10 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <numbers>
 
 namespace slugflow {
-
-namespace {
-double since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-}  // namespace
 
 CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), scene_(scene) {
   const GasSpec& g = scene.gas;
@@ -168,8 +161,39 @@ void CoupledSystem::particle_forces() {
   });
 }
 
+// Each phase is timed into the DEM system's PhaseTimes (so the phase table, the
+// checkpointed totals and the --trace events come from the same clock readings).
 void CoupledSystem::couple() {
-  auto t0 = std::chrono::steady_clock::now();
+  {
+    ScopedPhase t(dem_.phase_times().porosity);
+    update_porosity();
+  }
+  {
+    ScopedPhase t(dem_.phase_times().drag);
+    particle_forces();
+    spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
+  }
+  if (!scene_.gas.solve) {  // one-way: the particles feel the held gas, the gas feels nothing
+    ++stats_.gas_steps;
+    return;
+  }
+  {
+    ScopedPhase t(dem_.phase_times().gas);
+    gas::ForceField F{Fx_, Fy_, Fz_, {}};
+    stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
+    ++stats_.gas_steps;
+  }
+  if (!stats_.last.converged)
+    throw StabilityError(
+        fmt::format("gas solve did not converge at step {} (t = {:.6g} s): {} SIMPLE iterations, "
+                    "mass residual {:.3g}, momentum residual {:.3g} (gas.tolerance = {:g})",
+                    dem_.step_count(), dem_.time(), stats_.last.iterations, stats_.last.mass_residual,
+                    stats_.last.momentum_residual, scene_.gas.tolerance));
+}
+
+// The porosity of the cells, the particle→cell weights and the gas volume
+// correction; at the first coupling also the initial gas.
+void CoupledSystem::update_porosity() {
   compute_porosity(dem_.particles(), lattice_, porosity_options_, porosity_);
   // The gas is incompressible and the periodic channel is closed, so its
   // volume Σ ε_c V_c must not change. The particles' solid volume does not, but
@@ -212,27 +236,6 @@ void CoupledSystem::couple() {
     }
     gas_->reset_fluxes();
   }
-  stats_.seconds_porosity += since(t0);
-  t0 = std::chrono::steady_clock::now();
-  particle_forces();
-  spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
-  stats_.seconds_drag += since(t0);
-  t0 = std::chrono::steady_clock::now();
-  if (!scene_.gas.solve) {  // one-way: the particles feel the held gas, the gas feels nothing
-    ++stats_.gas_steps;
-    stats_.seconds_gas += since(t0);
-    return;
-  }
-  gas::ForceField F{Fx_, Fy_, Fz_, {}};
-  stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
-  ++stats_.gas_steps;
-  stats_.seconds_gas += since(t0);
-  if (!stats_.last.converged)
-    throw StabilityError(
-        fmt::format("gas solve did not converge at step {} (t = {:.6g} s): {} SIMPLE iterations, "
-                    "mass residual {:.3g}, momentum residual {:.3g} (gas.tolerance = {:g})",
-                    dem_.step_count(), dem_.time(), stats_.last.iterations, stats_.last.mass_residual,
-                    stats_.last.momentum_residual, scene_.gas.tolerance));
 }
 
 double CoupledSystem::pressure_drop() const { return gas_->state().mean_pressure_gradient * scene_.domain_length[0]; }

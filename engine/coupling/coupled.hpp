@@ -30,7 +30,6 @@ struct CouplingStats {
   gas::SimpleStats last{};
   double min_porosity = 1.0;
   double porosity_shift = 0;  // uniform ε correction that keeps the gas volume (see couple())
-  double seconds_porosity = 0, seconds_drag = 0, seconds_gas = 0;
 };
 
 class CoupledSystem {
@@ -85,6 +84,7 @@ class CoupledSystem {
 
  private:
   void cell_gradients();
+  void update_porosity();
   void particle_forces();
 
   DemSystem& dem_;
