@@ -65,6 +65,9 @@ struct GasSpec {
   // scene, 2000 coupled steps: 1e-3 instead of 1e-10 changes the pressure drop
   // by 3.5e-10 relative and takes 0.44x the gas time; looser gains nothing more.
   double pressure_tolerance = 1e-3;
+  // Start each gas step's SIMPLE iterations from the linear extrapolation of
+  // the last two steps (GasParams::extrapolate_start); false: from the last step.
+  bool extrapolate_start = true;
 };
 
 // [checkpoint]: when `slugflow run` writes a checkpoint (engine/checkpoint.hpp);

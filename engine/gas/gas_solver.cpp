@@ -63,6 +63,8 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
   }
   for (auto* f : {&b0_, &b1_, &pp0_, &pp1_, &ug_}) f->assign(n, 0.0);
   for (int d = 0; d < 3; ++d) start_[d].assign(n, 0.0);
+  for (auto* f : {&hist_u_, &hist_v_, &hist_w_, &hist_p_}) f->assign(n, 0.0);
+  for (int d = 0; d < 3; ++d) hist_flux_[d].assign(s_.flux[d].size(), 0.0);
 }
 
 std::size_t GasSolver::face_index(int d, int i, int j, int k) const {
@@ -115,6 +117,7 @@ inline Side side_of(const Grid& g, bool periodic_x, int d, int s, const int p[3]
 }  // namespace
 
 void GasSolver::reset_fluxes() {
+  have_history_ = false;  // a state written by hand: nothing to extrapolate from
   const double rho = prm_.rho;
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
@@ -590,6 +593,7 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   s_.eps_old = s_.eps;
   for (int d = 0; d < 3; ++d) flux_n_[d] = s_.flux[d];  // same sizes: no allocation
   std::copy(eps.begin(), eps.end(), s_.eps.begin());
+  if (prm_.extrapolate_start) extrapolate_start_guess(dt);
   SimpleStats st;
   plin_ = 0;
   int mlin = 0;
@@ -636,6 +640,31 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   st.pressure_linear_iterations = plin_;
   st.last_pressure_solve = last_pstats_;
   return st;
+}
+
+// φ ← φⁿ + r (φⁿ − φⁿ⁻¹), r = Δt/Δt_prev, and φⁿ⁻¹ ← φⁿ for the next step.
+// Measured on the slug scene (gas every step, Δt = 2.5e-6 s): consecutive
+// changes of u are parallel (correlation 1.000 over the field), so the
+// extrapolation removes most of the first iteration's correction.
+void GasSolver::extrapolate_start_guess(double dt) {
+  const double r = have_history_ ? dt / dt_prev_ : 0.0;  // r = 0: start from φⁿ
+  auto extrapolate = [r](std::vector<double>& phi, std::vector<double>& prev) {
+    for (std::size_t c = 0; c < phi.size(); ++c) {
+      const double now = phi[c];
+      phi[c] = now + r * (now - prev[c]);
+      prev[c] = now;
+    }
+  };
+  extrapolate(s_.u, hist_u_);
+  extrapolate(s_.v, hist_v_);
+  extrapolate(s_.w, hist_w_);
+  extrapolate(s_.p, hist_p_);
+  for (int d = 0; d < 3; ++d) extrapolate(s_.flux[d], hist_flux_[d]);
+  const double g_now = s_.mean_pressure_gradient;
+  s_.mean_pressure_gradient = g_now + r * (g_now - hist_g_);
+  hist_g_ = g_now;
+  dt_prev_ = dt;
+  have_history_ = true;
 }
 
 // Flowrate through the x = 0 plane (the faces between i = nx−1 and i = 0) of

@@ -40,6 +40,13 @@ struct GasParams {
   // (Majumdar 1988; Choi 1999): steady results independent of α_u and dt.
   bool rhie_chow_history = true;
   int max_iterations = 500;      // SIMPLE iterations per time step
+  // Start SIMPLE from the linear extrapolation of the last two time levels,
+  // φ⁰ = φⁿ + (Δt/Δt_prev)(φⁿ − φⁿ⁻¹), instead of from φⁿ (u, v, w, p, G and the
+  // face fluxes). The converged step does not depend on the start (up to the
+  // tolerance); at small Δt the extrapolation is much closer, so SIMPLE needs
+  // fewer iterations. The first step (and the first after reset_fluxes())
+  // starts from φⁿ.
+  bool extrapolate_start = true;
   double tolerance = 1e-8;       // on both normalised residuals (see SimpleStats)
   double velocity_scale = 1.0;   // [m/s], normalises the residuals
   SolveControl momentum_solve{1e-4, 0.0, 100};   // inner solves: SIMPLE iterates anyway
@@ -136,6 +143,11 @@ class GasSolver {
       for (auto* f : {&m->aP, &m->aW, &m->aE, &m->aS, &m->aN, &m->aB, &m->aT, &m->b}) ar(*f);
     ar(plin_);
     ar(last_pstats_);
+    for (auto* f : {&hist_u_, &hist_v_, &hist_w_, &hist_p_}) ar(*f);
+    ar(hist_flux_);
+    ar(hist_g_);
+    ar(have_history_);
+    ar(dt_prev_);
   }
 
  private:
@@ -173,6 +185,12 @@ class GasSolver {
   std::array<std::vector<double>, 3> start_;  // velocities at the start of a SIMPLE iteration
   int plin_ = 0;
   SolveStats last_pstats_{};
+  // The previous time level φⁿ⁻¹ for extrapolate_start.
+  void extrapolate_start_guess(double dt);
+  std::vector<double> hist_u_, hist_v_, hist_w_, hist_p_;
+  std::array<std::vector<double>, 3> hist_flux_;
+  double hist_g_ = 0.0, dt_prev_ = 0.0;
+  bool have_history_ = false;
 };
 
 }  // namespace slugflow::gas

@@ -77,13 +77,14 @@ struct RunResult {
   double worst_flow_error = 0;      // |flow through any x-plane − ṁ(+storage)| / ṁ
   double worst_mass_residual = 0;
   double pressure_drop = 0;
+  std::vector<double> u, w;  // the gas after the last step
 };
 
 // Drive the solver for n steps; the slug moves at v_s. implicit: the drag as
 // the solver's implicit β u (ForceField::drag_coefficient) plus the explicit
 // −β v_s; otherwise all explicit, β (u^n − v_s) from the previous step's
 // velocity, as the coupling does.
-RunResult drive(int n, double v_s, bool implicit, double X_S0) {
+RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_start = true) {
   const Grid g{180, 1, 7, kLa, kLth, kH};
   GasParams prm;
   prm.rho = kRho;
@@ -93,6 +94,7 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0) {
   prm.alpha_u = prm.alpha_p = 1.0;
   prm.tolerance = 1e-6;  // the coupling's default gas.tolerance
   prm.max_iterations = 200;
+  prm.extrapolate_start = extrapolate_start;
   GasSolver s(g, Boundaries::periodic_channel(), prm);
   const std::size_t nc = g.cells();
   std::vector<double> eps(nc), fx(nc, 0.0), b(nc, 0.0);
@@ -150,6 +152,8 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0) {
     }
   }
   r.mean_iterations = static_cast<double>(total_it) / std::max(r.steps, 1);
+  r.u = st.u;
+  r.w = st.w;
   return r;
 }
 
@@ -158,8 +162,9 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0) {
 // 400 steps (1 ms) with the slug moving at 1 m/s (ε of the end cells changes by
 // 2.5e-4 × 0.55 per step), centred at 0.405 m: rear end in cell 0, at the wrap.
 // Drag explicit and lagged as in the coupling. Every step must converge to 1e-6
-// in at most 10 SIMPLE iterations (measured: mean 3.98, max 5; implicit drag
-// 3.01, max 5); per-cell continuity after the step to 1e-10 ṁ (measured 4e-17; the
+// in at most 10 SIMPLE iterations (measured with the default extrapolated
+// start: mean 2.98, max 5; implicit drag 2.02, max 5; from the previous step:
+// 3.98 and 3.01); per-cell continuity after the step to 1e-10 ṁ (measured 4e-17; the
 // correction is solved to 1e-10 of an imbalance SIMPLE has reduced below 1e-6);
 // the flow through x = 0 equals ṁ to 1e-12, through every other plane ṁ minus
 // the storage upstream of it to 1e-10.
@@ -195,4 +200,27 @@ TEST(MovingSlug, PaperTimeStepConvergesEveryStepImplicitDrag) {
               "cell imbalance %.3g mdot, plane flow error %.3g, drop %.1f Pa\n",
               r.steps, r.mean_iterations, r.max_iterations, r.worst_mass_residual, r.worst_cell_imbalance,
               r.worst_flow_error, r.pressure_drop);
+}
+
+// gas.extrapolate_start (the default) starts SIMPLE from the linear
+// extrapolation of the last two steps instead of the last step. The converged
+// steps must not depend on the start beyond the SIMPLE tolerance (1e-6 of U_s
+// per step): after the same 400 steps the two runs' velocities agree to 1e-5
+// U_s and their pressure drops to 1e-6 relative (measured: 3.8e-8 U_s and
+// 2e-10), while the extrapolated start takes fewer iterations (measured:
+// mean 2.98 against 3.98).
+TEST(MovingSlug, ExtrapolatedStartConvergesToTheSameStepsInFewerIterations) {
+  const RunResult on = drive(400, 1.0, false, 0.405, true);
+  const RunResult off = drive(400, 1.0, false, 0.405, false);
+  ASSERT_EQ(on.steps, 400);
+  ASSERT_EQ(off.steps, 400);
+  double du = 0;
+  for (std::size_t c = 0; c < on.u.size(); ++c)
+    du = std::max({du, std::abs(on.u[c] - off.u[c]), std::abs(on.w[c] - off.w[c])});
+  EXPECT_LT(du, 1e-5 * kUs);
+  EXPECT_NEAR(on.pressure_drop, off.pressure_drop, 1e-6 * std::abs(off.pressure_drop));
+  EXPECT_LT(on.mean_iterations, off.mean_iterations - 0.5);
+  std::printf("extrapolated start: mean SIMPLE iterations %.2f (previous-step start %.2f), max |du| %.3g U_s, "
+              "pressure drop %.6f vs %.6f Pa\n",
+              on.mean_iterations, off.mean_iterations, du / kUs, on.pressure_drop, off.pressure_drop);
 }
