@@ -11,7 +11,11 @@
 // DemSystem without gas. Both report ns per particle-step; the coupled one also
 // the share of its time in porosity, drag (+ spreading) and the gas solve, and
 // the mean SIMPLE iterations per gas step.
-//   Arg 0: threads
+//   Arg 0: threads; BM_CoupledStep_Slug Arg 1: gas.concurrent (1, the default:
+//   the gas solve overlaps the DEM step; 0: one phase after another). The two
+//   settings run separate copies of the state, which evolve bitwise alike.
+// The shares are of the summed phase times: with gas.concurrent they add up to
+// more than the wall time.
 // Run: bench_coupled --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
@@ -26,9 +30,10 @@ namespace {
 
 using namespace slugflow;
 
-const Scene& slug_scene() {
-  static const Scene scene = load_scene("builtin:slug", {"gas.start_time=0.0"});
-  return scene;
+const Scene& slug_scene(bool concurrent = true) {
+  static const Scene with = load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true"});
+  static const Scene without = load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=false"});
+  return concurrent ? with : without;
 }
 
 // The warmed-up coupled state, made once per process (the DEM-only benchmark
@@ -37,11 +42,12 @@ struct Coupled {
   std::unique_ptr<DemSystem> dem;
   std::unique_ptr<CoupledSystem> coupled;
 };
-Coupled& warmed_up() {
-  static Coupled c;
+Coupled& warmed_up(bool concurrent = true) {
+  static Coupled systems[2];
+  Coupled& c = systems[concurrent ? 1 : 0];
   if (!c.dem) {
-    c.dem = std::make_unique<DemSystem>(slug_scene());
-    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene());
+    c.dem = std::make_unique<DemSystem>(slug_scene(concurrent));
+    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene(concurrent));
     c.coupled->run_steps(50);
   }
   return c;
@@ -56,7 +62,7 @@ void set_counters(benchmark::State& state, std::size_t particles) {
 
 void BM_CoupledStep_Slug(benchmark::State& state) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
-  Coupled& c = warmed_up();
+  Coupled& c = warmed_up(state.range(1) != 0);
   const CouplingStats s0 = c.coupled->stats();
   const PhaseTimes t0 = c.dem->phase_times();
   std::int64_t simple_iterations = 0;
@@ -77,7 +83,7 @@ void BM_CoupledStep_Slug(benchmark::State& state) {
   if (s1.gas_steps - s0.gas_steps != state.iterations()) state.SkipWithError("not one gas step per DEM step");
   if (!s1.last.converged) state.SkipWithError("the gas solve did not converge");
 }
-BENCHMARK(BM_CoupledStep_Slug)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_CoupledStep_Slug)->ArgsProduct({{1, 2}, {1, 0}})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 void BM_DemStep_Slug(benchmark::State& state) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));

@@ -35,6 +35,11 @@ inline PhaseTrace* active_phase_trace = nullptr;
 // out of line so the inlined destructor below stays a load, a test and a branch.
 void record_phase(PhaseTrace& trace, const double* slot, std::chrono::steady_clock::time_point begin,
                   std::chrono::steady_clock::time_point end);
+// The same for a phase that ran on another thread alongside the time loop's
+// phases (the concurrent gas solve): recorded on a track of its own. Call it on
+// the time loop's thread, after the phase has ended.
+void record_concurrent_phase(PhaseTrace& trace, const double* slot, std::chrono::steady_clock::time_point begin,
+                             std::chrono::steady_clock::time_point end);
 
 // Adds the time between construction and destruction to `slot` and, while a
 // trace is active, records the interval. Tracing off costs one load of

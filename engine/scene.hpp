@@ -68,6 +68,9 @@ struct GasSpec {
   // Start each gas step's SIMPLE iterations from the linear extrapolation of
   // the last two steps (GasParams::extrapolate_start); false: from the last step.
   bool extrapolate_start = true;
+  // Solve the gas on a task while the DEM step runs (CoupledSystem::step):
+  // bitwise the same results; false runs the phases one after another.
+  bool concurrent = true;
 };
 
 // [checkpoint]: when `slugflow run` writes a checkpoint (engine/checkpoint.hpp);

@@ -16,8 +16,10 @@
 // traced, which bounds the file (~100 bytes per event). The intervals are the very
 // clock readings ScopedPhase adds to PhaseTimes, so per phase the traced durations
 // sum to the phase table's seconds (test_trace checks this).
-// The coupling's porosity, drag and gas phases are ScopedPhases on the same
-// PhaseTimes (CoupledSystem::couple), so they are events like the others.
+// The coupling's porosity and drag phases are ScopedPhases on the same
+// PhaseTimes, so they are events like the others. The gas solve, when it runs
+// concurrently with the DEM step (gas.concurrent), is an event on a second
+// track (tid 2, "gas solve (concurrent)") inside the same step.
 #include <chrono>
 #include <cstdint>
 #include <string>
@@ -57,7 +59,7 @@ class PhaseTrace {
     time_point begin_;
   };
 
-  void record(const double* slot, time_point begin, time_point end);
+  void record(const double* slot, time_point begin, time_point end, std::int32_t track = 1);
 
   std::size_t events() const { return events_.size(); }
   std::size_t dropped() const { return dropped_; }
@@ -70,9 +72,10 @@ class PhaseTrace {
     std::int64_t begin_ns, end_ns;  // from origin_
     std::int32_t phase;             // index into PhaseTimes::rows(), or step_phase
     std::int32_t step;
+    std::int32_t track;             // the event's tid: 1 the time loop, 2 the concurrent gas solve
   };
   static constexpr std::int32_t step_phase = 9, end_phase = 10;
-  void push(std::int32_t phase, std::int64_t begin_ns, std::int64_t end_ns);
+  void push(std::int32_t phase, std::int64_t begin_ns, std::int64_t end_ns, std::int32_t track = 1);
   std::int64_t ns(time_point t) const { return std::chrono::duration_cast<std::chrono::nanoseconds>(t - origin_).count(); }
 
   std::array<const double*, 9> slots_;

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <numbers>
 
+#include <tbb/global_control.h>
+
 #include "engine/coupling/coupled.hpp"
 #include "test_support.hpp"
 
@@ -125,6 +127,41 @@ TEST(CoupledSettling, SingleSphereReachesTheDiFeliceTerminalVelocity) {
   const double vt = 0.5 * (lo + hi);
   std::printf("  terminal velocity: engine %.6f m/s, force balance %.6f m/s (eps = %.4f)\n", -vz, vt, eps);
   EXPECT_NEAR(-vz, vt, 0.001 * vt);
+}
+
+// gas.concurrent (the default) solves the gas on a task while the DEM step
+// runs. The two read and write disjoint data, so the run must be bitwise the
+// run with the phases in turn: every particle field and the gas after 300
+// coupled steps on 2 threads, with neighbour rebuilds (and their Morton
+// re-sorts) falling inside the overlapped steps (a 2 µm skin).
+TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
+  tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+  auto run = [](bool concurrent) {
+    auto o = test::small_slug_overrides();
+    o.push_back(std::string("gas.concurrent=") + (concurrent ? "true" : "false"));
+    o.push_back("neighbor.skin=2e-6");
+    const Scene scene = load_scene("builtin:slug", o);
+    auto dem = std::make_unique<DemSystem>(scene);
+    auto coupled = std::make_unique<CoupledSystem>(*dem, scene);
+    coupled->run_steps(300);
+    return std::pair{std::move(dem), std::move(coupled)};
+  };
+  const auto [dem_on, gas_on] = run(true);
+  const auto [dem_off, gas_off] = run(false);
+  EXPECT_GE(dem_on->neighbor_builds(), 3);
+  const ParticleStore &a = dem_on->particles(), &b = dem_off->particles();
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a.x[i], b.x[i]) << i;
+    ASSERT_EQ(a.z[i], b.z[i]) << i;
+    ASSERT_EQ(a.vx[i], b.vx[i]) << i;
+    ASSERT_EQ(a.wy[i], b.wy[i]) << i;
+    ASSERT_EQ(a.fluid_fx[i], b.fluid_fx[i]) << i;
+  }
+  EXPECT_EQ(gas_on->gas().state().u, gas_off->gas().state().u);
+  EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p);
+  EXPECT_EQ(gas_on->pressure_drop(), gas_off->pressure_drop());
+  EXPECT_GT(gas_on->pressure_drop(), 0.0);
 }
 
 }  // namespace

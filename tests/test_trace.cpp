@@ -58,7 +58,8 @@ void run_traced(const Scene& scene, const std::filesystem::path& dir, std::int64
   for (const json& e : p.trace.at("traceEvents")) {
     ASSERT_TRUE(e.at("name").is_string() && e.at("ph").is_string()) << e.dump();
     EXPECT_EQ(e.at("pid"), 1);
-    EXPECT_EQ(e.at("tid"), 1);
+    const int tid = e.at("tid");
+    EXPECT_TRUE(tid == 1 || tid == 2) << e.dump();  // the time loop, the concurrent gas solve
     if (e.at("ph") == "M") continue;  // process / thread names
     ASSERT_EQ(e.at("ph"), "X") << e.dump();
     const std::string name = e.at("name");
@@ -67,6 +68,9 @@ void run_traced(const Scene& scene, const std::filesystem::path& dir, std::int64
     EXPECT_GE(e.at("ts").get<double>(), 0.0);
     EXPECT_GE(e.at("dur").get<double>(), 0.0);
     const std::int64_t step = e.at("args").at("step");
+    if (tid == 2) {
+      EXPECT_EQ(name, "gas") << "only the gas solve runs on the second track";
+    }
     if (name == "step" || name == "end") {  // "end": the final output, as step = last + 1
       EXPECT_FALSE(p.steps.count(step)) << "two step events for step " << step;
       p.steps[step] = e;
@@ -77,17 +81,18 @@ void run_traced(const Scene& scene, const std::filesystem::path& dir, std::int64
       ++count;
     }
   }
-  // nesting: the phases of a step inside it, back to back at most
+  // nesting: the phases of a step inside it, on each track back to back at most
   for (auto& [step, list] : p.phases) {
     ASSERT_TRUE(p.steps.count(step)) << "phase events of step " << step << " without its step event";
     const std::int64_t s0 = ns(p.steps[step].at("ts")), s1 = s0 + ns(p.steps[step].at("dur"));
     std::sort(list.begin(), list.end(), [](const json& a, const json& b) { return ns(a.at("ts")) < ns(b.at("ts")); });
-    std::int64_t last_end = s0;
+    std::map<int, std::int64_t> last_end{{1, s0}, {2, s0}};
     for (const json& e : list) {
       const std::int64_t b = ns(e.at("ts")), end = b + ns(e.at("dur"));
-      EXPECT_GE(b, last_end) << "step " << step << ": " << e.dump() << " overlaps the phase before it";
+      std::int64_t& track_end = last_end[e.at("tid").get<int>()];
+      EXPECT_GE(b, track_end) << "step " << step << ": " << e.dump() << " overlaps the phase before it";
       EXPECT_LE(end, s1) << "step " << step << ": " << e.dump() << " ends after its step";
-      last_end = end;
+      track_end = end;
     }
   }
 }
@@ -163,6 +168,11 @@ TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
     EXPECT_EQ(count["porosity"], 1) << "step " << s;
     EXPECT_EQ(count["drag"], 1) << "step " << s;
     EXPECT_EQ(count["gas"], 1) << "step " << s;
+    // 2 threads and gas.concurrent (the default): the solve is on its own track
+    for (const json& e : p.phases.at(s))
+      if (e.at("name") == "gas") {
+        EXPECT_EQ(e.at("tid"), 2) << "step " << s;
+      }
   }
   expect_sums_match_table(p, {"neighbor", "contacts", "walls", "integration", "porosity", "drag", "gas", "output",
                               "other"});

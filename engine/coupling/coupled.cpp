@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/global_control.h>
+#include <tbb/task_group.h>
 
 #include <algorithm>
 #include <cmath>
@@ -66,8 +68,45 @@ void CoupledSystem::step() {
     gas_on_ = true;
     dem_.enable_fluid_force(true);
   }
-  if (gas_on_ && k % scene_.gas.coupling_interval == 0) couple();
-  dem_.step();
+  if (!(gas_on_ && k % scene_.gas.coupling_interval == 0)) {
+    dem_.step();
+    return;
+  }
+  porosity_and_forces();
+  if (!gas_due()) {
+    dem_.step();
+    return;
+  }
+  // One thread has nothing to overlap: TBB would run the task inside the DEM
+  // step's loops (measured 12 % slower than in turn on bench_coupled).
+  const bool overlap = scene_.gas.concurrent &&
+                       tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
+  if (!overlap) {
+    solve_gas();
+    finish_gas(false);
+    dem_.step();
+    return;
+  }
+  // The DEM step reads the fluid forces just computed from the gas of the
+  // previous coupling step; the gas solve reads only ε and the spread forces
+  // (eps_, Fx_…, the coupling's own arrays, which the DEM step does not touch)
+  // and writes only its own state, which the next coupling step reads. So the
+  // two are independent: the solve (serial, ~1/3 of a coupled step) runs on a
+  // task while the DEM step's parallel loops take the other threads, and each
+  // computes exactly what it computes in turn.
+  tbb::task_group solving;
+  solving.run([this] { solve_gas(); });
+  try {
+    dem_.step();
+  } catch (...) {
+    try {
+      solving.wait();  // the task uses this object: finish it before unwinding
+    } catch (...) {
+    }
+    throw;  // the DEM step's error comes first
+  }
+  solving.wait();  // rethrows a gas-solver exception
+  finish_gas(true);
 }
 
 void CoupledSystem::cell_gradients() {
@@ -165,6 +204,13 @@ void CoupledSystem::particle_forces() {
 // Each phase is timed into the DEM system's PhaseTimes (so the phase table, the
 // checkpointed totals and the --trace events come from the same clock readings).
 void CoupledSystem::couple() {
+  porosity_and_forces();
+  if (!gas_due()) return;
+  solve_gas();
+  finish_gas(false);
+}
+
+void CoupledSystem::porosity_and_forces() {
   {
     ScopedPhase t(dem_.phase_times().porosity);
     update_porosity();
@@ -174,15 +220,23 @@ void CoupledSystem::couple() {
     particle_forces();
     spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
   }
-  if (!scene_.gas.solve) {  // one-way: the particles feel the held gas, the gas feels nothing
-    ++stats_.gas_steps;
-    return;
-  }
-  {
-    ScopedPhase t(dem_.phase_times().gas);
-    gas::ForceField F{Fx_, Fy_, Fz_, {}};
-    stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
-    ++stats_.gas_steps;
+  if (!gas_due()) ++stats_.gas_steps;  // one-way: the particles feel the held gas, the gas feels nothing
+}
+
+void CoupledSystem::solve_gas() {
+  gas_begin_ = std::chrono::steady_clock::now();
+  gas::ForceField F{Fx_, Fy_, Fz_, {}};
+  stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
+  ++stats_.gas_steps;
+  gas_end_ = std::chrono::steady_clock::now();
+}
+
+void CoupledSystem::finish_gas(bool concurrent) {
+  double& slot = dem_.phase_times().gas;
+  slot += std::chrono::duration<double>(gas_end_ - gas_begin_).count();
+  if (PhaseTrace* trace = active_phase_trace) {
+    if (concurrent) record_concurrent_phase(*trace, &slot, gas_begin_, gas_end_);
+    else record_phase(*trace, &slot, gas_begin_, gas_end_);
   }
   if (!stats_.last.converged)
     throw StabilityError(

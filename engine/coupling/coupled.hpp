@@ -13,6 +13,7 @@
 //   I   −∇P    f_d − V_p ∇P          Σ (f_d − V_p ∇P)/ΔV   (the paper's eq. 4)
 //   II  −ε∇P   f_d − V_p ∇P          Σ f_d / ΔV            ("model A")
 //   III −∇P    f_d/ε − ρf V_p g      Σ (f_d/ε) / ΔV         ("model B")
+#include <chrono>
 #include <memory>
 #include <vector>
 
@@ -37,12 +38,14 @@ class CoupledSystem {
   // `dem` must outlive this object; the scene's gas section must be enabled.
   CoupledSystem(DemSystem& dem, const Scene& scene);
 
-  // One DEM step, preceded by a coupling step when one is due.
+  // One DEM step, preceded by a coupling step when one is due. With
+  // gas.concurrent the coupling step's gas solve runs on a TBB task while the
+  // DEM step runs (see coupled.cpp); the result is bitwise the same.
   void step();
   void run_steps(std::int64_t n) {
     for (std::int64_t i = 0; i < n; ++i) step();
   }
-  // The coupling step itself (public for tests).
+  // The coupling step itself, all phases in turn (public for tests).
   void couple();
 
   const gas::GasSolver& gas() const { return *gas_; }
@@ -86,6 +89,15 @@ class CoupledSystem {
   void cell_gradients();
   void update_porosity();
   void particle_forces();
+  void porosity_and_forces();  // the coupling step up to the gas solve
+  bool gas_due() const { return scene_.gas.solve; }
+  // The gas solve of a coupling step, timed by its own clock (it may run on
+  // another thread, where ScopedPhase must not record); finish_gas() adds the
+  // time and the trace event (on its own track when it ran concurrently) on
+  // the time loop's thread.
+  void solve_gas();
+  void finish_gas(bool concurrent);
+  std::chrono::steady_clock::time_point gas_begin_, gas_end_;
 
   DemSystem& dem_;
   Scene scene_;
