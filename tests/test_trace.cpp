@@ -68,8 +68,8 @@ void run_traced(const Scene& scene, const std::filesystem::path& dir, std::int64
     EXPECT_GE(e.at("ts").get<double>(), 0.0);
     EXPECT_GE(e.at("dur").get<double>(), 0.0);
     const std::int64_t step = e.at("args").at("step");
-    if (tid == 2) {
-      EXPECT_EQ(name, "gas") << "only the gas solve runs on the second track";
+    if (tid == 2) {  // the concurrent task: the spreading of the forces (drag) and the gas solve
+      EXPECT_TRUE(name == "gas" || name == "drag") << name << " on the second track";
     }
     if (name == "step" || name == "end") {  // "end": the final output, as step = last + 1
       EXPECT_FALSE(p.steps.count(step)) << "two step events for step " << step;
@@ -166,7 +166,7 @@ TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
     std::map<std::string, int> count;
     for (const json& e : p.phases.at(s)) ++count[e.at("name").get<std::string>()];
     EXPECT_EQ(count["porosity"], 1) << "step " << s;
-    EXPECT_EQ(count["drag"], 1) << "step " << s;
+    EXPECT_EQ(count["drag"], 2) << "step " << s;  // the particle forces; the spreading, with the gas solve
     EXPECT_EQ(count["gas"], 1) << "step " << s;
     // 2 threads and gas.concurrent (the default): the solve is on its own track
     for (const json& e : p.phases.at(s))

@@ -218,12 +218,16 @@ void CoupledSystem::porosity_and_forces() {
   {
     ScopedPhase t(dem_.phase_times().drag);
     particle_forces();
-    spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
   }
   if (!gas_due()) ++stats_.gas_steps;  // one-way: the particles feel the held gas, the gas feels nothing
 }
 
+// The reaction forces spread onto the cells (serial, ~88 000 weights on the
+// slug scene), then the gas step. Both read only the coupling's own arrays, so
+// both belong to the part that can run alongside the DEM step.
 void CoupledSystem::solve_gas() {
+  spread_begin_ = std::chrono::steady_clock::now();
+  spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
   gas_begin_ = std::chrono::steady_clock::now();
   gas::ForceField F{Fx_, Fy_, Fz_, {}};
   stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
@@ -232,11 +236,15 @@ void CoupledSystem::solve_gas() {
 }
 
 void CoupledSystem::finish_gas(bool concurrent) {
-  double& slot = dem_.phase_times().gas;
-  slot += std::chrono::duration<double>(gas_end_ - gas_begin_).count();
+  // the spreading counts as drag (the particle–fluid forces), the rest as gas
+  double& drag = dem_.phase_times().drag;
+  double& gas = dem_.phase_times().gas;
+  drag += std::chrono::duration<double>(gas_begin_ - spread_begin_).count();
+  gas += std::chrono::duration<double>(gas_end_ - gas_begin_).count();
   if (PhaseTrace* trace = active_phase_trace) {
-    if (concurrent) record_concurrent_phase(*trace, &slot, gas_begin_, gas_end_);
-    else record_phase(*trace, &slot, gas_begin_, gas_end_);
+    auto record = concurrent ? record_concurrent_phase : record_phase;
+    record(*trace, &drag, spread_begin_, gas_begin_);
+    record(*trace, &gas, gas_begin_, gas_end_);
   }
   if (!stats_.last.converged)
     throw StabilityError(

@@ -89,7 +89,7 @@ class CoupledSystem {
   void cell_gradients();
   void update_porosity();
   void particle_forces();
-  void porosity_and_forces();  // the coupling step up to the gas solve
+  void porosity_and_forces();  // the coupling step up to the spreading and the gas solve
   bool gas_due() const { return scene_.gas.solve; }
   // The gas solve of a coupling step, timed by its own clock (it may run on
   // another thread, where ScopedPhase must not record); finish_gas() adds the
@@ -97,7 +97,7 @@ class CoupledSystem {
   // the time loop's thread.
   void solve_gas();
   void finish_gas(bool concurrent);
-  std::chrono::steady_clock::time_point gas_begin_, gas_end_;
+  std::chrono::steady_clock::time_point spread_begin_, gas_begin_, gas_end_;
 
   DemSystem& dem_;
   Scene scene_;
