@@ -8,8 +8,12 @@
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <map>
 #include <memory>
+#include <numeric>
+#include <random>
+#include <vector>
 
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
@@ -60,6 +64,28 @@ void BM_DemStep_SettledPile(benchmark::State& state) {
   if (dem.snapshot().max_speed > 0.05) state.SkipWithError("the pile is not at rest");
 }
 BENCHMARK(BM_DemStep_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// Locality: the settled pile with its particles stored in a random order, then
+// either never re-sorted (neighbor.sort_interval = 0: the list indexes memory at
+// random) or Morton-sorted at the first build (sort_interval = 1, the default),
+// SIMD kernels. The pile is at rest, so no rebuild falls in the timed steps:
+// this is the price of a lost order, not of a re-sort (BM_NeighborBuild has
+// that). Arg 0: threads, Arg 1: sort interval.
+void BM_DemStep_ShuffledPile(benchmark::State& state) {
+  constexpr int n = 11000;
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
+  ParticleStore shuffled = settled_pile(n);
+  std::vector<std::int32_t> order(shuffled.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::shuffle(order.begin(), order.end(), std::mt19937(3));
+  shuffled.permute(order);
+  DemSystem dem(pile_scene(n, 2.5e-6, static_cast<int>(state.range(1))), shuffled);
+  dem.run_steps(100);
+  for (auto _ : state) dem.step();
+  set_counters(state, dem.particles().size(), dem);
+  if (dem.snapshot().max_speed > 0.05) state.SkipWithError("the pile is not at rest");
+}
+BENCHMARK(BM_DemStep_ShuffledPile)->ArgsProduct({{1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // The pair kernel alone, scalar vs SIMD on the same data: bench/bench_kernels.cpp.
 
