@@ -778,7 +778,16 @@ MemoryEstimate estimate_memory(const Scene& s) {
   // entry: partner index + 3 history doubles; builder's copy: partner id + 3 doubles
   const double entry = sizeof(std::int32_t) + 3 * sizeof(double) + sizeof(std::int64_t) + 3 * sizeof(double);
   const double per_particle_scratch = 7 * sizeof(std::int32_t);  // offsets, rank, order, old index, cell lists
-  const double coupling = s.gas.enabled ? 3 * sizeof(double) + 8 * (sizeof(std::int32_t) + sizeof(double)) : 0.0;
+  double coupling = 0;
+  if (s.gas.enabled) {
+    // fluid force, ~8 weights (cell, weight, lens), and compute_porosity's fixed
+    // slots: one cell index and one volume per cell the reach can span
+    double slots = 1;
+    for (int a = 0; a < 3; ++a)
+      slots *= reach_span(0.5 * (s.gas.measuring_diameter + d), s.domain_length[a] / s.gas.cells[a], s.gas.cells[a]);
+    coupling = 3 * sizeof(double) + 8 * (sizeof(std::int32_t) + 2 * sizeof(double)) +
+               slots * (sizeof(std::int32_t) + sizeof(double));
+  }
   e.per_particle = store + e.neighbor_entries * entry + per_particle_scratch + coupling;
   e.particle_bytes = static_cast<double>(s.particle_count()) * e.per_particle;
   double hash_cells = 1, list_cells = 1;
