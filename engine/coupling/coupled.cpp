@@ -246,11 +246,13 @@ void CoupledSystem::finish_gas(bool concurrent) {
     record(*trace, &drag, spread_begin_, gas_begin_);
     record(*trace, &gas, gas_begin_, gas_end_);
   }
+  // the coupling step's own step and time (a concurrent solve is checked after the DEM step)
+  const std::int64_t step = dem_.step_count() - (concurrent ? 1 : 0);
   if (!stats_.last.converged)
     throw StabilityError(
         fmt::format("gas solve did not converge at step {} (t = {:.6g} s): {} SIMPLE iterations, "
                     "mass residual {:.3g}, momentum residual {:.3g} (gas.tolerance = {:g})",
-                    dem_.step_count(), dem_.time(), stats_.last.iterations, stats_.last.mass_residual,
+                    step, static_cast<double>(step) * scene_.dt, stats_.last.iterations, stats_.last.mass_residual,
                     stats_.last.momentum_residual, scene_.gas.tolerance));
 }
 
