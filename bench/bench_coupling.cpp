@@ -52,9 +52,9 @@ BENCHMARK(BM_DragBeta)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosec
 
 // The scalar loop with GCC's vectoriser off: GCC 12 if-converts and
 // vectorises the flat reference loop itself (/0 runs as fast as /1).
-__attribute__((optimize("no-tree-vectorize"))) void lens_volumes_unvectorised(double ra, double rb, double* values,
-                                                                               std::size_t n) {
-  for (std::size_t e = 0; e < n; ++e) values[e] = sphere_intersection_volume(ra, rb, std::sqrt(values[e]));
+__attribute__((optimize("no-tree-vectorize"))) void lens_volumes_unvectorised(double ra, const double* rb,
+                                                                               double* values, std::size_t n) {
+  for (std::size_t e = 0; e < n; ++e) values[e] = sphere_intersection_volume(ra, rb[e], std::sqrt(values[e]));
 }
 
 // range(0): 0 = scalar reference as compiled (auto-vectorised), 1 = xsimd, 2 = scalar, vectoriser off.
@@ -65,16 +65,16 @@ void BM_SphereLens(benchmark::State& state) {
   const double ra = 0.006, rb = 0.002;
   std::mt19937_64 rng(2);
   std::uniform_real_distribution<double> d(0.0, ra + rb);
-  std::vector<double> dist2(n), values(n);
+  std::vector<double> dist2(n), values(n), radius(n, rb);
   for (auto& v : dist2) v = std::pow(d(rng), 2);
   for (auto _ : state) {
     std::copy(dist2.begin(), dist2.end(), values.begin());
     if (simd) {
-      sphere_intersection_volumes_from_dist2<NativeArch>(ra, rb, values.data(), n);
+      sphere_intersection_volumes_from_dist2<NativeArch>(ra, radius.data(), values.data(), n);
     } else if (variant == 2) {
-      lens_volumes_unvectorised(ra, rb, values.data(), n);
+      lens_volumes_unvectorised(ra, radius.data(), values.data(), n);
     } else {
-      for (std::size_t e = 0; e < n; ++e) values[e] = sphere_intersection_volume(ra, rb, std::sqrt(values[e]));
+      for (std::size_t e = 0; e < n; ++e) values[e] = sphere_intersection_volume(ra, radius[e], std::sqrt(values[e]));
     }
     benchmark::DoNotOptimize(values.data());
     benchmark::ClobberMemory();

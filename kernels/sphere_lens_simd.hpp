@@ -9,9 +9,10 @@
 // per instruction overlap them.
 //
 // In and out in place: values[e] holds the squared centre distance d² on entry
-// and the volume on return. Tail: the last count mod W lanes go through a
-// padded copy whose idle lanes hold a miss (d² = (ra + rb)², volume 0) and are
-// not stored back.
+// and the volume on return; rb[e] is that pair's particle radius (the
+// measuring sphere's ra is shared). Tail: the last count mod W lanes go through
+// a padded copy whose idle lanes hold a miss (rb = 0, d² = 4 ra², volume 0) and
+// are not stored back; a caller that pads to whole batches runs no tail.
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <xsimd/xsimd.hpp>
@@ -26,27 +27,31 @@
 namespace slugflow {
 
 template <class Arch>
-inline xsimd::batch<double, Arch> sphere_intersection_volume(double ra, double rb, xsimd::batch<double, Arch> d) {
+inline xsimd::batch<double, Arch> sphere_intersection_volume(double ra, xsimd::batch<double, Arch> rb,
+                                                             xsimd::batch<double, Arch> d) {
   using B = xsimd::batch<double, Arch>;
-  const double rmin = std::min(ra, rb);
-  const B whole(4.0 / 3.0 * std::numbers::pi * rmin * rmin * rmin);
-  const B lens = lens_volume(B(ra), B(rb), d);  // junk (inf at d = 0) where a branch below takes over
-  return xsimd::select(d >= B(ra + rb), B(0.0), xsimd::select(d <= B(std::abs(ra - rb)), whole, lens));
+  const B rmin = xsimd::min(B(ra), rb);
+  const B whole = B(4.0 / 3.0 * std::numbers::pi) * rmin * rmin * rmin;
+  const B lens = lens_volume(B(ra), rb, d);  // junk (inf at d = 0) where a branch below takes over
+  return xsimd::select(d >= B(ra) + rb, B(0.0), xsimd::select(d <= xsimd::abs(B(ra) - rb), whole, lens));
 }
 
-// values[e] = sphere_intersection_volume(ra, rb, √values[e]) for e < count.
+// values[e] = sphere_intersection_volume(ra, rb[e], √values[e]) for e < count.
 template <class Arch>
-void sphere_intersection_volumes_from_dist2(double ra, double rb, double* values, std::size_t count) {
+void sphere_intersection_volumes_from_dist2(double ra, const double* rb, double* values, std::size_t count) {
   using B = xsimd::batch<double, Arch>;
   constexpr std::size_t W = B::size;
   std::size_t e = 0;
   for (; e + W <= count; e += W)
-    sphere_intersection_volume<Arch>(ra, rb, xsimd::sqrt(B::load_unaligned(values + e))).store_unaligned(values + e);
+    sphere_intersection_volume<Arch>(ra, B::load_unaligned(rb + e), xsimd::sqrt(B::load_unaligned(values + e)))
+        .store_unaligned(values + e);
   if (e == count) return;
-  alignas(64) double tail[W];
-  std::fill(tail, tail + W, (ra + rb) * (ra + rb));
+  alignas(64) double tail[W], tail_rb[W];
+  std::fill(tail, tail + W, 4.0 * ra * ra);
+  std::fill(tail_rb, tail_rb + W, 0.0);
   std::copy(values + e, values + count, tail);
-  sphere_intersection_volume<Arch>(ra, rb, xsimd::sqrt(B::load_aligned(tail))).store_aligned(tail);
+  std::copy(rb + e, rb + count, tail_rb);
+  sphere_intersection_volume<Arch>(ra, B::load_aligned(tail_rb), xsimd::sqrt(B::load_aligned(tail))).store_aligned(tail);
   std::copy(tail, tail + (count - e), values + e);
 }
 

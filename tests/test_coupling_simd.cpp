@@ -81,28 +81,33 @@ TEST(DragSimd, StokesLimitAtZeroSlip) {
 }
 
 // Lens volumes: every regime of the piecewise law (inside, lens, apart, and
-// the two boundaries d = |ra − rb| and d = ra + rb), every tail length, and no
-// store past the end. Same expression in both (kernels/sphere_lens.hpp); the
+// the two boundaries d = |ra − rb| and d = ra + rb), a radius per lane (the
+// porosity batches many particles per call), every tail length, and no store
+// past the end. Same expression in both (kernels/sphere_lens.hpp); the
 // compiler may contract differently, so 1e-14 relative (a lane mix-up or a
 // wrong branch is off by 1e-3 or more: neighbouring distances differ by that).
 template <class Arch>
 void check_lens_against_scalar() {
   constexpr std::size_t W = xsimd::batch<double, Arch>::size;
-  const double ra = 0.006, rb = 0.002;  // the paper's measuring sphere and particle
+  const double ra = 0.006;  // the paper's measuring sphere; particle radii around the paper's 2 mm, per lane
   std::mt19937_64 rng(11);
-  std::uniform_real_distribution<double> dist(0.0, 1.2 * (ra + rb));
+  std::uniform_real_distribution<double> radius(0.001, 0.003), frac(0.0, 1.2);
   for (std::size_t n = 1; n <= 4 * W + W - 1; ++n) {
-    std::vector<double> d(n);
-    for (std::size_t e = 0; e < n; ++e) d[e] = dist(rng);
-    d[0] = (n % 3 == 0) ? ra - rb : (n % 3 == 1) ? ra + rb : 0.0;  // the boundaries and d = 0
+    std::vector<double> d(n), rb(n);
+    for (std::size_t e = 0; e < n; ++e) {
+      rb[e] = e % 5 == 4 ? ra : radius(rng);  // and spheres of the measuring sphere's size
+      d[e] = frac(rng) * (ra + rb[e]);
+    }
+    d[0] = (n % 3 == 0) ? ra - rb[0] : (n % 3 == 1) ? ra + rb[0] : 0.0;  // the boundaries and d = 0
     std::vector<double> values(n + 1);
     for (std::size_t e = 0; e < n; ++e) values[e] = d[e] * d[e];
     values[n] = -1.0;  // sentinel
-    sphere_intersection_volumes_from_dist2<Arch>(ra, rb, values.data(), n);
+    sphere_intersection_volumes_from_dist2<Arch>(ra, rb.data(), values.data(), n);
     for (std::size_t e = 0; e < n; ++e) {
-      const double ref = sphere_intersection_volume(ra, rb, std::sqrt(d[e] * d[e]));
+      const double ref = sphere_intersection_volume(ra, rb[e], std::sqrt(d[e] * d[e]));
+      const double scale = 4.0 / 3.0 * M_PI * rb[e] * rb[e] * rb[e];
       ASSERT_TRUE(std::isfinite(values[e])) << "lane " << e << " of " << n << ", d = " << d[e];
-      EXPECT_NEAR(values[e], ref, 1e-14 * 4.0 / 3.0 * M_PI * rb * rb * rb) << "lane " << e << " of " << n << ", d = " << d[e];
+      EXPECT_NEAR(values[e], ref, 1e-14 * scale) << "lane " << e << " of " << n << ", d = " << d[e] << ", rb = " << rb[e];
     }
     EXPECT_EQ(values[n], -1.0) << "the tail wrote past the end, n = " << n;
   }

@@ -19,9 +19,13 @@ namespace {
 
 // compute_porosity's per-particle bound on the cells a reach can meet, and the
 // lens kernel's batch width (namespace scope: GCC 12 fails on these as locals
-// in the generic lambda).
+// in the generic lambda, internal compiler error).
 constexpr std::size_t kMaxSlots = static_cast<std::size_t>(kMaxReachSpan) * kMaxReachSpan * kMaxReachSpan;
 constexpr std::size_t kLanes = xsimd::batch<double, NativeArch>::size;
+// Lens distances buffered per kernel call (≥ kMaxSlots: one particle always fits), and
+// the particles per call.
+constexpr std::size_t kChunk = 1024, kMaxPending = 128;
+static_assert(kChunk >= kMaxSlots);
 
 // Measuring-sphere volume inside the bounded extent: the sphere is cut by the
 // planes of every non-periodic axis (sphere–slab volume; the sphere is smaller
@@ -99,7 +103,66 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     out.slot_cell.resize(n * slots);
     out.slot_lens.resize(n * slots);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
+      // The lens volumes of many particles are evaluated in one kernel call:
+      // per particle (~8 lenses) the square roots and divisions of one or two
+      // batches form a chain the core waits on; over a chunk of ~100 particles
+      // they overlap (perf, 1 thread: per-particle calls took ~38 ns per particle,
+      // ~7x the kernel's throughput in bench_coupling BM_SphereLens). Each particle's distances and radii go to the chunk
+      // buffer, its cells straight to its slots; the buffer is padded to whole
+      // SIMD batches with misses (volume 0), so the kernel runs no tail (tail
+      // copies compiled to memmove calls that cost 4 % of the coupled step).
+      alignas(64) double chunk_d2[kChunk + kLanes], chunk_rb[kChunk + kLanes];
+      struct Pending {
+        std::size_t q;
+        std::int32_t begin, met;
+      };
+      Pending pending[kMaxPending];
+      std::size_t npending = 0, fill = 0;
+      auto flush = [&] {
+        if (fill == 0) {  // only particles that meet no measuring sphere
+        } else if (opt.simd) {
+          std::size_t padded = fill;
+          for (; padded % kLanes != 0; ++padded) chunk_d2[padded] = 4.0 * rm * rm, chunk_rb[padded] = 0.0;
+          sphere_intersection_volumes_from_dist2<NativeArch>(rm, chunk_rb, chunk_d2, padded);
+        } else {
+          for (std::size_t e = 0; e < fill; ++e)
+            chunk_d2[e] = sphere_intersection_volume(rm, chunk_rb[e], std::sqrt(chunk_d2[e]));
+        }
+        for (std::size_t k = 0; k < npending; ++k) {
+          const std::size_t q = pending[k].q;
+          std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
+          double* slot_lens = out.slot_lens.data() + q * slots;
+          const double* lens = chunk_d2 + pending[k].begin;
+          // Keep the cells with a positive volume (√d² may round up to the reach).
+          std::int32_t e = 0;
+          double total = 0;
+          for (std::int32_t m = 0; m < pending[k].met; ++m) {
+            const double vol = lens[m];
+            if (vol > 0) {
+              slot_cell[e] = slot_cell[m];
+              slot_lens[e++] = vol;
+              total += vol;
+            }
+          }
+          if (total == 0) {
+            // The measuring spheres do not cover the domain: in the paper's
+            // channel (spheres of 6 mm radius on a 10 x 7.1 mm lattice, centred
+            // in a 13 mm thickness) a particle near y = 0 can miss all of them.
+            // Its volume is then absent from ε, as in eq. 6, but its force must
+            // still reach the gas: it goes whole to the cell holding its centre
+            // (the centroid rule).
+            const double pos[3] = {p.x[q], p.y[q], p.z[q]};
+            int idx[3];
+            slot_cell[0] = static_cast<std::int32_t>(g.cell_of(pos, idx));
+            slot_lens[0] = 0.0;
+            e = 1;
+          }
+          out.offsets[q + 1] = e;
+        }
+        npending = fill = 0;
+      };
       for (std::size_t q = r.begin(); q != r.end(); ++q) {
+        if (fill + slots > kChunk || npending == kMaxPending) flush();
         const double pos[3] = {p.x[q], p.y[q], p.z[q]};
         const double radius = p.radius[q];
         const double reach = rm + radius, reach2 = reach * reach;
@@ -124,57 +187,24 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
             dist2[a][m] = d * d;
           }
         }
-        std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
-        double* slot_lens = out.slot_lens.data() + q * slots;
         // The cells the particle's reach meets, with their squared distances;
         // misses (~1/3 of the range) are left out before the lens volumes.
-        // The distances go to a local buffer padded to whole SIMD batches with
-        // misses (volume 0), so the kernel runs no tail (its tail copies cost
-        // more than the lenses themselves: measured 4 % of the coupled step).
-        alignas(64) double lens[kMaxSlots + kLanes];
-        std::int32_t met = 0;
+        std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
+        const std::size_t begin = fill;
         for (int k = 0; k < count[2]; ++k)
           for (int j = 0; j < count[1]; ++j) {
             const std::size_t row = g.index(0, cells[1][j], cells[2][k]);
             for (int i = 0; i < count[0]; ++i) {
               const double d2 = dist2[0][i] + dist2[1][j] + dist2[2][k];
               if (d2 >= reach2) continue;
-              slot_cell[met] = static_cast<std::int32_t>(row + static_cast<std::size_t>(cells[0][i]));
-              lens[met++] = d2;
+              slot_cell[fill - begin] = static_cast<std::int32_t>(row + static_cast<std::size_t>(cells[0][i]));
+              chunk_d2[fill] = d2;
+              chunk_rb[fill++] = radius;
             }
           }
-        if (opt.simd) {
-          std::size_t padded = static_cast<std::size_t>(met);
-          for (; padded % kLanes != 0; ++padded) lens[padded] = reach2;
-          sphere_intersection_volumes_from_dist2<NativeArch>(rm, radius, lens, padded);
-        } else {
-          for (std::int32_t e = 0; e < met; ++e) lens[e] = sphere_intersection_volume(rm, radius, std::sqrt(lens[e]));
-        }
-        // Keep the cells with a positive volume (√d² may round up to the reach).
-        std::int32_t e = 0;
-        double total = 0;
-        for (std::int32_t m = 0; m < met; ++m) {
-          const double vol = lens[m];
-          if (vol > 0) {
-            slot_cell[e] = slot_cell[m];
-            slot_lens[e++] = vol;
-            total += vol;
-          }
-        }
-        if (total == 0) {
-          // The measuring spheres do not cover the domain: in the paper's
-          // channel (spheres of 6 mm radius on a 10 x 7.1 mm lattice, centred in
-          // a 13 mm thickness) a particle near y = 0 can miss all of them. Its
-          // volume is then absent from ε, as in eq. 6, but its force must still
-          // reach the gas: it goes whole to the cell holding its centre (the
-          // centroid rule).
-          int idx[3];
-          slot_cell[0] = static_cast<std::int32_t>(g.cell_of(pos, idx));
-          slot_lens[0] = 0.0;
-          e = 1;
-        }
-        out.offsets[q + 1] = e;
+        pending[npending++] = {q, static_cast<std::int32_t>(begin), static_cast<std::int32_t>(fill - begin)};
       }
+      flush();
     });
     std::partial_sum(out.offsets.begin(), out.offsets.end(), out.offsets.begin());
     // The entry count moves with the particles: grow with 1/8 slack, so a new
