@@ -204,5 +204,36 @@ TEST(DemInvariants, WallForceIsReportedApartFromPairForces) {
   EXPECT_NEAR(dem.wall_force_x()[0], -0.3 * m * 9.81, 0.01 * 0.3 * m * 9.81);
 }
 
+// The same separation with a partner: two spheres side by side on the floor,
+// sliding together at 0.5 m/s, pressed into each other along x by δ = 10 µm.
+// At the first force evaluation (construction) sphere A's wall force must be
+// bitwise the one it has alone (the wall kernel sees the same state of A),
+// while its total x force differs by exactly the pair's Hertz force
+// −(4/3) E* √(R* δ) δ, R* = r/2 (no relative velocity: no damping, no
+// tangential force), to 1e-9 of it (rounding of the two evaluations).
+TEST(DemInvariants, WallForceLeavesOutThePairForce) {
+  const Scene scene = test_scene({"domain.periodic=[true, true, false]", "physics.gravity=true", "time.dt=2.5e-6"},
+                                 test::z_walls);
+  const ContactParams cp = derive_contact_params(scene.material, scene.dt);
+  const double r = 0.002, m = particle_mass(scene.material), delta = 1e-5;
+  const double floor_overlap = std::pow(m * 9.81 / (4.0 / 3.0 * cp.e_star * std::sqrt(r)), 2.0 / 3.0);
+  auto system = [&](bool partner) {
+    ParticleStore p;
+    p.add(0.05, 0.05, r - floor_overlap, r, 922.0);  // A, id 0
+    if (partner) p.add(0.05 + 2 * r - delta, 0.05, r - floor_overlap, r, 922.0);
+    for (std::size_t i = 0; i < p.size(); ++i) p.vx[i] = 0.5;
+    return DemSystem(scene, std::move(p));
+  };
+  const DemSystem alone = system(false), pair = system(true);
+  const std::size_t a_alone = static_cast<std::size_t>(alone.particles().index_of_id[0]);
+  const std::size_t a_pair = static_cast<std::size_t>(pair.particles().index_of_id[0]);
+  ASSERT_NE(alone.wall_force_x()[a_alone], 0.0);  // A slides on the floor: friction along −x
+  EXPECT_EQ(pair.wall_force_x()[a_pair], alone.wall_force_x()[a_alone]);
+  const double hertz = 4.0 / 3.0 * cp.e_star * std::sqrt(0.5 * r * delta) * delta;
+  const double pair_x = pair.particles().fx[a_pair] - pair.wall_force_x()[a_pair];
+  EXPECT_NEAR(pair_x, -hertz, 1e-9 * hertz);
+  EXPECT_EQ(alone.particles().fx[a_alone], alone.wall_force_x()[a_alone]);
+}
+
 }  // namespace
 }  // namespace slugflow
