@@ -156,6 +156,19 @@ inline IndexBatch<Arch> load_indices(const std::int32_t* src) {
   return IndexBatch<Arch>::load_aligned(wide);
 }
 
+#if XSIMD_WITH_AVX
+// AVX2 has no mask registers: the masked loads and stores take a vector whose
+// lane l is all ones where bit l of `bits` is set.
+inline __m256i lane_mask_4x64(unsigned bits) {
+  const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
+  return _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(bits), bit), bit);
+}
+inline __m128i lane_mask_4x32(unsigned bits) {
+  const __m128i bit = _mm_setr_epi32(1, 2, 4, 8);
+  return _mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(static_cast<int>(bits)), bit), bit);
+}
+#endif
+
 // The entries of `valid` (bit l: lane l) among W consecutive int32 list
 // entries; the other lanes are 0 (a valid particle) and are not read, so the
 // last particle's tail reads nothing past the list.
@@ -167,9 +180,7 @@ inline IndexBatch<Arch> load_indices_masked(const std::int32_t* src, unsigned va
 #endif
 #if XSIMD_WITH_AVX2
   if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
-    const __m128i bit = _mm_setr_epi32(1, 2, 4, 8);
-    const __m128i mask = _mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(static_cast<int>(valid)), bit), bit);
-    return _mm256_cvtepi32_epi64(_mm_maskload_epi32(reinterpret_cast<const int*>(src), mask));
+    return _mm256_cvtepi32_epi64(_mm_maskload_epi32(reinterpret_cast<const int*>(src), lane_mask_4x32(valid)));
   }
 #endif
   constexpr std::size_t W = Batch<Arch>::size;
@@ -178,25 +189,51 @@ inline IndexBatch<Arch> load_indices_masked(const std::int32_t* src, unsigned va
   return IndexBatch<Arch>::load_aligned(wide);
 }
 
+// The lanes of `valid` (bit l: lane l) from src[0..W); the others are 0 and
+// their memory is not read: the masked tail of a range (integrator, walls,
+// neighbour test, porosity lenses).
+template <class Arch>
+inline Batch<Arch> load_lanes(const double* src, unsigned valid) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) return _mm512_maskz_loadu_pd(static_cast<__mmask8>(valid), src);
+#endif
+#if XSIMD_WITH_AVX
+  if constexpr (std::is_base_of_v<xsimd::avx, Arch>) {
+    return _mm256_maskload_pd(src, lane_mask_4x64(valid));
+  }
+#endif
+  constexpr std::size_t W = Batch<Arch>::size;
+  alignas(64) double lane[W];
+  for (std::size_t l = 0; l < W; ++l) lane[l] = ((valid >> l) & 1u) ? src[l] : 0.0;
+  return Batch<Arch>::load_aligned(lane);
+}
+
+// dst[l] = v[l] for the lanes l in `lanes`; the other slots are not touched.
+template <class Arch>
+inline void store_lanes(double* dst, unsigned lanes, const Batch<Arch>& v) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
+    _mm512_mask_storeu_pd(dst, static_cast<__mmask8>(lanes), v);
+    return;
+  }
+#endif
+#if XSIMD_WITH_AVX
+  if constexpr (std::is_base_of_v<xsimd::avx, Arch>) {
+    _mm256_maskstore_pd(dst, lane_mask_4x64(lanes), v);
+    return;
+  }
+#endif
+  constexpr std::size_t W = Batch<Arch>::size;
+  alignas(64) double lane[W];
+  v.store_aligned(lane);
+  for (std::size_t l = 0; l < W; ++l)
+    if ((lanes >> l) & 1u) dst[l] = lane[l];
+}
+
 // dst[l] = 0 for the lanes l in `lanes`; the others are neither read nor written.
 template <class Arch>
 inline void zero_lanes(double* dst, unsigned lanes) {
-#if XSIMD_WITH_AVX512F
-  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
-    _mm512_mask_storeu_pd(dst, static_cast<__mmask8>(lanes), _mm512_setzero_pd());
-    return;
-  }
-#endif
-#if XSIMD_WITH_AVX2
-  if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
-    const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
-    const __m256i mask = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(lanes), bit), bit);
-    _mm256_maskstore_pd(dst, mask, _mm256_setzero_pd());
-    return;
-  }
-#endif
-  for (std::size_t l = 0; l < Batch<Arch>::size; ++l)
-    if ((lanes >> l) & 1u) dst[l] = 0.0;
+  store_lanes<Arch>(dst, lanes, Batch<Arch>(0.0));
 }
 
 #if XSIMD_WITH_AVX2

@@ -36,58 +36,13 @@
 #include <cstddef>
 #include <type_traits>
 
-#include "kernels/contact_forces_simd.hpp"  // simd_detail::Batch, lane_bits, FusedMultiplyAdd for batches
+#include "kernels/contact_forces_simd.hpp"  // simd_detail: Batch, load_lanes, store_lanes; FusedMultiplyAdd for batches
 #include "kernels/integrate.hpp"
 #include "kernels/particle_view.hpp"
 
 namespace slugflow {
 
 namespace simd_detail {
-
-// The lanes of `valid` (bit l: lane l) from src[0..W); the others are 0 and
-// their memory is not read. Used for the masked tail of a particle range
-// (here and in kernels/walls_simd.hpp).
-template <class Arch>
-inline Batch<Arch> load_lanes(const double* src, unsigned valid) {
-#if XSIMD_WITH_AVX512F
-  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) return _mm512_maskz_loadu_pd(static_cast<__mmask8>(valid), src);
-#endif
-#if XSIMD_WITH_AVX
-  if constexpr (std::is_base_of_v<xsimd::avx, Arch>) {
-    const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
-    const __m256i mask = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(valid), bit), bit);
-    return _mm256_maskload_pd(src, mask);
-  }
-#endif
-  constexpr std::size_t W = Batch<Arch>::size;
-  alignas(64) double lane[W];
-  for (std::size_t l = 0; l < W; ++l) lane[l] = ((valid >> l) & 1u) ? src[l] : 0.0;
-  return Batch<Arch>::load_aligned(lane);
-}
-
-// dst[l] = v[l] for the lanes l in `lanes`; the other slots are not touched.
-template <class Arch>
-inline void store_lanes(double* dst, unsigned lanes, const Batch<Arch>& v) {
-#if XSIMD_WITH_AVX512F
-  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
-    _mm512_mask_storeu_pd(dst, static_cast<__mmask8>(lanes), v);
-    return;
-  }
-#endif
-#if XSIMD_WITH_AVX
-  if constexpr (std::is_base_of_v<xsimd::avx, Arch>) {
-    const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
-    const __m256i mask = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(lanes), bit), bit);
-    _mm256_maskstore_pd(dst, mask, v);
-    return;
-  }
-#endif
-  constexpr std::size_t W = Batch<Arch>::size;
-  alignas(64) double lane[W];
-  v.store_aligned(lane);
-  for (std::size_t l = 0; l < W; ++l)
-    if ((lanes >> l) & 1u) dst[l] = lane[l];
-}
 
 // W particles from i on, or the `valid` ones of them in the tail batch.
 template <class Arch>

@@ -33,7 +33,7 @@
 
 #include "kernels/box.hpp"
 #include "kernels/contact_forces_simd.hpp"  // simd_detail: Batch, lane_bits, gather, min_image, load_indices*
-#include "kernels/integrate_simd.hpp"       // simd_detail::load_lanes
+#include "kernels/integrate_simd.hpp"       // simd_detail::LaneRange
 #include "kernels/vec3.hpp"
 
 namespace slugflow {
@@ -92,15 +92,11 @@ inline void pack_store_exact_i32(std::int32_t* dst, unsigned bits, const std::in
     alignas(16) static constexpr std::int32_t table[16][4] = {
         {0, 1, 2, 3}, {0, 1, 2, 3}, {1, 0, 2, 3}, {0, 1, 2, 3}, {2, 0, 1, 3}, {0, 2, 1, 3}, {1, 2, 0, 3}, {0, 1, 2, 3},
         {3, 0, 1, 2}, {0, 3, 1, 2}, {1, 3, 0, 2}, {0, 1, 3, 2}, {2, 3, 0, 1}, {0, 2, 3, 1}, {1, 2, 3, 0}, {0, 1, 2, 3}};
-    const __m128i bit = _mm_setr_epi32(1, 2, 4, 8);
-    auto lanes_of = [&](unsigned m) {
-      return _mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(static_cast<int>(m)), bit), bit);
-    };
-    const __m128i v = src ? _mm_maskload_epi32(reinterpret_cast<const int*>(src), lanes_of(valid))
+    const __m128i v = src ? _mm_maskload_epi32(reinterpret_cast<const int*>(src), lane_mask_4x32(valid))
                           : _mm_add_epi32(_mm_set1_epi32(first), _mm_setr_epi32(0, 1, 2, 3));
     const __m128i perm = _mm_load_si128(reinterpret_cast<const __m128i*>(table[bits & 15u]));
     const __m128i packed = _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(v), perm));
-    _mm_maskstore_epi32(reinterpret_cast<int*>(dst), lanes_of((1u << count) - 1u), packed);
+    _mm_maskstore_epi32(reinterpret_cast<int*>(dst), lane_mask_4x32((1u << count) - 1u), packed);
     return;
   }
 #endif

@@ -10,9 +10,9 @@
 //
 // In and out in place: values[e] holds the squared centre distance d² on entry
 // and the volume on return; rb[e] is that pair's particle radius (the
-// measuring sphere's ra is shared). Tail: the last count mod W lanes go through
-// a padded copy whose idle lanes hold a miss (rb = 0, d² = 4 ra², volume 0) and
-// are not stored back; a caller that pads to whole batches runs no tail.
+// measuring sphere's ra is shared). Tail: the last count mod W lanes are
+// loaded and stored masked (a padded copy compiled to memmove calls that cost
+// more than the lenses when the kernel ran once per particle).
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <xsimd/xsimd.hpp>
@@ -22,6 +22,7 @@
 #include <cstddef>
 #include <numbers>
 
+#include "kernels/contact_forces_simd.hpp"  // simd_detail::load_lanes, store_lanes
 #include "kernels/sphere_lens.hpp"
 
 namespace slugflow {
@@ -46,13 +47,11 @@ void sphere_intersection_volumes_from_dist2(double ra, const double* rb, double*
     sphere_intersection_volume<Arch>(ra, B::load_unaligned(rb + e), xsimd::sqrt(B::load_unaligned(values + e)))
         .store_unaligned(values + e);
   if (e == count) return;
-  alignas(64) double tail[W], tail_rb[W];
-  std::fill(tail, tail + W, 4.0 * ra * ra);
-  std::fill(tail_rb, tail_rb + W, 0.0);
-  std::copy(values + e, values + count, tail);
-  std::copy(rb + e, rb + count, tail_rb);
-  sphere_intersection_volume<Arch>(ra, B::load_aligned(tail_rb), xsimd::sqrt(B::load_aligned(tail))).store_aligned(tail);
-  std::copy(tail, tail + (count - e), values + e);
+  // the tail: masked loads (idle lanes 0: rb = 0, d = 0 gives volume 0) and a masked store
+  const unsigned valid = (1u << (count - e)) - 1u;
+  const B v = sphere_intersection_volume<Arch>(ra, simd_detail::load_lanes<Arch>(rb + e, valid),
+                                               xsimd::sqrt(simd_detail::load_lanes<Arch>(values + e, valid)));
+  simd_detail::store_lanes<Arch>(values + e, valid, v);
 }
 
 }  // namespace slugflow

@@ -32,7 +32,7 @@
 #include "kernels/contact_forces.hpp"
 #include "kernels/contact_forces_simd.hpp"
 #include "kernels/contact_laws.hpp"
-#include "kernels/integrate_simd.hpp"  // simd_detail::LaneRange, load_lanes, store_lanes
+#include "kernels/integrate_simd.hpp"  // simd_detail::LaneRange
 #include "kernels/particle_view.hpp"
 
 namespace slugflow {
@@ -49,9 +49,7 @@ inline void store_counts(std::int32_t* dst, unsigned lanes, const Batch<Arch>& v
 #endif
 #if XSIMD_WITH_AVX2
   if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
-    const __m128i bit = _mm_setr_epi32(1, 2, 4, 8);
-    const __m128i mask = _mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(static_cast<int>(lanes)), bit), bit);
-    _mm_maskstore_epi32(reinterpret_cast<int*>(dst), mask, _mm256_cvttpd_epi32(v));
+    _mm_maskstore_epi32(reinterpret_cast<int*>(dst), lane_mask_4x32(lanes), _mm256_cvttpd_epi32(v));
     return;
   }
 #endif

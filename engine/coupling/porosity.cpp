@@ -17,11 +17,10 @@ namespace slugflow {
 
 namespace {
 
-// compute_porosity's per-particle bound on the cells a reach can meet, and the
-// lens kernel's batch width (namespace scope: GCC 12 fails on these as locals
-// in the generic lambda, internal compiler error).
+// compute_porosity's per-particle bound on the cells a reach can meet
+// (namespace scope: GCC 12 fails on these as locals in the generic lambda,
+// internal compiler error).
 constexpr std::size_t kMaxSlots = static_cast<std::size_t>(kMaxReachSpan) * kMaxReachSpan * kMaxReachSpan;
-constexpr std::size_t kLanes = xsimd::batch<double, NativeArch>::size;
 // Lens distances buffered per kernel call (≥ kMaxSlots: one particle always fits), and
 // the particles per call.
 constexpr std::size_t kChunk = 1024, kMaxPending = 128;
@@ -107,11 +106,10 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
       // per particle (~8 lenses) the square roots and divisions of one or two
       // batches form a chain the core waits on; over a chunk of ~100 particles
       // they overlap (perf, 1 thread: per-particle calls took ~38 ns per particle,
-      // ~7x the kernel's throughput in bench_coupling BM_SphereLens). Each particle's distances and radii go to the chunk
-      // buffer, its cells straight to its slots; the buffer is padded to whole
-      // SIMD batches with misses (volume 0), so the kernel runs no tail (tail
-      // copies compiled to memmove calls that cost 4 % of the coupled step).
-      alignas(64) double chunk_d2[kChunk + kLanes], chunk_rb[kChunk + kLanes];
+      // ~7x the kernel's throughput in bench_coupling BM_SphereLens). Each
+      // particle's distances and radii go to the chunk buffer, its cells
+      // straight to its slots.
+      alignas(64) double chunk_d2[kChunk], chunk_rb[kChunk];
       struct Pending {
         std::size_t q;
         std::int32_t begin, met;
@@ -121,9 +119,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
       auto flush = [&] {
         if (fill == 0) {  // only particles that meet no measuring sphere
         } else if (opt.simd) {
-          std::size_t padded = fill;
-          for (; padded % kLanes != 0; ++padded) chunk_d2[padded] = 4.0 * rm * rm, chunk_rb[padded] = 0.0;
-          sphere_intersection_volumes_from_dist2<NativeArch>(rm, chunk_rb, chunk_d2, padded);
+          sphere_intersection_volumes_from_dist2<NativeArch>(rm, chunk_rb, chunk_d2, fill);
         } else {
           for (std::size_t e = 0; e < fill; ++e)
             chunk_d2[e] = sphere_intersection_volume(rm, chunk_rb[e], std::sqrt(chunk_d2[e]));
