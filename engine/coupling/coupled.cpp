@@ -77,8 +77,9 @@ void CoupledSystem::step() {
     dem_.step();
     return;
   }
-  // One thread has nothing to overlap: TBB would run the task inside the DEM
-  // step's loops (measured 12 % slower than in turn on bench_coupled).
+  // One thread has nothing to overlap: TBB would only run the task inside the
+  // DEM step's loops or at wait() (one bench_coupled run: 340 vs 303 ns per
+  // particle-step overlapped vs in turn, within the machine's ~10 % noise).
   const bool overlap = scene_.gas.concurrent &&
                        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
   if (!overlap) {
