@@ -565,9 +565,8 @@ Scene read_scene(toml::table& root, const std::string& source) {
           const double h = s.domain_length[a] / g.cells[a];
           if (reach_span(0.5 * (g.measuring_diameter + m.diameter), h, g.cells[a]) > kMaxReachSpan)
             r.fail(fmt::format("gas.measuring_diameter = {:g} m: with the particles' diameter it spans more than {} "
-                               "gas cells of {:g} m along {} (allowed up to {:g} m, or coarser gas.cells)",
-                               g.measuring_diameter, kMaxReachSpan, h, "xyz"[a],
-                               (kMaxReachSpan - 3) * h - m.diameter));
+                               "gas cells of {:g} m along {} (allowed below {:g} m, or coarser gas.cells)",
+                               g.measuring_diameter, kMaxReachSpan, h, "xyz"[a], kMaxReachSpan * h - m.diameter));
         }
     }
   }

@@ -5,6 +5,7 @@
 // closed forms), and the drag formula of SPEC §4 evaluated literally.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <random>
@@ -130,6 +131,67 @@ TEST(Porosity, RegularPackingMatchesMonteCarlo) {
   double mean = 0;
   for (double e : f.porosity) mean += (1 - e) / f.porosity.size();
   EXPECT_NEAR(mean, pi * 8 * r * r * r / (6 * a * a * a), 0.02);
+}
+
+// The cell search against a brute-force sum: every cell's solid volume is Σ over
+// all particles of the exact lens with the cell's measuring sphere at the
+// minimum image, no cell search at all. Particles are placed anywhere in the
+// box, on cell faces and centres, on the reach boundary, and a little outside
+// the periodic extent (positions drift up to skin/2 past it between neighbour
+// builds). Lattices: the paper's (x periodic, one periodic y cell, z bounded)
+// and a fully periodic one whose reach spans the whole period along y.
+// Tolerance 1e-11 of a particle's volume per cell: the two sums differ only in
+// how a centre distance is rounded (a few ulp of the 1.8 m box, ~1e-15 m),
+// which moves a lens by at most π r² δd ≈ 1e-20 m³, times the ~20 particles a
+// cell sees; a cell missed by the search costs far more (a lens one cell
+// inside the reach is ~1e-9 m³).
+TEST(Porosity, CellSearchFindsEveryLensOfABruteForceSum) {
+  CellLattice small;
+  small.n[0] = 5, small.n[1] = 2, small.n[2] = 4;
+  small.h[0] = 0.009, small.h[1] = 0.008, small.h[2] = 0.011;
+  small.periodic[0] = small.periodic[1] = small.periodic[2] = true;
+  for (const CellLattice& g : {paper_lattice(), small}) {
+    const double len[3] = {g.n[0] * g.h[0], g.n[1] * g.h[1], g.n[2] * g.h[2]};
+    std::mt19937_64 rng(17);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    ParticleStore p;
+    const double r = 0.0015, rm = 0.006;
+    for (int q = 0; q < 3000; ++q) {
+      double x[3];
+      for (int a = 0; a < 3; ++a) {
+        const double pick = u(rng), cell = std::floor(u(rng) * g.n[a]);
+        if (pick < 0.2) x[a] = cell * g.h[a];                            // on a cell face
+        else if (pick < 0.35) x[a] = (cell + 0.5) * g.h[a];              // on a centre
+        else if (pick < 0.5)  // just inside the reach of a centre, on either side
+          x[a] = (cell + 0.5) * g.h[a] + (pick < 0.425 ? 1 : -1) * (rm + r) * (1 - 1e-5);
+        else if (pick < 0.6) x[a] = -0.0015 * u(rng);                    // just below the extent
+        else if (pick < 0.7) x[a] = len[a] + 0.0015 * u(rng);            // just above it
+        else x[a] = u(rng) * len[a];
+        if (!g.periodic[a]) x[a] = std::clamp(x[a], r, len[a] - r);
+      }
+      p.add(x[0], x[1], x[2], r, 922.0);
+    }
+    PorosityField f;
+    compute_porosity(p, g, {PorosityModel::spherical_cell, 2 * rm}, f);
+    const double vp = 4.0 / 3.0 * pi * r * r * r;
+    for (int k = 0; k < g.n[2]; ++k)
+      for (int j = 0; j < g.n[1]; ++j)
+        for (int i = 0; i < g.n[0]; ++i) {
+          const double c[3] = {g.centre(0, i), g.centre(1, j), g.centre(2, k)};
+          double solid = 0;
+          for (std::size_t q = 0; q < p.size(); ++q) {
+            const double x[3] = {p.x[q], p.y[q], p.z[q]};
+            double d2 = 0;
+            for (int a = 0; a < 3; ++a) {
+              double d = x[a] - c[a];
+              if (g.periodic[a]) d -= len[a] * std::round(d / len[a]);
+              d2 += d * d;
+            }
+            solid += sphere_intersection_volume(rm, r, std::sqrt(d2));
+          }
+          EXPECT_NEAR(f.solid_volume[g.index(i, j, k)], solid, 1e-11 * vp) << "cell " << i << " " << j << " " << k;
+        }
+  }
 }
 
 // Σ_c F_c V_c = Σ_i f_i to round-off: the exchange obeys Newton's third law.

@@ -450,11 +450,12 @@ TEST(HostileInput, GasGridAndKeysOutOfRange) {
       {"alpha_u 0", slug, {"gas.alpha_u=0"}, {"gas.alpha_u = 0", "(0, 1]"}},
       {"alpha_p 1.5", slug, {"gas.alpha_p=1.5"}, {"gas.alpha_p = 1.5", "(0, 1]"}},
       {"gas with a bounded x", slug, {"domain.periodic=[false, true, false]"}, {"gas.enabled = true", "domain.periodic"}},
-      // reach (0.02 + 0.004) / 2 m over 4 mm cells: 9 cells along x, above the
-      // porosity's per-axis scratch of 8 (was accepted, then aborted the run)
+      // reach (0.03 + 0.004) / 2 m over 4 mm cells: up to floor(8.5) + 1 = 9 cells
+      // along x, above the porosity's per-axis scratch of 8 (was accepted, then
+      // aborted the run)
       {"measuring sphere over too many cells", slug,
-       {"domain.length=[1.8, 0.05, 0.05]", "gas.cells=[450, 1, 7]", "gas.measuring_diameter=0.02"},
-       {"gas.measuring_diameter = 0.02", "spans more than 8 gas cells", "along x", "allowed up to 0.016 m"}},
+       {"domain.length=[1.8, 0.05, 0.05]", "gas.cells=[450, 1, 7]", "gas.measuring_diameter=0.03"},
+       {"gas.measuring_diameter = 0.03", "spans more than 8 gas cells", "along x", "allowed below 0.028 m"}},
       {"gas in a domain off the origin", slug,
        {"domain.lo=[0.1, 0.0, 0.0]", "insert[1].min=[0.1, 0.0, 0.0]"},  // the layer block starts at x = 0: move it in
        {"domain.lo[0] = 0.1", "start at 0"}},

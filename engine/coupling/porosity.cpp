@@ -99,6 +99,10 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         throw std::invalid_argument("porosity: the measuring sphere spans more than 8 gas cells along an axis");
     }
     const std::size_t slots = static_cast<std::size_t>(span[0]) * span[1] * span[2];
+    struct AxisFactors {
+      double inv_h;
+    } axis[3];
+    for (int a = 0; a < 3; ++a) axis[a].inv_h = 1.0 / g.h[a];
     out.slot_cell.resize(n * slots);
     out.slot_lens.resize(n * slots);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
@@ -132,13 +136,12 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
           // Keep the cells with a positive volume (√d² may round up to the reach).
           std::int32_t e = 0;
           double total = 0;
-          for (std::int32_t m = 0; m < pending[k].met; ++m) {
+          for (std::int32_t m = 0; m < pending[k].met; ++m) {  // branch-free compaction
             const double vol = lens[m];
-            if (vol > 0) {
-              slot_cell[e] = slot_cell[m];
-              slot_lens[e++] = vol;
-              total += vol;
-            }
+            slot_cell[e] = slot_cell[m];
+            slot_lens[e] = vol;
+            total += vol;  // (vol ≥ 0)
+            e += vol > 0;
           }
           if (total == 0) {
             // The measuring spheres do not cover the domain: in the paper's
@@ -166,36 +169,55 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         double dist2[3][kAxisMax];
         int count[3];
         for (int a = 0; a < 3; ++a) {
-          int lo = static_cast<int>(std::floor((pos[a] - reach - g.lo[a]) / g.h[a] - 0.5));
-          int hi = static_cast<int>(std::ceil((pos[a] + reach - g.lo[a]) / g.h[a] - 0.5));
+          // In cell units the point sits at t (cell c's centre at c), and the
+          // cells within reach are those with |c − t| < reach / h. Multiplying
+          // by 1/h may round the range ends across an integer; widening the
+          // reach by a relative 1e-12 keeps every such cell in, and the
+          // d² < reach² test below drops the extra ones.
+          const double t = (pos[a] - g.lo[a]) * axis[a].inv_h - 0.5;
+          const double w = reach * axis[a].inv_h * (1.0 + 1e-12);
+          int lo = static_cast<int>(std::ceil(t - w));
+          int hi = static_cast<int>(std::floor(t + w));
           if (!g.periodic[a]) {
             lo = std::max(lo, 0);
             hi = std::min(hi, g.n[a] - 1);
-          } else if (hi - lo + 1 > g.n[a]) {  // the range wraps onto itself: visit each cell once
-            lo = 0;
-            hi = g.n[a] - 1;
+          } else if (hi - lo + 1 > g.n[a]) {  // the range wraps onto itself: each cell once, nearest image
+            for (int c = 0; c < g.n[a]; ++c) {
+              const double d = g.min_image(a, g.centre(a, c) - pos[a]);
+              cells[a][c] = c;
+              dist2[a][c] = d * d;
+            }
+            count[a] = g.n[a];
+            continue;
           }
-          count[a] = std::max(0, hi - lo + 1);  // ≤ 2 reach / h + 3 ≤ span[a]
+          // ≤ floor(2w) + 1 = span[a], but for the rounding of t ± w: a cell it
+          // would add lies on the reach, where its lens is 0 to round-off
+          count[a] = std::clamp(hi - lo + 1, 0, span[a]);
+          // Unwrapped, cell lo + m is the image within reach, at (lo + m − t) h.
           for (int m = 0; m < count[a]; ++m) {
-            const int c = g.periodic[a] ? g.wrap(a, lo + m) : lo + m;
-            const double d = g.min_image(a, g.centre(a, c) - pos[a]);
-            cells[a][m] = c;
+            const int c = lo + m;
+            const double d = (c - t) * g.h[a];
+            cells[a][m] = g.periodic[a] ? g.wrap(a, c) : c;
             dist2[a][m] = d * d;
           }
         }
         // The cells the particle's reach meets, with their squared distances;
         // misses (~1/3 of the range) are left out before the lens volumes.
+        // Branch-free: every candidate is written, and the fill advances only
+        // for a hit (the misses are unpredictable; a branch on them cost more
+        // than the stores).
         std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
         const std::size_t begin = fill;
         for (int k = 0; k < count[2]; ++k)
           for (int j = 0; j < count[1]; ++j) {
-            const std::size_t row = g.index(0, cells[1][j], cells[2][k]);
+            const std::int32_t row = static_cast<std::int32_t>(g.index(0, cells[1][j], cells[2][k]));
+            const double d2_jk = dist2[1][j] + dist2[2][k];
             for (int i = 0; i < count[0]; ++i) {
-              const double d2 = dist2[0][i] + dist2[1][j] + dist2[2][k];
-              if (d2 >= reach2) continue;
-              slot_cell[fill - begin] = static_cast<std::int32_t>(row + static_cast<std::size_t>(cells[0][i]));
+              const double d2 = dist2[0][i] + d2_jk;
+              slot_cell[fill - begin] = row + cells[0][i];
               chunk_d2[fill] = d2;
-              chunk_rb[fill++] = radius;
+              chunk_rb[fill] = radius;
+              fill += d2 < reach2;
             }
           }
         pending[npending++] = {q, static_cast<std::int32_t>(begin), static_cast<std::int32_t>(fill - begin)};

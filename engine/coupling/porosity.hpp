@@ -69,10 +69,12 @@ enum class PorosityModel { spherical_cell, centroid };
 
 // Cells along one axis that a particle's reach (measuring radius + particle
 // radius) can span: the size of compute_porosity's per-axis scratch, at most
-// kMaxReachSpan (the scene loader refuses more).
+// kMaxReachSpan (the scene loader refuses more). In cell units the cells met
+// are the integers within w = reach / h of the particle's coordinate, at most
+// floor(2w) + 1 of them (w widened as compute_porosity widens it).
 constexpr int kMaxReachSpan = 8;
 inline int reach_span(double reach, double cell_size, int cells) {
-  return std::min(cells, static_cast<int>(std::ceil(2.0 * reach / cell_size)) + 3);
+  return std::min(cells, static_cast<int>(std::floor(2.0 * reach / cell_size * (1.0 + 2e-12))) + 1);
 }
 
 
