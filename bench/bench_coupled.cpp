@@ -94,6 +94,22 @@ void BM_DemStep_Slug(benchmark::State& state) {
 }
 BENCHMARK(BM_DemStep_Slug)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
+// The spherical-cell porosity alone (the cell search, the lens volumes, the
+// weights and ε) on the warmed-up slug particles: the coupling's largest share
+// after the DEM step. Arg: threads.
+void BM_Porosity_Slug(benchmark::State& state) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
+  Coupled& c = warmed_up();
+  const Scene& scene = slug_scene();
+  const PorosityOptions opt{PorosityModel::spherical_cell, scene.gas.measuring_diameter, scene.simd};
+  PorosityField field = c.coupled->porosity();
+  for (auto _ : state) compute_porosity(c.dem->particles(), c.coupled->lattice(), opt, field);
+  set_counters(state, c.dem->particles().size());
+  state.counters["weights_per_particle"] =
+      static_cast<double>(field.cell.size()) / static_cast<double>(c.dem->particles().size());
+}
+BENCHMARK(BM_Porosity_Slug)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
 }  // namespace
 
 BENCHMARK_MAIN();

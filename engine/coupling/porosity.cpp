@@ -99,10 +99,14 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         throw std::invalid_argument("porosity: the measuring sphere spans more than 8 gas cells along an axis");
     }
     const std::size_t slots = static_cast<std::size_t>(span[0]) * span[1] * span[2];
-    struct AxisFactors {
+    struct AxisSearch {
       double inv_h;
+      bool whole;  // periodic, and a reach can span the period: visit every cell
     } axis[3];
-    for (int a = 0; a < 3; ++a) axis[a].inv_h = 1.0 / g.h[a];
+    for (int a = 0; a < 3; ++a) {
+      axis[a].inv_h = 1.0 / g.h[a];
+      axis[a].whole = g.periodic[a] && span[a] == g.n[a];
+    }
     out.slot_cell.resize(n * slots);
     out.slot_lens.resize(n * slots);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
@@ -167,52 +171,63 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         const double reach = rm + radius, reach2 = reach * reach;
         int cells[3][kAxisMax];
         double dist2[3][kAxisMax];
-        int count[3];
         for (int a = 0; a < 3; ++a) {
-          // In cell units the point sits at t (cell c's centre at c), and the
-          // cells within reach are those with |c − t| < reach / h. Multiplying
-          // by 1/h may round the range ends across an integer; widening the
-          // reach by a relative 1e-12 keeps every such cell in, and the
-          // d² < reach² test below drops the extra ones.
-          const double t = (pos[a] - g.lo[a]) * axis[a].inv_h - 0.5;
-          const double w = reach * axis[a].inv_h * (1.0 + 1e-12);
-          int lo = static_cast<int>(std::ceil(t - w));
-          int hi = static_cast<int>(std::floor(t + w));
-          if (!g.periodic[a]) {
-            lo = std::max(lo, 0);
-            hi = std::min(hi, g.n[a] - 1);
-          } else if (hi - lo + 1 > g.n[a]) {  // the range wraps onto itself: each cell once, nearest image
+          if (axis[a].whole) {  // the reach can wrap onto itself: every cell once, at its nearest image
             for (int c = 0; c < g.n[a]; ++c) {
               const double d = g.min_image(a, g.centre(a, c) - pos[a]);
               cells[a][c] = c;
               dist2[a][c] = d * d;
             }
-            count[a] = g.n[a];
             continue;
           }
-          // ≤ floor(2w) + 1 = span[a], but for the rounding of t ± w: a cell it
-          // would add lies on the reach, where its lens is 0 to round-off
-          count[a] = std::clamp(hi - lo + 1, 0, span[a]);
-          // Unwrapped, cell lo + m is the image within reach, at (lo + m − t) h.
-          for (int m = 0; m < count[a]; ++m) {
+          // In cell units the point sits at t (cell c's centre at c), and the
+          // cells within reach are the integers c with |c − t| < w = reach / h,
+          // at most span[a] of them from lo = ⌈t − w⌉. Multiplying by 1/h may
+          // round the ends across an integer: w is widened by a relative 1e-12
+          // so that every such cell is in (the d² < reach² test drops the extra
+          // ones; one the rounding adds past span[a] lies on the reach, where
+          // its lens is 0 to round-off). The stencil has the fixed length
+          // span[a], its cells past the range or outside a bounded axis
+          // pushed past the reach: no data-dependent trip counts, so no
+          // mispredicted loop exits.
+          const double t = (pos[a] - g.lo[a]) * axis[a].inv_h - 0.5;
+          const double w = reach * axis[a].inv_h * (1.0 + 1e-12);
+          const int lo = static_cast<int>(std::ceil(t - w));
+          const int hi = static_cast<int>(std::floor(t + w));
+          // Written as arithmetic, not as branches (GCC turned `in ? d² : ∞` into
+          // a branch on c ≤ hi, mispredicted for ~1 particle in 2): a cell out of
+          // range gets d² + 1e300. Unwrapped, cell lo + m is the image within
+          // reach, at (lo + m − t) h; on a periodic axis it is within one period
+          // of [0, n) (positions are wrapped at every neighbour build and drift
+          // less than a skin), so one shift wraps it (the clamp only keeps a
+          // stray index inside the array).
+          const int n = g.n[a];
+          for (int m = 0; m < span[a]; ++m) {
             const int c = lo + m;
             const double d = (c - t) * g.h[a];
-            cells[a][m] = g.periodic[a] ? g.wrap(a, c) : c;
-            dist2[a][m] = d * d;
+            int out_of_range = c > hi;
+            int cw = c;
+            if (g.periodic[a]) {
+              cw += n * (static_cast<int>(c < 0) - static_cast<int>(c >= n));
+            } else {
+              out_of_range |= static_cast<int>(c < 0) | static_cast<int>(c >= n);
+            }
+            cells[a][m] = std::clamp(cw, 0, n - 1);
+            dist2[a][m] = d * d + out_of_range * 1e300;
           }
         }
         // The cells the particle's reach meets, with their squared distances;
-        // misses (~1/3 of the range) are left out before the lens volumes.
+        // misses (~1/3 of the stencil) are left out before the lens volumes.
         // Branch-free: every candidate is written, and the fill advances only
         // for a hit (the misses are unpredictable; a branch on them cost more
         // than the stores).
         std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
         const std::size_t begin = fill;
-        for (int k = 0; k < count[2]; ++k)
-          for (int j = 0; j < count[1]; ++j) {
+        for (int k = 0; k < span[2]; ++k)
+          for (int j = 0; j < span[1]; ++j) {
             const std::int32_t row = static_cast<std::int32_t>(g.index(0, cells[1][j], cells[2][k]));
             const double d2_jk = dist2[1][j] + dist2[2][k];
-            for (int i = 0; i < count[0]; ++i) {
+            for (int i = 0; i < span[0]; ++i) {
               const double d2 = dist2[0][i] + d2_jk;
               slot_cell[fill - begin] = row + cells[0][i];
               chunk_d2[fill] = d2;
