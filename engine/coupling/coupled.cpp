@@ -149,6 +149,12 @@ void CoupledSystem::particle_forces() {
   // SoA scratch; (2) the drag coefficients β over the scratch, SIMD;
   // (3) f_d = β (u − v) and the formulation's force and reaction.
   constexpr std::size_t kBlock = 256;
+  // The cell of a particle by a multiplication with 1/h (CellLattice::cell_of
+  // divides: three divisions per particle). A position within rounding of a
+  // cell face may land in the neighbouring cell, whose linear reconstruction
+  // holds there as well.
+  double inv_h[3];
+  for (int a = 0; a < 3; ++a) inv_h[a] = 1.0 / g.h[a];
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kBlock), [&](const tbb::blocked_range<std::size_t>& range) {
     alignas(64) double radius[kBlock], eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
@@ -159,7 +165,11 @@ void CoupledSystem::particle_forces() {
         const std::size_t i = b0 + l;
         const double pos[3] = {p.x[i], p.y[i], p.z[i]};
         int idx[3];
-        const std::size_t c = g.cell_of(pos, idx);
+        for (int a = 0; a < 3; ++a) {
+          const int ca = static_cast<int>(std::floor((pos[a] - g.lo[a]) * inv_h[a]));
+          idx[a] = g.periodic[a] ? g.wrap(a, ca) : std::clamp(ca, 0, g.n[a] - 1);
+        }
+        const std::size_t c = g.index(idx[0], idx[1], idx[2]);
         double d[3];  // Δr = x_p − x_c, minimum image on periodic axes
         for (int a = 0; a < 3; ++a) d[a] = g.min_image(a, pos[a] - g.centre(a, idx[a]));
         const Vec3d dr{d[0], d[1], d[2]};
@@ -172,8 +182,10 @@ void CoupledSystem::particle_forces() {
         sx[l] = ux - p.vx[i];
         sy[l] = uy - p.vy[i];
         sz[l] = uz - p.vz[i];
-        slip_speed[l] = std::sqrt(sx[l] * sx[l] + sy[l] * sy[l] + sz[l] * sz[l]);
       }
+      // apart from the gathers above, so that GCC vectorises it (a scalar
+      // square root per particle in that loop was a quarter of its samples)
+      for (std::size_t l = 0; l < m; ++l) slip_speed[l] = std::sqrt(sx[l] * sx[l] + sy[l] * sy[l] + sz[l] * sz[l]);
       di_felice_beta_batch<DragArch>(drag_, radius, eps, slip_speed, beta, m);
       for (std::size_t l = 0; l < m; ++l) {
         const std::size_t i = b0 + l;
