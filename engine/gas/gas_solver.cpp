@@ -43,6 +43,11 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
   g_.validate();
   bc_.validate(g_);
   prm_.validate();
+  h_ = g_.h();
+  for (int d = 0; d < 3; ++d) {
+    inv_h_[d] = 1.0 / h_[d];
+    area_[d] = g_.area(d);
+  }
   s_.resize(g_);
   nactive_ = 0;
   active_[nactive_++] = 0;
@@ -164,7 +169,6 @@ void GasSolver::reset_fluxes() {
 // first momentum solve (d = 0) the arithmetic mean is used.
 void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
                               std::array<std::vector<double>, 3>& gp) const {
-  const auto h = g_.h();
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
     const std::vector<double>& wg = wgt_[d];
@@ -185,7 +189,7 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
             if (b.type == BcType::Outlet) return correction ? 0.0 : outlet_pstar(d, s, q);
             return opp.interior ? p[c] + 0.5 * (p[c] - p[opp.nb]) : p[c];
           };
-          gp[d][c] = (face_value(hi, lo, 1) - face_value(lo, hi, 0)) / h[d];
+          gp[d][c] = (face_value(hi, lo, 1) - face_value(lo, hi, 0)) * inv_h_[d];
         }
   }
 }
@@ -198,7 +202,7 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
 // from the previous iterate (deferred_quick). D_f = μ ε_f A_f / h.
 // Sources: −V κ_P ∂p/∂x_m (+ V κ_P G for m = x, periodic), ρ ε_P g_m V,
 // −F_pf,m V. Under-relaxation (Patankar): a_P ← a_P/α, b += (1−α) a_P φ_prev.
-// Cost: ~2 divisions per cell (the interpolation weight and 1/a_P); the
+// Cost: one division per cell (for the interpolation weight and 1/a_P); the
 // per-direction factors μA/h and ρV/dt are taken out of the loop (a division
 // has ~13 cycles of latency; the loop was divider-bound with ~10 per cell).
 void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
@@ -281,10 +285,23 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
         // steady part of a_P (no time term, no relaxation), so that the
         // weighted face pressures, and with them a steady state, do not depend
         // on dt or α.
-        wgt_[m][c] = s_.eps[c] * V * kap / std::max(aP - a0, 1e-300);
+        const double steady = std::max(aP - a0, 1e-300);
         aP *= inv_alpha;
         b += (1.0 - prm_.alpha_u) * aP * phi[c];
-        const double inv_aP = 1.0 / aP;
+        // 1/(a_P − a0) and 1/a_P from one division (two per cell were a fifth
+        // of this loop's samples): q = 1/((a_P − a0) a_P); the plain pair when
+        // the product would leave the normal range
+        const double product = steady * aP;
+        double inv_aP, inv_steady;
+        if (product > 1e-290 && product < 1e290) {
+          const double q = 1.0 / product;
+          inv_aP = steady * q;
+          inv_steady = aP * q;
+        } else {
+          inv_aP = 1.0 / aP;
+          inv_steady = 1.0 / steady;
+        }
+        wgt_[m][c] = s_.eps[c] * V * kap * inv_steady;
         M.aP[c] = aP;
         M.b[c] = b;
         dcoef_[m][c] = V * kap * inv_aP;
@@ -342,11 +359,11 @@ void GasSolver::deferred_quick(int m) {
 // predictor targets the very flux through x = 0 that the pressure correction
 // then holds at ṁ (see flowrate_predictor()).
 double GasSolver::face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const {
-  const double rho = prm_.rho, A = g_.area(d), h = g_.h()[d];
+  const double rho = prm_.rho, A = area_[d];
   const std::vector<double>& dc = dcoef_[d];
   const std::vector<double>& gp = gradp_[d];
   const double ed = 0.5 * (s_.eps[L] * dc[L] + s_.eps[H] * dc[H]);
-  double F = -rho * A * ed * ((s_.p[H] - s_.p[L]) / h - 0.5 * (gp[L] + gp[H]));
+  double F = -rho * A * ed * ((s_.p[H] - s_.p[L]) * inv_h_[d] - 0.5 * (gp[L] + gp[H]));
   if (prm_.rhie_chow_history) {
     // Relaxation (Majumdar 1988) and time-step (Choi 1999) consistent
     // face flux: the cell equation contains (1−α) u^{k−1} and
@@ -381,7 +398,7 @@ void GasSolver::rhie_chow_fluxes() {
   const bool per = bc_.periodic_x();
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
-    const double A = g_.area(d);
+    const double A = g_.area(d), inv_h = 1.0 / h[d];
     const std::vector<double>& vel = d == 0 ? s_.u : d == 1 ? s_.v : s_.w;
     const std::vector<double>& dc = dcoef_[d];
     const std::vector<double>& gp = gradp_[d];
@@ -400,7 +417,7 @@ void GasSolver::rhie_chow_fluxes() {
               const std::size_t L = c, H = sd.nb;
               const double ed = 0.5 * (s_.eps[L] * dc[L] + s_.eps[H] * dc[H]);
               const double F = rho * A * 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]) + face_flux_offset(d, L, H, fi);
-              const double coefp = rho * A * ed / h[d];
+              const double coefp = rho * A * ed * inv_h;
               s_.flux[d][fi] = F;
               pcoef_[d][fi] = coefp;
               if (d == 0 && per) {  // the wrap face is stored at both 0 and nx

@@ -166,6 +166,9 @@ class GasSolver {
   int flowrate_predictor();
 
   Grid g_;
+  // g_'s cell sizes, their reciprocals and the face areas, computed once (Grid derives
+  // each from lx/nx… on every call: several divisions per face in the flux loop)
+  std::array<double, 3> h_{}, inv_h_{}, area_{};
   Boundaries bc_;
   GasParams prm_;
   GasState s_;
