@@ -119,14 +119,18 @@ void CoupledSystem::cell_gradients() {
   const bool has_v = lattice_.n[1] > 1;
   const bool lsq = interpolation_ == InterpolationModel::least_squares;
   for (auto* g : {&grad_u_, &grad_v_, &grad_w_, &grad_eps_, &grad_p_}) g->assign(nc, Vec3d{0, 0, 0});
-  for (std::size_t c = 0; c < nc; ++c) {
-    grad_p_[c] = gradient_.gradient(s.p, c);  // the pressure-gradient force needs it in either model
-    if (!lsq) continue;                        // nearest cell: φ_p = φ_c (zero gradient)
-    grad_u_[c] = gradient_.gradient(s.u, c);
-    if (has_v) grad_v_[c] = gradient_.gradient(s.v, c);
-    grad_w_[c] = gradient_.gradient(s.w, c);
-    grad_eps_[c] = gradient_.gradient(eps_, c);
-  }
+  // Each cell writes only its own gradients: parallel, the same for any thread
+  // count (serial, this drew ~13 % of the drag phase's samples at 1 thread).
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nc, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t c = r.begin(); c != r.end(); ++c) {
+      grad_p_[c] = gradient_.gradient(s.p, c);  // the pressure-gradient force needs it in either model
+      if (!lsq) continue;                        // nearest cell: φ_p = φ_c (zero gradient)
+      grad_u_[c] = gradient_.gradient(s.u, c);
+      if (has_v) grad_v_[c] = gradient_.gradient(s.v, c);
+      grad_w_[c] = gradient_.gradient(s.w, c);
+      grad_eps_[c] = gradient_.gradient(eps_, c);
+    }
+  });
 }
 
 void CoupledSystem::particle_forces() {

@@ -358,7 +358,8 @@ void GasSolver::deferred_quick(int m) {
 // Shared by rhie_chow_fluxes() and the periodic flowrate predictor, so that the
 // predictor targets the very flux through x = 0 that the pressure correction
 // then holds at ṁ (see flowrate_predictor()).
-double GasSolver::face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const {
+// (always inlined: called per face; GCC stopped inlining it once its geometry came from members)
+[[gnu::always_inline]] inline double GasSolver::face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const {
   const double rho = prm_.rho, A = area_[d];
   const std::vector<double>& dc = dcoef_[d];
   const std::vector<double>& gp = gradp_[d];
