@@ -31,9 +31,10 @@
 // EPYC; bench/bench_kernels.cpp gives the medians): scalar 212 ns/particle;
 // AVX-512 109 ns, of which the distance pass 42 ns (~11 cycles per listed
 // pair) and the law pass ~66 ns (~14 ns, ~50 cycles per contact); AVX2 137 ns
-// (distance pass 71 ns). The law pass is bound by the divider: ~8 sqrt and ~9
-// divisions per contact, which Zen 4 executes 256 bits at a time, so AVX-512
-// gains over AVX2 mostly in the gathers and the distance pass. Evaluating the
+// (distance pass 71 ns). The law pass has ~8 sqrt and ~9 divisions per
+// contact but is not bound by them: sharing the divisions (4 instead of 9)
+// measured the same, and so did one gather fewer in the distance pass
+// (PERFORMANCE.md, "Why the targets are out of reach"). Evaluating the
 // laws over i's own entries instead (no compaction) would run the law pass on
 // ~2 batches per particle instead of 0.58 (AVX-512), ~3.4x its cost: slower
 // than the scalar loop, so it was not kept.
