@@ -138,19 +138,27 @@ TEST(Porosity, RegularPackingMatchesMonteCarlo) {
 // minimum image, no cell search at all. Particles are placed anywhere in the
 // box, on cell faces and centres, on the reach boundary, and a little outside
 // the periodic extent (positions drift up to skin/2 past it between neighbour
-// builds). Lattices: the paper's (x periodic, one periodic y cell, z bounded)
-// and a fully periodic one whose reach spans the whole period along y.
-// Tolerance 1e-11 of a particle's volume per cell: the two sums differ only in
-// how a centre distance is rounded (a few ulp of the 1.8 m box, ~1e-15 m),
-// which moves a lens by at most π r² δd ≈ 1e-20 m³, times the ~20 particles a
-// cell sees; a cell missed by the search costs far more (a lens one cell
-// inside the reach is ~1e-9 m³).
+// builds). Lattices: the paper's (x periodic, one periodic y cell, z bounded),
+// a fully periodic one whose reach spans the whole period along y, and one
+// with a bounded axis of two 6.5 mm cells, fewer than a reach can span (the
+// search's stencil is then the whole axis and must start at cell 0: a review
+// found it started below 0 and missed the top cell).
+// Tolerance 1e-11 of a particle's volume (1.4e-19 m³) per cell: the two sums
+// differ only in how a centre distance is rounded (δd of a few ulp of the box,
+// 1e-17 to 4e-16 m), which moves a lens by at most π r² δd ≤ 3e-21 m³, summed
+// over the 5 to 170 particles a cell sees here; a cell missed by the search
+// costs far more (the particles placed 1e-5 of the reach inside a centre's
+// reach have lenses of ~2e-17 m³, one a cell further in ~1e-9 m³).
 TEST(Porosity, CellSearchFindsEveryLensOfABruteForceSum) {
   CellLattice small;
   small.n[0] = 5, small.n[1] = 2, small.n[2] = 4;
   small.h[0] = 0.009, small.h[1] = 0.008, small.h[2] = 0.011;
   small.periodic[0] = small.periodic[1] = small.periodic[2] = true;
-  for (const CellLattice& g : {paper_lattice(), small}) {
+  CellLattice thin;
+  thin.n[0] = 6, thin.n[1] = 1, thin.n[2] = 2;
+  thin.h[0] = 0.01, thin.h[1] = 0.013, thin.h[2] = 0.0065;
+  thin.periodic[0] = thin.periodic[1] = true;
+  for (const CellLattice& g : {paper_lattice(), small, thin}) {
     const double len[3] = {g.n[0] * g.h[0], g.n[1] * g.h[1], g.n[2] * g.h[2]};
     std::mt19937_64 rng(17);
     std::uniform_real_distribution<double> u(0.0, 1.0);

@@ -111,8 +111,8 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     out.slot_lens.resize(n * slots);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
       // The lens volumes of many particles are evaluated in one kernel call:
-      // per particle (~8 lenses) the square roots and divisions of one or two
-      // batches form a chain the core waits on; over a chunk of ~100 particles
+      // per particle (~2 lenses in the slug scene) the square roots and
+      // divisions of a batch form a chain the core waits on; over a chunk of ~100 particles
       // they overlap (perf, 1 thread: per-particle calls took ~38 ns per particle,
       // ~7x the kernel's throughput in bench_coupling BM_SphereLens). Each
       // particle's distances and radii go to the chunk buffer, its cells
@@ -192,7 +192,11 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
           // mispredicted loop exits.
           const double t = (pos[a] - g.lo[a]) * axis[a].inv_h - 0.5;
           const double w = reach * axis[a].inv_h * (1.0 + 1e-12);
-          const int lo = static_cast<int>(std::ceil(t - w));
+          // On a bounded axis the stencil starts at cell 0 at the lowest: its
+          // span may be capped at n (a reach longer than the axis), and a
+          // start below 0 would then leave the top cells out.
+          int lo = static_cast<int>(std::ceil(t - w));
+          if (!g.periodic[a]) lo = std::max(lo, 0);
           const int hi = static_cast<int>(std::floor(t + w));
           // Written as arithmetic, not as branches (GCC turned `in ? d² : ∞` into
           // a branch on c ≤ hi, mispredicted for ~1 particle in 2): a cell out of
@@ -201,18 +205,18 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
           // of [0, n) (positions are wrapped at every neighbour build and drift
           // less than a skin), so one shift wraps it (the clamp only keeps a
           // stray index inside the array).
-          const int n = g.n[a];
+          const int na = g.n[a];
           for (int m = 0; m < span[a]; ++m) {
             const int c = lo + m;
             const double d = (c - t) * g.h[a];
             int out_of_range = c > hi;
             int cw = c;
             if (g.periodic[a]) {
-              cw += n * (static_cast<int>(c < 0) - static_cast<int>(c >= n));
+              cw += na * (static_cast<int>(c < 0) - static_cast<int>(c >= na));
             } else {
-              out_of_range |= static_cast<int>(c < 0) | static_cast<int>(c >= n);
+              out_of_range |= static_cast<int>(c < 0) | static_cast<int>(c >= na);
             }
-            cells[a][m] = std::clamp(cw, 0, n - 1);
+            cells[a][m] = std::clamp(cw, 0, na - 1);
             dist2[a][m] = d * d + out_of_range * 1e300;
           }
         }

@@ -157,7 +157,8 @@ class GasSolver {
   void cell_gradient(const std::vector<double>& p, bool correction, std::array<std::vector<double>, 3>& gp) const;
   void assemble_momentum(int m, double dt, const ForceField& fpf);
   void deferred_quick(int m);
-  [[nodiscard]] double face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const;
+  // inline (and always inlined): defined and used in gas_solver.cpp only
+  [[nodiscard]] inline double face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const;
   void rhie_chow_fluxes();
   void assemble_pressure_correction(double dt);
   double solve_pressure_correction();  // returns G'
