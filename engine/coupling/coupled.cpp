@@ -72,22 +72,18 @@ void CoupledSystem::step() {
     dem_.step();
     return;
   }
-  porosity_and_forces();
-  if (!gas_due()) {
-    dem_.step();
-    return;
-  }
   // One thread has nothing to overlap: TBB would only run the task inside the
   // DEM step's loops or at wait() (one bench_coupled run: 340 vs 303 ns per
   // particle-step overlapped vs in turn, within the machine's ~10 % noise).
-  const bool overlap = scene_.gas.concurrent &&
+  // One-way coupling has no gas solve to overlap.
+  const bool overlap = solves_gas() && scene_.gas.concurrent &&
                        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
   if (!overlap) {
-    solve_gas();
-    finish_gas(false);
+    couple();
     dem_.step();
     return;
   }
+  porosity_and_forces();
   // The DEM step reads the fluid forces just computed from the gas of the
   // previous coupling step; the gas solve reads only ε and the spread forces
   // (eps_, Fx_…, the coupling's own arrays, which the DEM step does not touch)
@@ -153,10 +149,9 @@ void CoupledSystem::particle_forces() {
   // SoA scratch; (2) the drag coefficients β over the scratch, SIMD;
   // (3) f_d = β (u − v) and the formulation's force and reaction.
   constexpr std::size_t kBlock = 256;
-  // The cell of a particle by a multiplication with 1/h (CellLattice::cell_of
-  // divides: three divisions per particle). A position within rounding of a
-  // cell face may land in the neighbouring cell, whose linear reconstruction
-  // holds there as well.
+  // The cell of a particle by a multiplication with 1/h (no division per
+  // particle). A position within rounding of a cell face may land in the
+  // neighbouring cell, whose linear reconstruction holds there as well.
   double inv_h[3];
   for (int a = 0; a < 3; ++a) inv_h[a] = 1.0 / g.h[a];
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kBlock), [&](const tbb::blocked_range<std::size_t>& range) {
@@ -169,11 +164,7 @@ void CoupledSystem::particle_forces() {
         const std::size_t i = b0 + l;
         const double pos[3] = {p.x[i], p.y[i], p.z[i]};
         int idx[3];
-        for (int a = 0; a < 3; ++a) {
-          const int ca = static_cast<int>(std::floor((pos[a] - g.lo[a]) * inv_h[a]));
-          idx[a] = g.periodic[a] ? g.wrap(a, ca) : std::clamp(ca, 0, g.n[a] - 1);
-        }
-        const std::size_t c = g.index(idx[0], idx[1], idx[2]);
+        const std::size_t c = g.cell_of(pos, inv_h, idx);
         double d[3];  // Δr = x_p − x_c, minimum image on periodic axes
         for (int a = 0; a < 3; ++a) d[a] = g.min_image(a, pos[a] - g.centre(a, idx[a]));
         const Vec3d dr{d[0], d[1], d[2]};
@@ -222,7 +213,7 @@ void CoupledSystem::particle_forces() {
 // checkpointed totals and the --trace events come from the same clock readings).
 void CoupledSystem::couple() {
   porosity_and_forces();
-  if (!gas_due()) return;
+  if (!solves_gas()) return;
   solve_gas();
   finish_gas(false);
 }
@@ -236,11 +227,11 @@ void CoupledSystem::porosity_and_forces() {
     ScopedPhase t(dem_.phase_times().drag);
     particle_forces();
   }
-  if (!gas_due()) ++stats_.gas_steps;  // one-way: the particles feel the held gas, the gas feels nothing
+  if (!solves_gas()) ++stats_.gas_steps;  // one-way: the particles feel the held gas, the gas feels nothing
 }
 
-// The reaction forces spread onto the cells (serial, ~88 000 weights on the
-// slug scene), then the gas step. Both read only the coupling's own arrays, so
+// The reaction forces spread onto the cells (serial, ~23 000 weights on the
+// slug scene: 2.08 per particle), then the gas step. Both read only the coupling's own arrays, so
 // both belong to the part that can run alongside the DEM step.
 void CoupledSystem::solve_gas() {
   spread_begin_ = std::chrono::steady_clock::now();

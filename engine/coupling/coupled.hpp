@@ -90,7 +90,7 @@ class CoupledSystem {
   void update_porosity();
   void particle_forces();
   void porosity_and_forces();  // the coupling step up to the spreading and the gas solve
-  bool gas_due() const { return scene_.gas.solve; }
+  bool solves_gas() const { return scene_.gas.solve; }  // two-way coupling (false: the gas is held)
   // The gas solve of a coupling step, timed by its own clock (it may run on
   // another thread, where ScopedPhase must not record); finish_gas() adds the
   // time and the trace event (on its own track when it ran concurrently) on

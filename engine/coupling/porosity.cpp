@@ -183,15 +183,15 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
           // In cell units the point sits at t (cell c's centre at c), and the
           // cells within reach are the integers c with |c − t| < w = reach / h,
           // at most span[a] of them from lo = ⌈t − w⌉. Multiplying by 1/h may
-          // round the ends across an integer: w is widened by a relative 1e-12
-          // so that every such cell is in (the d² < reach² test drops the extra
+          // round the ends across an integer: w is widened by a relative
+          // kReachWidening so that every such cell is in (the d² < reach² test drops the extra
           // ones; one the rounding adds past span[a] lies on the reach, where
           // its lens is 0 to round-off). The stencil has the fixed length
           // span[a], its cells past the range or outside a bounded axis
           // pushed past the reach: no data-dependent trip counts, so no
           // mispredicted loop exits.
           const double t = (pos[a] - g.lo[a]) * axis[a].inv_h - 0.5;
-          const double w = reach * axis[a].inv_h * (1.0 + 1e-12);
+          const double w = reach * axis[a].inv_h * (1.0 + kReachWidening);
           // On a bounded axis the stencil starts at cell 0 at the lowest: its
           // span may be capped at n (a reach longer than the axis), and a
           // start below 0 would then leave the top cells out.
@@ -221,7 +221,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
           }
         }
         // The cells the particle's reach meets, with their squared distances;
-        // misses (~1/3 of the stencil) are left out before the lens volumes.
+        // misses (~2/3 of the paper grid's 6-cell stencil) are left out before the lens volumes.
         // Branch-free: every candidate is written, and the fill advances only
         // for a hit (the misses are unpredictable; a branch on them cost more
         // than the stores).

@@ -57,11 +57,20 @@ struct CellLattice {
   }
   // The cell holding a point: wrapped on periodic axes, clamped on bounded ones.
   std::size_t cell_of(const double pos[3], int idx[3]) const {
-    for (int a = 0; a < 3; ++a) {
-      const int c = static_cast<int>(std::floor((pos[a] - lo[a]) / h[a]));
-      idx[a] = periodic[a] ? wrap(a, c) : std::clamp(c, 0, n[a] - 1);
-    }
+    for (int a = 0; a < 3; ++a) idx[a] = cell_along(a, (pos[a] - lo[a]) / h[a]);
     return index(idx[0], idx[1], idx[2]);
+  }
+  // The same with the reciprocal cell sizes given (a hot loop computes them
+  // once: a multiplication per axis instead of a division). A point within
+  // rounding of a face may land in either cell.
+  std::size_t cell_of(const double pos[3], const double inv_h[3], int idx[3]) const {
+    for (int a = 0; a < 3; ++a) idx[a] = cell_along(a, (pos[a] - lo[a]) * inv_h[a]);
+    return index(idx[0], idx[1], idx[2]);
+  }
+  // The cell index along an axis of a coordinate in cell units (x − lo)/h.
+  int cell_along(int axis, double cell_units) const {
+    const int c = static_cast<int>(std::floor(cell_units));
+    return periodic[axis] ? wrap(axis, c) : std::clamp(c, 0, n[axis] - 1);
   }
 };
 
@@ -71,10 +80,12 @@ enum class PorosityModel { spherical_cell, centroid };
 // radius) can span: the size of compute_porosity's per-axis scratch, at most
 // kMaxReachSpan (the scene loader refuses more). In cell units the cells met
 // are the integers within w = reach / h of the particle's coordinate, at most
-// floor(2w) + 1 of them (w widened as compute_porosity widens it).
+// floor(2w) + 1 of them. compute_porosity widens w by kReachWidening so that
+// rounding never drops a cell; the span counts with twice that.
 constexpr int kMaxReachSpan = 8;
+constexpr double kReachWidening = 1e-12;
 inline int reach_span(double reach, double cell_size, int cells) {
-  return std::min(cells, static_cast<int>(std::floor(2.0 * reach / cell_size * (1.0 + 2e-12))) + 1);
+  return std::min(cells, static_cast<int>(std::floor(2.0 * reach / cell_size * (1.0 + 2 * kReachWidening))) + 1);
 }
 
 

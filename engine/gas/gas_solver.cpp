@@ -207,7 +207,6 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
 // has ~13 cycles of latency; the loop was divider-bound with ~10 per cell).
 void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
   StencilMatrix& M = mom_;
-  const auto h = g_.h();
   const double V = g_.volume(), rho = prm_.rho, mu = prm_.mu;
   const std::vector<double>& phi = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
   const std::vector<double>& phi0 = m == 0 ? s_.u_old : m == 1 ? s_.v_old : s_.w_old;
@@ -219,8 +218,8 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
   const double storage = rho * V / dt;  // a0 = ρ ε⁰ V/dt
   std::array<double, 3> face_diffusion{}, wall_diffusion{};  // μA/h (× ε_f), μA/(h/2) (× ε_P)
   for (int d = 0; d < 3; ++d) {
-    face_diffusion[d] = mu * g_.area(d) / h[d];
-    wall_diffusion[d] = mu * g_.area(d) / (0.5 * h[d]);
+    face_diffusion[d] = mu * area_[d] / h_[d];
+    wall_diffusion[d] = mu * area_[d] / (0.5 * h_[d]);
   }
   const double inv_alpha = 1.0 / prm_.alpha_u;
   const double gravity_source = prm_.pressure_form == PressureForm::GradP ? rho * prm_.gravity[m] * V : 0.0;
@@ -394,12 +393,11 @@ void GasSolver::deferred_quick(int m) {
 // the one-sided version with p_b; wall/symmetry faces carry no flux, inlet
 // faces the given one. The correction coefficient is c_f = ρ A (εd)_f / h.
 void GasSolver::rhie_chow_fluxes() {
-  const auto h = g_.h();
   const double rho = prm_.rho;
   const bool per = bc_.periodic_x();
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
-    const double A = g_.area(d), inv_h = 1.0 / h[d];
+    const double A = area_[d], inv_h = inv_h_[d];
     const std::vector<double>& vel = d == 0 ? s_.u : d == 1 ? s_.v : s_.w;
     const std::vector<double>& dc = dcoef_[d];
     const std::vector<double>& gp = gradp_[d];
@@ -431,10 +429,10 @@ void GasSolver::rhie_chow_fluxes() {
             const FaceBc& b = bc_.faces[d][s];
             if (b.type == BcType::Outlet) {
               const double sign = s ? 1.0 : -1.0;  // outward direction
-              const double gface = sign * (outlet_pstar(d, s, q) - s_.p[c]) / (0.5 * h[d]);
+              const double gface = sign * (outlet_pstar(d, s, q) - s_.p[c]) / (0.5 * h_[d]);
               const double uf = vel[c] - dc[c] * (gface - gp[c]);
               s_.flux[d][fi] = rho * s_.eps[c] * A * uf;
-              pcoef_[d][fi] = rho * s_.eps[c] * A * dc[c] / (0.5 * h[d]);
+              pcoef_[d][fi] = rho * s_.eps[c] * A * dc[c] / (0.5 * h_[d]);
             } else if (b.type == BcType::Inlet) {
               s_.flux[d][fi] = rho * s_.eps[c] * b.velocity[d] * A;
               pcoef_[d][fi] = 0.0;
