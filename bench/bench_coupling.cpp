@@ -4,8 +4,8 @@
 // slip speeds from 0 to 30 m/s), one thread. The whole coupled step and the
 // porosity kernel are in bench_coupled and bench_kernels' sweep.
 // BM_SphereLens: the porosity's lens volumes, scalar sphere_intersection_volume
-// (/0; /2 with GCC's vectoriser off) vs the xsimd kernel (/1), 88 000 pairs (11 000 particles × the ~8
-// measuring spheres each meets), the paper's 6 mm sphere and 2 mm particle,
+// (/0; /2 with GCC's vectoriser off) vs the xsimd kernel (/1), 88 000 pairs (8 per particle for
+// 11 000 particles; the slug scene has 2.08), the paper's 6 mm sphere and 2 mm particle,
 // distances uniform over the reach (~10 % inside, the rest lenses).
 // Run: bench_coupling --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>

@@ -779,8 +779,9 @@ MemoryEstimate estimate_memory(const Scene& s) {
   const double per_particle_scratch = 7 * sizeof(std::int32_t);  // offsets, rank, order, old index, cell lists
   double coupling = 0;
   if (s.gas.enabled) {
-    // fluid force, ~8 weights (cell, weight, lens), and compute_porosity's fixed
-    // slots: one cell index and one volume per cell the reach can span
+    // fluid force, 8 weights (cell, weight, lens; a bound: the paper's grid has
+    // 2.1 per particle), and compute_porosity's fixed slots: one cell index and
+    // one volume per cell the reach can span
     double slots = 1;
     for (int a = 0; a < 3; ++a)
       slots *= reach_span(0.5 * (s.gas.measuring_diameter + d), s.domain_length[a] / s.gas.cells[a], s.gas.cells[a]);

@@ -10,10 +10,12 @@
 // rounded or nearly so; chained through pow(ε, 2 − χ(log10 Re)) the two differ
 // by a few 1e-16 relative. We allow 1e-13 relative: a wrong coefficient or a
 // lane mix-up is off by orders of magnitude more.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "engine/coupling/coupled.hpp"
@@ -122,21 +124,25 @@ TYPED_TEST(LensSimd, MatchesScalarLaneByLane) {
   check_lens_against_scalar<TypeParam>();
 }
 
+// A 0.2 m periodic section of the paper's channel (SPEC §1: 13 mm thick, walls
+// at z = 0 and 0.05 m) with `count` particles inserted at random in its lowest
+// `height` metres; `toml` and `overrides` add to the scene.
+Scene channel_section_with_block(double height, int count, int seed, const std::string& toml = "",
+                                 std::vector<std::string> overrides = {}) {
+  const std::string block = fmt::format(
+      "\n[[insert]]\nregion = \"block\"\nmin = [0.0, 0.0, 0.0]\nmax = [0.2, 0.013, {}]\ncount = {}\nseed = {}\n",
+      height, count, seed);
+  overrides.insert(overrides.begin(), {"domain.length=[0.2, 0.013, 0.05]", "domain.periodic=[true, true, false]"});
+  return test::test_scene(overrides, test::channel_walls + block + toml);
+}
+
 // compute_porosity with kernels.simd on and off, on a random dense block in a
 // periodic channel section with the paper's gas cells: the same cells per
 // particle (the SIMD lanes keep the vol > 0 filter), and porosities and
 // weights within 1e-14 (the lens tolerance above, summed over ~50 lenses per
 // cell).
 TEST(PorositySimd, MatchesScalarReference) {
-  const std::string toml = test::channel_walls + R"(
-[[insert]]
-region = "block"
-min = [0.0, 0.0, 0.0]
-max = [0.2, 0.013, 0.05]
-count = 1200
-seed = 9
-)";
-  Scene scene = test::test_scene({"domain.length=[0.2, 0.013, 0.05]", "domain.periodic=[true, true, false]"}, toml);
+  const Scene scene = channel_section_with_block(0.05, 1200, 9);
   DemSystem dem(scene);
   CellLattice g;
   for (int a = 0; a < 3; ++a) {
@@ -165,22 +171,14 @@ seed = 9
 // formulation I: f = f_d − V_p ∇P. The gas is held (gas.solve = false), so its
 // state is the one the forces were computed from.
 TEST(CoupledForces, BlockwiseMatchesPerParticleFormula) {
-  const std::string toml = test::channel_walls + R"(
-[[insert]]
-region = "block"
-min = [0.0, 0.0, 0.0]
-max = [0.2, 0.013, 0.02]
-count = 400
-seed = 5
+  const Scene scene = channel_section_with_block(0.02, 400, 5, R"(
 [gas]
 enabled = true
 cells = [20, 1, 7]
 start_time = 0.0
 solve = false
-)";
-  Scene scene = test::test_scene({"domain.length=[0.2, 0.013, 0.05]", "domain.periodic=[true, true, false]",
-                                  "physics.gravity=true", "time.dt=2.5e-6"},
-                                 toml);
+)",
+                                                 {"physics.gravity=true", "time.dt=2.5e-6"});
   DemSystem dem(scene);
   CoupledSystem coupled(dem, scene);
   coupled.run_steps(400);  // the particles fall and move: ε differs from the first coupling's
