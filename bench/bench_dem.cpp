@@ -22,12 +22,13 @@ namespace {
 
 using namespace slugflow;
 
-Scene pile_scene(int particles, double dt, int sort_interval = 1, bool simd = true) {
+Scene pile_scene(int particles, double dt, int sort_interval = 1, bool simd = true, bool half_list = true) {
   const double length = 1.8 * particles / 11000.0;
   return load_scene("builtin:pile", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
-                         "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt),
-                         "neighbor.sort_interval=" + std::to_string(sort_interval),
-                         std::string("kernels.simd=") + (simd ? "true" : "false")});
+                                     "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt),
+                                     "neighbor.sort_interval=" + std::to_string(sort_interval),
+                                     std::string("kernels.simd=") + (simd ? "true" : "false"),
+                                     std::string("neighbor.list=") + (half_list ? "\"half\"" : "\"full\"")});
 }
 
 // The settled pile for a particle count, made once.
@@ -64,6 +65,21 @@ void BM_DemStep_SettledPile(benchmark::State& state) {
   if (dem.snapshot().max_speed > 0.05) state.SkipWithError("the pile is not at rest");
 }
 BENCHMARK(BM_DemStep_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// The same step with the full neighbour list (neighbor.list = "full": each pair
+// evaluated from both sides) instead of the default half list; the ratio to
+// BM_DemStep_SettledPile/11000/{threads}/{simd} is the half list's gain.
+// Arg 0: threads, Arg 1: 1 = SIMD, 0 = scalar.
+void BM_DemStep_SettledPileFullList(benchmark::State& state) {
+  constexpr int n = 11000;
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
+  DemSystem dem(pile_scene(n, 2.5e-6, 1, state.range(1) != 0, false), settled_pile(n));
+  dem.run_steps(100);
+  for (auto _ : state) dem.step();
+  set_counters(state, dem.particles().size(), dem);
+  if (dem.snapshot().max_speed > 0.05) state.SkipWithError("the pile is not at rest");
+}
+BENCHMARK(BM_DemStep_SettledPileFullList)->ArgsProduct({{1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // Locality: the settled pile with its particles stored in a random order, then
 // either never re-sorted (neighbor.sort_interval = 0: the list indexes memory at

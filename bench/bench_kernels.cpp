@@ -50,10 +50,13 @@ namespace {
 
 using namespace slugflow;
 
+// The full list (each pair from both sides): the kernels below are timed on it,
+// and on the half list derived from it (half_pile).
 Scene pile_scene(int particles, double dt) {
   const double length = 1.8 * particles / 11000.0;
   return load_scene("builtin:pile", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
-                         "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt)});
+                                     "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt),
+                                     "neighbor.list=\"full\""});
 }
 
 // The kernel's inputs and outputs, owned here (copies of the engine's state).
@@ -66,13 +69,20 @@ struct PileData {
   Box box;
   ContactParams cp;
   std::int64_t touching = 0;
+  // half list: the partner index and the reactions
+  bool half = false;
+  NeighborList partners;
 
   ParticleView view() {
     return {n,         x.data(),  y.data(),  z.data(),  vx.data(),     vy.data(),   vz.data(),
             wx.data(), wy.data(), wz.data(), fx.data(), fy.data(),     fz.data(),   tx.data(),
             ty.data(), tz.data(), radius.data(), mass.data(), inv_mass.data(), inv_inertia.data()};
   }
-  NeighborView list() { return {offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()}; }
+  NeighborView list() {
+    NeighborView v{offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
+    if (half) v.reactions = partners.view().reactions;
+    return v;
+  }
   ContactDiagnosticsView diag() { return {contacts.data(), max_overlap.data()}; }
   void reset_history() {
     std::copy(hist0_x.begin(), hist0_x.end(), hist_x.begin());
@@ -113,19 +123,63 @@ PileData& settled_pile(int particles) {
   return *cache;
 }
 
+// The same pile with the half list: the entries j > i of the full one, with
+// their history; the scalar full-list forces stay the reference (the two agree
+// to rounding, tests/test_contact_simd.cpp).
+PileData& half_pile() {
+  static std::unique_ptr<PileData> cache;
+  if (cache) return *cache;
+  const PileData& full = settled_pile(1222);
+  auto d = std::make_unique<PileData>(full);
+  d->neighbor.clear(), d->hist0_x.clear(), d->hist0_y.clear(), d->hist0_z.clear();
+  d->offsets.assign(1, 0);
+  for (std::size_t i = 0; i < full.n; ++i) {
+    for (std::int32_t k = full.offsets[i]; k < full.offsets[i + 1]; ++k) {
+      if (static_cast<std::size_t>(full.neighbor[k]) <= i) continue;
+      d->neighbor.push_back(full.neighbor[k]);
+      d->hist0_x.push_back(full.hist0_x[k]), d->hist0_y.push_back(full.hist0_y[k]);
+      d->hist0_z.push_back(full.hist0_z[k]);
+    }
+    d->offsets.push_back(static_cast<std::int32_t>(d->neighbor.size()));
+  }
+  d->hist_x = d->hist0_x, d->hist_y = d->hist0_y, d->hist_z = d->hist0_z;
+  d->half = true;
+  d->partners.offsets = d->offsets, d->partners.neighbor = d->neighbor;
+  d->partners.index_partners(d->n);
+  cache = std::move(d);
+  return *cache;
+}
+
 using PairKernel = void (*)(ParticleView, NeighborView, const Box&, const ContactParams&, std::size_t, std::size_t,
                             ContactDiagnosticsView);
 
-void run_pair_kernel(benchmark::State& state, PairKernel kernel, bool check) {
+// One evaluation: the pair kernel; a half list as the engine runs it, over
+// chunks of 256 particles, then the reactions that leave the chunks.
+void evaluate_pairs(PileData& d, PairKernel kernel) {
+  if (!d.half) {
+    kernel(d.view(), d.list(), d.box, d.cp, 0, d.n, d.diag());
+    return;
+  }
+  constexpr std::size_t chunk = 256;
+  for (std::size_t b = 0; b < d.n; b += chunk)
+    kernel(d.view(), d.list(), d.box, d.cp, b, std::min(d.n, b + chunk), d.diag());
+  for (std::size_t b = 0; b < d.n; b += chunk)
+    add_external_reactions(d.view(), d.list(), b, std::min(d.n, b + chunk), d.diag());
+}
+
+void run_pair_kernel(benchmark::State& state, PairKernel kernel, bool check, bool half = false) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
-  PileData& d = settled_pile(1222);
+  PileData& d = half ? half_pile() : settled_pile(1222);
   d.reset_history();
   const ParticleView pv = d.view();
   const NeighborView nl = d.list();
   const ContactDiagnosticsView diag = d.diag();
   std::int64_t calls = 0;
   for (auto _ : state) {
-    kernel(pv, nl, d.box, d.cp, 0, d.n, diag);
+    if (half)
+      evaluate_pairs(d, kernel);
+    else
+      kernel(pv, nl, d.box, d.cp, 0, d.n, diag);
     benchmark::ClobberMemory();
     if (++calls % 64 == 0) {
       state.PauseTiming();
@@ -144,7 +198,7 @@ void run_pair_kernel(benchmark::State& state, PairKernel kernel, bool check) {
   state.counters["list_per_particle"] = static_cast<double>(d.neighbor.size()) / static_cast<double>(d.n);
   // the result, on the initial history, against the scalar reference
   d.reset_history();
-  kernel(pv, nl, d.box, d.cp, 0, d.n, diag);
+  evaluate_pairs(d, kernel);
   if (check) {
     double worst = 0, scale = 0;
     for (std::size_t i = 0; i < d.n; ++i) {
@@ -168,20 +222,38 @@ void BM_PairSimd(benchmark::State& state) {
                   std::is_same_v<Tangential, MindlinTangential> && std::is_same_v<Rolling, ConstantTorqueRolling>);
 }
 
-#define SLUGFLOW_PAIR_BENCH(T, R)                                                                         \
-  BENCHMARK_TEMPLATE(BM_PairScalar, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();                  \
-  SLUGFLOW_PAIR_BENCH_AVX2(T, R)                                                                          \
+// The half list (pairs once, by chunks, then add_external_reactions) on the same pile; the
+// time is per particle of the whole evaluation, as above.
+template <class Tangential, class Rolling>
+void BM_PairHalfScalar(benchmark::State& state) {
+  run_pair_kernel(state, &pair_contact_forces<Tangential, Rolling, HalfList>,
+                  std::is_same_v<Tangential, MindlinTangential> && std::is_same_v<Rolling, ConstantTorqueRolling>,
+                  true);
+}
+template <class Arch, class Tangential, class Rolling>
+void BM_PairHalfSimd(benchmark::State& state) {
+  run_pair_kernel(state, &pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList>,
+                  std::is_same_v<Tangential, MindlinTangential> && std::is_same_v<Rolling, ConstantTorqueRolling>,
+                  true);
+}
+
+#define SLUGFLOW_PAIR_BENCH(T, R)                                                            \
+  BENCHMARK_TEMPLATE(BM_PairScalar, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();     \
+  BENCHMARK_TEMPLATE(BM_PairHalfScalar, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime(); \
+  SLUGFLOW_PAIR_BENCH_AVX2(T, R)                                                             \
   SLUGFLOW_PAIR_BENCH_AVX512(T, R)
 
 #if XSIMD_WITH_AVX2
-#define SLUGFLOW_PAIR_BENCH_AVX2(T, R) \
-  BENCHMARK_TEMPLATE(BM_PairSimd, xsimd::avx2, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();
+#define SLUGFLOW_PAIR_BENCH_AVX2(T, R)                                                              \
+  BENCHMARK_TEMPLATE(BM_PairSimd, xsimd::avx2, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime(); \
+  BENCHMARK_TEMPLATE(BM_PairHalfSimd, xsimd::avx2, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();
 #else
 #define SLUGFLOW_PAIR_BENCH_AVX2(T, R)
 #endif
 #if XSIMD_WITH_AVX512F
-#define SLUGFLOW_PAIR_BENCH_AVX512(T, R) \
-  BENCHMARK_TEMPLATE(BM_PairSimd, xsimd::avx512f, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();
+#define SLUGFLOW_PAIR_BENCH_AVX512(T, R)                                                               \
+  BENCHMARK_TEMPLATE(BM_PairSimd, xsimd::avx512f, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime(); \
+  BENCHMARK_TEMPLATE(BM_PairHalfSimd, xsimd::avx512f, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();
 #else
 #define SLUGFLOW_PAIR_BENCH_AVX512(T, R)
 #endif
@@ -230,10 +302,12 @@ SweepData& sweep_data(const SweepConfig& c) {
   const auto side = static_cast<std::size_t>(std::ceil(std::cbrt(static_cast<double>(c.n))));
   const std::size_t nz = (c.n + side * side - 1) / (side * side);
   const double lx = side * s, lz = nz * s;
-  const Scene scene = load_scene(
-      "builtin:pile", {"domain.length=[" + std::to_string(lx) + ", " + std::to_string(lx) + ", " + std::to_string(lz) + "]",
-                       "walls[1].position=" + std::to_string(lz), "insert[0].height=" + std::to_string(lz),
-                       "insert[0].count=1"});  // the scene's insertion is not used: the lattice replaces it
+  const Scene scene =
+      load_scene("builtin:pile",
+                 {"domain.length=[" + std::to_string(lx) + ", " + std::to_string(lx) + ", " + std::to_string(lz) + "]",
+                  "walls[1].position=" + std::to_string(lz), "insert[0].height=" + std::to_string(lz),
+                  "insert[0].count=1",         // the scene's insertion is not used: the lattice replaces it
+                  "neighbor.list=\"full\""});  // the full-list kernels are swept
   std::mt19937_64 rng(2008 + c.n + c.dense);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   ParticleStore p;

@@ -43,9 +43,12 @@ using namespace slugflow;
 constexpr int section_particles = 1100;
 constexpr double section_length = 0.18;
 
+// The full list: the candidate sweep below tests every pair from both sides and
+// compares with the engine's list entry for entry.
 Scene pile_scene(int particles, double length, double dt) {
   return load_scene("builtin:pile", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
-                                     "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt)});
+                                     "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt),
+                                     "neighbor.list=\"full\""});
 }
 
 const ParticleStore& settled_section() {

@@ -1,5 +1,8 @@
 #include "engine/dem.hpp"
 
+// The SIMD kernels first: they read <immintrin.h> under a pragma that silences
+// GCC 12's false uninitialised warnings from its AVX-512 intrinsics; TBB would
+// otherwise read it first, outside that pragma.
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -27,37 +30,40 @@ struct Policies {};
 using TangentialPolicies = Policies<MindlinTangential, NoHistoryTangential>;
 using RollingPolicies = Policies<ConstantTorqueRolling, NoRolling>;
 
-template <class T, class... R>
+template <class T, class L, class... R>
 constexpr auto pair_row(Policies<R...>) {
-  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces<T, R>...};
+  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces<T, R, L>...};
 }
 template <class T, class... R>
 constexpr auto wall_row(Policies<R...>) {
   return std::array<WallKernelFn, sizeof...(R)>{&wall_contact_forces<T, R>...};
 }
-template <class... T>
+template <class L, class... T>
 constexpr auto pair_table(Policies<T...>) {
-  return std::array{pair_row<T>(RollingPolicies{})...};
+  return std::array{pair_row<T, L>(RollingPolicies{})...};
 }
 template <class... T>
 constexpr auto wall_table(Policies<T...>) {
   return std::array{wall_row<T>(RollingPolicies{})...};
 }
-constexpr auto pair_kernels = pair_table(TangentialPolicies{});
+// [half/full list][tangential][rolling]
+constexpr std::array pair_kernels = {pair_table<HalfList>(TangentialPolicies{}),
+                                     pair_table<FullList>(TangentialPolicies{})};
 
 // The vectorised pair kernel for the widest instruction set this build has
 // (AVX-512 on the reference machine, AVX2 otherwise), same semantics as the
 // scalar reference and tested against it lane by lane (tests/test_contact_simd.cpp).
 using PairArch = NativeArch;  // kernels/simd_arch.hpp
-template <class T, class... R>
+template <class T, class L, class... R>
 constexpr auto simd_pair_row(Policies<R...>) {
-  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces_simd<PairArch, T, R>...};
+  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces_simd<PairArch, T, R, L>...};
 }
-template <class... T>
+template <class L, class... T>
 constexpr auto simd_pair_table(Policies<T...>) {
-  return std::array{simd_pair_row<T>(RollingPolicies{})...};
+  return std::array{simd_pair_row<T, L>(RollingPolicies{})...};
 }
-constexpr auto simd_pair_kernels = simd_pair_table(TangentialPolicies{});
+constexpr std::array simd_pair_kernels = {simd_pair_table<HalfList>(TangentialPolicies{}),
+                                          simd_pair_table<FullList>(TangentialPolicies{})};
 constexpr auto wall_kernels = wall_table(TangentialPolicies{});
 // The wall kernel and the integrator over batches of particles, same
 // instruction set (kernels/walls_simd.hpp, kernels/integrate_simd.hpp; tested
@@ -99,6 +105,21 @@ void for_blocks(std::size_t n, F&& f) {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain),
                     [&](const tbb::blocked_range<std::size_t>& r) { f(r.begin(), r.end()); });
 }
+// Over the fixed chunks [c grain, (c + 1) grain): the same pieces for any
+// thread count (blocked_range's own pieces depend on the partitioner's run-time
+// choices), for the half list, whose sums run in an order set by the chunks.
+template <class F>
+void for_chunks(std::size_t n, F&& f) {
+  const std::size_t chunks = (n + grain - 1) / grain;
+  auto run = [&](std::size_t c) { f(c * grain, std::min(n, (c + 1) * grain)); };
+  if (chunks <= 1) {
+    if (n > 0) run(0);
+    return;
+  }
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t c = r.begin(); c != r.end(); ++c) run(c);
+  });
+}
 
 Box box_of(const Scene& s) {
   const double lo[3] = {s.domain_lo[0], s.domain_lo[1], s.domain_lo[2]};
@@ -111,16 +132,19 @@ Box box_of(const Scene& s) {
 
 DemKernels select_kernels(const KernelChoice& k) {
   const std::size_t t = k.tangential_history ? 0 : 1, r = k.rolling_friction ? 0 : 1;
-  const std::size_t g = k.gravity ? 0 : 1, f = k.fluid_force ? 0 : 1;
+  const std::size_t g = k.gravity ? 0 : 1, f = k.fluid_force ? 0 : 1, l = k.half_list ? 0 : 1;
+  const ReactionFn reactions = k.half_list ? &add_external_reactions : nullptr;
   if (k.simd)
-    return {simd_pair_kernels[t][r], simd_wall_kernels[t][r], kick_table<true>[g][f], &drift_simd<PairArch>};
-  return {pair_kernels[t][r], wall_kernels[t][r], kick_table<false>[g][f], &drift};
+    return {simd_pair_kernels[l][t][r], reactions, simd_wall_kernels[t][r], kick_table<true>[g][f],
+            &drift_simd<PairArch>};
+  return {pair_kernels[l][t][r], reactions, wall_kernels[t][r], kick_table<false>[g][f], &drift};
 }
 
 const char* simd_architecture() { return PairArch::name(); }
 
 KernelChoice DemSystem::kernel_choice(bool fluid_force) const {
-  return {scene_.tangential_history, scene_.rolling_friction, scene_.gravity, fluid_force, scene_.simd};
+  return {scene_.tangential_history, scene_.rolling_friction, scene_.gravity, fluid_force, scene_.simd,
+          scene_.half_list};
 }
 
 void DemSystem::enable_fluid_force(bool on) { kernels_ = select_kernels(kernel_choice(on)); }
@@ -143,6 +167,7 @@ void DemSystem::init() {
   if (rmax == 0) rmax = 0.5 * scene_.material.diameter;
   builder_ = NeighborBuilder(box_, rmax, scene_.skin, scene_.sort_interval);
   builder_.set_simd(scene_.simd);
+  list_.half = scene_.half_list;
   const std::size_t n = particles_.size();
   pair_contacts_.assign(n, 0);
   wall_contacts_.assign(n, 0);
@@ -173,7 +198,17 @@ void DemSystem::compute_forces() {
     ScopedPhase t(phases_.contacts);
     const NeighborView nl = list_.view();
     const ContactDiagnosticsView diag{pair_contacts_.data(), pair_overlap_.data()};
-    for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); });
+    if (kernels_.reactions) {
+      // Half list, per fixed chunk: the pairs of its owners, which add the
+      // reactions inside the chunk at once and store those that leave it;
+      // after every chunk, each particle adds the stored ones from owners in
+      // other chunks. The order of every sum is fixed by the list and the
+      // chunks, so any thread count gives the same bits.
+      for_chunks(n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); });
+      for_chunks(n, [&](std::size_t b, std::size_t e) { kernels_.reactions(v, nl, b, e, diag); });
+    } else {
+      for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); });
+    }
   }
   if (!walls_.empty()) {
     ScopedPhase t(phases_.walls);
@@ -268,7 +303,7 @@ DemSnapshot DemSystem::snapshot() const {
     max_ov = std::max({max_ov, pair_overlap_[i], wall_overlap_[i]});
     s.max_speed = std::max(s.max_speed, std::sqrt(v2));
   }
-  s.pair_contacts /= 2;  // the full list sees each pair from both sides
+  s.pair_contacts /= 2;  // each pair is counted at both of its particles
   s.max_overlap_over_d = max_ov / scene_.material.diameter;
   return s;
 }

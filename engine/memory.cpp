@@ -42,7 +42,8 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   p.for_each_field([&](const auto& field) { m.particle_store_bytes += bytes(field); });
   m.particle_store_bytes += bytes(p.index_of_id);
   const NeighborList& nl = dem.neighbor_list();
-  m.neighbor_list_bytes = bytes(nl.offsets) + bytes(nl.neighbor);
+  m.neighbor_list_bytes = bytes(nl.offsets) + bytes(nl.neighbor) + bytes(nl.partner_offsets) + bytes(nl.partner_entry);
+  m.neighbor_list_bytes += bytes(nl.reactions);
   m.history_bytes = bytes(nl.hist_x) + bytes(nl.hist_y) + bytes(nl.hist_z);
   if (coupled) {
     const PorosityField& f = coupled->porosity();

@@ -166,16 +166,22 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
   //    kernel loads the candidates' fields contiguously instead of gathering them.
   const CandidateFields fields{p.x.data(), p.y.data(), p.z.data(), p.radius.data()};
   const std::int32_t* simd_index = sort_now ? nullptr : cell_particles_.data();
+  const bool half = list.half;
   auto visit = [&](std::size_t i, std::int32_t* out) {  // out == nullptr: count only
-    const NeighborQuery q{p.x[i], p.y[i], p.z[i], p.radius[i], static_cast<std::int32_t>(i), skin_};
+    const NeighborQuery q{p.x[i], p.y[i], p.z[i], p.radius[i], static_cast<std::int32_t>(i), skin_, half};
+    // A half list after a re-sort: the candidates are the indices themselves, so
+    // those up to i are cut from each run instead of tested (half the tests).
+    const std::size_t first = half && sort_now ? i + 1 : 0;
     const std::int32_t* s = grid_.stencil_begin(rank_[i]);
     const std::int32_t* const s_end = grid_.stencil_end(rank_[i]);
     std::int32_t found = 0;
     if (simd_) {
       while (s != s_end) {
-        const std::size_t kb = static_cast<std::size_t>(cell_start_[*s]);
+        std::size_t kb = static_cast<std::size_t>(cell_start_[*s]);
         std::int32_t ke = cell_start_[*s + 1];
         for (++s; s != s_end && cell_start_[*s] == ke; ++s) ke = cell_start_[*s + 1];
+        kb = std::max(kb, first);
+        if (kb >= static_cast<std::size_t>(ke)) continue;
         found += accept_candidates_simd<BuildArch>(fields, box_, q, simd_index, kb, static_cast<std::size_t>(ke),
                                                    out ? out + found : nullptr);
       }
@@ -205,32 +211,62 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
   list.hist_y.assign(pairs, 0.0);
   list.hist_z.assign(pairs, 0.0);
 
+  // The old entry of particle (old index) oi whose partner has global id `partner`, or −1.
+  auto find_entry = [&](std::int32_t oi, std::int64_t partner) {
+    for (std::int32_t o = old_offsets_[oi], oe = old_offsets_[oi + 1]; o < oe; ++o)
+      if (old_partner_id_[o] == partner) return o;
+    return std::int32_t{-1};
+  };
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain), [&](const auto& r) {
     for (std::size_t i = r.begin(); i != r.end(); ++i) {
       visit(i, list.neighbor.data() + list.offsets[i]);
       if (!have_old) continue;
-      // 6. Carry history over: partners are few (~15), a linear scan is cheapest.
-      const std::int32_t oi = old_index_[i];
-      const std::int32_t ob = old_offsets_[oi], oe = old_offsets_[oi + 1];
+      // 6. Carry history over: partners are few (~15, ~7 in a half list), a
+      //    linear scan is cheapest. In a half list a re-sort may have made the
+      //    pair's old owner its partner: then it is in j's old entries, from
+      //    j's side, and its history changes sign.
       for (std::int32_t e = list.offsets[i]; e < list.offsets[i + 1]; ++e) {
-        const std::int64_t partner = p.id[list.neighbor[e]];
-        for (std::int32_t o = ob; o < oe; ++o) {
-          if (old_partner_id_[o] == partner) {
-            list.hist_x[e] = old_hx_[o];
-            list.hist_y[e] = old_hy_[o];
-            list.hist_z[e] = old_hz_[o];
-            break;
-          }
+        const std::int32_t j = list.neighbor[e];
+        std::int32_t o = find_entry(old_index_[i], p.id[j]);
+        double sign = 1.0;
+        if (o < 0 && half) {
+          o = find_entry(old_index_[j], p.id[i]);
+          sign = -1.0;
         }
+        if (o < 0) continue;
+        list.hist_x[e] = sign * old_hx_[o];
+        list.hist_y[e] = sign * old_hy_[o];
+        list.hist_z[e] = sign * old_hz_[o];
       }
     }
   });
+  if (half) list.index_partners(n);
 
   // 7. Reference positions for the half-skin displacement test.
   std::copy(p.x.begin(), p.x.end(), p.x_build.begin());
   std::copy(p.y.begin(), p.y.end(), p.y_build.begin());
   std::copy(p.z.begin(), p.z.end(), p.z_build.begin());
   ++stats_.builds;
+}
+
+void NeighborList::index_partners(std::size_t n) {
+  // Counting sort of the entries by partner, walking them in order: each
+  // partner's entries come out in the order of their owners (deterministic).
+  const std::size_t pairs = neighbor.size();
+  partner_offsets.assign(n + 1, 0);
+  for (std::size_t k = 0; k < pairs; ++k) ++partner_offsets[static_cast<std::size_t>(neighbor[k]) + 1];
+  std::partial_sum(partner_offsets.begin(), partner_offsets.end(), partner_offsets.begin());
+  // the same 1/8 growth slack as the list itself (NeighborBuilder::build)
+  if (pairs > partner_entry.capacity()) partner_entry.reserve(pairs + pairs / 8);
+  partner_entry.resize(pairs);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::int32_t k = offsets[i]; k < offsets[i + 1]; ++k)
+      partner_entry[static_cast<std::size_t>(partner_offsets[static_cast<std::size_t>(neighbor[k])]++)] = k;
+  // the cursors ran each partner's start to its end, i.e. to the next start
+  for (std::size_t j = n; j > 0; --j) partner_offsets[j] = partner_offsets[j - 1];
+  partner_offsets[0] = 0;
+  if (pairs > reactions.capacity()) reactions.reserve(pairs + pairs / 8);
+  reactions.resize(pairs);
 }
 
 }  // namespace slugflow

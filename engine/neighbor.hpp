@@ -11,10 +11,21 @@
 // than skin/2, so the order cannot decay much before the next one. Default 1
 // (sort at every build); the measured trade lives in bench/.
 //
-// The list is full (each pair appears as i→j and j→i) and stored as CSR, with the
-// tangential history of each entry beside it. Each particle sums its own
-// contacts in list order, so forces are bitwise identical for any thread count.
-// A build carries every history entry over by the partners' global ids.
+// The list is stored as CSR, with the tangential history of each entry beside
+// it, and is either
+//   half (the default): each pair once, as an entry of its lower index i. The
+//     pair kernel evaluates the contact once; a reaction on a j outside the
+//     kernel's chunk is stored beside the entry, and the partner index (per j,
+//     its entries as a partner, in the order of their owners) lets
+//     add_external_reactions add those (kernels/contact_forces.hpp). Measured
+//     in PERFORMANCE.md against
+//   full: each pair as i→j and j→i, each side evaluating its own contact.
+// Either way every particle's sums run in an order fixed by the list (and the
+// engine's fixed chunks), so forces are bitwise identical for any thread count. A build carries every history
+// entry over by the partners' global ids; in a half list a re-sort can swap
+// which particle of a pair is the owner, and the history then changes sign
+// (δt of j relative to i is −δt of i relative to j).
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -54,21 +65,34 @@ class CellGrid {
 std::uint32_t morton3(std::uint32_t ix, std::uint32_t iy, std::uint32_t iz);
 
 struct NeighborList {
+  bool half = true;
   std::vector<std::int32_t> offsets;  // size n + 1
   std::vector<std::int32_t> neighbor;
   aligned_vector<double> hist_x, hist_y, hist_z;
+  // half list: the partner index (size n + 1, and one per entry) and each
+  // entry's reaction, rewritten at every force evaluation
+  std::vector<std::int32_t> partner_offsets, partner_entry;
+  aligned_vector<PairReaction> reactions;
 
   std::size_t pairs() const { return neighbor.size(); }
+  // Builds the partner index from offsets and neighbor and sizes the reactions.
+  void index_partners(std::size_t particle_count);
   template <class Ar>
-  void serialize(Ar& ar) {  // checkpoints
+  void serialize(Ar& ar) {  // checkpoints (the reactions are scratch: resized, not stored)
+    ar(half);
     ar(offsets);
     ar(neighbor);
     ar(hist_x);
     ar(hist_y);
     ar(hist_z);
+    ar(partner_offsets);
+    ar(partner_entry);
+    reactions.resize(half ? neighbor.size() : 0);
   }
   NeighborView view() {
-    return {offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
+    NeighborView v{offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
+    if (half) v.reactions = {reactions.data(), partner_offsets.data(), partner_entry.data()};
+    return v;
   }
 };
 
@@ -82,8 +106,9 @@ class NeighborBuilder {
   NeighborBuilder() = default;
   NeighborBuilder(const Box& box, double max_radius, double skin, int sort_interval);
 
-  // Wraps positions into the box, optionally re-sorts, rebuilds `list` and
-  // carries the tangential history of surviving pairs over.
+  // Wraps positions into the box, optionally re-sorts, rebuilds `list` (half or
+  // full, as list.half says) and carries the tangential history of surviving
+  // pairs over.
   void build(ParticleStore& p, NeighborList& list);
   bool displacement_exceeds_half_skin(double max_disp2) const { return max_disp2 > 0.25 * skin_ * skin_; }
 

@@ -13,6 +13,7 @@
 #include "engine/builtin_scenes.hpp"
 #include "engine/coupling/porosity.hpp"
 #include "engine/particles.hpp"
+#include "kernels/contact_forces.hpp"
 
 namespace slugflow {
 
@@ -495,6 +496,7 @@ Scene read_scene(toml::table& root, const std::string& source) {
 
   s.skin = r.number("neighbor.skin", 0.5 * m.diameter, positive, " m");
   s.sort_interval = static_cast<int>(r.integer("neighbor.sort_interval", 1, 0, 1'000'000));
+  s.half_list = r.choice("neighbor.list", "half", {"half", "full"}) == "half";
 
   s.frame_interval = r.number("output.frame_interval", 0.05, positive, " s");
   s.series_interval = r.number("output.series_interval", 0.005, positive, " s");
@@ -772,11 +774,15 @@ MemoryEstimate estimate_memory(const Scene& s) {
   store += 3.0 * sizeof(double) * static_cast<double>(s.walls.size());  // wall history
   store += sizeof(std::int32_t);                                          // index_of_id
   store += sizeof(double) + sizeof(std::int32_t) + sizeof(std::int64_t);  // permute scratch, one per type
-  // centres within rc of a centre at φ = 0.64: φ (rc / r)^3 (full list: both directions)
-  e.neighbor_entries = 0.64 * std::pow(rc / (0.5 * d), 3);
-  // entry: partner index + 3 history doubles; builder's copy: partner id + 3 doubles
-  const double entry = sizeof(std::int32_t) + 3 * sizeof(double) + sizeof(std::int64_t) + 3 * sizeof(double);
-  const double per_particle_scratch = 7 * sizeof(std::int32_t);  // offsets, rank, order, old index, cell lists
+  // centres within rc of a centre at φ = 0.64: φ (rc / r)^3 (full list: both
+  // directions; the half list holds each pair once)
+  e.neighbor_entries = 0.64 * std::pow(rc / (0.5 * d), 3) * (s.half_list ? 0.5 : 1.0);
+  // entry: partner index + 3 history doubles; builder's copy: partner id + 3
+  // doubles; half list: a 64-byte reaction line and the partner index's entry
+  const double entry = sizeof(std::int32_t) + 3 * sizeof(double) + sizeof(std::int64_t) + 3 * sizeof(double) +
+                       (s.half_list ? sizeof(PairReaction) + sizeof(std::int32_t) : 0.0);
+  // offsets, rank, order, old index, cell lists (+ the partner offsets)
+  const double per_particle_scratch = (s.half_list ? 8 : 7) * sizeof(std::int32_t);
   double coupling = 0;
   if (s.gas.enabled) {
     // fluid force, 8 weights (cell, weight, lens; a bound: the paper's grid has

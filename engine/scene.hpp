@@ -108,6 +108,7 @@ struct Scene {
 
   double skin = 0.002;
   int sort_interval = 1;
+  bool half_list = true;  // neighbor.list: each pair once (half) or from both sides (full)
 
   double frame_interval = 0.05;
   double series_interval = 0.005;

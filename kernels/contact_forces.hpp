@@ -17,11 +17,50 @@
 
 namespace slugflow {
 
+// What one half-list entry's contact puts on the partner j, stored when j lies
+// outside the pair kernel's range, one cache line per entry:
+// add_external_reactions reads the entries naming j, which lie scattered over
+// the owners' lists, so one line per entry instead of one per field (7).
+struct alignas(64) PairReaction {
+  double fx, fy, fz;  // −(force on i)
+  double tx, ty, tz;  // torque on j
+  double overlap;     // δn; 0 while apart (the whole line is 0 then)
+  double unused;
+};
+
+// The half list's reactions, per entry k of owner i (partner j), written by the
+// pair kernel; and per particle j the entries that name it as the partner
+// (CSR, in the order of their owners), which add_external_reactions walks.
+struct PairReactionView {
+  PairReaction* pair = nullptr;           // one per entry
+  const std::int32_t* offsets = nullptr;  // size n + 1
+  const std::int32_t* entry = nullptr;
+};
+
 // CSR neighbour list with the tangential history of each entry beside it.
 struct NeighborView {
   const std::int32_t* offsets;
   const std::int32_t* neighbor;
   double *hist_x, *hist_y, *hist_z;
+  PairReactionView reactions{};  // half list only
+};
+
+// Which list a pair kernel walks.
+// FullList: every pair twice (i→j and j→i); each side evaluates its own
+//   contact and writes only its own particle, in one pass.
+// HalfList: every pair once (the build lists j > i only). The kernel over
+//   [begin, end) evaluates each contact once, adds it to i and, when j is in
+//   the range too, the reaction to j; a reaction leaving the range is stored
+//   beside the entry, and add_external_reactions over the same range adds
+//   those afterwards. Half the distance tests and half the laws, exact
+//   Newton's third law (f_j = −f_i). Every sum runs in an order fixed by the
+//   list and the ranges: the engine uses fixed chunks of particles, so the
+//   result is bitwise independent of the thread count (not of the chunk size).
+struct FullList {
+  static constexpr bool half = false;
+};
+struct HalfList {
+  static constexpr bool half = true;
 };
 
 // An axis-aligned rigid plane; the particles live on the side the normal points to.
@@ -31,10 +70,23 @@ struct Wall {
   double normal = 1.0;   // +1: domain on the + side; −1: on the − side
 };
 
-// Particle–particle contacts: overwrites f and τ of particles [begin, end).
-template <class Tangential, class Rolling>
+// Particle–particle contacts: overwrites f and τ of particles [begin, end)
+// (with a half list: their contacts as owners and the reactions from owners in
+// the range; add_external_reactions over the same range adds the rest).
+template <class Tangential, class Rolling, class List = FullList>
 void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const ContactParams& cp, std::size_t begin,
                          std::size_t end, ContactDiagnosticsView diag) {
+  // Half list: a partner inside [begin, end) receives its reaction here (so
+  // every sum starts at 0 before the first owner's turn); one outside it gets
+  // the reaction stored at the entry for add_external_reactions.
+  auto inside = [&](std::int32_t j) {
+    return static_cast<std::size_t>(j) >= begin && static_cast<std::size_t>(j) < end;
+  };
+  if constexpr (List::half)
+    for (std::size_t i = begin; i != end; ++i) {
+      p.fx[i] = p.fy[i] = p.fz[i] = p.tx[i] = p.ty[i] = p.tz[i] = diag.max_overlap[i] = 0.0;
+      diag.contacts[i] = 0;
+    }
   for (std::size_t i = begin; i != end; ++i) {
     const Vec3d xi{p.x[i], p.y[i], p.z[i]};
     const Vec3d vi{p.vx[i], p.vy[i], p.vz[i]};
@@ -50,6 +102,8 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
       const double dist2 = norm2(d);
       if (dist2 >= rsum * rsum) {  // apart: the contact, and its history, end
         if constexpr (Tangential::uses_history) nl.hist_x[k] = nl.hist_y[k] = nl.hist_z[k] = 0.0;
+        if constexpr (List::half)
+          if (!inside(j)) nl.reactions.pair[k] = {};  // no reaction
         continue;
       }
       const double dist = std::sqrt(dist2);
@@ -64,6 +118,7 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
       g.arm_j = rj - 0.5 * overlap;
       g.diameter_i = 2.0 * ri;
       g.inv_inertia_sum = p.inv_inertia[i] + p.inv_inertia[j];
+      g.diameter_j = 2.0 * rj;
       ContactKinematics kin{vi, {p.vx[j], p.vy[j], p.vz[j]}, wi, {p.wx[j], p.wy[j], p.wz[j]}};
       Vec3d h{0, 0, 0};
       if constexpr (Tangential::uses_history) h = {nl.hist_x[k], nl.hist_y[k], nl.hist_z[k]};
@@ -73,19 +128,75 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
         nl.hist_y[k] = h.y;
         nl.hist_z[k] = h.z;
       }
+      if constexpr (List::half) {
+        if (inside(j)) {
+          p.fx[j] -= res.force_on_i.x, p.fy[j] -= res.force_on_i.y, p.fz[j] -= res.force_on_i.z;
+          p.tx[j] += res.torque_on_j.x, p.ty[j] += res.torque_on_j.y, p.tz[j] += res.torque_on_j.z;
+          ++diag.contacts[j];
+          diag.max_overlap[j] = std::max(diag.max_overlap[j], overlap);
+        } else {
+          nl.reactions.pair[k] = {-res.force_on_i.x, -res.force_on_i.y, -res.force_on_i.z, res.torque_on_j.x,
+                                  res.torque_on_j.y, res.torque_on_j.z, overlap,           0.0};
+        }
+      }
       force += res.force_on_i;
       torque += res.torque_on_i;
       ++touching;
       max_overlap = overlap > max_overlap ? overlap : max_overlap;
     }
-    p.fx[i] = force.x;
-    p.fy[i] = force.y;
-    p.fz[i] = force.z;
-    p.tx[i] = torque.x;
-    p.ty[i] = torque.y;
-    p.tz[i] = torque.z;
-    diag.contacts[i] = touching;
-    diag.max_overlap[i] = max_overlap;
+    if constexpr (List::half) {  // after the reactions from lower owners in the range
+      p.fx[i] += force.x, p.fy[i] += force.y, p.fz[i] += force.z;
+      p.tx[i] += torque.x, p.ty[i] += torque.y, p.tz[i] += torque.z;
+      diag.contacts[i] += touching;
+      diag.max_overlap[i] = std::max(diag.max_overlap[i], max_overlap);
+    } else {
+      p.fx[i] = force.x;
+      p.fy[i] = force.y;
+      p.fz[i] = force.z;
+      p.tx[i] = torque.x;
+      p.ty[i] = torque.y;
+      p.tz[i] = torque.z;
+      diag.contacts[i] = touching;
+      diag.max_overlap[i] = max_overlap;
+    }
+  }
+}
+
+// Half list: adds to f, τ and the diagnostics of particles [begin, end) the
+// reactions stored at the entries that name them as the partner and whose
+// owner lies outside [begin, end) (the pair kernel over the same range added
+// the others itself), in list order. The engine calls both over the same fixed
+// chunks (engine/dem.cpp): in the paper's pile ~1/4 of the pairs cross a
+// chunk. One cache line per entry, zero for an apart pair. The loop is
+// branch-free: the lines are mostly cache misses, and a branch on a loaded
+// value (`overlap > 0 ? f : 0` compiled to one) waits for each miss in turn
+// instead of overlapping them.
+inline void add_external_reactions(ParticleView p, NeighborView nl, std::size_t begin, std::size_t end,
+                                   ContactDiagnosticsView diag) {
+  const PairReactionView& r = nl.reactions;
+  // the entries of the owners in [begin, end): added by the pair kernel
+  const std::int32_t inside_lo = nl.offsets[begin], inside_hi = nl.offsets[end];
+  for (std::size_t j = begin; j != end; ++j) {
+    Vec3d force{p.fx[j], p.fy[j], p.fz[j]}, torque{p.tx[j], p.ty[j], p.tz[j]};
+    std::int32_t touching = diag.contacts[j];
+    double max_overlap = diag.max_overlap[j];
+    auto add = [&](std::int32_t k) {
+      const PairReaction& q = r.pair[k];
+      force += Vec3d{q.fx, q.fy, q.fz};
+      torque += Vec3d{q.tx, q.ty, q.tz};
+      touching += static_cast<std::int32_t>(q.overlap > 0.0);
+      max_overlap = std::max(q.overlap, max_overlap);
+    };
+    // sorted by entry: owners below the range, inside it (skipped), above it
+    std::int32_t e = r.offsets[j];
+    const std::int32_t e_end = r.offsets[j + 1];
+    for (; e < e_end && r.entry[e] < inside_lo; ++e) add(r.entry[e]);
+    while (e < e_end && r.entry[e] < inside_hi) ++e;
+    for (; e < e_end; ++e) add(r.entry[e]);
+    p.fx[j] = force.x, p.fy[j] = force.y, p.fz[j] = force.z;
+    p.tx[j] = torque.x, p.ty[j] = torque.y, p.tz[j] = torque.z;
+    diag.contacts[j] = touching;
+    diag.max_overlap[j] = max_overlap;
   }
 }
 
@@ -123,6 +234,7 @@ void wall_contact_forces(ParticleView p, const Wall* walls, std::size_t wall_cou
       g.arm_j = 0.0;
       g.diameter_i = 2.0 * ri;
       g.inv_inertia_sum = p.inv_inertia[i] > 0 ? p.inv_inertia[i] : 1.0;
+      g.diameter_j = 0.0;
       ContactKinematics kin{{p.vx[i], p.vy[i], p.vz[i]}, {0, 0, 0}, {p.wx[i], p.wy[i], p.wz[i]}, {0, 0, 0}};
       Vec3d h{0, 0, 0};
       if constexpr (Tangential::uses_history) h = {hx[i], hy[i], hz[i]};

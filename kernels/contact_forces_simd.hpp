@@ -45,9 +45,11 @@
 // reference only by rounding (FMA contraction and the order the compiler picks
 // inside an expression), ~1e-16 relative.
 // GCC 12's AVX-512 intrinsics (_mm512_sqrt_pd, _mm512_i64gather_pd, ...) start
-// from _mm512_undefined_*(), which -Wmaybe-uninitialized reports at every use.
+// from _mm512_undefined_*(), which -W(maybe-)uninitialized reports at every use
+// (the pragma covers them only if this is where <immintrin.h> is first read).
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
 #endif
@@ -101,6 +103,24 @@ inline unsigned lane_bits(const Mask<Arch>& m) {
   if constexpr (std::is_base_of_v<xsimd::avx, Arch>) return static_cast<unsigned>(_mm256_movemask_pd(m));
 #endif
   constexpr std::size_t W = Batch<Arch>::size;
+  alignas(64) bool b[W];
+  m.store_aligned(b);
+  unsigned bits = 0;
+  for (std::size_t l = 0; l < W; ++l) bits |= static_cast<unsigned>(b[l]) << l;
+  return bits;
+}
+
+// Lane l of an int64 comparison as bit l.
+template <class Arch>
+inline unsigned lane_bits_i64(const xsimd::batch_bool<std::int64_t, Arch>& m) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) return static_cast<unsigned>(static_cast<__mmask8>(m));
+#endif
+#if XSIMD_WITH_AVX
+  if constexpr (std::is_base_of_v<xsimd::avx, Arch>)
+    return static_cast<unsigned>(_mm256_movemask_pd(_mm256_castsi256_pd(m)));
+#endif
+  constexpr std::size_t W = xsimd::batch<std::int64_t, Arch>::size;
   alignas(64) bool b[W];
   m.store_aligned(b);
   unsigned bits = 0;
@@ -308,12 +328,13 @@ struct TouchingContacts {
   alignas(64) double inv_mass_i[slots], reduced_mass_fallback[slots], inv_inertia_i[slots];
   // results of the law pass
   alignas(64) double fx[slots], fy[slots], fz[slots], tx[slots], ty[slots], tz[slots], overlap[slots];
+  alignas(64) double tjx[slots], tjy[slots], tjz[slots];  // half list: the torque on j
 };
 
 // Law pass and reduction over the buffered contacts, then empties the buffer.
-template <class Arch, class Tangential, class Rolling>
+template <class Arch, class Tangential, class Rolling, class List>
 void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp, ContactDiagnosticsView diag,
-                       TouchingContacts<Batch<Arch>::size>& c) {
+                       TouchingContacts<Batch<Arch>::size>& c, std::size_t begin, std::size_t end) {
   using B = Batch<Arch>;
   using I = IndexBatch<Arch>;
   constexpr std::size_t W = B::size;
@@ -357,11 +378,12 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     g.m_eff = 1.0 / xsimd::select(inv_mass_sum > 0.0, inv_mass_sum, B::load_aligned(c.reduced_mass_fallback + s));
     g.arm_i = r_i - 0.5 * overlap;
     g.arm_j = r_j - 0.5 * overlap;
-    if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i and the inertias
+    if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i, d_j and the inertias
       g.diameter_i = 2.0 * r_i;
+      g.diameter_j = 2.0 * r_j;
       g.inv_inertia_sum = B::load_aligned(c.inv_inertia_i + s) + gather<Arch>(p.inv_inertia, j);
     } else {
-      g.diameter_i = g.inv_inertia_sum = B(0.0);
+      g.diameter_i = g.diameter_j = g.inv_inertia_sum = B(0.0);
     }
     const ContactKinematicsT<B> kin{
         {B::load_aligned(c.vx_i + s), B::load_aligned(c.vy_i + s), B::load_aligned(c.vz_i + s)},
@@ -370,15 +392,19 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
         {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
     Vec3<B> h{B(0.0), B(0.0), B(0.0)};
     I k;
-    if constexpr (Tangential::uses_history) {
-      k = I::load_aligned(c.entry + s);
+    if constexpr (Tangential::uses_history) k = I::load_aligned(c.entry + s);
+    if constexpr (Tangential::uses_history)
       h = {gather<Arch>(nl.hist_x, k), gather<Arch>(nl.hist_y, k), gather<Arch>(nl.hist_z, k)};
-    }
     const ContactResultT<B> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
     if constexpr (Tangential::uses_history) {
       scatter<Arch>(h.x, nl.hist_x, k);
       scatter<Arch>(h.y, nl.hist_y, k);
       scatter<Arch>(h.z, nl.hist_z, k);
+    }
+    if constexpr (List::half) {  // the torque on j, for the reduction to store beside the entry
+      r.torque_on_j.x.store_aligned(c.tjx + s);
+      r.torque_on_j.y.store_aligned(c.tjy + s);
+      r.torque_on_j.z.store_aligned(c.tjz + s);
     }
     r.force_on_i.x.store_aligned(c.fx + s);
     r.force_on_i.y.store_aligned(c.fy + s);
@@ -399,6 +425,18 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
       force += Vec3d{c.fx[s], c.fy[s], c.fz[s]};
       torque += Vec3d{c.tx[s], c.ty[s], c.tz[s]};
       max_overlap = c.overlap[s] > max_overlap ? c.overlap[s] : max_overlap;
+      if constexpr (List::half) {  // the reaction on j: added now if j is in the range, else stored
+        const std::int64_t j = c.partner[s];
+        if (static_cast<std::size_t>(j) >= begin && static_cast<std::size_t>(j) < end) {
+          p.fx[j] -= c.fx[s], p.fy[j] -= c.fy[s], p.fz[j] -= c.fz[s];
+          p.tx[j] += c.tjx[s], p.ty[j] += c.tjy[s], p.tz[j] += c.tjz[s];
+          ++diag.contacts[j];
+          diag.max_overlap[j] = std::max(diag.max_overlap[j], c.overlap[s]);
+        } else {
+          nl.reactions.pair[c.entry[s]] = {-c.fx[s], -c.fy[s], -c.fz[s],     c.tjx[s],
+                                           c.tjy[s], c.tjz[s], c.overlap[s], 0.0};
+        }
+      }
     }
     p.fx[i] = force.x, p.fy[i] = force.y, p.fz[i] = force.z;
     p.tx[i] = torque.x, p.ty[i] = torque.y, p.tz[i] = torque.z;
@@ -409,7 +447,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
 
 }  // namespace simd_detail
 
-template <class Arch, class Tangential, class Rolling>
+template <class Arch, class Tangential, class Rolling, class List = FullList>
 void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, const ContactParams& cp,
                               std::size_t begin, std::size_t end, ContactDiagnosticsView diag) {
   using B = simd_detail::Batch<Arch>;
@@ -428,17 +466,28 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   // of i's fields. Branch-free but for "any contact in this batch" and the tail.
   // Measured ~42 ns per particle (AVX-512; ~11 cycles per listed pair), most of
   // it waiting on the 4 gathers.
+  if constexpr (List::half) {  // the reactions from lower owners arrive before a particle's own turn
+    for (std::size_t i = begin; i != end; ++i) {
+      p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
+      p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
+      diag.max_overlap[i] = 0.0;
+      diag.contacts[i] = 0;
+    }
+  }
+  const I range_begin(static_cast<std::int64_t>(begin)), range_end(static_cast<std::int64_t>(end));
   for (std::size_t i = begin; i != end; ++i) {
-    p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
-    p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
-    diag.max_overlap[i] = 0.0;
+    if constexpr (!List::half) {
+      p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
+      p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
+      diag.max_overlap[i] = 0.0;
+    }
     const B xi(p.x[i]), yi(p.y[i]), zi(p.z[i]), ri(p.radius[i]);
     std::int32_t touching = 0;
     std::size_t filled_to = 0;  // i's fields are in the buffer slots [.., filled_to)
     const std::size_t k_end = static_cast<std::size_t>(nl.offsets[i + 1]);
     for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[i]); k0 < k_end; k0 += W) {
       if (c.count + W > c.capacity) {
-        simd_detail::evaluate_touching<Arch, Tangential, Rolling>(p, nl, cp, diag, c);
+        simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
         filled_to = 0;
       }
       const std::size_t m = k_end - k0;  // entries left
@@ -458,6 +507,12 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
         simd_detail::zero_lanes<Arch>(nl.hist_x + k0, apart);
         simd_detail::zero_lanes<Arch>(nl.hist_y + k0, apart);
         simd_detail::zero_lanes<Arch>(nl.hist_z + k0, apart);
+      }
+      // apart, partner beyond the range: no reaction, a zero line for
+      // add_external_reactions (inside the range nothing is stored)
+      if constexpr (List::half) {
+        const unsigned outside = valid & ~bits & simd_detail::lane_bits_i64<Arch>((j >= range_end) | (j < range_begin));
+        for (unsigned a = outside; a != 0; a &= a - 1) nl.reactions.pair[k0 + std::countr_zero(a)] = {};
       }
       if (bits == 0) continue;
       const std::size_t at = c.count;
@@ -491,9 +546,12 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
       touching += added;
       c.count += static_cast<std::size_t>(added);
     }
-    diag.contacts[i] = touching;
+    if constexpr (List::half)
+      diag.contacts[i] += touching;  // reactions from lower owners may have come first
+    else
+      diag.contacts[i] = touching;
   }
-  simd_detail::evaluate_touching<Arch, Tangential, Rolling>(p, nl, cp, diag, c);
+  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
 }
 
 }  // namespace slugflow

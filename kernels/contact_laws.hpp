@@ -51,8 +51,9 @@ struct ContactGeometryT {
   T m_eff;             // m_ij: 1/m_ij = 1/m_i + 1/m_j (m_i for a wall)
   T arm_i;             // |R_i|: centre of i to the contact point
   T arm_j;             // |R_j| (0 for a wall)
-  T diameter_i;        // d_i in the rolling torque
+  T diameter_i;        // d_i in the rolling torque on i
   T inv_inertia_sum;   // 1/I_i + 1/I_j (1/I_i for a wall): rolling cap
+  T diameter_j{};      // d_j in the rolling torque on j (read by the half list only)
 };
 
 template <class T>
@@ -60,10 +61,14 @@ struct ContactKinematicsT {
   Vec3<T> v_i, v_j, w_i, w_j;
 };
 
+// The force on j is −force_on_i. torque_on_j is what the half neighbour list
+// applies to j; the full list evaluates the mirror contact instead and never
+// reads it (the compiler drops its arithmetic there).
 template <class T>
 struct ContactResultT {
   Vec3<T> force_on_i;
   Vec3<T> torque_on_i;
+  Vec3<T> torque_on_j;
 };
 
 using ContactGeometry = ContactGeometryT<double>;
@@ -153,25 +158,33 @@ struct NoHistoryTangential {
 // ω_ij = ω_i − ω_j. ω̂ jumps when ω_ij passes zero, so an explicit step would make
 // the torque overshoot and chatter: cap it so that this contact alone at most
 // brings ω_ij to zero within one step, |M| ≤ |ω_ij| / (Δt (1/I_i + 1/I_j)).
+template <class T>
+struct RollingTorques {
+  Vec3<T> on_i, on_j;
+};
+
 struct ConstantTorqueRolling {
   static constexpr bool needs_spin = true;
+  // On j the law is µr d_j |f_n| against ω_ji = −ω_ij, under the same cap (the
+  // cap is symmetric in i and j): for equal diameters exactly −(torque on i).
   template <class T>
-  static Vec3<T> torque(const ContactParams& p, T f_n_abs, const ContactGeometryT<T>& g, Vec3<T> w_rel) {
+  static RollingTorques<T> torques(const ContactParams& p, T f_n_abs, const ContactGeometryT<T>& g, Vec3<T> w_rel) {
     using std::sqrt;
     const T w = sqrt(norm2(w_rel));
-    const T law = p.mu_r * g.diameter_i * f_n_abs;
     const T cap = w / (p.dt * g.inv_inertia_sum);
-    const T magnitude = select(cap < law, cap, law);  // min(law, cap)
+    const T law_i = p.mu_r * g.diameter_i * f_n_abs;
+    const T law_j = p.mu_r * g.diameter_j * f_n_abs;
     // ω_ij = 0: the cap is 0, so dividing by 1 instead gives a zero torque
-    return (-magnitude / select(w == 0.0, T(1.0), w)) * w_rel;
+    const T safe_w = select(w == 0.0, T(1.0), w);
+    return {(-select(cap < law_i, cap, law_i) / safe_w) * w_rel, (select(cap < law_j, cap, law_j) / safe_w) * w_rel};
   }
 };
 
 struct NoRolling {
   static constexpr bool needs_spin = false;
   template <class T>
-  static Vec3<T> torque(const ContactParams&, T, const ContactGeometryT<T>&, Vec3<T>) {
-    return {T(0.0), T(0.0), T(0.0)};
+  static RollingTorques<T> torques(const ContactParams&, T, const ContactGeometryT<T>&, Vec3<T>) {
+    return {{T(0.0), T(0.0), T(0.0)}, {T(0.0), T(0.0), T(0.0)}};
   }
 };
 
@@ -193,9 +206,12 @@ inline ContactResultT<T> contact_on_i(const ContactParams& p, const ContactGeome
   const T f_n = -f_cn + c_n * v_n;  // along n̂, on i
 
   const Vec3<T> f_t = Tangential::force(p, f_cn, g.m_eff, g.overlap, n, v_t, history);
+  const RollingTorques<T> rolling = Rolling::torques(p, abs(f_n), g, k.w_i - k.w_j);
   ContactResultT<T> r;
   r.force_on_i = f_n * n + f_t;
-  r.torque_on_i = cross(g.arm_i * n, f_t) + Rolling::torque(p, abs(f_n), g, k.w_i - k.w_j);
+  r.torque_on_i = cross(g.arm_i * n, f_t) + rolling.on_i;
+  // −f_t acts on j at −|R_j| n̂ from its centre: (−|R_j| n̂) × (−f_t)
+  r.torque_on_j = cross(g.arm_j * n, f_t) + rolling.on_j;
   return r;
 }
 

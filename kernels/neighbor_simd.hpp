@@ -48,6 +48,7 @@ struct NeighborQuery {
   double x, y, z, radius;  // of i
   std::int32_t self;       // i, never its own neighbour
   double skin;
+  bool half = false;  // accept only j > i (a half list: each pair once)
 };
 
 // Scalar reference: appends the accepted j to out (when out is not null) and
@@ -57,7 +58,7 @@ inline std::int32_t accept_candidates(const CandidateFields& c, const Box& box, 
   std::int32_t accepted = 0;
   for (std::size_t k = kb; k < ke; ++k) {
     const std::int32_t j = index ? index[k] : static_cast<std::int32_t>(k);
-    if (j == q.self) continue;
+    if (q.half ? j <= q.self : j == q.self) continue;
     const Vec3d d{box.min_image(c.x[j] - q.x, 0), box.min_image(c.y[j] - q.y, 1), box.min_image(c.z[j] - q.z, 2)};
     const double cut = q.radius + c.radius[j] + q.skin;
     if (norm2(d) < cut * cut) {
@@ -104,12 +105,13 @@ inline void pack_store_exact_i32(std::int32_t* dst, unsigned bits, const std::in
     if ((bits >> l) & 1u) *dst++ = src ? src[l] : first + static_cast<std::int32_t>(l);
 }
 
-// Bit l set where src[l] == value, for the lanes in `valid`.
+// Bit l set where src[l] == value (or, with `at_most`, src[l] <= value), for
+// the lanes in `valid`.
 template <class Arch>
-inline unsigned equal_lanes_i32(const std::int32_t* src, unsigned valid, std::int32_t value) {
+inline unsigned excluded_lanes_i32(const std::int32_t* src, unsigned valid, std::int32_t value, bool at_most) {
   unsigned bits = 0;
   for (std::size_t l = 0; l < Batch<Arch>::size; ++l)
-    if ((valid >> l) & 1u) bits |= static_cast<unsigned>(src[l] == value) << l;
+    if ((valid >> l) & 1u) bits |= static_cast<unsigned>(at_most ? src[l] <= value : src[l] == value) << l;
   return bits;
 }
 
@@ -139,12 +141,15 @@ std::int32_t accept_candidates_simd(const CandidateFields& c, const Box& box, co
       yj = simd_detail::gather<Arch>(c.y, j);
       zj = simd_detail::gather<Arch>(c.z, j);
       rj = simd_detail::gather<Arch>(c.radius, j);
-      self = simd_detail::equal_lanes_i32<Arch>(index + k0, valid, q.self);
+      self = simd_detail::excluded_lanes_i32<Arch>(index + k0, valid, q.self, q.half);
     } else {
       const simd_detail::LaneRange<Arch> r{k0, valid, m >= W};
       xj = r.load(c.x), yj = r.load(c.y), zj = r.load(c.z), rj = r.load(c.radius);
       const std::size_t s = static_cast<std::size_t>(q.self);
-      self = s >= k0 && s < k0 + W ? 1u << (s - k0) : 0u;
+      if (q.half)  // the lanes k0 + l <= i
+        self = s < k0 ? 0u : s >= k0 + W - 1 ? all_lanes : (2u << (s - k0)) - 1u;
+      else
+        self = s >= k0 && s < k0 + W ? 1u << (s - k0) : 0u;
     }
     const Vec3<B> d{simd_detail::min_image<Arch>(box, xj - xi, 0), simd_detail::min_image<Arch>(box, yj - yi, 1),
                     simd_detail::min_image<Arch>(box, zj - zi, 2)};

@@ -134,6 +134,7 @@ template <class Arch, class Tangential, class Rolling>
       g.arm_i = ri - overlap;  // the contact point lies on the plane
       g.arm_j = zero;
       g.diameter_i = 2.0 * ri;
+      g.diameter_j = B(0.0);
       g.inv_inertia_sum = inv_inertia_sum;
       const ContactKinematicsT<B> kin{v, {zero, zero, zero}, w, {zero, zero, zero}};
       Vec3<B> h{zero, zero, zero};

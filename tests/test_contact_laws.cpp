@@ -151,17 +151,17 @@ TEST(ContactLaws, RollingTorqueNeverReversesSpinInOneStep) {
   const double law = p.mu_r * g.diameter_i * f_n;
   // fast spin: the law applies
   Vec3d w{0, 50.0, 0};
-  Vec3d m = ConstantTorqueRolling::torque(p, f_n, g, w);
+  Vec3d m = ConstantTorqueRolling::torques(p, f_n, g, w).on_i;
   EXPECT_NEAR(m.y, -law, 1e-15 * law);
   // slow spin: capped so that ω reaches exactly zero, not −ω
   for (double spin : {1e-3, 1e-6, 1e-9}) {
     w = {0, spin, 0};
-    m = ConstantTorqueRolling::torque(p, f_n, g, w);
+    m = ConstantTorqueRolling::torques(p, f_n, g, w).on_i;
     const double w_after = spin + m.y * p.dt * g.inv_inertia_sum;
     EXPECT_GE(w_after, -1e-12 * spin) << spin;
     EXPECT_LE(std::abs(m.y), law * (1 + 1e-12));
   }
-  EXPECT_EQ(ConstantTorqueRolling::torque(p, f_n, g, {0, 0, 0}).y, 0.0);
+  EXPECT_EQ(ConstantTorqueRolling::torques(p, f_n, g, {0, 0, 0}).on_i.y, 0.0);
 }
 
 }  // namespace

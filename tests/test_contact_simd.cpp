@@ -1,7 +1,10 @@
 // The SIMD pair contact kernel (kernels/contact_forces_simd.hpp) against its
 // scalar reference pair_contact_forces (kernels/contact_forces.hpp), particle by
-// particle and entry by entry (STYLE §9), for each instruction set built and
-// all four Tangential × Rolling combinations.
+// particle and entry by entry (STYLE §9), for each instruction set built, all
+// four Tangential × Rolling combinations and both lists (full, and half with
+// the reactions added in the chunk or by add_external_reactions); and the half list against the
+// full one on a settled heap (an independent evaluation: the full list
+// computes every contact a second time from the partner's side).
 //
 // Tolerances (the two differ only by rounding: FMA contraction and evaluation
 // order inside expressions): f and τ within 1e-13 of the particle's largest
@@ -13,10 +16,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <map>
 #include <numeric>
 #include <random>
 #include <vector>
 
+#include "engine/aligned.hpp"
 #include "engine/contact_model.hpp"
 #include "kernels/contact_forces.hpp"
 #include "kernels/contact_forces_simd.hpp"
@@ -35,6 +40,21 @@ struct KernelData {
   std::vector<std::int32_t> contacts;
   std::vector<double> max_overlap;
   Box box;
+  // half list: the partner index and the reactions (they start as garbage)
+  bool half = false;
+  std::vector<std::int32_t> partner_offsets, partner_entry;
+  aligned_vector<PairReaction> react;
+
+  // Makes this a half list of its own entries: partner index and reactions.
+  void make_half() {
+    half = true;
+    NeighborList l;
+    l.offsets = offsets, l.neighbor = neighbor;
+    l.index_partners(n);
+    partner_offsets = l.partner_offsets, partner_entry = l.partner_entry;
+    const double junk = 12345.0;
+    react.assign(neighbor.size(), PairReaction{junk, junk, junk, junk, junk, junk, junk, junk});
+  }
 
   void resize(std::size_t count) {
     n = count;
@@ -50,7 +70,11 @@ struct KernelData {
             wx.data(),  wy.data(), wz.data(), fx.data(), fy.data(),     fz.data(),   tx.data(),
             ty.data(),  tz.data(), radius.data(), mass.data(), inv_mass.data(), inv_inertia.data()};
   }
-  NeighborView list() { return {offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()}; }
+  NeighborView list() {
+    NeighborView v{offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
+    if (half) v.reactions = {react.data(), partner_offsets.data(), partner_entry.data()};
+    return v;
+  }
   ContactDiagnosticsView diag() { return {contacts.data(), max_overlap.data()}; }
 
   Vec3d separation(std::size_t i, std::size_t j) const {
@@ -66,17 +90,22 @@ using PairKernel = void (*)(ParticleView, NeighborView, const Box&, const Contac
                             ContactDiagnosticsView);
 
 // The largest single contact force on each particle: the scalar kernel over
-// one list entry at a time (offsets edited around i), on a copy of the history.
+// one list entry at a time (offsets edited around i), on a copy of the history;
+// for a half list also at the entry's partner.
 template <class Tangential, class Rolling>
 std::vector<double> largest_contact_force(const KernelData& in, const ContactParams& cp) {
   KernelData d = in;
+  d.half = false;
   std::vector<double> out(d.n, 0.0);
   for (std::size_t i = 0; i < d.n; ++i) {
     for (std::int32_t k = in.offsets[i]; k < in.offsets[i + 1]; ++k) {
       d.offsets[i] = k;
       d.offsets[i + 1] = k + 1;
       pair_contact_forces<Tangential, Rolling>(d.view(), d.list(), d.box, cp, i, i + 1, d.diag());
-      out[i] = std::max(out[i], std::sqrt(d.fx[i] * d.fx[i] + d.fy[i] * d.fy[i] + d.fz[i] * d.fz[i]));
+      const double f = std::sqrt(d.fx[i] * d.fx[i] + d.fy[i] * d.fy[i] + d.fz[i] * d.fz[i]);
+      out[i] = std::max(out[i], f);
+      if (in.half)
+        out[static_cast<std::size_t>(in.neighbor[k])] = std::max(out[static_cast<std::size_t>(in.neighbor[k])], f);
       d.hist_x[k] = in.hist_x[k], d.hist_y[k] = in.hist_y[k], d.hist_z[k] = in.hist_z[k];
     }
     d.offsets[i] = in.offsets[i];
@@ -85,14 +114,71 @@ std::vector<double> largest_contact_force(const KernelData& in, const ContactPar
   return out;
 }
 
-// Scalar reference vs the SIMD kernel on copies of `in`, particle by particle.
+// A half list is evaluated as the engine does (engine/dem.cpp): the pair kernel
+// over chunks of `chunk` particles, then add_external_reactions over the same
+// chunks; `reverse` runs the chunks of both passes in the opposite order.
+// 37 particles: most chunks have pairs leaving them and pairs inside them.
+constexpr std::size_t kChunk = 37;
+template <class Kernel>
+void half_list_forces(KernelData& d, Kernel kernel, std::size_t chunk = kChunk, bool reverse = false) {
+  const std::size_t chunks = (d.n + chunk - 1) / chunk;
+  auto range = [&](std::size_t c) {
+    const std::size_t at = reverse ? chunks - 1 - c : c;
+    return std::pair{at * chunk, std::min(d.n, (at + 1) * chunk)};
+  };
+  for (std::size_t c = 0; c < chunks; ++c) kernel(range(c).first, range(c).second);
+  for (std::size_t c = 0; c < chunks; ++c)
+    add_external_reactions(d.view(), d.list(), range(c).first, range(c).second, d.diag());
+}
+template <class Tangential, class Rolling>
+void scalar_forces(KernelData& d, const ContactParams& cp, std::size_t chunk = kChunk) {
+  if (d.half)
+    half_list_forces(
+        d,
+        [&](std::size_t b, std::size_t e) {
+          pair_contact_forces<Tangential, Rolling, HalfList>(d.view(), d.list(), d.box, cp, b, e, d.diag());
+        },
+        chunk);
+  else
+    pair_contact_forces<Tangential, Rolling, FullList>(d.view(), d.list(), d.box, cp, 0, d.n, d.diag());
+}
+// A full list over [begin, end) in one call; a half list over all chunks.
+template <class Arch, class Tangential, class Rolling>
+void simd_forces(KernelData& d, const ContactParams& cp, std::size_t begin, std::size_t end, bool reverse = false) {
+  if (d.half)
+    half_list_forces(
+        d,
+        [&](std::size_t b, std::size_t e) {
+          pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList>(d.view(), d.list(), d.box, cp, b, e, d.diag());
+        },
+        kChunk, reverse);
+  else
+    pair_contact_forces_simd<Arch, Tangential, Rolling, FullList>(d.view(), d.list(), d.box, cp, begin, end, d.diag());
+}
+
+// One particle's contact count, largest overlap (1e-13 relative), force and
+// torque (within tol_f, tol_t) of `got` against `want`.
+void expect_particle_matches(const KernelData& got, const KernelData& want, std::size_t i, double tol_f,
+                             double tol_t) {
+  EXPECT_EQ(got.contacts[i], want.contacts[i]) << "particle " << i;
+  EXPECT_NEAR(got.max_overlap[i], want.max_overlap[i], 1e-13 * want.max_overlap[i]) << "particle " << i;
+  EXPECT_NEAR(got.fx[i], want.fx[i], tol_f) << "particle " << i;
+  EXPECT_NEAR(got.fy[i], want.fy[i], tol_f) << "particle " << i;
+  EXPECT_NEAR(got.fz[i], want.fz[i], tol_f) << "particle " << i;
+  EXPECT_NEAR(got.tx[i], want.tx[i], tol_t) << "particle " << i;
+  EXPECT_NEAR(got.ty[i], want.ty[i], tol_t) << "particle " << i;
+  EXPECT_NEAR(got.tz[i], want.tz[i], tol_t) << "particle " << i;
+}
+
+// Scalar reference vs the SIMD kernel on copies of `in`, particle by particle
+// (and for a half list the stored reactions entry by entry).
 template <class Arch, class Tangential, class Rolling>
 void expect_matches_reference(const KernelData& in, const ContactParams& cp, const char* what) {
   SCOPED_TRACE(what);
+  SCOPED_TRACE(in.half ? "half list" : "full list");
   KernelData ref = in, simd = in;
-  pair_contact_forces<Tangential, Rolling>(ref.view(), ref.list(), ref.box, cp, 0, ref.n, ref.diag());
-  pair_contact_forces_simd<Arch, Tangential, Rolling>(simd.view(), simd.list(), simd.box, cp, 0, simd.n,
-                                                      simd.diag());
+  scalar_forces<Tangential, Rolling>(ref, cp);
+  simd_forces<Arch, Tangential, Rolling>(simd, cp, 0, simd.n);
   const std::vector<double> scale = largest_contact_force<Tangential, Rolling>(in, cp);
   std::int64_t touching = 0;
   int failures = 0;
@@ -101,13 +187,7 @@ void expect_matches_reference(const KernelData& in, const ContactParams& cp, con
     const int before = ::testing::Test::HasFailure() ? 1 : 0;
     ASSERT_EQ(simd.contacts[i], ref.contacts[i]) << "particle " << i;
     touching += ref.contacts[i];
-    EXPECT_NEAR(simd.max_overlap[i], ref.max_overlap[i], 1e-13 * ref.max_overlap[i]) << "particle " << i;
-    EXPECT_NEAR(simd.fx[i], ref.fx[i], tol_f) << "particle " << i;
-    EXPECT_NEAR(simd.fy[i], ref.fy[i], tol_f) << "particle " << i;
-    EXPECT_NEAR(simd.fz[i], ref.fz[i], tol_f) << "particle " << i;
-    EXPECT_NEAR(simd.tx[i], ref.tx[i], tol_t) << "particle " << i;
-    EXPECT_NEAR(simd.ty[i], ref.ty[i], tol_t) << "particle " << i;
-    EXPECT_NEAR(simd.tz[i], ref.tz[i], tol_t) << "particle " << i;
+    expect_particle_matches(simd, ref, i, tol_f, tol_t);
     for (std::int32_t k = in.offsets[i]; k < in.offsets[i + 1]; ++k) {
       const double ov = in.overlap(i, static_cast<std::size_t>(k));
       if (ov <= 0) {  // apart: zeroed by both (Mindlin), untouched by both (no history)
@@ -124,25 +204,54 @@ void expect_matches_reference(const KernelData& in, const ContactParams& cp, con
       EXPECT_NEAR(simd.hist_y[k], ref.hist_y[k], tol_h) << "entry " << k;
       EXPECT_NEAR(simd.hist_z[k], ref.hist_z[k], tol_h) << "entry " << k;
     }
+    if (in.half)  // the stored reactions: the entries whose partner leaves the owner's chunk
+      for (std::int32_t k = in.offsets[i]; k < in.offsets[i + 1]; ++k) {
+        const double ov = in.overlap(i, static_cast<std::size_t>(k));
+        const std::size_t j = static_cast<std::size_t>(in.neighbor[k]);
+        const PairReaction &s = simd.react[k], &r = ref.react[k];
+        if (j / kChunk == i / kChunk) {  // inside: nothing stored (the junk of `in` left by both)
+          EXPECT_EQ(r.overlap, 12345.0) << "entry " << k;
+          EXPECT_EQ(std::memcmp(&s, &r, sizeof s), 0) << "entry " << k;
+          continue;
+        }
+        if (ov <= 0) {  // a zero line from both
+          EXPECT_EQ(r.overlap, 0.0) << "entry " << k;
+          EXPECT_EQ(std::memcmp(&s, &r, sizeof s), 0) << "entry " << k;
+          EXPECT_EQ(r.fx, 0.0);
+          EXPECT_EQ(r.tz, 0.0);
+          continue;
+        }
+        const double tol_tj = 1e-13 * scale[i] * in.radius[static_cast<std::size_t>(in.neighbor[k])];
+        EXPECT_NEAR(s.overlap, r.overlap, 1e-13 * r.overlap) << "entry " << k;
+        EXPECT_NEAR(s.fx, r.fx, tol_f) << "entry " << k;
+        EXPECT_NEAR(s.fy, r.fy, tol_f) << "entry " << k;
+        EXPECT_NEAR(s.fz, r.fz, tol_f) << "entry " << k;
+        EXPECT_NEAR(s.tx, r.tx, tol_tj) << "entry " << k;
+        EXPECT_NEAR(s.ty, r.ty, tol_tj) << "entry " << k;
+        EXPECT_NEAR(s.tz, r.tz, tol_tj) << "entry " << k;
+      }
     if (::testing::Test::HasFailure() && !before) ++failures;
   }
   EXPECT_GT(touching, 0);
 }
 
-// The SIMD kernel over [0, n) in one call and split at random points: bitwise equal.
+// Full list: the SIMD kernel over [0, n) in one call and split at random
+// points. Half list: the chunks (whose bounds set the order of the sums, as
+// in the engine) run forwards and backwards. Bitwise equal either way.
 template <class Arch, class Tangential, class Rolling>
 void expect_split_invariant(const KernelData& in, const ContactParams& cp, std::mt19937_64& rng) {
   KernelData whole = in, split = in;
-  pair_contact_forces_simd<Arch, Tangential, Rolling>(whole.view(), whole.list(), whole.box, cp, 0, whole.n,
-                                                      whole.diag());
-  std::vector<std::size_t> cuts{0, in.n};
-  std::uniform_int_distribution<std::size_t> u(0, in.n);
-  for (int c = 0; c < 7; ++c) cuts.push_back(u(rng));
-  std::sort(cuts.begin(), cuts.end());
-  for (std::size_t c = 0; c + 1 < cuts.size(); ++c)  // any order of the pieces
-    pair_contact_forces_simd<Arch, Tangential, Rolling>(split.view(), split.list(), split.box, cp,
-                                                        cuts[cuts.size() - 2 - c], cuts[cuts.size() - 1 - c],
-                                                        split.diag());
+  simd_forces<Arch, Tangential, Rolling>(whole, cp, 0, whole.n);
+  if (in.half) {
+    simd_forces<Arch, Tangential, Rolling>(split, cp, 0, split.n, true);
+  } else {
+    std::vector<std::size_t> cuts{0, in.n};
+    std::uniform_int_distribution<std::size_t> u(0, in.n);
+    for (int c = 0; c < 7; ++c) cuts.push_back(u(rng));
+    std::sort(cuts.begin(), cuts.end());
+    for (std::size_t c = 0; c + 1 < cuts.size(); ++c)  // any order of the pieces
+      simd_forces<Arch, Tangential, Rolling>(split, cp, cuts[cuts.size() - 2 - c], cuts[cuts.size() - 1 - c]);
+  }
   auto same = [](const std::vector<double>& a, const std::vector<double>& b) {
     return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
   };
@@ -152,6 +261,8 @@ void expect_split_invariant(const KernelData& in, const ContactParams& cp, std::
               same(whole.hist_z, split.hist_z));
   EXPECT_TRUE(same(whole.max_overlap, split.max_overlap));
   EXPECT_TRUE(whole.contacts == split.contacts);
+  EXPECT_TRUE(whole.react.size() == split.react.size() &&
+              std::memcmp(whole.react.data(), split.react.data(), whole.react.size() * sizeof(PairReaction)) == 0);
 }
 
 // ---- (a) random configurations built by hand -----------------------------------
@@ -242,7 +353,9 @@ const KernelData& settled_heap() {
         test::test_scene({"domain.length=[0.1, 0.013, 0.06]", "domain.periodic=[true, true, false]",
                           "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5"},
                          test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 600\n");
-    DemSystem dem(scene);
+    Scene full = scene;
+    full.half_list = false;  // each pair from both sides: half_of() below derives the half list
+    DemSystem dem(full);
     dem.run_steps(15000);
     KernelData d;
     const ParticleStore& p = dem.particles();
@@ -260,6 +373,23 @@ const KernelData& settled_heap() {
   return heap;
 }
 
+// The half list of a full one: the entries with j > i, with their history.
+KernelData half_of(const KernelData& full) {
+  KernelData h = full;
+  h.neighbor.clear(), h.hist_x.clear(), h.hist_y.clear(), h.hist_z.clear();
+  h.offsets.assign(1, 0);
+  for (std::size_t i = 0; i < full.n; ++i) {
+    for (std::int32_t k = full.offsets[i]; k < full.offsets[i + 1]; ++k) {
+      if (static_cast<std::size_t>(full.neighbor[k]) <= i) continue;
+      h.neighbor.push_back(full.neighbor[k]);
+      h.hist_x.push_back(full.hist_x[k]), h.hist_y.push_back(full.hist_y[k]), h.hist_z.push_back(full.hist_z[k]);
+    }
+    h.offsets.push_back(static_cast<std::int32_t>(h.neighbor.size()));
+  }
+  h.make_half();
+  return h;
+}
+
 ContactParams paper_params() { return derive_contact_params(Material{}, 2.5e-6); }
 
 template <class Arch>
@@ -273,7 +403,10 @@ void check_random(std::uint64_t seed, const char* what) {
   std::mt19937_64 rng(seed);
   const ContactParams cp = paper_params();
   for (int trial = 0; trial < 4; ++trial) {
-    const KernelData d = random_configuration(xsimd::batch<double, Arch>::size, cp, rng);
+    KernelData d = random_configuration(xsimd::batch<double, Arch>::size, cp, rng);
+    expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
+    expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+    d.make_half();  // the same entries as pairs evaluated once, reactions to the partner
     expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
     expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
   }
@@ -299,6 +432,75 @@ void check_heap(const char* what) {
   expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
   std::mt19937_64 rng(5);
   expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+  const KernelData h = half_of(d);
+  expect_matches_reference<Arch, Tangential, Rolling>(h, cp, what);
+  expect_split_invariant<Arch, Tangential, Rolling>(h, cp, rng);
+}
+
+// The half list against the full list on the settled heap, scalar kernels: the
+// full list evaluates each contact again from the partner's side, with the
+// partner's own history (the engine integrated it separately: −δt of i's to
+// rounding), so f_j = −f_i and the torques hold only to rounding. Tolerance
+// 1e-12 of the particle's largest single contact force (τ: times its radius).
+template <class Tangential, class Rolling>
+void expect_half_equals_full(const KernelData& in, const char* what) {
+  SCOPED_TRACE(what);
+  const ContactParams cp = paper_params();
+  KernelData full = in, half = half_of(in);
+  ASSERT_GT(half.neighbor.size(), 0u);
+  ASSERT_EQ(2 * half.neighbor.size(), full.neighbor.size()) << "the full list must be symmetric";
+  scalar_forces<Tangential, Rolling>(full, cp);
+  scalar_forces<Tangential, Rolling>(half, cp);
+  const std::vector<double> scale = largest_contact_force<Tangential, Rolling>(in, cp);
+  std::int64_t touching = 0;
+  for (std::size_t i = 0; i < full.n; ++i) {
+    const double tol_f = 1e-12 * scale[i], tol_t = tol_f * full.radius[i];
+    ASSERT_EQ(half.contacts[i], full.contacts[i]) << "particle " << i;
+    touching += full.contacts[i];
+    expect_particle_matches(half, full, i, tol_f, tol_t);
+  }
+  EXPECT_GT(touching, static_cast<std::int64_t>(3 * full.n));  // ~4.6 (heap), ~5 (random) contacts each
+}
+
+// The random configuration's particles (radii ± 10 %: unequal lever arms and
+// rolling diameters, which a monodisperse heap cannot tell apart) with a
+// symmetric full list: every pair within R_i + R_j + 0.5 mm at both particles,
+// the mirror entry holding exactly −δt.
+KernelData polydisperse_symmetric(std::mt19937_64& rng) {
+  const ContactParams cp = paper_params();
+  KernelData d = random_configuration(8, cp, rng);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::map<std::pair<std::size_t, std::size_t>, Vec3d> history;
+  d.neighbor.clear(), d.hist_x.clear(), d.hist_y.clear(), d.hist_z.clear();
+  d.offsets.assign(1, 0);
+  for (std::size_t i = 0; i < d.n; ++i) {
+    for (std::size_t j = 0; j < d.n; ++j) {
+      const double cut = d.radius[i] + d.radius[j] + 5e-4;
+      if (j == i || norm2(d.separation(i, j)) >= cut * cut) continue;
+      Vec3d h;
+      if (i < j) {
+        h = 1e-6 * Vec3d{u(rng), u(rng), u(rng)};  // ~δt,max: sticking and sliding both
+        history[{i, j}] = h;
+      } else {
+        h = -1.0 * history.at({j, i});
+      }
+      d.neighbor.push_back(static_cast<std::int32_t>(j));
+      d.hist_x.push_back(h.x), d.hist_y.push_back(h.y), d.hist_z.push_back(h.z);
+    }
+    d.offsets.push_back(static_cast<std::int32_t>(d.neighbor.size()));
+  }
+  return d;
+}
+
+TEST(ContactHalfList, EqualsFullList) {
+  std::mt19937_64 rng(21);
+  const KernelData random = polydisperse_symmetric(rng);
+  for (const KernelData* d : {&settled_heap(), &random}) {
+    SCOPED_TRACE(d == &random ? "polydisperse random" : "settled heap");
+    expect_half_equals_full<MindlinTangential, ConstantTorqueRolling>(*d, "Mindlin + rolling");
+    expect_half_equals_full<MindlinTangential, NoRolling>(*d, "Mindlin, no rolling");
+    expect_half_equals_full<NoHistoryTangential, ConstantTorqueRolling>(*d, "no history + rolling");
+  }
 }
 
 TYPED_TEST(ContactSimd, SettledHeapMindlinRolling) {

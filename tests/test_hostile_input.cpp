@@ -362,7 +362,12 @@ TEST(HostileInput, LatticeBoundMatchesInsertion) {
 double expected_per_particle(const Scene& s) {
   const double fields = 25 * 8 + 4 * 4 + 8;  // SLUGFLOW_PARTICLE_FIELDS: 25 doubles, 4 int32, 1 int64
   const double d = s.material.diameter, rc = d + s.skin;
-  return fields + 24.0 * static_cast<double>(s.walls.size()) + 4 + 20 + 0.64 * std::pow(rc / (0.5 * d), 3) * 60 + 28;
+  // list entries: 60 B each (partner, history, the builder's copy); a half list
+  // holds half of them and adds a 64-byte reaction line and a partner-index
+  // entry per entry and the partner offsets per particle
+  const double full_entries = 0.64 * std::pow(rc / (0.5 * d), 3);
+  const double list = s.half_list ? 0.5 * full_entries * (60 + 64 + 4) + 32 : full_entries * 60 + 28;
+  return fields + 24.0 * static_cast<double>(s.walls.size()) + 4 + 20 + list;
 }
 
 TEST(HostileInput, EstimateFollowsItsStatedParts) {
@@ -374,6 +379,8 @@ TEST(HostileInput, EstimateFollowsItsStatedParts) {
   probe.for_each_field([&](auto& v) { field_bytes += sizeof(v[0]); });
   EXPECT_EQ(field_bytes, 25u * 8 + 4 * 4 + 8) << "ParticleStore fields changed: update expected_per_particle";
   EXPECT_NEAR(e.per_particle, expected_per_particle(s), 1e-9 * e.per_particle);
+  const Scene full = load_scene_from_string(kBase, "full.toml", {"neighbor.list=\"full\""});
+  EXPECT_NEAR(estimate_memory(full).per_particle, expected_per_particle(full), 1e-9 * e.per_particle);
   EXPECT_NEAR(e.particle_bytes, 11000 * e.per_particle, 1e-9 * e.particle_bytes);
   // the paper's channel: 450 x 3 x 12 insertion cells of 24 bytes, 300 x 2 x 8 neighbour cells of 136
   EXPECT_DOUBLE_EQ(e.insertion_grid_bytes, 450.0 * 3 * 12 * 24);

@@ -347,44 +347,49 @@ TEST(NeighborBuildSimd, IdenticalToScalarAndBruteForce) {
   const bool per[3] = {true, true, false};
   const Box box = make_box(lo, len, per);
   const double skin = 0.002;
-  for (int sort_interval : {0, 1, 2}) {
-    SCOPED_TRACE(::testing::Message() << "sort_interval " << sort_interval);
-    ParticleStore ps = test::random_particles(3000, box, 41), pv = ps;
-    NeighborBuilder scalar(box, 0.0025, skin, sort_interval), simd(box, 0.0025, skin, sort_interval);
-    simd.set_simd(true);
-    NeighborList ls, lv;
-    std::mt19937_64 rng(43);
-    std::uniform_real_distribution<double> u(-1.0, 1.0);
-    for (int build = 0; build < 3; ++build) {
-      scalar.build(ps, ls);
-      simd.build(pv, lv);
-      ASSERT_TRUE(ps.id == pv.id);  // the same permutation
-      EXPECT_TRUE(ls.offsets == lv.offsets);
-      EXPECT_TRUE(ls.neighbor == lv.neighbor);
-      if (build == 0 || build == 2) {
-        std::size_t listed = 0;
-        for (std::size_t i = 0; i < pv.size(); ++i) {
-          std::set<std::int32_t> expect, got(lv.neighbor.begin() + lv.offsets[i], lv.neighbor.begin() + lv.offsets[i + 1]);
-          for (std::size_t j = 0; j < pv.size(); ++j) {
-            if (i == j) continue;
-            const Vec3d d = box.min_image(Vec3d{pv.x[j] - pv.x[i], pv.y[j] - pv.y[i], pv.z[j] - pv.z[i]});
-            const double cut = pv.radius[i] + pv.radius[j] + skin;
-            if (norm2(d) < cut * cut) expect.insert(static_cast<std::int32_t>(j));
+  for (bool half : {true, false})
+    for (int sort_interval : {0, 1, 2}) {
+      SCOPED_TRACE(::testing::Message() << (half ? "half" : "full") << " list, sort_interval " << sort_interval);
+      ParticleStore ps = test::random_particles(3000, box, 41), pv = ps;
+      NeighborBuilder scalar(box, 0.0025, skin, sort_interval), simd(box, 0.0025, skin, sort_interval);
+      simd.set_simd(true);
+      NeighborList ls, lv;
+      ls.half = lv.half = half;
+      std::mt19937_64 rng(43);
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      for (int build = 0; build < 3; ++build) {
+        scalar.build(ps, ls);
+        simd.build(pv, lv);
+        ASSERT_TRUE(ps.id == pv.id);  // the same permutation
+        EXPECT_TRUE(ls.offsets == lv.offsets);
+        EXPECT_TRUE(ls.neighbor == lv.neighbor);
+        EXPECT_TRUE(ls.partner_offsets == lv.partner_offsets);
+        EXPECT_TRUE(ls.partner_entry == lv.partner_entry);
+        if (build == 0 || build == 2) {
+          std::size_t listed = 0;
+          for (std::size_t i = 0; i < pv.size(); ++i) {
+            std::set<std::int32_t> expect,
+                got(lv.neighbor.begin() + lv.offsets[i], lv.neighbor.begin() + lv.offsets[i + 1]);
+            for (std::size_t j = half ? i + 1 : 0; j < pv.size(); ++j) {  // half: j > i only
+              if (i == j) continue;
+              const Vec3d d = box.min_image(Vec3d{pv.x[j] - pv.x[i], pv.y[j] - pv.y[i], pv.z[j] - pv.z[i]});
+              const double cut = pv.radius[i] + pv.radius[j] + skin;
+              if (norm2(d) < cut * cut) expect.insert(static_cast<std::int32_t>(j));
+            }
+            EXPECT_EQ(got, expect) << "particle " << i;
+            listed += got.size();
           }
-          EXPECT_EQ(got, expect) << "particle " << i;
-          listed += got.size();
+          EXPECT_GT(listed, half ? 1500u : 3000u);
         }
-        EXPECT_GT(listed, 3000u);
+        std::vector<double> dx(ps.size()), dz(ps.size());
+        for (std::size_t i = 0; i < ps.size(); ++i) dx[i] = 0.004 * u(rng), dz[i] = 0.001 * u(rng);
+        for (ParticleStore* p : {&ps, &pv})  // the same motion for both
+          for (std::size_t i = 0; i < p->size(); ++i) {
+            p->x[i] += dx[i];
+            p->z[i] = std::clamp(p->z[i] + dz[i], 0.0, 0.05);
+          }
       }
-      std::vector<double> dx(ps.size()), dz(ps.size());
-      for (std::size_t i = 0; i < ps.size(); ++i) dx[i] = 0.004 * u(rng), dz[i] = 0.001 * u(rng);
-      for (ParticleStore* p : {&ps, &pv})  // the same motion for both
-        for (std::size_t i = 0; i < p->size(); ++i) {
-          p->x[i] += dx[i];
-          p->z[i] = std::clamp(p->z[i] + dz[i], 0.0, 0.05);
-        }
     }
-  }
 }
 
 // ---- the whole step -------------------------------------------------------------------

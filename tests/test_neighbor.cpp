@@ -47,55 +47,87 @@ TEST(CellGrid, StencilVisitsEachCellOnceWithTwoPeriodicCells) {
 using test::random_particles;
 
 // Every pair within r_i + r_j + skin (minimum image) is listed, and no other:
-// compared with an O(N²) search, with and without the Morton re-sort.
+// compared with an O(N²) search, with and without the Morton re-sort, for the
+// full list (each pair at both particles) and the half list (each pair once, at
+// its lower index, and in the partner index of the higher one, in owner order).
 TEST(VerletList, EqualsBruteForceSearch) {
   const Box box = channel_box();
   const double skin = 0.002;
-  for (int sort_interval : {0, 1}) {
-    ParticleStore p = random_particles(3000, box, 11);
-    NeighborBuilder builder(box, 0.0025, skin, sort_interval);
-    NeighborList list;
-    builder.build(p, list);
-    std::size_t listed = 0;
-    for (std::size_t i = 0; i < p.size(); ++i) {
-      std::set<std::int64_t> expect, got;
-      for (std::size_t j = 0; j < p.size(); ++j) {
-        if (i == j) continue;
-        const Vec3d d = box.min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
-        const double cut = p.radius[i] + p.radius[j] + skin;
-        if (norm2(d) < cut * cut) expect.insert(p.id[j]);
+  for (bool half : {false, true})
+    for (int sort_interval : {0, 1}) {
+      SCOPED_TRACE(::testing::Message() << (half ? "half" : "full") << " list, sort_interval " << sort_interval);
+      ParticleStore p = random_particles(3000, box, 11);
+      NeighborBuilder builder(box, 0.0025, skin, sort_interval);
+      NeighborList list;
+      list.half = half;
+      builder.build(p, list);
+      std::size_t listed = 0;
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        std::set<std::int64_t> expect, got;
+        for (std::size_t j = half ? i + 1 : 0; j < p.size(); ++j) {
+          if (i == j) continue;
+          const Vec3d d = box.min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
+          const double cut = p.radius[i] + p.radius[j] + skin;
+          if (norm2(d) < cut * cut) expect.insert(p.id[j]);
+        }
+        for (std::int32_t k = list.offsets[i]; k < list.offsets[i + 1]; ++k) got.insert(p.id[list.neighbor[k]]);
+        EXPECT_EQ(got, expect) << "particle id " << p.id[i];
+        EXPECT_EQ(static_cast<std::size_t>(list.offsets[i + 1] - list.offsets[i]), got.size()) << "duplicate entries";
+        listed += got.size();
       }
-      for (std::int32_t k = list.offsets[i]; k < list.offsets[i + 1]; ++k) got.insert(p.id[list.neighbor[k]]);
-      EXPECT_EQ(got, expect) << "particle id " << p.id[i];
-      EXPECT_EQ(static_cast<std::size_t>(list.offsets[i + 1] - list.offsets[i]), got.size()) << "duplicate entries";
-      listed += got.size();
+      EXPECT_GT(listed, half ? 1500u : 3000u);  // the test must have pairs to check
+      if (half) {  // the partner index: exactly the entries naming j, in increasing entry (owner) order
+        ASSERT_EQ(list.partner_offsets.size(), p.size() + 1);
+        std::vector<std::vector<std::int32_t>> expect(p.size());
+        for (std::size_t k = 0; k < list.neighbor.size(); ++k)
+          expect[static_cast<std::size_t>(list.neighbor[k])].push_back(static_cast<std::int32_t>(k));
+        for (std::size_t j = 0; j < p.size(); ++j) {
+          const std::vector<std::int32_t> got(list.partner_entry.begin() + list.partner_offsets[j],
+                                              list.partner_entry.begin() + list.partner_offsets[j + 1]);
+          EXPECT_EQ(got, expect[j]) << "particle " << j;
+        }
+        EXPECT_EQ(list.reactions.size(), list.neighbor.size());
+      } else {
+        EXPECT_TRUE(list.partner_entry.empty());
+      }
+      if (sort_interval == 1) {  // sorted: cell ranks are non-decreasing along the store
+        const CellGrid& g = builder.grid();
+        for (std::size_t i = 1; i < p.size(); ++i)
+          EXPECT_LE(g.rank_of(p.x[i - 1], p.y[i - 1], p.z[i - 1]), g.rank_of(p.x[i], p.y[i], p.z[i]));
+      }
     }
-    EXPECT_GT(listed, 3000u);  // the test must have pairs to check
-    if (sort_interval == 1) {  // sorted: cell ranks are non-decreasing along the store
-      const CellGrid& g = builder.grid();
-      for (std::size_t i = 1; i < p.size(); ++i)
-        EXPECT_LE(g.rank_of(p.x[i - 1], p.y[i - 1], p.z[i - 1]), g.rank_of(p.x[i], p.y[i], p.z[i]));
-    }
-  }
 }
 
+// Every non-zero history by (owner id, partner id). A half list's entry is
+// stored under the lower id first, its history seen from that side (negated
+// when the owner has the higher id): a re-sort may swap the owner.
 std::map<std::pair<std::int64_t, std::int64_t>, Vec3d> history_by_id(DemSystem& dem) {
   std::map<std::pair<std::int64_t, std::int64_t>, Vec3d> out;
   const ParticleStore& p = dem.particles();
   const NeighborList& l = dem.neighbor_list();
   for (std::size_t i = 0; i < p.size(); ++i)
-    for (std::int32_t k = l.offsets[i]; k < l.offsets[i + 1]; ++k)
-      if (l.hist_x[k] != 0 || l.hist_y[k] != 0 || l.hist_z[k] != 0)
-        out[{p.id[i], p.id[l.neighbor[k]]}] = {l.hist_x[k], l.hist_y[k], l.hist_z[k]};
+    for (std::int32_t k = l.offsets[i]; k < l.offsets[i + 1]; ++k) {
+      if (l.hist_x[k] == 0 && l.hist_y[k] == 0 && l.hist_z[k] == 0) continue;
+      const std::int64_t a = p.id[i], b = p.id[l.neighbor[k]];
+      const Vec3d h{l.hist_x[k], l.hist_y[k], l.hist_z[k]};
+      if (l.half && a > b)
+        out[{b, a}] = -1.0 * h;
+      else
+        out[{a, b}] = h;
+    }
   return out;
 }
 
 // A settling heap (never re-sorted, so the store is still in insertion order),
 // then one Morton re-sort: every pair's and every wall contact's history is
-// found unchanged, bit for bit, under the partners' ids.
-TEST(VerletList, HistorySurvivesMortonResort) {
-  const Scene scene = test_scene({"domain.length=[0.04, 0.013, 0.06]", "domain.periodic=[true, true, false]", "walls[1].position=0.06",
-                                  "physics.gravity=true", "time.dt=5e-6", "neighbor.sort_interval=0"},
+// found unchanged, bit for bit, under the partners' ids (for a half list,
+// negated where the re-sort swapped the pair's owner; negation is exact).
+class HistoryResort : public ::testing::TestWithParam<const char*> {};
+INSTANTIATE_TEST_SUITE_P(VerletList, HistoryResort, ::testing::Values("half", "full"));
+TEST_P(HistoryResort, HistorySurvivesMortonResort) {
+  const Scene scene = test_scene({"domain.length=[0.04, 0.013, 0.06]", "domain.periodic=[true, true, false]",
+                                  "walls[1].position=0.06", "physics.gravity=true", "time.dt=5e-6",
+                                  "neighbor.sort_interval=0", std::string("neighbor.list=\"") + GetParam() + "\""},
                                  test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 250\n");
   DemSystem dem(scene);
   dem.run_steps(40000);  // 0.2 s: the heap has landed and holds many sticking contacts
@@ -189,10 +221,10 @@ TEST(VerletList, NoTouchingPairIsMissingBeforeTheNextRebuild) {
     if (s % 50 != 0) continue;
     const ParticleStore& p = dem.particles();
     const NeighborList& l = dem.neighbor_list();
+    ASSERT_TRUE(l.half);  // the default: each pair at its lower index
     for (std::size_t i = 0; i < p.size(); ++i) {
       std::set<std::int32_t> listed(l.neighbor.begin() + l.offsets[i], l.neighbor.begin() + l.offsets[i + 1]);
-      for (std::size_t j = 0; j < p.size(); ++j) {
-        if (i == j) continue;
+      for (std::size_t j = i + 1; j < p.size(); ++j) {
         const Vec3d d = dem.box().min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
         const double rs = p.radius[i] + p.radius[j];
         if (norm2(d) >= rs * rs) continue;
@@ -204,7 +236,7 @@ TEST(VerletList, NoTouchingPairIsMissingBeforeTheNextRebuild) {
     ++checked_states;
   }
   EXPECT_EQ(checked_states, 40);
-  EXPECT_GT(touching_pairs, 40u * 250u);  // a settled heap: several contacts per particle
+  EXPECT_GT(touching_pairs, 40u * 250u / 2);  // a settled heap: several contacts per particle
   EXPECT_GT(dem.neighbor_builds(), 3);
 }
 
