@@ -30,10 +30,14 @@ namespace {
 
 using namespace slugflow;
 
-const Scene& slug_scene(bool concurrent = true) {
+// The slug scene with the gas from t = 0, its solve alongside the DEM step or
+// in turn, with the half (default) or the full neighbour list.
+const Scene& slug_scene(bool concurrent = true, bool half_list = true) {
   static const Scene with = load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true"});
   static const Scene without = load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=false"});
-  return concurrent ? with : without;
+  static const Scene full =
+      load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true", "neighbor.list=\"full\""});
+  return !half_list ? full : concurrent ? with : without;
 }
 
 // The warmed-up coupled state, made once per process (the DEM-only benchmark
@@ -42,12 +46,12 @@ struct Coupled {
   std::unique_ptr<DemSystem> dem;
   std::unique_ptr<CoupledSystem> coupled;
 };
-Coupled& warmed_up(bool concurrent = true) {
-  static Coupled systems[2];
-  Coupled& c = systems[concurrent ? 1 : 0];
+Coupled& warmed_up(bool concurrent = true, bool half_list = true) {
+  static Coupled systems[3];
+  Coupled& c = systems[!half_list ? 2 : concurrent ? 1 : 0];
   if (!c.dem) {
-    c.dem = std::make_unique<DemSystem>(slug_scene(concurrent));
-    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene(concurrent));
+    c.dem = std::make_unique<DemSystem>(slug_scene(concurrent, half_list));
+    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene(concurrent, half_list));
     c.coupled->run_steps(50);
   }
   return c;
@@ -60,9 +64,9 @@ void set_counters(benchmark::State& state, std::size_t particles) {
       benchmark::Counter(ps * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
-void BM_CoupledStep_Slug(benchmark::State& state) {
+void run_coupled_step(benchmark::State& state, bool concurrent, bool half_list) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
-  Coupled& c = warmed_up(state.range(1) != 0);
+  Coupled& c = warmed_up(concurrent, half_list);
   const CouplingStats s0 = c.coupled->stats();
   const PhaseTimes t0 = c.dem->phase_times();
   std::int64_t simple_iterations = 0;
@@ -83,16 +87,27 @@ void BM_CoupledStep_Slug(benchmark::State& state) {
   if (s1.gas_steps - s0.gas_steps != state.iterations()) state.SkipWithError("not one gas step per DEM step");
   if (!s1.last.converged) state.SkipWithError("the gas solve did not converge");
 }
+// Arg 0: threads; Arg 1: 1 = the gas solve alongside the DEM step, 0 = in turn.
+void BM_CoupledStep_Slug(benchmark::State& state) { run_coupled_step(state, state.range(1) != 0, true); }
 BENCHMARK(BM_CoupledStep_Slug)->ArgsProduct({{1, 2}, {1, 0}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+// The same with the full neighbour list (the solve alongside). Arg: threads.
+void BM_CoupledStep_SlugFullList(benchmark::State& state) { run_coupled_step(state, true, false); }
+BENCHMARK(BM_CoupledStep_SlugFullList)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
-void BM_DemStep_Slug(benchmark::State& state) {
+void run_dem_step(benchmark::State& state, bool half_list) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
-  DemSystem dem(slug_scene(), warmed_up().dem->particles());  // same particles, no gas
+  Scene scene = slug_scene();
+  scene.half_list = half_list;
+  DemSystem dem(scene, warmed_up().dem->particles());  // same particles, no gas
   dem.run_steps(10);
   for (auto _ : state) dem.step();
   set_counters(state, dem.particles().size());
 }
+// Arg: threads.
+void BM_DemStep_Slug(benchmark::State& state) { run_dem_step(state, true); }
 BENCHMARK(BM_DemStep_Slug)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+void BM_DemStep_SlugFullList(benchmark::State& state) { run_dem_step(state, false); }
+BENCHMARK(BM_DemStep_SlugFullList)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // The spherical-cell porosity alone (the cell search, the lens volumes, the
 // weights and ε) on the warmed-up slug particles: the coupling's largest share

@@ -3,7 +3,8 @@
 #   OUT.json  every aggregate (mean, median, stddev, cv) of every benchmark, merged
 #   OUT.md    a Markdown table of the medians, plus the ratios the issue-5 targets ask for
 # and prints the table. The set:
-#   bench_dem      the DEM step on the paper's settled pile (11 000; 1 and 2 threads; scalar, SIMD)
+#   bench_dem      the DEM step on the paper's settled pile (11 000; 1 and 2 threads; scalar, SIMD;
+#                  half and full neighbour list)
 #   bench_kernels  the pair kernel on the pile section, and the kernel sweep (1k-1M, dilute/dense)
 #   bench_coupled  the coupled slug step and the DEM-only step on the same particles (1 and 2 threads)
 # Usage: bash bench/run_benchmarks.sh [BUILD_DIR=build] [OUT=bench-results.json]
@@ -25,7 +26,7 @@ run() {  # run NAME FILTER
     --benchmark_report_aggregates_only=true --benchmark_min_time="$min_time" \
     --benchmark_out="$tmp/$name.json" --benchmark_out_format=json >&2
 }
-run bench_dem 'BM_DemStep_SettledPile/11000/'
+run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/'
 run bench_kernels '.'
 run bench_coupled '.'
 
@@ -75,7 +76,12 @@ def ratio(num, den, what):
     else:
         lines.append(f"| ratio: {what} | missing ({num if num not in med else den} not run) | | | |")
 for t in ("1", "2"):
-    ratio(f"BM_CoupledStep_Slug/{t}/real_time", f"BM_DemStep_Slug/{t}/real_time", f"coupled / DEM-only step, {t} thread(s) (target ≤ 2)")
+    ratio(f"BM_CoupledStep_Slug/{t}/1/real_time", f"BM_DemStep_Slug/{t}/real_time", f"coupled / DEM-only step, {t} thread(s) (target ≤ 2)")
+    for s in ("0", "1"):
+        ratio(f"BM_DemStep_SettledPile/11000/{t}/{s}/real_time", f"BM_DemStep_SettledPileFullList/{t}/{s}/real_time",
+              f"pile step half / full list, {t} thread(s), {'SIMD' if s == '1' else 'scalar'}")
+    ratio(f"BM_CoupledStep_Slug/{t}/1/real_time", f"BM_CoupledStep_SlugFullList/{t}/real_time",
+          f"coupled slug step half / full list, {t} thread(s)")
 for s in ("0", "1"):
     ratio(f"BM_DemStep_SettledPile/11000/1/{s}/real_time", f"BM_DemStep_SettledPile/11000/2/{s}/real_time",
           f"pile step 1 / 2 threads, {'SIMD' if s == '1' else 'scalar'} (target ≥ 1.8)")

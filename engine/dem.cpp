@@ -2,7 +2,15 @@
 
 // The SIMD kernels first: they read <immintrin.h> under a pragma that silences
 // GCC 12's false uninitialised warnings from its AVX-512 intrinsics; TBB would
-// otherwise read it first, outside that pragma.
+// otherwise read it first, outside that pragma (clang-format would sort them
+// after it).
+// clang-format off
+#include "kernels/contact_forces_simd.hpp"
+#include "kernels/integrate_simd.hpp"
+#include "kernels/simd_arch.hpp"
+#include "kernels/walls_simd.hpp"
+// clang-format on
+
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -12,10 +20,6 @@
 #include <cmath>
 
 #include "engine/insertion.hpp"
-#include "kernels/contact_forces_simd.hpp"
-#include "kernels/integrate_simd.hpp"
-#include "kernels/simd_arch.hpp"
-#include "kernels/walls_simd.hpp"
 
 namespace slugflow {
 

@@ -74,7 +74,7 @@ struct NeighborList {
   std::vector<std::int32_t> partner_offsets, partner_entry;
   aligned_vector<PairReaction> reactions;
 
-  std::size_t pairs() const { return neighbor.size(); }
+  std::size_t pairs() const { return neighbor.size(); }  // list entries (a full list: 2 per pair)
   // Builds the partner index from offsets and neighbor and sizes the reactions.
   void index_partners(std::size_t particle_count);
   template <class Ar>

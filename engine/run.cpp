@@ -257,7 +257,12 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     j["phases"] = phases_json(report.phases, ps);
     j["neighbor_builds"] = dem.neighbor_builds();
     j["morton_sorts"] = dem.neighbor_builder().stats().sorts;
-    j["pairs_in_list"] = dem.neighbor_list().pairs();
+    {  // distinct pairs either way: a full list holds each pair twice
+      const NeighborList& l = dem.neighbor_list();
+      j["neighbor_list"] = l.half ? "half" : "full";
+      j["list_entries"] = l.pairs();
+      j["pairs_in_list"] = l.half ? l.pairs() : l.pairs() / 2;
+    }
     j["memory"] = memory_json(report.memory);
     if (report.status == "failed") {  // the state in memory failed its checks: do not report it
       write_atomic(opt.out_dir / "summary.json", j.dump(2) + "\n");

@@ -1,9 +1,13 @@
 #pragma once
 // Contact-force kernels over SoA spans and an index range (STYLE §1). They are
 // blind to threading: the engine hands each a block of Morton-ordered particles
-// from tbb::parallel_for. Each particle i sums its own contacts in neighbour-list
-// order and writes only its own force, torque, history and diagnostics, so the
-// result does not depend on how the range is split.
+// from tbb::parallel_for. With the full list each particle i sums its own
+// contacts in neighbour-list order and writes only its own force, torque,
+// history and diagnostics, so the result does not depend on how the range is
+// split. With the half list a kernel also writes the particles of its range
+// that are partners (and the reaction lines of its owners' entries), so the
+// order of the sums depends on the range: the engine uses fixed chunks
+// (HalfList below, engine/dem.cpp).
 //
 // Cost per listed pair (scalar reference): one minimum image and distance test;
 // for a touching pair ~150 flops (two sqrt for the normal, history rotation and
@@ -24,8 +28,8 @@ namespace slugflow {
 struct alignas(64) PairReaction {
   double fx, fy, fz;  // −(force on i)
   double tx, ty, tz;  // torque on j
-  double overlap;     // δn; 0 while apart (the whole line is 0 then)
-  double unused;
+  double overlap;     // δn (0 while apart: the whole line is 0 then)
+  double touching;    // 1 for a contact (δn can round to 0 at first touch), else 0
 };
 
 // The half list's reactions, per entry k of owner i (partner j), written by the
@@ -136,7 +140,7 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
           diag.max_overlap[j] = std::max(diag.max_overlap[j], overlap);
         } else {
           nl.reactions.pair[k] = {-res.force_on_i.x, -res.force_on_i.y, -res.force_on_i.z, res.torque_on_j.x,
-                                  res.torque_on_j.y, res.torque_on_j.z, overlap,           0.0};
+                                  res.torque_on_j.y, res.torque_on_j.z, overlap,           1.0};
         }
       }
       force += res.force_on_i;
@@ -166,8 +170,8 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
 // reactions stored at the entries that name them as the partner and whose
 // owner lies outside [begin, end) (the pair kernel over the same range added
 // the others itself), in list order. The engine calls both over the same fixed
-// chunks (engine/dem.cpp): in the paper's pile ~1/4 of the pairs cross a
-// chunk. One cache line per entry, zero for an apart pair. The loop is
+// chunks (engine/dem.cpp), so only the pairs that cross a chunk boundary pass
+// through here. One cache line per entry, zero for an apart pair. The loop is
 // branch-free: the lines are mostly cache misses, and a branch on a loaded
 // value (`overlap > 0 ? f : 0` compiled to one) waits for each miss in turn
 // instead of overlapping them.
@@ -184,7 +188,7 @@ inline void add_external_reactions(ParticleView p, NeighborView nl, std::size_t 
       const PairReaction& q = r.pair[k];
       force += Vec3d{q.fx, q.fy, q.fz};
       torque += Vec3d{q.tx, q.ty, q.tz};
-      touching += static_cast<std::int32_t>(q.overlap > 0.0);
+      touching += static_cast<std::int32_t>(q.touching);
       max_overlap = std::max(q.overlap, max_overlap);
     };
     // sorted by entry: owners below the range, inside it (skipped), above it

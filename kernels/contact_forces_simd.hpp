@@ -1,10 +1,11 @@
 #pragma once
 // The particle–particle contact kernel over xsimd batches (STYLE §8): the same
-// contract as the scalar reference pair_contact_forces<Tangential, Rolling>
+// contract as the scalar reference pair_contact_forces<Tangential, Rolling, List>
 // (kernels/contact_forces.hpp), so the engine can swap one for the other.
-// It overwrites f and τ of particles [begin, end), updates the history of their
-// list entries (zeroing those that are apart) and writes diag.contacts and
-// diag.max_overlap. The laws are the ones of kernels/contact_laws.hpp,
+// It overwrites f and τ of particles [begin, end) (half list: with the
+// reactions from owners in the range added; those leaving it are stored at
+// the entry), updates the history of their list entries (zeroing those that
+// are apart) and writes diag.contacts and diag.max_overlap. The laws are the ones of kernels/contact_laws.hpp,
 // instantiated for T = xsimd::batch<double, Arch>: one lane per contact.
 //
 // Strategy: compact, then evaluate (measured in bench/bench_kernels.cpp).
@@ -16,15 +17,19 @@
 //      gather x, y, z, R of the partners, minimum image, test; zero the history
 //      of the entries that are apart (masked store); append the touching
 //      entries (entry k, partner j, d, |d|², R_j; a compress/permute store) and
-//      i's own fields (broadcast stores) to a small buffer (~40 kB for AVX-512);
+//      i's own fields (broadcast stores) to a small buffer (~45 kB for AVX-512);
 //   2. law pass, when the buffer is full and at the end: the laws over the
 //      buffer W contacts at a time, every lane a contact (only the last batch
 //      has a masked tail: its idle lanes repeat the last contact, whose values
 //      they recompute bit for bit, so the history scatter writes each entry
 //      once with one value);
 //   3. reduction: each particle sums its contacts in list order, starting from
-//      0, exactly as the scalar loop does, so the result depends neither on
-//      the lane a contact lands in nor on how [begin, end) is split.
+//      0 (full list), exactly as the scalar loop does, so the result depends
+//      neither on the lane a contact lands in nor on how [begin, end) is split.
+//      Half list: the owner's sum continues from the reactions it has already
+//      received from lower owners in the range, and the reaction is added to
+//      a partner in the range at once (else stored at the entry): an order
+//      fixed by the list and by `begin` (the engine's chunks are fixed).
 //
 // Measured (1222-particle settled pile, 13.1 list entries and 4.63 contacts per
 // particle, Mindlin + rolling, 1 thread, best of 1500 calls on this noisy 2-core
@@ -41,7 +46,8 @@
 //
 // Determinism: every lane computes a pure function of its own contact, and the
 // per-particle sums run in list order, so the result is bitwise identical for
-// any split of the range (any thread count). It differs from the scalar
+// any split of the range (full list) or for any thread count over fixed chunks
+// (half list). It differs from the scalar
 // reference only by rounding (FMA contraction and the order the compiler picks
 // inside an expression), ~1e-16 relative.
 // GCC 12's AVX-512 intrinsics (_mm512_sqrt_pd, _mm512_i64gather_pd, ...) start
@@ -416,7 +422,8 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
   }
 
   // Reduction in list order. f and τ of the owner were zeroed when its distance
-  // pass began, and its contacts may span several buffers: continue its sums.
+  // pass began (half list: when the kernel began, and reactions may have come
+  // since), and its contacts may span several buffers: continue its sums.
   for (std::size_t s = 0; s < count;) {
     const std::int64_t i = c.owner[s];
     Vec3d force{p.fx[i], p.fy[i], p.fz[i]}, torque{p.tx[i], p.ty[i], p.tz[i]};
@@ -434,7 +441,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
           diag.max_overlap[j] = std::max(diag.max_overlap[j], c.overlap[s]);
         } else {
           nl.reactions.pair[c.entry[s]] = {-c.fx[s], -c.fy[s], -c.fz[s],     c.tjx[s],
-                                           c.tjy[s], c.tjz[s], c.overlap[s], 0.0};
+                                           c.tjy[s], c.tjz[s], c.overlap[s], 1.0};
         }
       }
     }

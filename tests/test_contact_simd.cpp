@@ -479,7 +479,9 @@ KernelData polydisperse_symmetric(std::mt19937_64& rng) {
       if (j == i || norm2(d.separation(i, j)) >= cut * cut) continue;
       Vec3d h;
       if (i < j) {
-        h = 1e-6 * Vec3d{u(rng), u(rng), u(rng)};  // ~δt,max: sticking and sliding both
+        // up to ~1 % of a typical δt,max here (δn ~ 0.8 mm): sticking, with
+        // sliding only in grazing contacts; the random list covers sliding
+        h = 1e-6 * Vec3d{u(rng), u(rng), u(rng)};
         history[{i, j}] = h;
       } else {
         h = -1.0 * history.at({j, i});

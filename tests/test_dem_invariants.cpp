@@ -111,8 +111,9 @@ std::vector<std::vector<char>> state_bytes(DemSystem& dem) {
 }
 
 // The same settling heap on 1 and on 2 threads: every field of every particle
-// and every history entry bitwise equal (each particle sums its own contacts in
-// list order; the only reduction is an exact max).
+// and every history entry bitwise equal (every force sum runs in an order fixed
+// by the half list and the engine's fixed chunks; the only reduction is an
+// exact max).
 TEST(DemInvariants, BitwiseIdenticalForOneAndTwoThreads) {
   const Scene scene = test_scene({"domain.length=[0.2, 0.013, 0.06]", "domain.periodic=[true, true, false]",
                                   "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5"},

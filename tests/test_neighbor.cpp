@@ -147,6 +147,14 @@ TEST_P(HistoryResort, HistorySurvivesMortonResort) {
 
   const auto after = history_by_id(dem);
   EXPECT_EQ(before.size(), after.size());
+  if (dem.neighbor_list().half) {  // the sign flip must have been exercised: owners swapped by the sort
+    const NeighborList& l = dem.neighbor_list();
+    int swapped = 0;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      for (std::int32_t k = l.offsets[i]; k < l.offsets[i + 1]; ++k)
+        if (p.id[i] > p.id[l.neighbor[k]] && (l.hist_x[k] != 0 || l.hist_y[k] != 0 || l.hist_z[k] != 0)) ++swapped;
+    EXPECT_GT(swapped, 20);
+  }
   for (const auto& [key, h] : before) {
     auto it = after.find(key);
     ASSERT_NE(it, after.end()) << key.first << "-" << key.second;
