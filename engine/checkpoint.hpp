@@ -41,8 +41,9 @@ struct CheckpointError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-inline constexpr std::uint32_t kCheckpointVersion =
-    3;  // 2: the coupling's phase clocks moved into PhaseTimes; 3: half neighbour list
+// 2: the coupling's phase clocks moved into PhaseTimes; 3: the half neighbour
+// list; 4: the list without its kind (the scene's)
+inline constexpr std::uint32_t kCheckpointVersion = 4;
 
 // FNV-1a, 64 bit (Fowler–Noll–Vo): one xor and one multiply per byte. Not
 // cryptographic; it catches torn writes and flipped bits, which is its job here.

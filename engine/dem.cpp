@@ -99,21 +99,13 @@ constexpr std::array<std::array<KickFn, 2>, 2> kick_table = {
     {{&kick_entry<Simd, Gravity, FluidForce>, &kick_entry<Simd, Gravity, NoFluidForce>},
      {&kick_entry<Simd, NoGravity, FluidForce>, &kick_entry<Simd, NoGravity, NoFluidForce>}}};
 
-// One block runs inline: a task round trip costs more than a small system's step.
+// Over the fixed blocks [c grain, (c + 1) grain): the same pieces for any
+// thread count (blocked_range's own pieces depend on the partitioner's run-time
+// choices), which the half list needs: its sums run in an order set by the
+// blocks. One block runs inline: a task round trip costs more than a small
+// system's step.
 template <class F>
 void for_blocks(std::size_t n, F&& f) {
-  if (n <= grain) {
-    f(std::size_t{0}, n);
-    return;
-  }
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain),
-                    [&](const tbb::blocked_range<std::size_t>& r) { f(r.begin(), r.end()); });
-}
-// Over the fixed chunks [c grain, (c + 1) grain): the same pieces for any
-// thread count (blocked_range's own pieces depend on the partitioner's run-time
-// choices), for the half list, whose sums run in an order set by the chunks.
-template <class F>
-void for_chunks(std::size_t n, F&& f) {
   const std::size_t chunks = (n + grain - 1) / grain;
   auto run = [&](std::size_t c) { f(c * grain, std::min(n, (c + 1) * grain)); };
   if (chunks <= 1) {
@@ -137,11 +129,9 @@ Box box_of(const Scene& s) {
 DemKernels select_kernels(const KernelChoice& k) {
   const std::size_t t = k.tangential_history ? 0 : 1, r = k.rolling_friction ? 0 : 1;
   const std::size_t g = k.gravity ? 0 : 1, f = k.fluid_force ? 0 : 1, l = k.half_list ? 0 : 1;
-  const ReactionFn reactions = k.half_list ? &add_external_reactions : nullptr;
   if (k.simd)
-    return {simd_pair_kernels[l][t][r], reactions, simd_wall_kernels[t][r], kick_table<true>[g][f],
-            &drift_simd<PairArch>};
-  return {pair_kernels[l][t][r], reactions, wall_kernels[t][r], kick_table<false>[g][f], &drift};
+    return {simd_pair_kernels[l][t][r], simd_wall_kernels[t][r], kick_table<true>[g][f], &drift_simd<PairArch>};
+  return {pair_kernels[l][t][r], wall_kernels[t][r], kick_table<false>[g][f], &drift};
 }
 
 const char* simd_architecture() { return PairArch::name(); }
@@ -202,17 +192,13 @@ void DemSystem::compute_forces() {
     ScopedPhase t(phases_.contacts);
     const NeighborView nl = list_.view();
     const ContactDiagnosticsView diag{pair_contacts_.data(), pair_overlap_.data()};
-    if (kernels_.reactions) {
-      // Half list, per fixed chunk: the pairs of its owners, which add the
-      // reactions inside the chunk at once and store those that leave it;
-      // after every chunk, each particle adds the stored ones from owners in
-      // other chunks. The order of every sum is fixed by the list and the
-      // chunks, so any thread count gives the same bits.
-      for_chunks(n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); });
-      for_chunks(n, [&](std::size_t b, std::size_t e) { kernels_.reactions(v, nl, b, e, diag); });
-    } else {
-      for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); });
-    }
+    // Per fixed block: the pairs of its owners. With the half list they add
+    // the reactions inside the block at once and store those that leave it;
+    // after every block, each particle adds the stored ones from owners in
+    // other blocks. The order of every sum is fixed by the list and the
+    // blocks, so any thread count gives the same bits.
+    for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); });
+    if (list_.half) for_blocks(n, [&](std::size_t b, std::size_t e) { add_external_reactions(v, nl, b, e, diag); });
   }
   if (!walls_.empty()) {
     ScopedPhase t(phases_.walls);

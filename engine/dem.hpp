@@ -1,8 +1,6 @@
 #pragma once
 // The DEM system: particles, walls, neighbour list and the compiled kernels a
 // scene selected, advanced by velocity Verlet (kernels/integrate.hpp).
-#include <fmt/format.h>
-
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -24,7 +22,6 @@ struct StabilityError : std::runtime_error {
 
 using PairKernelFn = void (*)(ParticleView, NeighborView, const Box&, const ContactParams&, std::size_t, std::size_t,
                               ContactDiagnosticsView);
-using ReactionFn = void (*)(ParticleView, NeighborView, std::size_t, std::size_t, ContactDiagnosticsView);
 using WallKernelFn = void (*)(ParticleView, const Wall*, std::size_t, double* const*, const ContactParams&,
                               std::size_t, std::size_t, ContactDiagnosticsView);
 using KickFn = void (*)(ParticleView, double, const Gravity&, const FluidForce&, std::size_t, std::size_t);
@@ -34,7 +31,6 @@ using DriftFn = double (*)(ParticleView, const double*, const double*, const dou
 // The kernels one scene runs, chosen once at load from the physics switches.
 struct DemKernels {
   PairKernelFn pairs;
-  ReactionFn reactions;  // half list: add_external_reactions after `pairs` (null for a full list)
   WallKernelFn walls;
   KickFn kick;
   DriftFn drift;
@@ -107,12 +103,7 @@ class DemSystem {
   template <class Ar>
   void serialize(Ar& ar) {
     ar(particles_);
-    ar(list_);
-    if (list_.half != scene_.half_list)
-      throw std::runtime_error(
-          fmt::format("the checkpoint holds a {} neighbour list, the scene asks for "
-                      "neighbor.list = \"{}\"",
-                      list_.half ? "half" : "full", scene_.half_list ? "half" : "full"));
+    ar(list_);  // its kind follows the scene, whose text the checkpoint must match
     ar(builder_);
     ar(pair_contacts_);
     ar(wall_contacts_);

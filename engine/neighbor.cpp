@@ -18,6 +18,15 @@ constexpr std::size_t grain = 512;
 
 using BuildArch = NativeArch;  // the SIMD distance test's instruction set (kernels/simd_arch.hpp)
 
+// Capacity for `count` elements with 1/8 slack when it must grow: a settling or
+// settled packing's pair count creeps up by a few pairs per build, and growing
+// to exactly the new size would reallocate at every new high, inside the time
+// loop (tests/test_no_alloc.cpp).
+template <class V>
+void reserve_with_slack(V& v, std::size_t count) {
+  if (count > v.capacity()) v.reserve(count + count / 8);
+}
+
 std::uint32_t spread_bits(std::uint32_t v) {  // 10 bits -> every third bit of 30
   v &= 0x3ffu;
   v = (v | (v << 16)) & 0x030000ffu;
@@ -199,13 +208,9 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
   });
   std::partial_sum(list.offsets.begin(), list.offsets.end(), list.offsets.begin());
   const std::size_t pairs = static_cast<std::size_t>(list.offsets[n]);
-  // Grow with 1/8 slack: a settling or settled packing's pair count creeps up by a few
-  // pairs per build, and assign() beyond the capacity reallocates to exactly the new
-  // size, i.e. at every new high, inside the time loop (tests/test_no_alloc.cpp). The
-  // hist_* buffers swap with old_h* at every build, so both of them get the slack.
-  if (pairs > list.hist_x.capacity())
-    for (auto* h : {&list.hist_x, &list.hist_y, &list.hist_z}) h->reserve(pairs + pairs / 8);
-  if (pairs > list.neighbor.capacity()) list.neighbor.reserve(pairs + pairs / 8);
+  // The hist_* buffers swap with old_h* at every build, so both of them get the slack.
+  for (auto* h : {&list.hist_x, &list.hist_y, &list.hist_z}) reserve_with_slack(*h, pairs);
+  reserve_with_slack(list.neighbor, pairs);
   list.neighbor.resize(pairs);
   list.hist_x.assign(pairs, 0.0);
   list.hist_y.assign(pairs, 0.0);
@@ -256,8 +261,7 @@ void NeighborList::index_partners(std::size_t n) {
   partner_offsets.assign(n + 1, 0);
   for (std::size_t k = 0; k < pairs; ++k) ++partner_offsets[static_cast<std::size_t>(neighbor[k]) + 1];
   std::partial_sum(partner_offsets.begin(), partner_offsets.end(), partner_offsets.begin());
-  // the same 1/8 growth slack as the list itself (NeighborBuilder::build)
-  if (pairs > partner_entry.capacity()) partner_entry.reserve(pairs + pairs / 8);
+  reserve_with_slack(partner_entry, pairs);
   partner_entry.resize(pairs);
   for (std::size_t i = 0; i < n; ++i)
     for (std::int32_t k = offsets[i]; k < offsets[i + 1]; ++k)
@@ -265,7 +269,7 @@ void NeighborList::index_partners(std::size_t n) {
   // the cursors ran each partner's start to its end, i.e. to the next start
   for (std::size_t j = n; j > 0; --j) partner_offsets[j] = partner_offsets[j - 1];
   partner_offsets[0] = 0;
-  if (pairs > reactions.capacity()) reactions.reserve(pairs + pairs / 8);
+  reserve_with_slack(reactions, pairs);
   reactions.resize(pairs);
 }
 

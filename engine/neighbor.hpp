@@ -78,8 +78,9 @@ struct NeighborList {
   // Builds the partner index from offsets and neighbor and sizes the reactions.
   void index_partners(std::size_t particle_count);
   template <class Ar>
-  void serialize(Ar& ar) {  // checkpoints (the reactions are scratch: resized, not stored)
-    ar(half);
+  // Checkpoints. `half` comes from the scene; the reactions are scratch,
+  // rewritten before they are read: resized, not stored.
+  void serialize(Ar& ar) {
     ar(offsets);
     ar(neighbor);
     ar(hist_x);

@@ -81,16 +81,15 @@ template <class Tangential, class Rolling, class List = FullList>
 void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const ContactParams& cp, std::size_t begin,
                          std::size_t end, ContactDiagnosticsView diag) {
   // Half list: a partner inside [begin, end) receives its reaction here (so
-  // every sum starts at 0 before the first owner's turn); one outside it gets
-  // the reaction stored at the entry for add_external_reactions.
+  // every sum starts at 0 before the range's first particle); one outside it
+  // gets the reaction stored at the entry for add_external_reactions.
   auto inside = [&](std::int32_t j) {
     return static_cast<std::size_t>(j) >= begin && static_cast<std::size_t>(j) < end;
   };
-  if constexpr (List::half)
-    for (std::size_t i = begin; i != end; ++i) {
-      p.fx[i] = p.fy[i] = p.fz[i] = p.tx[i] = p.ty[i] = p.tz[i] = diag.max_overlap[i] = 0.0;
-      diag.contacts[i] = 0;
-    }
+  for (std::size_t i = begin; i != end; ++i) {
+    p.fx[i] = p.fy[i] = p.fz[i] = p.tx[i] = p.ty[i] = p.tz[i] = diag.max_overlap[i] = 0.0;
+    diag.contacts[i] = 0;
+  }
   for (std::size_t i = begin; i != end; ++i) {
     const Vec3d xi{p.x[i], p.y[i], p.z[i]};
     const Vec3d vi{p.vx[i], p.vy[i], p.vz[i]};
@@ -148,21 +147,11 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
       ++touching;
       max_overlap = overlap > max_overlap ? overlap : max_overlap;
     }
-    if constexpr (List::half) {  // after the reactions from lower owners in the range
-      p.fx[i] += force.x, p.fy[i] += force.y, p.fz[i] += force.z;
-      p.tx[i] += torque.x, p.ty[i] += torque.y, p.tz[i] += torque.z;
-      diag.contacts[i] += touching;
-      diag.max_overlap[i] = std::max(diag.max_overlap[i], max_overlap);
-    } else {
-      p.fx[i] = force.x;
-      p.fy[i] = force.y;
-      p.fz[i] = force.z;
-      p.tx[i] = torque.x;
-      p.ty[i] = torque.y;
-      p.tz[i] = torque.z;
-      diag.contacts[i] = touching;
-      diag.max_overlap[i] = max_overlap;
-    }
+    // onto 0 (full list), or onto the reactions from lower owners in the range
+    p.fx[i] += force.x, p.fy[i] += force.y, p.fz[i] += force.z;
+    p.tx[i] += torque.x, p.ty[i] += torque.y, p.tz[i] += torque.z;
+    diag.contacts[i] += touching;
+    diag.max_overlap[i] = std::max(diag.max_overlap[i], max_overlap);
   }
 }
 

@@ -398,9 +398,10 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
         {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
     Vec3<B> h{B(0.0), B(0.0), B(0.0)};
     I k;
-    if constexpr (Tangential::uses_history) k = I::load_aligned(c.entry + s);
-    if constexpr (Tangential::uses_history)
+    if constexpr (Tangential::uses_history) {
+      k = I::load_aligned(c.entry + s);
       h = {gather<Arch>(nl.hist_x, k), gather<Arch>(nl.hist_y, k), gather<Arch>(nl.hist_z, k)};
+    }
     const ContactResultT<B> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
     if constexpr (Tangential::uses_history) {
       scatter<Arch>(h.x, nl.hist_x, k);
@@ -421,9 +422,9 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     overlap.store_aligned(c.overlap + s);
   }
 
-  // Reduction in list order. f and τ of the owner were zeroed when its distance
-  // pass began (half list: when the kernel began, and reactions may have come
-  // since), and its contacts may span several buffers: continue its sums.
+  // Reduction in list order. f and τ of the owner were zeroed when the kernel
+  // began (half list: reactions may have come since), and its contacts may
+  // span several buffers: continue its sums.
   for (std::size_t s = 0; s < count;) {
     const std::int64_t i = c.owner[s];
     Vec3d force{p.fx[i], p.fy[i], p.fz[i]}, torque{p.tx[i], p.ty[i], p.tz[i]};
@@ -473,21 +474,16 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   // of i's fields. Branch-free but for "any contact in this batch" and the tail.
   // Measured ~42 ns per particle (AVX-512; ~11 cycles per listed pair), most of
   // it waiting on the 4 gathers.
-  if constexpr (List::half) {  // the reactions from lower owners arrive before a particle's own turn
-    for (std::size_t i = begin; i != end; ++i) {
-      p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
-      p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
-      diag.max_overlap[i] = 0.0;
-      diag.contacts[i] = 0;
-    }
+  // Every sum starts at 0 before the range's first particle (a half list's
+  // reactions from lower owners arrive before a particle's own turn).
+  for (std::size_t i = begin; i != end; ++i) {
+    p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
+    p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
+    diag.max_overlap[i] = 0.0;
+    diag.contacts[i] = 0;
   }
   const I range_begin(static_cast<std::int64_t>(begin)), range_end(static_cast<std::int64_t>(end));
   for (std::size_t i = begin; i != end; ++i) {
-    if constexpr (!List::half) {
-      p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
-      p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
-      diag.max_overlap[i] = 0.0;
-    }
     const B xi(p.x[i]), yi(p.y[i]), zi(p.z[i]), ri(p.radius[i]);
     std::int32_t touching = 0;
     std::size_t filled_to = 0;  // i's fields are in the buffer slots [.., filled_to)
@@ -553,10 +549,7 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
       touching += added;
       c.count += static_cast<std::size_t>(added);
     }
-    if constexpr (List::half)
-      diag.contacts[i] += touching;  // reactions from lower owners may have come first
-    else
-      diag.contacts[i] = touching;
+    diag.contacts[i] += touching;  // (half list: reactions from lower owners may have come first)
   }
   simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
 }
