@@ -3,6 +3,8 @@
 // (BM_DragBeta/1) on the same data (the paper's radius, a porosity 0.36–1 and
 // slip speeds from 0 to 30 m/s), one thread. The whole coupled step and the
 // porosity kernel are in bench_coupled and bench_kernels' sweep.
+// BM_MeasuringStencil: the porosity's per-particle stencil search with its lenses,
+// scalar measuring_lenses vs measuring_lenses_batch, on the paper's grid.
 // BM_SphereLens: the porosity's lens volumes, scalar sphere_intersection_volume
 // (/0; /2 with GCC's vectoriser off) vs the xsimd kernel (/1), 88 000 pairs (8 per particle for
 // 11 000 particles; the slug scene has 2.08), the paper's 6 mm sphere and 2 mm particle,
@@ -17,6 +19,7 @@
 
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
+#include "kernels/measuring_stencil_simd.hpp"
 #include "kernels/simd_arch.hpp"
 #include "kernels/sphere_lens_simd.hpp"
 
@@ -83,6 +86,47 @@ void BM_SphereLens(benchmark::State& state) {
   state.SetLabel(simd ? NativeArch::name() : variant == 2 ? "scalar, no vectoriser" : "scalar");
 }
 BENCHMARK(BM_SphereLens)->Arg(0)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMicrosecond);
+
+// The porosity's stencil search and lenses per particle on the paper's gas grid
+// (180 x 1 x 7 cells, 6 slots per particle), 11 000 particles at random in the
+// channel, in blocks of 256 as compute_porosity calls it: the scalar reference
+// measuring_lenses vs measuring_lenses_batch. range(0): 0 scalar, 1 xsimd.
+void BM_MeasuringStencil(benchmark::State& state) {
+  const bool simd = state.range(0) != 0;
+  const std::size_t n = 11000, block = 256;
+  MeasuringStencil st;
+  const int cells[3] = {180, 1, 7};
+  const double len[3] = {1.8, 0.013, 0.05};
+  for (int a = 0; a < 3; ++a)
+    st.axis[a] = make_stencil_axis(0.0, len[a] / cells[a], cells[a], a < 2, st.measuring_radius + 0.002);
+  const std::size_t slots = static_cast<std::size_t>(st.slots());
+  std::mt19937_64 rng(3);
+  std::vector<double> pos[3], radius(n, 0.002);
+  for (int a = 0; a < 3; ++a) {
+    std::uniform_real_distribution<double> u(a == 2 ? 0.002 : 0.0, a == 2 ? len[a] - 0.002 : len[a]);
+    for (std::size_t q = 0; q < n; ++q) pos[a].push_back(u(rng));
+  }
+  std::vector<double> cell(slots * block), volume(slots * block);
+  for (auto _ : state) {
+    for (std::size_t b0 = 0; b0 < n; b0 += block) {
+      const std::size_t m = std::min(block, n - b0);
+      if (simd) {
+        measuring_lenses_batch<NativeArch>(st, pos[0].data() + b0, pos[1].data() + b0, pos[2].data() + b0,
+                                           radius.data() + b0, m, cell.data(), volume.data(), block);
+      } else {
+        for (std::size_t l = 0; l < m; ++l)
+          measuring_lenses(st, pos[0][b0 + l], pos[1][b0 + l], pos[2][b0 + l], radius[b0 + l], cell.data() + l,
+                           volume.data() + l, block);
+      }
+      benchmark::DoNotOptimize(volume.data());
+      benchmark::ClobberMemory();
+    }
+  }
+  state.counters["particles_per_s"] =
+      benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(simd ? NativeArch::name() : "scalar");
+}
+BENCHMARK(BM_MeasuringStencil)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

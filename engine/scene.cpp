@@ -786,13 +786,13 @@ MemoryEstimate estimate_memory(const Scene& s) {
   double coupling = 0;
   if (s.gas.enabled) {
     // fluid force, 8 weights (cell, weight, lens; a bound: the paper's grid has
-    // 2.1 per particle), and compute_porosity's fixed slots: one cell index and
-    // one volume per cell the reach can span
+    // 2.1 per particle), and compute_porosity's fixed slots: one cell index, one
+    // volume and one weight per cell the reach can span
     double slots = 1;
     for (int a = 0; a < 3; ++a)
       slots *= reach_span(0.5 * (s.gas.measuring_diameter + d), s.domain_length[a] / s.gas.cells[a], s.gas.cells[a]);
     coupling = 3 * sizeof(double) + 8 * (sizeof(std::int32_t) + 2 * sizeof(double)) +
-               slots * (sizeof(std::int32_t) + sizeof(double));
+               slots * (sizeof(std::int32_t) + 2 * sizeof(double));
   }
   e.per_particle = store + e.neighbor_entries * entry + per_particle_scratch + coupling;
   e.particle_bytes = static_cast<double>(s.particle_count()) * e.per_particle;

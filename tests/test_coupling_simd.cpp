@@ -4,7 +4,8 @@
 // coupling's block-wise particle forces against the per-particle formula; the
 // SIMD sphere-intersection volumes (kernels/sphere_lens_simd.hpp) lane by lane
 // against sphere_intersection_volume, and compute_porosity with them against
-// compute_porosity with the scalar reference.
+// compute_porosity with the scalar reference; the measuring-sphere stencil
+// (kernels/measuring_stencil_simd.hpp) lane by lane against its reference.
 //
 // Tolerance: xsimd's exp/log/pow are ~1 ulp polynomials, libm's are correctly
 // rounded or nearly so; chained through pow(ε, 2 − χ(log10 Re)) the two differ
@@ -22,6 +23,7 @@
 #include "engine/insertion.hpp"
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
+#include "kernels/measuring_stencil_simd.hpp"
 #include "kernels/sphere_lens_simd.hpp"
 #include "simd_test_archs.hpp"
 #include "test_support.hpp"
@@ -122,6 +124,96 @@ TYPED_TEST_SUITE(LensSimd, test::BuiltArchs);
 TYPED_TEST(LensSimd, MatchesScalarLaneByLane) {
   if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
   check_lens_against_scalar<TypeParam>();
+}
+
+// The measuring-sphere stencil and its lenses (kernels/measuring_stencil_simd.hpp)
+// against the scalar reference measuring_lenses, lane by lane, for every tail
+// length, on three lattices: the paper's (x periodic, y periodic with one cell,
+// the reach spanning it: a "whole" axis; z bounded), a fully periodic one with
+// two cells along y (whole, nearest images), and one with a bounded axis of 3
+// cells that the reach over-spans (its stencil starts at cell 0). Positions:
+// on faces, on centres, just inside a centre's reach, just outside the extent
+// (drift between neighbour builds), and at random. The cells are the same
+// expressions in both (t and the centres with explicit FMAs): exact. The
+// volumes: 1e-14 of the particle volume, the batch lens's tolerance above
+// (a wrong cell, a missed wrap or a lane mix-up moves a lens by far more).
+template <class Arch>
+void check_stencil_against_scalar() {
+  constexpr std::size_t W = xsimd::batch<double, Arch>::size;
+  struct Case {
+    int n[3];
+    double h[3];
+    bool periodic[3];
+  };
+  const Case cases[] = {{{180, 1, 7}, {0.01, 0.013, 0.05 / 7}, {true, true, false}},
+                        {{5, 2, 4}, {0.009, 0.008, 0.011}, {true, true, true}},
+                        {{6, 2, 3}, {0.01, 0.0065, 0.004}, {true, true, false}}};
+  const double rm = 0.006;
+  for (const Case& cs : cases) {
+    MeasuringStencil st;
+    st.measuring_radius = rm;
+    const double r_max = 0.0025;
+    for (int a = 0; a < 3; ++a)  // a shifted origin on y
+      st.axis[a] = make_stencil_axis(a == 1 ? -0.001 : 0.0, cs.h[a], cs.n[a], cs.periodic[a], rm + r_max);
+    ASSERT_TRUE(st.axis[1].whole);  // each case has a whole axis
+    const std::size_t slots = static_cast<std::size_t>(st.slots());
+    std::mt19937_64 rng(23);
+    std::uniform_real_distribution<double> u(0.0, 1.0), radius(0.001, r_max);
+    for (std::size_t count = 1; count <= 4 * W + W - 1; ++count) {
+      std::vector<double> pos[3], rb(count);
+      for (std::size_t l = 0; l < count; ++l) {
+        rb[l] = radius(rng);
+        for (int a = 0; a < 3; ++a) {
+          const StencilAxis& ax = st.axis[a];
+          const double pick = u(rng), c = std::floor(u(rng) * ax.n);
+          double x;
+          if (pick < 0.2)
+            x = ax.lo + c * ax.h;  // a face
+          else if (pick < 0.35)
+            x = ax.centre(static_cast<int>(c));  // a centre
+          else if (pick < 0.5)
+            x = ax.centre(static_cast<int>(c)) + (pick < 0.425 ? 1 : -1) * (rm + rb[l]) * (1 - 1e-9);
+          else if (pick < 0.6)
+            x = ax.lo - 0.0015 * u(rng);  // drifted below the extent
+          else if (pick < 0.7)
+            x = ax.lo + ax.period + 0.0015 * u(rng);  // and above it
+          else
+            x = ax.lo + u(rng) * ax.period;
+          if (!ax.periodic) x = std::clamp(x, ax.lo + rb[l], ax.lo + ax.period - rb[l]);
+          pos[a].push_back(x);
+        }
+      }
+      const std::size_t stride = (count + W - 1) / W * W;
+      std::vector<double> cell(slots * stride, -1.0), vol(slots * stride, -1.0);
+      measuring_lenses_batch<Arch>(st, pos[0].data(), pos[1].data(), pos[2].data(), rb.data(), count, cell.data(),
+                                   vol.data(), stride);
+      std::vector<double> ref_cell(slots), ref_vol(slots);
+      for (std::size_t l = 0; l < count; ++l) {
+        measuring_lenses(st, pos[0][l], pos[1][l], pos[2][l], rb[l], ref_cell.data(), ref_vol.data(), 1);
+        const double vp = 4.0 / 3.0 * M_PI * rb[l] * rb[l] * rb[l];
+        int hits = 0;
+        for (std::size_t s = 0; s < slots; ++s) {
+          const std::string where =
+              fmt::format("lattice {}x{}x{}, lane {} of {}, slot {}", cs.n[0], cs.n[1], cs.n[2], l, count, s);
+          ASSERT_EQ(cell[s * stride + l], ref_cell[s]) << where;
+          ASSERT_TRUE(std::isfinite(vol[s * stride + l])) << where;
+          EXPECT_NEAR(vol[s * stride + l], ref_vol[s], 1e-14 * vp) << where;
+          EXPECT_EQ(vol[s * stride + l] > 0, ref_vol[s] > 0) << where;
+          hits += ref_vol[s] > 0;
+        }
+        EXPECT_LE(hits, static_cast<int>(slots));
+      }
+    }
+  }
+}
+
+template <class Arch>
+class StencilSimd : public ::testing::Test {};
+TYPED_TEST_SUITE(StencilSimd, test::BuiltArchs);
+
+TYPED_TEST(StencilSimd, MatchesScalarLaneByLane) {
+  if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
+  check_stencil_against_scalar<TypeParam>();
 }
 
 // A 0.2 m periodic section of the paper's channel (SPEC §1: 13 mm thick, walls

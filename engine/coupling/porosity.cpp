@@ -10,21 +10,18 @@
 #include <stdexcept>
 
 #include "engine/analysis.hpp"
+#include "kernels/measuring_stencil_simd.hpp"
 #include "kernels/simd_arch.hpp"
-#include "kernels/sphere_lens_simd.hpp"
 
 namespace slugflow {
 
 namespace {
 
-// compute_porosity's per-particle bound on the cells a reach can meet
-// (namespace scope: GCC 12 fails on these as locals in the generic lambda,
-// internal compiler error).
-constexpr std::size_t kMaxSlots = static_cast<std::size_t>(kMaxReachSpan) * kMaxReachSpan * kMaxReachSpan;
-// Lens distances buffered per kernel call (≥ kMaxSlots: one particle always fits), and
-// the particles per call.
-constexpr std::size_t kChunk = 1024, kMaxPending = 128;
-static_assert(kChunk >= kMaxSlots);
+// Slots per kernel call in compute_porosity (namespace scope: GCC 12 fails on
+// such constants as locals in the generic lambda, internal compiler error):
+// two 32 kB arrays, within L2, holding one block of the largest stencil.
+constexpr std::size_t kBlockEntries = 4096;
+static_assert(kBlockEntries >= 8 * kMaxReachSpan * kMaxReachSpan * kMaxReachSpan);
 
 // Measuring-sphere volume inside the bounded extent: the sphere is cut by the
 // planes of every non-periodic axis (sphere–slab volume; the sphere is smaller
@@ -85,163 +82,78 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     const std::size_t n = p.size();
     // One pass over the particles, each writing its lens volumes into S fixed
     // slots (S bounds the cells any particle's reach can span), then a
-    // compaction into the CSR. The cell range is separable: per axis, the
-    // wrapped cell index and the squared minimum-image distance of its centre,
-    // so the inner loop is an add, a compare and (for the cells the particle
-    // meets) the lens formula — no integer division, no recomputed centres.
+    // compaction into the CSR. The stencil and its lenses come from the kernel
+    // (kernels/measuring_stencil*.hpp) for a block of particles at a time, slot-major.
     double r_max = 0;
     for (std::size_t q = 0; q < n; ++q) r_max = std::max(r_max, p.radius[q]);
-    constexpr int kAxisMax = kMaxReachSpan;
-    int span[3];
+    MeasuringStencil stencil;
+    stencil.measuring_radius = rm;
     for (int a = 0; a < 3; ++a) {
-      span[a] = reach_span(rm + r_max, g.h[a], g.n[a]);
-      if (span[a] > kAxisMax)  // the scene loader refuses such grids; a direct caller gets this
+      stencil.axis[a] = make_stencil_axis(g.lo[a], g.h[a], g.n[a], g.periodic[a], rm + r_max);
+      if (stencil.axis[a].span > kMaxReachSpan)  // the scene loader refuses such grids; a direct caller gets this
         throw std::invalid_argument("porosity: the measuring sphere spans more than 8 gas cells along an axis");
     }
-    const std::size_t slots = static_cast<std::size_t>(span[0]) * span[1] * span[2];
-    struct AxisSearch {
-      double inv_h;
-      bool whole;  // periodic, and a reach can span the period: visit every cell
-    } axis[3];
-    for (int a = 0; a < 3; ++a) {
-      axis[a].inv_h = 1.0 / g.h[a];
-      axis[a].whole = g.periodic[a] && span[a] == g.n[a];
-    }
-    out.slot_cell.resize(n * slots);
-    out.slot_lens.resize(n * slots);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
-      // The lens volumes of many particles are evaluated in one kernel call:
-      // per particle (~2 lenses in the slug scene) the square roots and
-      // divisions of a batch form a chain the core waits on; over a chunk of ~100 particles
-      // they overlap (perf, 1 thread: per-particle calls took ~38 ns per particle,
-      // ~7x the kernel's throughput in bench_coupling BM_SphereLens). Each
-      // particle's distances and radii go to the chunk buffer, its cells
-      // straight to its slots.
-      alignas(64) double chunk_d2[kChunk], chunk_rb[kChunk];
-      struct Pending {
-        std::size_t q;
-        std::int32_t begin, met;
-      };
-      Pending pending[kMaxPending];
-      std::size_t npending = 0, fill = 0;
-      auto flush = [&] {
-        if (fill == 0) {  // only particles that meet no measuring sphere
-        } else if (opt.simd) {
-          sphere_intersection_volumes_from_dist2<NativeArch>(rm, chunk_rb, chunk_d2, fill);
+    const std::size_t slots = static_cast<std::size_t>(stencil.slots());
+    // Particles per kernel call: as many as kBlockEntries slots hold (256 on
+    // the paper's grid, 6 slots), a multiple of every batch width. The blocks
+    // are fixed (not TBB's pieces), so each block compacts its entries into one
+    // contiguous run of its slot region, and the CSR is one copy per block.
+    const std::size_t block = std::clamp<std::size_t>(kBlockEntries / slots / 8 * 8, 8, 256);
+    const std::size_t blocks = (n + block - 1) / block;
+    for (auto* v : {&out.slot_lens, &out.slot_weight}) v->resize(blocks * block * slots);
+    out.slot_cell.resize(blocks * block * slots);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+      alignas(64) double block_cell[kBlockEntries], block_lens[kBlockEntries];
+      for (std::size_t b = r.begin(); b != r.end(); ++b) {
+        const std::size_t b0 = b * block, m = std::min(block, n - b0);
+        if (opt.simd) {
+          measuring_lenses_batch<NativeArch>(stencil, p.x.data() + b0, p.y.data() + b0, p.z.data() + b0,
+                                             p.radius.data() + b0, m, block_cell, block_lens, block);
         } else {
-          for (std::size_t e = 0; e < fill; ++e)
-            chunk_d2[e] = sphere_intersection_volume(rm, chunk_rb[e], std::sqrt(chunk_d2[e]));
+          for (std::size_t l = 0; l < m; ++l)
+            measuring_lenses(stencil, p.x[b0 + l], p.y[b0 + l], p.z[b0 + l], p.radius[b0 + l], block_cell + l,
+                             block_lens + l, block);
         }
-        for (std::size_t k = 0; k < npending; ++k) {
-          const std::size_t q = pending[k].q;
-          std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
-          double* slot_lens = out.slot_lens.data() + q * slots;
-          const double* lens = chunk_d2 + pending[k].begin;
-          // Keep the cells with a positive volume (√d² may round up to the reach).
-          std::int32_t e = 0;
+        std::int32_t* slot_cell = out.slot_cell.data() + b0 * slots;
+        double* slot_lens = out.slot_lens.data() + b0 * slots;
+        double* slot_weight = out.slot_weight.data() + b0 * slots;
+        std::size_t e = 0;  // the block's entries so far
+        for (std::size_t l = 0; l < m; ++l) {
+          // Keep the cells with a positive volume (misses, ~2/3 of the paper
+          // grid's stencil, are 0; so is a lens whose √d² rounds up to the
+          // reach) with the normalised force weights, w_ic = a_i(c) / Σ_c a_i(c).
+          // Branch-free, fixed trip counts: every slot is written and the fill
+          // advances only for a hit (the misses are unpredictable).
           double total = 0;
-          for (std::int32_t m = 0; m < pending[k].met; ++m) {  // branch-free compaction
-            const double vol = lens[m];
-            slot_cell[e] = slot_cell[m];
-            slot_lens[e] = vol;
-            total += vol;  // (vol ≥ 0)
-            e += vol > 0;
-          }
-          if (total == 0) {
+          for (std::size_t s = 0; s < slots; ++s) total += block_lens[s * block + l];  // (vol ≥ 0)
+          const std::size_t first = e;
+          if (total > 0) {
+            const double inv = 1.0 / total;
+            for (std::size_t s = 0; s < slots; ++s) {
+              const double vol = block_lens[s * block + l];
+              slot_cell[e] = static_cast<std::int32_t>(block_cell[s * block + l]);
+              slot_lens[e] = vol;
+              slot_weight[e] = vol * inv;
+              e += vol > 0;
+            }
+          } else {
             // The measuring spheres do not cover the domain: in the paper's
             // channel (spheres of 6 mm radius on a 10 x 7.1 mm lattice, centred
             // in a 13 mm thickness) a particle near y = 0 can miss all of them.
             // Its volume is then absent from ε, as in eq. 6, but its force must
             // still reach the gas: it goes whole to the cell holding its centre
             // (the centroid rule).
+            const std::size_t q = b0 + l;
             const double pos[3] = {p.x[q], p.y[q], p.z[q]};
             int idx[3];
-            slot_cell[0] = static_cast<std::int32_t>(g.cell_of(pos, idx));
-            slot_lens[0] = 0.0;
-            e = 1;
+            slot_cell[e] = static_cast<std::int32_t>(g.cell_of(pos, idx));
+            slot_lens[e] = 0.0;
+            slot_weight[e] = 1.0;
+            ++e;
           }
-          out.offsets[q + 1] = e;
+          out.offsets[b0 + l + 1] = static_cast<std::int32_t>(e - first);
         }
-        npending = fill = 0;
-      };
-      for (std::size_t q = r.begin(); q != r.end(); ++q) {
-        if (fill + slots > kChunk || npending == kMaxPending) flush();
-        const double pos[3] = {p.x[q], p.y[q], p.z[q]};
-        const double radius = p.radius[q];
-        const double reach = rm + radius, reach2 = reach * reach;
-        int cells[3][kAxisMax];
-        double dist2[3][kAxisMax];
-        for (int a = 0; a < 3; ++a) {
-          if (axis[a].whole) {  // the reach can wrap onto itself: every cell once, at its nearest image
-            for (int c = 0; c < g.n[a]; ++c) {
-              const double d = g.min_image(a, g.centre(a, c) - pos[a]);
-              cells[a][c] = c;
-              dist2[a][c] = d * d;
-            }
-            continue;
-          }
-          // In cell units the point sits at t (cell c's centre at c), and the
-          // cells within reach are the integers c with |c − t| < w = reach / h,
-          // at most span[a] of them from lo = ⌈t − w⌉. Multiplying by 1/h may
-          // round the ends across an integer: w is widened by a relative
-          // kReachWidening so that every such cell is in (the d² < reach² test drops the extra
-          // ones; one the rounding adds past span[a] lies on the reach, where
-          // its lens is 0 to round-off). The stencil has the fixed length
-          // span[a], its cells past the range or outside a bounded axis
-          // pushed past the reach: no data-dependent trip counts, so no
-          // mispredicted loop exits.
-          const double t = (pos[a] - g.lo[a]) * axis[a].inv_h - 0.5;
-          const double w = reach * axis[a].inv_h * (1.0 + kReachWidening);
-          // On a bounded axis the stencil starts at cell 0 at the lowest: its
-          // span may be capped at n (a reach longer than the axis), and a
-          // start below 0 would then leave the top cells out.
-          int lo = static_cast<int>(std::ceil(t - w));
-          if (!g.periodic[a]) lo = std::max(lo, 0);
-          const int hi = static_cast<int>(std::floor(t + w));
-          // Written as arithmetic, not as branches (GCC turned `in ? d² : ∞` into
-          // a branch on c ≤ hi, mispredicted for ~1 particle in 2): a cell out of
-          // range gets d² + 1e300. Unwrapped, cell lo + m is the image within
-          // reach, at (lo + m − t) h; on a periodic axis it is within one period
-          // of [0, n) (positions are wrapped at every neighbour build and drift
-          // less than a skin), so one shift wraps it (the clamp only keeps a
-          // stray index inside the array).
-          const int na = g.n[a];
-          for (int m = 0; m < span[a]; ++m) {
-            const int c = lo + m;
-            const double d = (c - t) * g.h[a];
-            int out_of_range = c > hi;
-            int cw = c;
-            if (g.periodic[a]) {
-              cw += na * (static_cast<int>(c < 0) - static_cast<int>(c >= na));
-            } else {
-              out_of_range |= static_cast<int>(c < 0) | static_cast<int>(c >= na);
-            }
-            cells[a][m] = std::clamp(cw, 0, na - 1);
-            dist2[a][m] = d * d + out_of_range * 1e300;
-          }
-        }
-        // The cells the particle's reach meets, with their squared distances;
-        // misses (~2/3 of the paper grid's 6-cell stencil) are left out before the lens volumes.
-        // Branch-free: every candidate is written, and the fill advances only
-        // for a hit (the misses are unpredictable; a branch on them cost more
-        // than the stores).
-        std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
-        const std::size_t begin = fill;
-        for (int k = 0; k < span[2]; ++k)
-          for (int j = 0; j < span[1]; ++j) {
-            const std::int32_t row = static_cast<std::int32_t>(g.index(0, cells[1][j], cells[2][k]));
-            const double d2_jk = dist2[1][j] + dist2[2][k];
-            for (int i = 0; i < span[0]; ++i) {
-              const double d2 = dist2[0][i] + d2_jk;
-              slot_cell[fill - begin] = row + cells[0][i];
-              chunk_d2[fill] = d2;
-              chunk_rb[fill] = radius;
-              fill += d2 < reach2;
-            }
-          }
-        pending[npending++] = {q, static_cast<std::int32_t>(begin), static_cast<std::int32_t>(fill - begin)};
       }
-      flush();
     });
     std::partial_sum(out.offsets.begin(), out.offsets.end(), out.offsets.begin());
     // The entry count moves with the particles: grow with 1/8 slack, so a new
@@ -253,20 +165,15 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     out.cell.resize(entries);
     out.weight.resize(entries);
     out.lens.resize(entries);
-    // Compact and normalise the force weights, w_ic = a_i(c) / Σ_c a_i(c).
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const auto& r) {
-      for (std::size_t q = r.begin(); q != r.end(); ++q) {
-        const std::int32_t b = out.offsets[q], m = out.offsets[q + 1] - b;
-        const std::int32_t* slot_cell = out.slot_cell.data() + q * slots;
-        const double* slot_lens = out.slot_lens.data() + q * slots;
-        double total = 0;
-        for (std::int32_t e = 0; e < m; ++e) total += slot_lens[e];
-        const double inv = total > 0 ? 1.0 / total : 0.0;
-        for (std::int32_t e = 0; e < m; ++e) {
-          out.cell[b + e] = slot_cell[e];
-          out.lens[b + e] = slot_lens[e];
-          out.weight[b + e] = total > 0 ? slot_lens[e] * inv : 1.0;
-        }
+    // Each block's run to its place in the CSR.
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+      for (std::size_t b = r.begin(); b != r.end(); ++b) {
+        const std::size_t b0 = b * block, from = b0 * slots;
+        const std::size_t dst = static_cast<std::size_t>(out.offsets[b0]);
+        const std::size_t count = static_cast<std::size_t>(out.offsets[std::min(b0 + block, n)]) - dst;
+        std::copy_n(out.slot_cell.data() + from, count, out.cell.data() + dst);
+        std::copy_n(out.slot_lens.data() + from, count, out.lens.data() + dst);
+        std::copy_n(out.slot_weight.data() + from, count, out.weight.data() + dst);
       }
     });
     // Solid volumes summed serially in particle order: independent of the

@@ -20,7 +20,8 @@
 #include <vector>
 
 #include "engine/particles.hpp"
-#include "kernels/sphere_lens.hpp"  // sphere_intersection_volume
+#include "kernels/measuring_stencil.hpp"  // kMaxReachSpan, reach_span (the scene loader checks them)
+#include "kernels/sphere_lens.hpp"        // sphere_intersection_volume
 
 namespace slugflow {
 
@@ -76,19 +77,6 @@ struct CellLattice {
 
 enum class PorosityModel { spherical_cell, centroid };
 
-// Cells along one axis that a particle's reach (measuring radius + particle
-// radius) can span: the size of compute_porosity's per-axis scratch, at most
-// kMaxReachSpan (the scene loader refuses more). In cell units the cells met
-// are the integers within w = reach / h of the particle's coordinate, at most
-// floor(2w) + 1 of them. compute_porosity widens w by kReachWidening so that
-// rounding never drops a cell; the span counts with twice that.
-constexpr int kMaxReachSpan = 8;
-constexpr double kReachWidening = 1e-12;
-inline int reach_span(double reach, double cell_size, int cells) {
-  return std::min(cells, static_cast<int>(std::floor(2.0 * reach / cell_size * (1.0 + 2 * kReachWidening))) + 1);
-}
-
-
 // Particle → cell weights in CSR form (per particle, in cell order), plus ε.
 struct PorosityField {
   std::vector<double> porosity;             // per cell
@@ -100,7 +88,7 @@ struct PorosityField {
   std::vector<double> lens;                 // a_i V_p,i per weight [m³] (0 for the centroid fallback)
   // Scratch and cache of compute_porosity (kept so the time loop does not allocate).
   std::vector<std::int32_t> slot_cell;
-  std::vector<double> slot_lens;
+  std::vector<double> slot_lens, slot_weight;
   double cached_sphere_radius = -1, cached_h[3] = {}, cached_lo[3] = {};
   int cached_n[3] = {};
 };

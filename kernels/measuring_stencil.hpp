@@ -1,0 +1,136 @@
+#pragma once
+// The measuring spheres a particle meets (SPEC §4, the spherical-cell porosity
+// of engine/coupling/porosity.hpp): for one particle, the gas cells whose
+// measuring sphere of radius r_m its reach r_m + R touches, with the lens
+// volume of each intersection. This is the scalar reference;
+// kernels/measuring_stencil_simd.hpp does the same over W particles at a time.
+//
+// The cell range is separable. Per axis, in cell units the particle sits at
+// t = (x − lo)/h − ½ (cell c's centre at c), and the cells within reach are
+// the integers c with |c − t| < w = reach / h: at most `span` of them, from
+// ⌈t − w⌉. The stencil has the fixed length span on every axis (cells past
+// the range, or outside a bounded axis, get d² + 1e300, so their lens is 0):
+// no data-dependent trip counts, so no mispredicted loop exits. Multiplying by
+// 1/h may round the ends across an integer: w is widened by a relative
+// kReachWidening so that every cell within reach is in (the d² < reach² test
+// drops the extra ones). On a periodic axis cell lo + m is the image within
+// reach, at (lo + m − t) h; positions are wrapped at every neighbour build and
+// drift less than a skin, so it lies within one period of [0, n) and one shift
+// wraps it. An axis whose reach can span the whole period ("whole") lists
+// every cell once, at its nearest image.
+//
+// Slot s = i + span_x (j + span_y k) of the output holds stencil cell (i, j, k):
+// its lattice index (x-fastest) and the lens volume, 0 for a miss. Outputs are
+// slot-major with a stride, out[s · stride], so that the SIMD kernel writes
+// whole batches of particles per slot.
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+
+#include "kernels/sphere_lens.hpp"  // sphere_intersection_volume
+
+namespace slugflow {
+
+// Cells along one axis that a particle's reach (measuring radius + particle
+// radius) can span, at most kMaxReachSpan (the scene loader refuses more): the
+// integers within w = reach / h of the particle's coordinate in cell units,
+// at most floor(2w) + 1 of them, counted with twice the widening.
+constexpr int kMaxReachSpan = 8;
+constexpr double kReachWidening = 1e-12;
+inline int reach_span(double reach, double cell_size, int cells) {
+  return std::min(cells, static_cast<int>(std::floor(2.0 * reach / cell_size * (1.0 + 2 * kReachWidening))) + 1);
+}
+
+struct StencilAxis {
+  double lo = 0.0;      // lattice origin
+  double h = 1.0;       // cell size
+  double inv_h = 1.0;   // 1 / h
+  double period = 1.0;  // n h
+  int n = 1;            // cells along the axis
+  int span = 1;         // stencil length, ≤ kMaxReachSpan
+  bool periodic = false;
+  bool whole = false;  // periodic and span == n: every cell once, at its nearest image
+
+  // Cell c's centre, rounded once (both kernels use it).
+  double centre(int c) const { return std::fma(c + 0.5, h, lo); }
+};
+
+// The axis of a uniform lattice (origin lo, n cells of size h) for reaches up
+// to reach_max.
+inline StencilAxis make_stencil_axis(double lo, double h, int n, bool periodic, double reach_max) {
+  StencilAxis ax;
+  ax.lo = lo;
+  ax.h = h;
+  ax.inv_h = 1.0 / h;
+  ax.period = n * h;
+  ax.n = n;
+  ax.span = reach_span(reach_max, h, n);
+  ax.periodic = periodic;
+  ax.whole = periodic && ax.span == n;
+  return ax;
+}
+
+struct MeasuringStencil {
+  StencilAxis axis[3];
+  double measuring_radius = 0.006;  // r_m
+  int slots() const { return axis[0].span * axis[1].span * axis[2].span; }
+};
+
+// One axis of the stencil: the wrapped cell index and the squared distance of
+// its centre to the particle for m < span (+1e300 for a cell out of range).
+inline void stencil_axis(const StencilAxis& ax, double x, double reach, int* cell, double* dist2) {
+  if (ax.whole) {
+    for (int c = 0; c < ax.n; ++c) {
+      double d = ax.centre(c) - x;
+      d = d > 0.5 * ax.period ? d - ax.period : (d < -0.5 * ax.period ? d + ax.period : d);
+      cell[c] = c;
+      dist2[c] = d * d;
+    }
+    return;
+  }
+  const double t = std::fma(x - ax.lo, ax.inv_h, -0.5);
+  const double w = reach * ax.inv_h * (1.0 + kReachWidening);
+  // On a bounded axis the stencil starts at cell 0 at the lowest: its span may
+  // be capped at n (a reach longer than the axis), and a start below 0 would
+  // then leave the top cells out.
+  int lo = static_cast<int>(std::ceil(t - w));
+  if (!ax.periodic) lo = std::max(lo, 0);
+  const int hi = static_cast<int>(std::floor(t + w));
+  for (int m = 0; m < ax.span; ++m) {
+    const int c = lo + m;
+    const double d = (c - t) * ax.h;
+    bool out_of_range = c > hi;
+    int wrapped = c;
+    if (ax.periodic)
+      wrapped += c < 0 ? ax.n : (c >= ax.n ? -ax.n : 0);
+    else
+      out_of_range = out_of_range || c < 0 || c >= ax.n;
+    cell[m] = std::clamp(wrapped, 0, ax.n - 1);  // the clamp only keeps a stray index inside the array
+    dist2[m] = out_of_range ? d * d + 1e300 : d * d;
+  }
+}
+
+// The stencil of one particle at (x, y, z) with radius `radius`: cell[s · stride]
+// its lattice index, volume[s · stride] the lens volume (0 where the reach misses).
+inline void measuring_lenses(const MeasuringStencil& st, double x, double y, double z, double radius, double* cell,
+                             double* volume, std::size_t stride) {
+  const double reach = st.measuring_radius + radius, reach2 = reach * reach;
+  int cells[3][kMaxReachSpan];
+  double dist2[3][kMaxReachSpan];
+  const double pos[3] = {x, y, z};
+  for (int a = 0; a < 3; ++a) stencil_axis(st.axis[a], pos[a], reach, cells[a], dist2[a]);
+  const StencilAxis* ax = st.axis;
+  std::size_t s = 0;
+  for (int k = 0; k < ax[2].span; ++k)
+    for (int j = 0; j < ax[1].span; ++j) {
+      const int row = ax[0].n * (cells[1][j] + ax[1].n * cells[2][k]);
+      const double d2_jk = dist2[1][j] + dist2[2][k];
+      for (int i = 0; i < ax[0].span; ++i, ++s) {
+        const double d2 = dist2[0][i] + d2_jk;
+        cell[s * stride] = row + cells[0][i];
+        volume[s * stride] = d2 < reach2 ? sphere_intersection_volume(st.measuring_radius, radius, std::sqrt(d2)) : 0.0;
+      }
+    }
+}
+
+}  // namespace slugflow
