@@ -69,10 +69,13 @@ void run_coupled_step(benchmark::State& state, bool concurrent, bool half_list) 
   Coupled& c = warmed_up(concurrent, half_list);
   const CouplingStats s0 = c.coupled->stats();
   const PhaseTimes t0 = c.dem->phase_times();
-  std::int64_t simple_iterations = 0;
+  std::int64_t simple_iterations = 0, momentum_sweeps = 0, pressure_sweeps = 0;
   for (auto _ : state) {
     c.coupled->step();
-    simple_iterations += c.coupled->stats().last.iterations;
+    const gas::SimpleStats& last = c.coupled->stats().last;
+    simple_iterations += last.iterations;
+    momentum_sweeps += last.momentum_linear_iterations;
+    pressure_sweeps += last.pressure_linear_iterations;
   }
   const CouplingStats& s1 = c.coupled->stats();
   const PhaseTimes& t1 = c.dem->phase_times();
@@ -84,6 +87,9 @@ void run_coupled_step(benchmark::State& state, bool concurrent, bool half_list) 
   state.counters["drag_share"] = share(t0.drag, t1.drag);
   state.counters["gas_share"] = share(t0.gas, t1.gas);
   state.counters["simple_iterations"] = static_cast<double>(simple_iterations) / it;
+  // linear-solver iterations per step, summed over the SIMPLE iterations (and the momentum components)
+  state.counters["momentum_sweeps"] = static_cast<double>(momentum_sweeps) / it;
+  state.counters["pressure_sweeps"] = static_cast<double>(pressure_sweeps) / it;
   if (s1.gas_steps - s0.gas_steps != state.iterations()) state.SkipWithError("not one gas step per DEM step");
   if (!s1.last.converged) state.SkipWithError("the gas solve did not converge");
 }

@@ -3,6 +3,8 @@
 // (BM_DragBeta/1) on the same data (the paper's radius, a porosity 0.36–1 and
 // slip speeds from 0 to 30 m/s), one thread. The whole coupled step and the
 // porosity kernel are in bench_coupled and bench_kernels' sweep.
+// BM_GasSample: the gas velocity and porosity at the particles, scalar
+// sample_gas vs sample_gas_batch, on the paper's grid.
 // BM_MeasuringStencil: the porosity's per-particle stencil search with its lenses,
 // scalar measuring_lenses vs measuring_lenses_batch, on the paper's grid.
 // BM_SphereLens: the porosity's lens volumes, scalar sphere_intersection_volume
@@ -19,6 +21,7 @@
 
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
+#include "kernels/gas_sample_simd.hpp"
 #include "kernels/measuring_stencil_simd.hpp"
 #include "kernels/simd_arch.hpp"
 #include "kernels/sphere_lens_simd.hpp"
@@ -127,6 +130,56 @@ void BM_MeasuringStencil(benchmark::State& state) {
   state.SetLabel(simd ? NativeArch::name() : "scalar");
 }
 BENCHMARK(BM_MeasuringStencil)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
+
+// The gas at the particles (cell, ε and slip from the cell values and
+// gradients) on the paper's grid, 11 000 particles at random in the channel,
+// in blocks of 256 as the coupling calls it: the scalar reference sample_gas vs
+// sample_gas_batch. range(0): 0 scalar, 1 xsimd.
+void BM_GasSample(benchmark::State& state) {
+  const bool simd = state.range(0) != 0;
+  const std::size_t n = 11000, block = 256, cells = 180 * 7;
+  const int nc[3] = {180, 1, 7};
+  const double len[3] = {1.8, 0.013, 0.05};
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<double> field[3], grad[3];
+  for (int q = 0; q < 3; ++q) {
+    for (std::size_t c = 0; c < cells; ++c) field[q].push_back(u(rng));
+    for (std::size_t c = 0; c < 3 * cells; ++c) grad[q].push_back(u(rng));
+  }
+  GasCellFields f{field[0].data(), nullptr, field[1].data(), field[2].data(), grad[0].data(), nullptr,
+                  grad[1].data(),  grad[2].data(), {}, 0.36};
+  for (int a = 0; a < 3; ++a) f.axis[a] = {0.0, len[a] / nc[a], nc[a] / len[a], len[a], nc[a], a < 2};
+  std::vector<double> pos[3], vel[3];
+  for (int a = 0; a < 3; ++a)
+    for (std::size_t q = 0; q < n; ++q) {
+      pos[a].push_back(u(rng) * len[a]);
+      vel[a].push_back(u(rng));
+    }
+  alignas(64) std::int32_t cell[block];
+  alignas(64) double eps[block], sx[block], sy[block], sz[block];
+  for (auto _ : state) {
+    for (std::size_t b0 = 0; b0 < n; b0 += block) {
+      const std::size_t m = std::min(block, n - b0);
+      if (simd) {
+        sample_gas_batch<NativeArch>(f, pos[0].data() + b0, pos[1].data() + b0, pos[2].data() + b0, vel[0].data() + b0,
+                                     vel[1].data() + b0, vel[2].data() + b0, m, cell, eps, sx, sy, sz);
+      } else {
+        for (std::size_t l = 0; l < m; ++l) {
+          const std::size_t q = b0 + l;
+          const GasSample g = sample_gas(f, {pos[0][q], pos[1][q], pos[2][q]}, {vel[0][q], vel[1][q], vel[2][q]});
+          cell[l] = g.cell, eps[l] = g.eps, sx[l] = g.slip.x, sy[l] = g.slip.y, sz[l] = g.slip.z;
+        }
+      }
+      benchmark::DoNotOptimize(sx);
+      benchmark::ClobberMemory();
+    }
+  }
+  state.counters["particles_per_s"] =
+      benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(simd ? NativeArch::name() : "scalar");
+}
+BENCHMARK(BM_GasSample)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

@@ -5,7 +5,8 @@
 // SIMD sphere-intersection volumes (kernels/sphere_lens_simd.hpp) lane by lane
 // against sphere_intersection_volume, and compute_porosity with them against
 // compute_porosity with the scalar reference; the measuring-sphere stencil
-// (kernels/measuring_stencil_simd.hpp) lane by lane against its reference.
+// (kernels/measuring_stencil_simd.hpp) and the gas sampled at the particles
+// (kernels/gas_sample_simd.hpp) lane by lane against their references.
 //
 // Tolerance: xsimd's exp/log/pow are ~1 ulp polynomials, libm's are correctly
 // rounded or nearly so; chained through pow(ε, 2 − χ(log10 Re)) the two differ
@@ -23,6 +24,7 @@
 #include "engine/insertion.hpp"
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
+#include "kernels/gas_sample_simd.hpp"
 #include "kernels/measuring_stencil_simd.hpp"
 #include "kernels/sphere_lens_simd.hpp"
 #include "simd_test_archs.hpp"
@@ -214,6 +216,77 @@ TYPED_TEST_SUITE(StencilSimd, test::BuiltArchs);
 TYPED_TEST(StencilSimd, MatchesScalarLaneByLane) {
   if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
   check_stencil_against_scalar<TypeParam>();
+}
+
+// The gas sampled at the particles (kernels/gas_sample_simd.hpp) against the
+// scalar reference sample_gas, lane by lane, for every tail length: random cell
+// values and gradients on the paper's lattice (x periodic, y one periodic
+// cell, z bounded) and on one with a y velocity (3 periodic y cells);
+// positions on faces, on centres, drifted up to a skin outside the period or
+// the bounded extent (clamped), and a few many periods away (the batch's
+// modulo fallback). Same expressions in the same order (explicit FMAs for the
+// centres and dot products): the cells and every value bitwise equal.
+template <class Arch>
+void check_sample_against_scalar() {
+  constexpr std::size_t W = xsimd::batch<double, Arch>::size;
+  for (const int ny : {1, 3}) {
+    const int n[3] = {180, ny, 7};
+    const double len[3] = {1.8, 0.013, 0.05};
+    const std::size_t cells = static_cast<std::size_t>(n[0] * n[1] * n[2]);
+    std::mt19937_64 rng(31 + ny);
+    std::uniform_real_distribution<double> u(0.0, 1.0), value(-3.0, 3.0);
+    std::vector<double> field[4], grad[4];
+    for (int q = 0; q < 4; ++q) {
+      for (std::size_t c = 0; c < cells; ++c) field[q].push_back(q == 3 ? 0.4 + 0.6 * u(rng) : value(rng));
+      for (std::size_t c = 0; c < 3 * cells; ++c) grad[q].push_back(q == 3 ? 20.0 * value(rng) : 100.0 * value(rng));
+    }
+    GasCellFields f{field[0].data(), ny > 1 ? field[1].data() : nullptr, field[2].data(), field[3].data(),
+                    grad[0].data(),  ny > 1 ? grad[1].data() : nullptr,  grad[2].data(),  grad[3].data(),
+                    {},              0.36};
+    for (int a = 0; a < 3; ++a) f.axis[a] = {0.0, len[a] / n[a], n[a] / len[a], len[a], n[a], a < 2};
+    for (std::size_t count = 1; count <= 4 * W + W - 1; ++count) {
+      std::vector<double> pos[3], vel[3];
+      for (std::size_t l = 0; l < count; ++l)
+        for (int a = 0; a < 3; ++a) {
+          const SampleAxis& ax = f.axis[a];
+          const double pick = u(rng), c = std::floor(u(rng) * ax.n);
+          double x;
+          if (pick < 0.2) x = c * ax.h;                                  // a face
+          else if (pick < 0.3) x = ax.centre(static_cast<int>(c));       // a centre
+          else if (pick < 0.4) x = -0.002 * u(rng);                      // drifted below the extent
+          else if (pick < 0.5) x = ax.period + 0.002 * u(rng);           // and above it
+          else if (pick < 0.52) x = (u(rng) < 0.5 ? -3.3 : 4.1) * ax.period;  // far away
+          else x = u(rng) * ax.period;
+          pos[a].push_back(x);
+          vel[a].push_back(value(rng));
+        }
+      const std::size_t padded = (count + W - 1) / W * W;
+      std::vector<std::int32_t> cell(padded, -1);
+      std::vector<double> eps(padded), sx(padded), sy(padded), sz(padded);
+      sample_gas_batch<Arch>(f, pos[0].data(), pos[1].data(), pos[2].data(), vel[0].data(), vel[1].data(),
+                             vel[2].data(), count, cell.data(), eps.data(), sx.data(), sy.data(), sz.data());
+      for (std::size_t l = 0; l < count; ++l) {
+        const GasSample ref =
+            sample_gas(f, {pos[0][l], pos[1][l], pos[2][l]}, {vel[0][l], vel[1][l], vel[2][l]});
+        const std::string where = fmt::format("ny {}, lane {} of {}, at ({}, {}, {})", ny, l, count, pos[0][l],
+                                              pos[1][l], pos[2][l]);
+        ASSERT_EQ(cell[l], ref.cell) << where;
+        EXPECT_EQ(eps[l], ref.eps) << where;
+        EXPECT_EQ(sx[l], ref.slip.x) << where;
+        EXPECT_EQ(sy[l], ref.slip.y) << where;
+        EXPECT_EQ(sz[l], ref.slip.z) << where;
+      }
+    }
+  }
+}
+
+template <class Arch>
+class SampleSimd : public ::testing::Test {};
+TYPED_TEST_SUITE(SampleSimd, test::BuiltArchs);
+
+TYPED_TEST(SampleSimd, MatchesScalarLaneByLane) {
+  if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
+  check_sample_against_scalar<TypeParam>();
 }
 
 // A 0.2 m periodic section of the paper's channel (SPEC §1: 13 mm thick, walls

@@ -149,39 +149,42 @@ void CoupledSystem::particle_forces() {
   // SoA scratch; (2) the drag coefficients β over the scratch, SIMD;
   // (3) f_d = β (u − v) and the formulation's force and reaction.
   constexpr std::size_t kBlock = 256;
-  // The cell of a particle by a multiplication with 1/h (no division per
-  // particle). A position within rounding of a cell face may land in the
-  // neighbouring cell, whose linear reconstruction holds there as well.
-  double inv_h[3];
-  for (int a = 0; a < 3; ++a) inv_h[a] = 1.0 / g.h[a];
+  GasCellFields fields{s.u.data(),
+                       has_v ? s.v.data() : nullptr,
+                       s.w.data(),
+                       eps_.data(),
+                       &grad_u_[0].x,
+                       has_v ? &grad_v_[0].x : nullptr,
+                       &grad_w_[0].x,
+                       &grad_eps_[0].x,
+                       {},
+                       eps_min};
+  for (int a = 0; a < 3; ++a)
+    fields.axis[a] = {g.lo[a], g.h[a], 1.0 / g.h[a], g.n[a] * g.h[a], g.n[a], g.periodic[a]};
+  static_assert(sizeof(Vec3d) == 3 * sizeof(double), "the gradients are read as 3 doubles per cell");
+  const bool simd = scene_.simd;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kBlock), [&](const tbb::blocked_range<std::size_t>& range) {
     alignas(64) double radius[kBlock], eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
-    std::size_t cell[kBlock];
+    alignas(64) std::int32_t cell[kBlock];
     for (std::size_t b0 = range.begin(); b0 < range.end(); b0 += kBlock) {
       const std::size_t m = std::min(kBlock, range.end() - b0);
-      for (std::size_t l = 0; l < m; ++l) {
-        const std::size_t i = b0 + l;
-        const double pos[3] = {p.x[i], p.y[i], p.z[i]};
-        int idx[3];
-        const std::size_t c = g.cell_of(pos, inv_h, idx);
-        double d[3];  // Δr = x_p − x_c, minimum image on periodic axes
-        for (int a = 0; a < 3; ++a) d[a] = g.min_image(a, pos[a] - g.centre(a, idx[a]));
-        const Vec3d dr{d[0], d[1], d[2]};
-        const double ux = s.u[c] + dot(grad_u_[c], dr);
-        const double uy = has_v ? s.v[c] + dot(grad_v_[c], dr) : 0.0;
-        const double uz = s.w[c] + dot(grad_w_[c], dr);
-        cell[l] = c;
-        eps[l] = std::clamp(eps_[c] + dot(grad_eps_[c], dr), eps_min, 1.0);
-        radius[l] = p.radius[i];
-        sx[l] = ux - p.vx[i];
-        sy[l] = uy - p.vy[i];
-        sz[l] = uz - p.vz[i];
+      // (1) the gas at the particles: cell, ε and the slip u − v
+      if (simd) {
+        sample_gas_batch<DragArch>(fields, p.x.data() + b0, p.y.data() + b0, p.z.data() + b0, p.vx.data() + b0,
+                                   p.vy.data() + b0, p.vz.data() + b0, m, cell, eps, sx, sy, sz);
+      } else {
+        for (std::size_t l = 0; l < m; ++l) {
+          const std::size_t i = b0 + l;
+          const GasSample gs = sample_gas(fields, {p.x[i], p.y[i], p.z[i]}, {p.vx[i], p.vy[i], p.vz[i]});
+          cell[l] = gs.cell, eps[l] = gs.eps, sx[l] = gs.slip.x, sy[l] = gs.slip.y, sz[l] = gs.slip.z;
+        }
       }
-      // apart from the gathers above, so that GCC vectorises it (a scalar
-      // square root per particle in that loop was a quarter of its samples)
+      for (std::size_t l = 0; l < m; ++l) radius[l] = p.radius[b0 + l];
+      // (2) |u − v| in a loop of its own, so that GCC vectorises the square roots, and β
       for (std::size_t l = 0; l < m; ++l) slip_speed[l] = std::sqrt(sx[l] * sx[l] + sy[l] * sy[l] + sz[l] * sz[l]);
       di_felice_beta_batch<DragArch>(drag_, radius, eps, slip_speed, beta, m);
+      // (3) the forces
       for (std::size_t l = 0; l < m; ++l) {
         const std::size_t i = b0 + l;
         const Vec3d fd = beta[l] * Vec3d{sx[l], sy[l], sz[l]};

@@ -23,6 +23,7 @@
 #include "engine/gas/gas_solver.hpp"
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
+#include "kernels/gas_sample_simd.hpp"
 
 namespace slugflow {
 
