@@ -56,6 +56,7 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
   const bool per = bc_.periodic_x();
   mom_.resize(g_, per);
   pc_.resize(g_, per);
+  classify_cells();
   const std::size_t n = g_.cells();
   for (int d = 0; d < 3; ++d) {
     const bool act = (d != 1) || g_.has_y();
@@ -70,6 +71,12 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
   for (int d = 0; d < 3; ++d) start_[d].assign(n, 0.0);
   for (auto* f : {&hist_u_, &hist_v_, &hist_w_, &hist_p_}) f->assign(n, 0.0);
   for (int d = 0; d < 3; ++d) hist_flux_[d].assign(s_.flux[d].size(), 0.0);
+}
+
+std::size_t GasSolver::side_face(int d, int s, const int q[3]) const {
+  int f[3] = {q[0], q[1], q[2]};
+  f[d] += s;
+  return face_index(d, f[0], f[1], f[2]);
 }
 
 std::size_t GasSolver::face_index(int d, int i, int j, int k) const {
@@ -121,6 +128,41 @@ inline Side side_of(const Grid& g, bool periodic_x, int d, int s, const int p[3]
 }
 }  // namespace
 
+void GasSolver::classify_cells() {
+  interior_lines_.clear();
+  edge_cells_.clear();
+  auto inner = [](int q, int n) { return q > 0 && q < n - 1; };
+  std::vector<char> fast(g_.cells(), 0);
+  for (int k = 0; k < g_.nz; ++k)
+    for (int j = 0; j < g_.ny; ++j) {
+      if (!inner(k, g_.nz) || (g_.has_y() && !inner(j, g_.ny))) continue;
+      interior_lines_.push_back(static_cast<std::size_t>(j) + static_cast<std::size_t>(g_.ny) * k);
+      for (int i = 1; i + 1 < g_.nx; ++i) fast[g_.index(i, j, k)] = 1;
+    }
+  for (std::size_t c = 0; c < fast.size(); ++c)
+    if (!fast[c]) edge_cells_.push_back(c);
+}
+
+template <class Fast, class Edge>
+void GasSolver::for_cells(Fast&& fast, Edge&& edge) const {
+  const std::size_t nx = static_cast<std::size_t>(g_.nx), ny = static_cast<std::size_t>(g_.ny);
+  for (const std::size_t line : interior_lines_) {
+    const std::size_t k = line / ny, base = line * nx;
+    for (std::size_t c = base + 1; c + 1 < base + nx; ++c) fast(c, line, k);
+  }
+  for (const std::size_t c : edge_cells_)
+    edge(c, static_cast<int>(c % nx), static_cast<int>((c / nx) % ny), static_cast<int>(c / (nx * ny)));
+}
+
+namespace {
+// The low face along d of a cell c on x-line `line` (= j + ny k) in flux[d]'s
+// numbering (face_index); its high face is the next one along d, at
+// + g.stride(d), as is its neighbour.
+inline std::size_t low_face(const Grid& g, int d, std::size_t c, std::size_t line, std::size_t k) {
+  return d == 0 ? c + line : d == 1 ? c + static_cast<std::size_t>(g.nx) * k : c;
+}
+}  // namespace
+
 void GasSolver::reset_fluxes() {
   have_history_ = false;  // a state written by hand: nothing to extrapolate from
   const double rho = prm_.rho;
@@ -136,9 +178,7 @@ void GasSolver::reset_fluxes() {
           const std::size_t c = g_.index(i, j, k);
           for (int s = 0; s < 2; ++s) {
             const Side sd = side_of(g_, bc_.periodic_x(), d, s, p, c);
-            int f[3] = {i, j, k};
-            f[d] += s;
-            const std::size_t fi = face_index(d, f[0], f[1], f[2]);
+            const std::size_t fi = side_face(d, s, p);
             if (sd.interior) {
               // s == 0 only for the periodic wrap face, which is stored twice
               if (s == 1 || p[d] == 0) s_.flux[d][fi] = rho * 0.5 * (s_.eps[c] * vel[c] + s_.eps[sd.nb] * vel[sd.nb]) * A;
@@ -172,25 +212,29 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
     const std::vector<double>& wg = wgt_[d];
-    for (int k = 0; k < g_.nz; ++k)
-      for (int j = 0; j < g_.ny; ++j)
-        for (int i = 0; i < g_.nx; ++i) {
-          const int q[3] = {i, j, k};
-          const std::size_t c = g_.index(i, j, k);
-          const Side lo = side_of(g_, bc_.periodic_x(), d, 0, q, c);
-          const Side hi = side_of(g_, bc_.periodic_x(), d, 1, q, c);
-          auto face_value = [&](const Side& sd, const Side& opp, int s) {
-            if (sd.interior) {
-              const double wc = wg[c], wn = wg[sd.nb];
-              if (wc + wn > 0.0) return (wc * p[c] + wn * p[sd.nb]) / (wc + wn);
-              return 0.5 * (p[c] + p[sd.nb]);
-            }
-            const FaceBc& b = bc_.faces[d][s];
-            if (b.type == BcType::Outlet) return correction ? 0.0 : outlet_pstar(d, s, q);
-            return opp.interior ? p[c] + 0.5 * (p[c] - p[opp.nb]) : p[c];
-          };
-          gp[d][c] = (face_value(hi, lo, 1) - face_value(lo, hi, 0)) * inv_h_[d];
-        }
+    // the face value between c and an interior neighbour nb
+    auto interior = [&](std::size_t c, std::size_t nb) {
+      const double wc = wg[c], wn = wg[nb];
+      if (wc + wn > 0.0) return (wc * p[c] + wn * p[nb]) / (wc + wn);
+      return 0.5 * (p[c] + p[nb]);
+    };
+    const std::size_t st = g_.stride(d);
+    auto fast = [&](std::size_t c, std::size_t, std::size_t) {
+      gp[d][c] = (interior(c, c + st) - interior(c, c - st)) * inv_h_[d];
+    };
+    auto edge = [&](std::size_t c, int i, int j, int k) {
+      const int q[3] = {i, j, k};
+      const Side lo = side_of(g_, bc_.periodic_x(), d, 0, q, c);
+      const Side hi = side_of(g_, bc_.periodic_x(), d, 1, q, c);
+      auto face_value = [&](const Side& sd, const Side& opp, int s) {
+        if (sd.interior) return interior(c, sd.nb);
+        const FaceBc& b = bc_.faces[d][s];
+        if (b.type == BcType::Outlet) return correction ? 0.0 : outlet_pstar(d, s, q);
+        return opp.interior ? p[c] + 0.5 * (p[c] - p[opp.nb]) : p[c];
+      };
+      gp[d][c] = (face_value(hi, lo, 1) - face_value(lo, hi, 0)) * inv_h_[d];
+    };
+    for_cells(fast, edge);
   }
 }
 
@@ -223,89 +267,106 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
   }
   const double inv_alpha = 1.0 / prm_.alpha_u;
   const double gravity_source = prm_.pressure_form == PressureForm::GradP ? rho * prm_.gravity[m] * V : 0.0;
-  for (int k = 0; k < g_.nz; ++k)
-    for (int j = 0; j < g_.ny; ++j)
-      for (int i = 0; i < g_.nx; ++i) {
-        const int q[3] = {i, j, k};
-        const std::size_t c = g_.index(i, j, k);
-        const double a0 = storage * s_.eps_old[c];
-        double aP = a0;
-        double b = a0 * phi0[c];
-        for (int a = 0; a < nactive_; ++a) {
-          const int d = active_[a];
-          for (int s = 0; s < 2; ++s) {
-            const Side sd = side_of(g_, per, d, s, q, c);
-            int f[3] = {i, j, k};
-            f[d] += s;
-            const double Fout = (s ? 1.0 : -1.0) * s_.flux[d][face_index(d, f[0], f[1], f[2])];
-            std::vector<double>& coef = s ? *hi_arr[d] : *lo_arr[d];
-            if (sd.interior) {
-              const double D = face_diffusion[d] * 0.5 * (s_.eps[c] + s_.eps[sd.nb]);
-              const double anb = D + std::max(-Fout, 0.0);
-              coef[c] = anb;
-              aP += anb;
-              continue;
-            }
-            coef[c] = 0.0;
-            const FaceBc& bcf = bc_.faces[d][s];
-            const double Db = wall_diffusion[d] * s_.eps[c];
-            switch (bcf.type) {
-              case BcType::Wall:  // no slip: φ_b = wall velocity (normal part 0)
-                aP += Db;
-                b += Db * (m == d ? 0.0 : bcf.velocity[m]);
-                break;
-              case BcType::Symmetry:  // normal component 0, tangential zero gradient
-                if (m == d) aP += Db;
-                break;
-              case BcType::Inlet: {  // φ_b given, inflow F_out < 0
-                const double ab = Db + std::max(-Fout, 0.0);
-                aP += ab;
-                b += ab * bcf.velocity[m];
-                break;
-              }
-              case BcType::Outlet:  // zero gradient: no diffusion, F_out (φ_P − φ_P) = 0
-              case BcType::Periodic:
-                break;
-            }
+  // The cell's sources, relaxation and derived coefficients, once its a_P (of
+  // the time term and the faces) and b are summed.
+  auto finish = [&](std::size_t c, double a0, double aP, double b) {
+    const double kap = kappa(c);
+    b -= V * kap * gradp_[m][c];
+    if (m == 0 && per) b += V * kap * G;
+    // Gravity through the modified pressure p* = P − ρ g·r (see step()):
+    //   −∇P + ρ ε g = −∇p* − ρ (1 − ε) g     (GradP)
+    //   −ε∇P + ρ ε g = −ε∇p*                 (EpsGradP)
+    // so particle-free gas carries no body force at all and a hydrostatic
+    // P is represented exactly whatever the interpolation weights.
+    b -= (1.0 - s_.eps[c]) * gravity_source;
+    if (!force.empty()) b -= force[c] * V;
+    if (!fpf.drag_coefficient.empty()) aP += fpf.drag_coefficient[c] * V;
+    // Interpolation weight of the cell pressure gradient: ε Vκ over the
+    // steady part of a_P (no time term, no relaxation), so that the
+    // weighted face pressures, and with them a steady state, do not depend
+    // on dt or α.
+    const double steady = std::max(aP - a0, 1e-300);
+    aP *= inv_alpha;
+    b += (1.0 - prm_.alpha_u) * aP * phi[c];
+    // 1/(a_P − a0) and 1/a_P from one division (two per cell were a fifth
+    // of this loop's samples): q = 1/((a_P − a0) a_P); the plain pair when
+    // the product would leave the normal range
+    const double product = steady * aP;
+    double inv_aP, inv_steady;
+    if (product > 1e-290 && product < 1e290) {
+      const double q = 1.0 / product;
+      inv_aP = steady * q;
+      inv_steady = aP * q;
+    } else {
+      inv_aP = 1.0 / aP;
+      inv_steady = 1.0 / steady;
+    }
+    wgt_[m][c] = s_.eps[c] * V * kap * inv_steady;
+    M.aP[c] = aP;
+    M.b[c] = b;
+    dcoef_[m][c] = V * kap * inv_aP;
+    ratio0_[m][c] = a0 * inv_aP;
+  };
+  // An interior face: a_N = D_f + max(−F_out, 0).
+  auto interior = [&](int d, int s, std::size_t c, std::size_t nb, std::size_t fi) {
+    const double Fout = (s ? 1.0 : -1.0) * s_.flux[d][fi];
+    const double D = face_diffusion[d] * 0.5 * (s_.eps[c] + s_.eps[nb]);
+    const double anb = D + std::max(-Fout, 0.0);
+    (s ? *hi_arr[d] : *lo_arr[d])[c] = anb;
+    return anb;
+  };
+  auto fast = [&](std::size_t c, std::size_t line, std::size_t k) {
+    const double a0 = storage * s_.eps_old[c];
+    double aP = a0;
+    for (int a = 0; a < nactive_; ++a) {
+      const int d = active_[a];
+      const std::size_t st = g_.stride(d), lo = low_face(g_, d, c, line, k);
+      aP += interior(d, 0, c, c - st, lo);
+      aP += interior(d, 1, c, c + st, lo + st);
+    }
+    finish(c, a0, aP, a0 * phi0[c]);
+  };
+  auto edge = [&](std::size_t c, int i, int j, int k) {
+    const int q[3] = {i, j, k};
+    const double a0 = storage * s_.eps_old[c];
+    double aP = a0;
+    double b = a0 * phi0[c];
+    for (int a = 0; a < nactive_; ++a) {
+      const int d = active_[a];
+      for (int s = 0; s < 2; ++s) {
+        const Side sd = side_of(g_, per, d, s, q, c);
+        const std::size_t fi = side_face(d, s, q);
+        if (sd.interior) {
+          aP += interior(d, s, c, sd.nb, fi);
+          continue;
+        }
+        const double Fout = (s ? 1.0 : -1.0) * s_.flux[d][fi];
+        (s ? *hi_arr[d] : *lo_arr[d])[c] = 0.0;
+        const FaceBc& bcf = bc_.faces[d][s];
+        const double Db = wall_diffusion[d] * s_.eps[c];
+        switch (bcf.type) {
+          case BcType::Wall:  // no slip: φ_b = wall velocity (normal part 0)
+            aP += Db;
+            b += Db * (m == d ? 0.0 : bcf.velocity[m]);
+            break;
+          case BcType::Symmetry:  // normal component 0, tangential zero gradient
+            if (m == d) aP += Db;
+            break;
+          case BcType::Inlet: {  // φ_b given, inflow F_out < 0
+            const double ab = Db + std::max(-Fout, 0.0);
+            aP += ab;
+            b += ab * bcf.velocity[m];
+            break;
           }
+          case BcType::Outlet:  // zero gradient: no diffusion, F_out (φ_P − φ_P) = 0
+          case BcType::Periodic:
+            break;
         }
-        const double kap = kappa(c);
-        b -= V * kap * gradp_[m][c];
-        if (m == 0 && per) b += V * kap * G;
-        // Gravity through the modified pressure p* = P − ρ g·r (see step()):
-        //   −∇P + ρ ε g = −∇p* − ρ (1 − ε) g     (GradP)
-        //   −ε∇P + ρ ε g = −ε∇p*                 (EpsGradP)
-        // so particle-free gas carries no body force at all and a hydrostatic
-        // P is represented exactly whatever the interpolation weights.
-        b -= (1.0 - s_.eps[c]) * gravity_source;
-        if (!force.empty()) b -= force[c] * V;
-        if (!fpf.drag_coefficient.empty()) aP += fpf.drag_coefficient[c] * V;
-        // Interpolation weight of the cell pressure gradient: ε Vκ over the
-        // steady part of a_P (no time term, no relaxation), so that the
-        // weighted face pressures, and with them a steady state, do not depend
-        // on dt or α.
-        const double steady = std::max(aP - a0, 1e-300);
-        aP *= inv_alpha;
-        b += (1.0 - prm_.alpha_u) * aP * phi[c];
-        // 1/(a_P − a0) and 1/a_P from one division (two per cell were a fifth
-        // of this loop's samples): q = 1/((a_P − a0) a_P); the plain pair when
-        // the product would leave the normal range
-        const double product = steady * aP;
-        double inv_aP, inv_steady;
-        if (product > 1e-290 && product < 1e290) {
-          const double q = 1.0 / product;
-          inv_aP = steady * q;
-          inv_steady = aP * q;
-        } else {
-          inv_aP = 1.0 / aP;
-          inv_steady = 1.0 / steady;
-        }
-        wgt_[m][c] = s_.eps[c] * V * kap * inv_steady;
-        M.aP[c] = aP;
-        M.b[c] = b;
-        dcoef_[m][c] = V * kap * inv_aP;
-        ratio0_[m][c] = a0 * inv_aP;
       }
+    }
+    finish(c, a0, aP, b);
+  };
+  for_cells(fast, edge);
 }
 
 // QUICK (Leonard 1979) on a uniform grid, flux F ≥ 0 from U to D:
@@ -401,47 +462,48 @@ void GasSolver::rhie_chow_fluxes() {
     const std::vector<double>& vel = d == 0 ? s_.u : d == 1 ? s_.v : s_.w;
     const std::vector<double>& dc = dcoef_[d];
     const std::vector<double>& gp = gradp_[d];
-    for (int k = 0; k < g_.nz; ++k)
-      for (int j = 0; j < g_.ny; ++j)
-        for (int i = 0; i < g_.nx; ++i) {
-          const int q[3] = {i, j, k};
-          const std::size_t c = g_.index(i, j, k);
-          for (int s = 0; s < 2; ++s) {
-            const Side sd = side_of(g_, per, d, s, q, c);
-            int f[3] = {i, j, k};
-            f[d] += s;
-            const std::size_t fi = face_index(d, f[0], f[1], f[2]);
-            if (sd.interior) {
-              if (s == 0) continue;  // each interior face once, from its low cell (wrap: from nx−1)
-              const std::size_t L = c, H = sd.nb;
-              const double ed = 0.5 * (s_.eps[L] * dc[L] + s_.eps[H] * dc[H]);
-              const double F = rho * A * 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]) + face_flux_offset(d, L, H, fi);
-              const double coefp = rho * A * ed * inv_h;
-              s_.flux[d][fi] = F;
-              pcoef_[d][fi] = coefp;
-              if (d == 0 && per) {  // the wrap face is stored at both 0 and nx
-                const std::size_t other = face_index(0, s ? 0 : g_.nx, j, k);
-                s_.flux[0][other] = F;
-                pcoef_[0][other] = coefp;
-              }
-              continue;
-            }
-            const FaceBc& b = bc_.faces[d][s];
-            if (b.type == BcType::Outlet) {
-              const double sign = s ? 1.0 : -1.0;  // outward direction
-              const double gface = sign * (outlet_pstar(d, s, q) - s_.p[c]) / (0.5 * h_[d]);
-              const double uf = vel[c] - dc[c] * (gface - gp[c]);
-              s_.flux[d][fi] = rho * s_.eps[c] * A * uf;
-              pcoef_[d][fi] = rho * s_.eps[c] * A * dc[c] / (0.5 * h_[d]);
-            } else if (b.type == BcType::Inlet) {
-              s_.flux[d][fi] = rho * s_.eps[c] * b.velocity[d] * A;
-              pcoef_[d][fi] = 0.0;
-            } else {
-              s_.flux[d][fi] = 0.0;
-              pcoef_[d][fi] = 0.0;
-            }
+    // An interior face, from its low cell L (the wrap face is stored at both 0 and nx).
+    auto interior = [&](std::size_t L, std::size_t H, std::size_t fi) {
+      const double ed = 0.5 * (s_.eps[L] * dc[L] + s_.eps[H] * dc[H]);
+      const double F = rho * A * 0.5 * (s_.eps[L] * vel[L] + s_.eps[H] * vel[H]) + face_flux_offset(d, L, H, fi);
+      const double coefp = rho * A * ed * inv_h;
+      s_.flux[d][fi] = F;
+      pcoef_[d][fi] = coefp;
+    };
+    const std::size_t st = g_.stride(d);
+    auto fast = [&](std::size_t c, std::size_t line, std::size_t k) { interior(c, c + st, low_face(g_, d, c, line, k) + st); };
+    auto edge = [&](std::size_t c, int i, int j, int k) {
+      const int q[3] = {i, j, k};
+      for (int s = 0; s < 2; ++s) {
+        const Side sd = side_of(g_, per, d, s, q, c);
+        const std::size_t fi = side_face(d, s, q);
+        if (sd.interior) {
+          if (s == 0) continue;  // each interior face once, from its low cell (wrap: from nx−1)
+          interior(c, sd.nb, fi);
+          if (d == 0 && per) {  // the wrap face is stored at both 0 and nx
+            const std::size_t other = face_index(0, s ? 0 : g_.nx, j, k);
+            s_.flux[0][other] = s_.flux[d][fi];
+            pcoef_[0][other] = pcoef_[d][fi];
           }
+          continue;
         }
+        const FaceBc& b = bc_.faces[d][s];
+        if (b.type == BcType::Outlet) {
+          const double sign = s ? 1.0 : -1.0;  // outward direction
+          const double gface = sign * (outlet_pstar(d, s, q) - s_.p[c]) / (0.5 * h_[d]);
+          const double uf = vel[c] - dc[c] * (gface - gp[c]);
+          s_.flux[d][fi] = rho * s_.eps[c] * A * uf;
+          pcoef_[d][fi] = rho * s_.eps[c] * A * dc[c] / (0.5 * h_[d]);
+        } else if (b.type == BcType::Inlet) {
+          s_.flux[d][fi] = rho * s_.eps[c] * b.velocity[d] * A;
+          pcoef_[d][fi] = 0.0;
+        } else {
+          s_.flux[d][fi] = 0.0;
+          pcoef_[d][fi] = 0.0;
+        }
+      }
+    };
+    for_cells(fast, edge);
   }
 }
 
@@ -457,38 +519,54 @@ void GasSolver::assemble_pressure_correction(double dt) {
   std::vector<double>* lo_arr[3] = {&M.aW, &M.aS, &M.aB};
   std::vector<double>* hi_arr[3] = {&M.aE, &M.aN, &M.aT};
   const double hx = g_.dx();
-  for (int k = 0; k < g_.nz; ++k)
-    for (int j = 0; j < g_.ny; ++j)
-      for (int i = 0; i < g_.nx; ++i) {
-        const int q[3] = {i, j, k};
-        const std::size_t c = g_.index(i, j, k);
-        double aP = 0.0;
-        double imb = rho * (s_.eps[c] - s_.eps_old[c]) * V / dt;
-        double b1 = 0.0;
-        for (int a = 0; a < nactive_; ++a) {
-          const int d = active_[a];
-          for (int s = 0; s < 2; ++s) {
-            const Side sd = side_of(g_, per, d, s, q, c);
-            int f[3] = {i, j, k};
-            f[d] += s;
-            const std::size_t fi = face_index(d, f[0], f[1], f[2]);
-            const double sign = s ? 1.0 : -1.0;
-            imb += sign * s_.flux[d][fi];
-            std::vector<double>& coef = s ? *hi_arr[d] : *lo_arr[d];
-            if (sd.interior) {
-              coef[c] = pcoef_[d][fi];
-              aP += pcoef_[d][fi];
-              if (d == 0 && per) b1 -= sign * hx * pcoef_[d][fi];
-            } else {
-              coef[c] = 0.0;
-              if (bc_.faces[d][s].type == BcType::Outlet) aP += pcoef_[d][fi];
-            }
-          }
-        }
-        M.aP[c] = aP;
-        b0_[c] = -imb;
-        b1_[c] = b1;
+  auto fast = [&](std::size_t c, std::size_t line, std::size_t k) {
+    double aP = 0.0;
+    double imb = rho * (s_.eps[c] - s_.eps_old[c]) * V / dt;
+    double b1 = 0.0;
+    for (int a = 0; a < nactive_; ++a) {
+      const int d = active_[a];
+      const std::size_t st = g_.stride(d), lo = low_face(g_, d, c, line, k);
+      for (int s = 0; s < 2; ++s) {
+        const std::size_t fi = s ? lo + st : lo;
+        const double sign = s ? 1.0 : -1.0;
+        imb += sign * s_.flux[d][fi];
+        (s ? *hi_arr[d] : *lo_arr[d])[c] = pcoef_[d][fi];
+        aP += pcoef_[d][fi];
+        if (d == 0 && per) b1 -= sign * hx * pcoef_[d][fi];
       }
+    }
+    M.aP[c] = aP;
+    b0_[c] = -imb;
+    b1_[c] = b1;
+  };
+  auto edge = [&](std::size_t c, int i, int j, int k) {
+    const int q[3] = {i, j, k};
+    double aP = 0.0;
+    double imb = rho * (s_.eps[c] - s_.eps_old[c]) * V / dt;
+    double b1 = 0.0;
+    for (int a = 0; a < nactive_; ++a) {
+      const int d = active_[a];
+      for (int s = 0; s < 2; ++s) {
+        const Side sd = side_of(g_, per, d, s, q, c);
+        const std::size_t fi = side_face(d, s, q);
+        const double sign = s ? 1.0 : -1.0;
+        imb += sign * s_.flux[d][fi];
+        std::vector<double>& coef = s ? *hi_arr[d] : *lo_arr[d];
+        if (sd.interior) {
+          coef[c] = pcoef_[d][fi];
+          aP += pcoef_[d][fi];
+          if (d == 0 && per) b1 -= sign * hx * pcoef_[d][fi];
+        } else {
+          coef[c] = 0.0;
+          if (bc_.faces[d][s].type == BcType::Outlet) aP += pcoef_[d][fi];
+        }
+      }
+    }
+    M.aP[c] = aP;
+    b0_[c] = -imb;
+    b1_[c] = b1;
+  };
+  for_cells(fast, edge);
 }
 
 double GasSolver::solve_pressure_correction() {
@@ -556,28 +634,32 @@ void GasSolver::correct(double Gp) {
   }
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
-    for (int k = 0; k < g_.nz; ++k)
-      for (int j = 0; j < g_.ny; ++j)
-        for (int i = 0; i < g_.nx; ++i) {
-          const int q[3] = {i, j, k};
-          const std::size_t c = g_.index(i, j, k);
-          const Side hi = side_of(g_, per, d, 1, q, c);
-          int f[3] = {i, j, k};
-          f[d] += 1;
-          const std::size_t fi = face_index(d, f[0], f[1], f[2]);
-          if (hi.interior) {
-            double dF = pcoef_[d][fi] * (pp0_[c] - pp0_[hi.nb]);
-            if (d == 0 && per) dF += pcoef_[d][fi] * hx * Gp;
-            s_.flux[d][fi] += dF;
-            if (d == 0 && per && i == g_.nx - 1) s_.flux[0][face_index(0, 0, j, k)] = s_.flux[d][fi];
-          } else if (bc_.faces[d][1].type == BcType::Outlet) {
-            s_.flux[d][fi] += pcoef_[d][fi] * pp0_[c];
-          }
-          if (q[d] == 0 && bc_.faces[d][0].type == BcType::Outlet) {
-            const std::size_t f0 = face_index(d, i, j, k);
-            s_.flux[d][f0] -= pcoef_[d][f0] * pp0_[c];
-          }
-        }
+    // the face between c and its interior neighbour nb across its high side
+    auto interior = [&](std::size_t c, std::size_t nb, std::size_t fi) {
+      double dF = pcoef_[d][fi] * (pp0_[c] - pp0_[nb]);
+      if (d == 0 && per) dF += pcoef_[d][fi] * hx * Gp;
+      s_.flux[d][fi] += dF;
+    };
+    const std::size_t st = g_.stride(d);
+    auto fast = [&](std::size_t c, std::size_t line, std::size_t k) { interior(c, c + st, low_face(g_, d, c, line, k) + st); };
+    auto edge = [&](std::size_t c, int i, int j, int k) {
+      const int q[3] = {i, j, k};
+      const Side hi = side_of(g_, per, d, 1, q, c);
+      int f[3] = {i, j, k};
+      f[d] += 1;
+      const std::size_t fi = face_index(d, f[0], f[1], f[2]);
+      if (hi.interior) {
+        interior(c, hi.nb, fi);
+        if (d == 0 && per && i == g_.nx - 1) s_.flux[0][face_index(0, 0, j, k)] = s_.flux[d][fi];
+      } else if (bc_.faces[d][1].type == BcType::Outlet) {
+        s_.flux[d][fi] += pcoef_[d][fi] * pp0_[c];
+      }
+      if (q[d] == 0 && bc_.faces[d][0].type == BcType::Outlet) {
+        const std::size_t f0 = face_index(d, i, j, k);
+        s_.flux[d][f0] -= pcoef_[d][f0] * pp0_[c];
+      }
+    };
+    for_cells(fast, edge);
   }
   // Cell velocities.
   cell_gradient(pp0_, true, gradp_);  // gradp_ reused as scratch: recomputed next iteration

@@ -152,6 +152,8 @@ class GasSolver {
 
  private:
   [[nodiscard]] std::size_t face_index(int d, int i, int j, int k) const;
+  // The face on side s (0 low, 1 high) along d of cell q = (i, j, k).
+  [[nodiscard]] std::size_t side_face(int d, int s, const int q[3]) const;
   [[nodiscard]] double kappa(std::size_t c) const;
   [[nodiscard]] double outlet_pstar(int d, int s, const int q[3]) const;
   void cell_gradient(const std::vector<double>& p, bool correction, std::array<std::vector<double>, 3>& gp) const;
@@ -165,6 +167,17 @@ class GasSolver {
   void correct(double Gp);
   double predict_flowrate(std::span<const double> vel, bool rhie_chow) const;
   int flowrate_predictor();
+
+  // Every cell once: fast(c, line, k) for the cells whose faces in the active
+  // directions are all interior with the plain neighbours c ± 1, c ± nx,
+  // c ± nx ny (the interior lines, 0 < i < nx − 1), then edge(c, i, j, k) for
+  // the rest (boundary faces, the periodic wrap) in ascending order. The two
+  // bodies compute the same expressions, so the split changes no bit; the fast
+  // one has no boundary logic in its loop.
+  template <class Fast, class Edge>
+  void for_cells(Fast&& fast, Edge&& edge) const;
+  void classify_cells();
+  std::vector<std::size_t> interior_lines_, edge_cells_;
 
   Grid g_;
   // g_'s cell sizes, their reciprocals and the face areas, computed once (Grid derives
