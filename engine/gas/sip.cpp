@@ -146,10 +146,13 @@ void SipSolver::factorize(const StencilMatrix& A) {
   else
     factorize_impl<false>();
 
-  // Auto: periodic matrices (lagged wrap couplings) and pressure-type matrices
-  // (row sums nearly zero: Σ(aP − Σ a_nb) < 1e-2 Σ aP), whose smooth modes
-  // along a long x decay slowly under SIP alone. Momentum matrices with a
-  // time term or relaxation are strongly dominant and skip it.
+  // Auto: pressure-type matrices (row sums nearly zero: Σ(aP − Σ a_nb) <
+  // 1e-2 Σ aP), whose smooth modes along a long x decay slowly under SIP
+  // alone, and periodic matrices (lagged wrap couplings) unless they are
+  // strongly dominant (Σ(aP − Σ a_nb) > ½ Σ aP: the diagonal alone then damps
+  // the lagged couplings by more than half per sweep). Momentum matrices with
+  // the paper's time term (ρεV/Δt ~ 500 Σ a_nb at Δt = 2.5e-6 s) skip it: its
+  // setup and one application per sweep were ~40 % of a momentum solve.
   double excess = 0.0, diag = 0.0;
   for (std::size_t c = 0; c < n_; ++c) {
     double off = A.aW[c] + A.aE[c] + A.aB[c] + A.aT[c];
@@ -157,9 +160,10 @@ void SipSolver::factorize(const StencilMatrix& A) {
     excess += A.aP[c] - off;
     diag += A.aP[c];
   }
-  const bool pressure_like = excess < 1e-2 * diag;
+  const bool pressure_like = excess < 1e-2 * diag, dominant = excess > 0.5 * diag;
   use_block_ = opt_.block_correction == SipOptions::BlockCorrection::On ||
-               (opt_.block_correction == SipOptions::BlockCorrection::Auto && (A.periodic_x || pressure_like));
+               (opt_.block_correction == SipOptions::BlockCorrection::Auto &&
+                (pressure_like || (A.periodic_x && !dominant)));
   if (use_block_) block_.setup(A);
 }
 
