@@ -7,6 +7,8 @@
 #                  half and full neighbour list)
 #   bench_kernels  the pair kernel on the pile section, and the kernel sweep (1k-1M, dilute/dense)
 #   bench_coupled  the coupled slug step and the DEM-only step on the same particles (1 and 2 threads)
+#   bench_coupling the coupling's kernels, scalar reference against SIMD (drag β, lenses, the
+#                  porosity stencil, the gas sampled at the particles)
 # Usage: bash bench/run_benchmarks.sh [BUILD_DIR=build] [OUT=bench-results.json]
 # Env:   BENCH_FILTER (a --benchmark_filter for all three; default: the set above),
 #        BENCH_REPETITIONS (default 5), BENCH_MIN_TIME (seconds per repetition, default 0.5)
@@ -29,12 +31,13 @@ run() {  # run NAME FILTER
 run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/'
 run bench_kernels '.'
 run bench_coupled '.'
+run bench_coupling '.'
 
 python3 - "$tmp" "$out" <<'PY'
 import json, os, sys
 tmp, out = sys.argv[1], sys.argv[2]
 merged = {"context": None, "benchmarks": []}
-for name in ("bench_dem", "bench_kernels", "bench_coupled"):
+for name in ("bench_dem", "bench_kernels", "bench_coupled", "bench_coupling"):
     with open(os.path.join(tmp, name + ".json")) as f:
         d = json.load(f)
     merged["context"] = merged["context"] or d["context"]
@@ -90,6 +93,10 @@ for n in ("1000", "10000", "100000", "1000000"):
         for arch in ("Avx512", "Avx2"):
             ratio(f"BM_Sweep_PairScalar/{n}/{p}", f"BM_Sweep_PairSimd{arch}/{n}/{p}",
                   f"pair kernel scalar / SIMD {arch}, {n} {p} (target ≥ 3)")
+# (the lens reference /2 with GCC's vectoriser off: /0 is the reference as GCC auto-vectorises it)
+for bench, scalar, what in (("BM_DragBeta", "0", "drag β"), ("BM_SphereLens", "2", "lens volumes"),
+                            ("BM_MeasuringStencil", "0", "porosity stencil"), ("BM_GasSample", "0", "gas at the particles")):
+    ratio(f"{bench}/{scalar}/real_time", f"{bench}/1/real_time", f"{what} scalar / SIMD (target ≥ 3)")
 table = "\n".join(lines) + "\n"
 base = out[:-5] if out.endswith(".json") else out
 with open(base + ".md", "w") as f:
