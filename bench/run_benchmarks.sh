@@ -10,9 +10,9 @@
 #   bench_coupling the coupling's kernels, scalar reference against SIMD (drag β, lenses, the
 #                  porosity stencil, the gas sampled at the particles)
 # Usage: bash bench/run_benchmarks.sh [BUILD_DIR=build] [OUT=bench-results.json]
-# Env:   BENCH_FILTER (a --benchmark_filter for all three; default: the set above),
+# Env:   BENCH_FILTER (a --benchmark_filter for all four; default: the set above),
 #        BENCH_REPETITIONS (default 5), BENCH_MIN_TIME (seconds per repetition, default 0.5)
-# Takes ~15-20 minutes on the 2-core reference machine (the 1M sweep and the pile's settling).
+# Takes ~20-25 minutes on the 2-core reference machine (the 1M sweep and the pile's settling).
 set -euo pipefail
 build=${1:-build}
 out=${2:-bench-results.json}

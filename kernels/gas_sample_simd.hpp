@@ -14,9 +14,10 @@
 // axis (a particle far outside the domain: never between neighbour builds)
 // sends its batch to the reference.
 //
-// Tail: the last count mod W lanes are loaded masked (idle lanes read 0, a
-// valid cell) and all W lanes are stored: the outputs must hold count rounded
-// up to a multiple of W.
+// Tail: the last count mod W lanes are loaded masked (idle lanes read 0; their
+// cells are clamped into the lattice, so their gathers stay inside the arrays)
+// and all W lanes are stored: the outputs must hold count rounded up to a
+// multiple of W.
 #include <cstddef>
 #include <cstdint>
 #include <type_traits>
@@ -58,7 +59,9 @@ inline Batch<Arch> sample_cell(const SampleAxis& ax, const Batch<Arch>& x, unsig
   if (!ax.periodic) return xsimd::min(xsimd::max(c, zero), B(static_cast<double>(ax.n - 1)));
   const B wrapped = xsimd::select(c < zero, c + n, xsimd::select(c >= n, c - n, c));
   stray |= lane_bits<Arch>((wrapped < zero) | (wrapped >= n));
-  return wrapped;
+  // clamped as well: a no-op for the lanes that wrapped, and it keeps a stray
+  // idle lane (of a tail) inside the arrays it gathers from
+  return xsimd::min(xsimd::max(wrapped, zero), B(static_cast<double>(ax.n - 1)));
 }
 
 template <class Arch>

@@ -24,6 +24,7 @@
 #include <xsimd/xsimd.hpp>
 #pragma GCC diagnostic pop
 
+#include <cassert>
 #include <cstddef>
 
 #include "kernels/contact_forces_simd.hpp"  // simd_detail::load_lanes; FusedMultiplyAdd for batches
@@ -78,6 +79,7 @@ void measuring_lenses_batch(const MeasuringStencil& st, const double* x, const d
                             const double* radius, std::size_t count, double* cell, double* volume, std::size_t stride) {
   using B = simd_detail::Batch<Arch>;
   constexpr std::size_t W = B::size;
+  assert(stride % W == 0 && stride >= count);  // whole batches are stored (see the header)
   const StencilAxis* ax = st.axis;
   const double rm = st.measuring_radius;
   for (std::size_t l = 0; l < count; l += W) {

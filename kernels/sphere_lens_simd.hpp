@@ -3,10 +3,10 @@
 // as the scalar reference sphere_intersection_volume (kernels/sphere_lens.hpp),
 // one lane per (measuring sphere, particle) pair, for the porosity of SPEC §4.
 //
-// Why: compute_porosity evaluates ~2 lenses per particle (3 d measuring
-// spheres on the paper's 10 × 7.1 mm cells; 2.08 in the slug scene), each a
-// square root and a division whose latency the scalar loop waits on one at a
-// time; W lanes per instruction overlap them (over a chunk of ~100 particles).
+// Why: the lens is a square root and a division whose latency a scalar loop
+// waits on one at a time; W lanes per instruction overlap them. The porosity's
+// stencil kernel (kernels/measuring_stencil_simd.hpp) uses the batch lens
+// below directly; the array form is for the lens test and benchmark.
 //
 // In and out in place: values[e] holds the squared centre distance d² on entry
 // and the volume on return; rb[e] is that pair's particle radius (the

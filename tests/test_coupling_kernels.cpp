@@ -164,7 +164,7 @@ TEST(Porosity, CellSearchFindsEveryLensOfABruteForceSum) {
     std::uniform_real_distribution<double> u(0.0, 1.0);
     ParticleStore p;
     const double r = 0.0015, rm = 0.006;
-    for (int q = 0; q < 3000; ++q) {
+    for (int q = 0; q < 3001; ++q) {  // not a multiple of a batch: compute_porosity's tail
       double x[3];
       for (int a = 0; a < 3; ++a) {
         const double pick = u(rng), cell = std::floor(u(rng) * g.n[a]);

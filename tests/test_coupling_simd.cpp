@@ -155,8 +155,8 @@ void check_stencil_against_scalar() {
     MeasuringStencil st;
     st.measuring_radius = rm;
     const double r_max = 0.0025;
-    for (int a = 0; a < 3; ++a)  // a shifted origin on y
-      st.axis[a] = make_stencil_axis(a == 1 ? -0.001 : 0.0, cs.h[a], cs.n[a], cs.periodic[a], rm + r_max);
+    for (int a = 0; a < 3; ++a)  // shifted origins on x and y
+      st.axis[a] = make_stencil_axis(a == 0 ? 0.0037 : a == 1 ? -0.001 : 0.0, cs.h[a], cs.n[a], cs.periodic[a], rm + r_max);
     ASSERT_TRUE(st.axis[1].whole);  // each case has a whole axis
     const std::size_t slots = static_cast<std::size_t>(st.slots());
     std::mt19937_64 rng(23);
@@ -193,6 +193,22 @@ void check_stencil_against_scalar() {
       for (std::size_t l = 0; l < count; ++l) {
         measuring_lenses(st, pos[0][l], pos[1][l], pos[2][l], rb[l], ref_cell.data(), ref_vol.data(), 1);
         const double vp = 4.0 / 3.0 * M_PI * rb[l] * rb[l] * rb[l];
+        // the cells whose measuring sphere the particle meets, over the whole
+        // lattice (minimum image on periodic axes)
+        int brute = 0;
+        for (int k = 0; k < cs.n[2]; ++k)
+          for (int j = 0; j < cs.n[1]; ++j)
+            for (int i = 0; i < cs.n[0]; ++i) {
+              const int idx[3] = {i, j, k};
+              double d2 = 0;
+              for (int a = 0; a < 3; ++a) {
+                const StencilAxis& ax = st.axis[a];
+                double d = pos[a][l] - ax.centre(idx[a]);
+                if (ax.periodic) d -= ax.period * std::round(d / ax.period);
+                d2 += d * d;
+              }
+              brute += sphere_intersection_volume(rm, rb[l], std::sqrt(d2)) > 0;
+            }
         int hits = 0;
         for (std::size_t s = 0; s < slots; ++s) {
           const std::string where =
@@ -203,7 +219,7 @@ void check_stencil_against_scalar() {
           EXPECT_EQ(vol[s * stride + l] > 0, ref_vol[s] > 0) << where;
           hits += ref_vol[s] > 0;
         }
-        EXPECT_LE(hits, static_cast<int>(slots));
+        EXPECT_EQ(hits, brute) << "lattice " << cs.n[0] << "x" << cs.n[1] << "x" << cs.n[2] << ", lane " << l;
       }
     }
   }
@@ -243,7 +259,9 @@ void check_sample_against_scalar() {
     GasCellFields f{field[0].data(), ny > 1 ? field[1].data() : nullptr, field[2].data(), field[3].data(),
                     grad[0].data(),  ny > 1 ? grad[1].data() : nullptr,  grad[2].data(),  grad[3].data(),
                     {},              0.36};
-    for (int a = 0; a < 3; ++a) f.axis[a] = {0.0, len[a] / n[a], n[a] / len[a], len[a], n[a], a < 2};
+    // an x origin beyond one period (idle tail lanes, at 0, then sit far outside)
+    const double lo[3] = {5.0, -0.001, 0.0};
+    for (int a = 0; a < 3; ++a) f.axis[a] = {lo[a], len[a] / n[a], n[a] / len[a], len[a], n[a], a < 2};
     for (std::size_t count = 1; count <= 4 * W + W - 1; ++count) {
       std::vector<double> pos[3], vel[3];
       for (std::size_t l = 0; l < count; ++l)
@@ -251,12 +269,12 @@ void check_sample_against_scalar() {
           const SampleAxis& ax = f.axis[a];
           const double pick = u(rng), c = std::floor(u(rng) * ax.n);
           double x;
-          if (pick < 0.2) x = c * ax.h;                                  // a face
-          else if (pick < 0.3) x = ax.centre(static_cast<int>(c));       // a centre
-          else if (pick < 0.4) x = -0.002 * u(rng);                      // drifted below the extent
-          else if (pick < 0.5) x = ax.period + 0.002 * u(rng);           // and above it
-          else if (pick < 0.52) x = (u(rng) < 0.5 ? -3.3 : 4.1) * ax.period;  // far away
-          else x = u(rng) * ax.period;
+          if (pick < 0.2) x = ax.lo + c * ax.h;                                  // a face
+          else if (pick < 0.3) x = ax.centre(static_cast<int>(c));               // a centre
+          else if (pick < 0.4) x = ax.lo - 0.002 * u(rng);                       // drifted below the extent
+          else if (pick < 0.5) x = ax.lo + ax.period + 0.002 * u(rng);           // and above it
+          else if (pick < 0.52) x = ax.lo + (u(rng) < 0.5 ? -3.3 : 4.1) * ax.period;  // far away
+          else x = ax.lo + u(rng) * ax.period;
           pos[a].push_back(x);
           vel[a].push_back(value(rng));
         }
@@ -307,7 +325,7 @@ Scene channel_section_with_block(double height, int count, int seed, const std::
 // weights within 1e-14 (the lens tolerance above, summed over ~50 lenses per
 // cell).
 TEST(PorositySimd, MatchesScalarReference) {
-  const Scene scene = channel_section_with_block(0.05, 1200, 9);
+  const Scene scene = channel_section_with_block(0.05, 1201, 9);  // not a multiple of a batch: a tail
   DemSystem dem(scene);
   CellLattice g;
   for (int a = 0; a < 3; ++a) {

@@ -96,7 +96,7 @@ struct PorosityField {
 struct PorosityOptions {
   PorosityModel model = PorosityModel::spherical_cell;
   double sphere_diameter = 0.012;  // 3 d
-  bool simd = true;  // the lens volumes with xsimd (kernels.simd; false: the scalar reference)
+  bool simd = true;  // the stencil search and its lens volumes with xsimd (kernels.simd; false: the scalar reference)
 };
 
 // Fills `out` (reusing its storage). Parallel; the result is thread-count independent.

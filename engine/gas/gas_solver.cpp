@@ -480,8 +480,8 @@ void GasSolver::rhie_chow_fluxes() {
         if (sd.interior) {
           if (s == 0) continue;  // each interior face once, from its low cell (wrap: from nx−1)
           interior(c, sd.nb, fi);
-          if (d == 0 && per) {  // the wrap face is stored at both 0 and nx
-            const std::size_t other = face_index(0, s ? 0 : g_.nx, j, k);
+          if (d == 0 && per && i == g_.nx - 1) {  // the wrap face is stored at both 0 and nx
+            const std::size_t other = face_index(0, 0, j, k);
             s_.flux[0][other] = s_.flux[d][fi];
             pcoef_[0][other] = pcoef_[d][fi];
           }
@@ -645,9 +645,7 @@ void GasSolver::correct(double Gp) {
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
       const Side hi = side_of(g_, per, d, 1, q, c);
-      int f[3] = {i, j, k};
-      f[d] += 1;
-      const std::size_t fi = face_index(d, f[0], f[1], f[2]);
+      const std::size_t fi = side_face(d, 1, q);
       if (hi.interior) {
         interior(c, hi.nb, fi);
         if (d == 0 && per && i == g_.nx - 1) s_.flux[0][face_index(0, 0, j, k)] = s_.flux[d][fi];

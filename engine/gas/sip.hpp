@@ -42,8 +42,9 @@ namespace slugflow::gas {
 
 struct SipOptions {
   double alpha = 0.92;  // Ferziger & Perić's recommended value
-  // Plane (x-block) correction before every sweep. Auto: for periodic-x
-  // matrices and for pressure-type matrices (row sums ≈ 0), see sip.cpp.
+  // Plane (x-block) correction before every sweep. Auto: for pressure-type
+  // matrices (row sums ≈ 0) and for periodic-x matrices that are not strongly
+  // dominant (Σ(aP − Σ a_nb) ≤ ½ Σ aP), see sip.cpp.
   enum class BlockCorrection { Auto, On, Off } block_correction = BlockCorrection::Auto;
   // Sweep x-lines in skewed groups of 8 (see sip.cpp); false = plain natural
   // order, kept for the benchmark comparison. Both give bitwise equal results.

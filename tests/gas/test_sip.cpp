@@ -151,6 +151,26 @@ TEST(SipVsEigen, SingularPeriodicLaplacianMatchesPinnedLU) {
   RecordProperty("sip_iterations", st.iterations);
 }
 
+// The block correction's Auto rule on periodic matrices (sip.cpp): on for a
+// mildly dominant one (Σ(aP − Σa_nb) ≈ 5 % of Σ aP, where the lagged wrap
+// couplings decay slowly), off for a strongly dominant one (2/3 of Σ aP, as the
+// paper's momentum matrices with their time term); both still converge to the
+// direct solution (1e-8, the file's tolerance).
+TEST(SipVsEigen, BlockCorrectionSkipsOnlyStronglyDominantPeriodicMatrices) {
+  const Grid g{180, 1, 7, 1.8, 0.013, 0.05};
+  for (const double shift : {0.05, 2.0}) {
+    const StencilMatrix A = random_matrix(g, true, shift, 11);
+    SipSolver sip;
+    sip.factorize(A);
+    EXPECT_EQ(sip.block_correction_active(), shift < 1.0) << "shift " << shift;
+    std::vector<double> x(A.size(), 0.0), ref(A.size(), 0.0);
+    const SolveStats st = sip.solve(x, {1e-12, 0.0, 5000});
+    ASSERT_TRUE(st.converged) << "shift " << shift << ": " << st.iterations << " iterations";
+    solve_sparse_lu(to_eigen(A), A.b, ref);
+    EXPECT_LT(rel_diff(x, ref), 1e-8) << "shift " << shift;
+  }
+}
+
 // The matrices the gas solver assembles in the paper's periodic channel.
 TEST(SipVsEigen, GasSolverMatricesMatch) {
   Grid g{180, 1, 7, 1.8, 0.013, 0.05};
