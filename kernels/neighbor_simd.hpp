@@ -76,8 +76,8 @@ namespace simd_detail {
 // and stored as exactly popcount(bits) int32 at dst.
 template <class Arch>
 inline void pack_store_exact_i32(std::int32_t* dst, unsigned bits, const std::int32_t* src, std::int32_t first,
-                                 unsigned valid) {
-  const int count = std::popcount(bits);
+                                 [[maybe_unused]] unsigned valid) {
+  [[maybe_unused]] const int count = std::popcount(bits);  // (the generic fallback needs neither)
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
     const __m256i v = src ? _mm256_maskz_loadu_epi32(static_cast<__mmask8>(valid), src)

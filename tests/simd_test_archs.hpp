@@ -21,7 +21,7 @@ using BuiltArchs = ::testing::Types<xsimd::default_arch>;
 // Whether this CPU executes Arch (a -march=native build always does).
 template <class Arch>
 bool cpu_runs() {
-  const auto cpu = xsimd::available_architectures();
+  [[maybe_unused]] const auto cpu = xsimd::available_architectures();  // (unused when no x86 set is built)
 #if XSIMD_WITH_AVX512F
   if constexpr (std::is_same_v<Arch, xsimd::avx512f>) return cpu.avx512f;
 #endif
