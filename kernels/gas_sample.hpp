@@ -7,9 +7,9 @@
 // the slip u_p − v_p. This is the scalar reference; kernels/gas_sample_simd.hpp
 // does the same over W particles at a time for the coupling's drag phase.
 //
-// Both round alike: the centres and the dot products are spelled with explicit
-// fused multiply-adds (kernels/vec3.hpp), so the compiler's contraction
-// elsewhere cannot make them differ.
+// Both round alike: the centres and the dot products are spelled with mul_add
+// and dot (kernels/vec3.hpp: fused where the target has FMA, plain otherwise),
+// so the compiler's contraction elsewhere cannot make them differ.
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
@@ -25,7 +25,7 @@ struct SampleAxis {
   double period = 1.0;  // n h
   int n = 1;
   bool periodic = false;
-  double centre(int i) const { return std::fma(i + 0.5, h, lo); }
+  double centre(int i) const { return mul_add(i + 0.5, h, lo); }
   // the cell along the axis of a coordinate: wrapped on a periodic axis (one
   // shift almost always; positions drift less than a skin past the period
   // between neighbour builds), clamped on a bounded one

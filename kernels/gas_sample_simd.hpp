@@ -67,7 +67,7 @@ inline Batch<Arch> sample_cell(const SampleAxis& ax, const Batch<Arch>& x, unsig
 template <class Arch>
 inline Batch<Arch> sample_offset(const SampleAxis& ax, const Batch<Arch>& x, const Batch<Arch>& cell) {
   using B = Batch<Arch>;
-  const B d = x - FusedMultiplyAdd<B>::apply(cell + B(0.5), B(ax.h), B(ax.lo));
+  const B d = x - mul_add(cell + B(0.5), B(ax.h), B(ax.lo));
   if (!ax.periodic) return d;
   const B period(ax.period), half(0.5 * ax.period);
   return xsimd::select(d > half, d - period, xsimd::select(d < -half, d + period, d));

@@ -28,6 +28,7 @@
 #include <cstddef>
 
 #include "kernels/sphere_lens.hpp"  // sphere_intersection_volume
+#include "kernels/vec3.hpp"         // mul_add
 
 namespace slugflow {
 
@@ -52,7 +53,7 @@ struct StencilAxis {
   bool whole = false;  // periodic and span == n: every cell once, at its nearest image
 
   // Cell c's centre, rounded once (both kernels use it).
-  double centre(int c) const { return std::fma(c + 0.5, h, lo); }
+  double centre(int c) const { return mul_add(c + 0.5, h, lo); }
 };
 
 // The axis of a uniform lattice (origin lo, n cells of size h) for reaches up
@@ -88,7 +89,7 @@ inline void stencil_axis(const StencilAxis& ax, double x, double reach, int* cel
     }
     return;
   }
-  const double t = std::fma(x - ax.lo, ax.inv_h, -0.5);
+  const double t = mul_add(x - ax.lo, ax.inv_h, -0.5);
   const double w = reach * ax.inv_h * (1.0 + kReachWidening);
   // On a bounded axis the stencil starts at cell 0 at the lowest: its span may
   // be capped at n (a reach longer than the axis), and a start below 0 would

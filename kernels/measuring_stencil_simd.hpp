@@ -13,7 +13,7 @@
 // more lens arithmetic, no compaction before it.
 //
 // Same expressions in the same order as the reference (t and the centres with
-// explicit fused multiply-adds), so the cells are identical and the squared
+// mul_add, fused where the target has FMA: kernels/vec3.hpp), so the cells are identical and the squared
 // distances bitwise equal; the lens volumes then differ only by the batch
 // lens's rounding (kernels/sphere_lens_simd.hpp).
 //
@@ -49,7 +49,7 @@ inline void stencil_axis(const StencilAxis& ax, const Batch<Arch>& x, const Batc
     }
     return;
   }
-  const B t = FusedMultiplyAdd<B>::apply(x - B(ax.lo), B(ax.inv_h), B(-0.5));
+  const B t = mul_add(x - B(ax.lo), B(ax.inv_h), B(-0.5));
   const B w = reach * B(ax.inv_h) * B(1.0 + kReachWidening);
   B lo = xsimd::ceil(t - w);
   if (!ax.periodic) lo = xsimd::max(lo, B(0.0));

@@ -54,6 +54,18 @@ struct FusedMultiplyAdd {
   static T apply(T a, T b, T c) { return std::fma(a, b, c); }
 };
 
+// a·b + c as the kernels spell it: fused where the target has fused
+// multiply-adds (FP_FAST_FMA, e.g. -march=native), else a product and a sum
+// (xsimd's batch fma is the latter on such targets), so that a scalar
+// reference and its batch kernel round alike on every build.
+template <class T> inline T mul_add(T a, T b, T c) {
+#ifdef FP_FAST_FMA
+  return FusedMultiplyAdd<T>::apply(a, b, c);
+#else
+  return a * b + c;
+#endif
+}
+
 // The dot product is spelled with explicit fused multiply-adds where the target
 // has them (FP_FAST_FMA, e.g. -march=native), so the scalar and the batch
 // instantiations round it identically whatever contraction the compiler

@@ -136,7 +136,7 @@ TYPED_TEST(LensSimd, MatchesScalarLaneByLane) {
 // cells that the reach over-spans (its stencil starts at cell 0). Positions:
 // on faces, on centres, just inside a centre's reach, just outside the extent
 // (drift between neighbour builds), and at random. The cells are the same
-// expressions in both (t and the centres with explicit FMAs): exact. The
+// expressions in both (t and the centres with mul_add): exact. The
 // volumes: 1e-14 of the particle volume, the batch lens's tolerance above
 // (a wrong cell, a missed wrap or a lane mix-up moves a lens by far more).
 template <class Arch>
@@ -240,7 +240,7 @@ TYPED_TEST(StencilSimd, MatchesScalarLaneByLane) {
 // cell, z bounded) and on one with a y velocity (3 periodic y cells);
 // positions on faces, on centres, drifted up to a skin outside the period or
 // the bounded extent (clamped), and a few many periods away (the batch's
-// modulo fallback). Same expressions in the same order (explicit FMAs for the
+// modulo fallback). Same expressions in the same order (mul_add and dot for the
 // centres and dot products): the cells and every value bitwise equal.
 template <class Arch>
 void check_sample_against_scalar() {
