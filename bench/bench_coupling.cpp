@@ -101,7 +101,7 @@ void BM_MeasuringStencil(benchmark::State& state) {
   const int cells[3] = {180, 1, 7};
   const double len[3] = {1.8, 0.013, 0.05};
   for (int a = 0; a < 3; ++a)
-    st.axis[a] = make_stencil_axis(0.0, len[a] / cells[a], cells[a], a < 2, st.measuring_radius + 0.002);
+    st.axis[a] = make_stencil_axis(lattice_axis(0.0, len[a] / cells[a], cells[a], a < 2), st.measuring_radius + 0.002);
   const std::size_t slots = static_cast<std::size_t>(st.slots());
   std::mt19937_64 rng(3);
   std::vector<double> pos[3], radius(n, 0.002);
@@ -149,7 +149,7 @@ void BM_GasSample(benchmark::State& state) {
   }
   GasCellFields f{field[0].data(), nullptr, field[1].data(), field[2].data(), grad[0].data(), nullptr,
                   grad[1].data(),  grad[2].data(), {}, 0.36};
-  for (int a = 0; a < 3; ++a) f.axis[a] = {0.0, len[a] / nc[a], nc[a] / len[a], len[a], nc[a], a < 2};
+  for (int a = 0; a < 3; ++a) f.axis[a] = lattice_axis(0.0, len[a] / nc[a], nc[a], a < 2);
   std::vector<double> pos[3], vel[3];
   for (int a = 0; a < 3; ++a)
     for (std::size_t q = 0; q < n; ++q) {

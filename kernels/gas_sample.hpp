@@ -15,33 +15,10 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "kernels/lattice_axis.hpp"
 #include "kernels/vec3.hpp"
 
 namespace slugflow {
-
-// One axis of the gas lattice.
-struct SampleAxis {
-  double lo = 0.0, h = 1.0, inv_h = 1.0;
-  double period = 1.0;  // n h
-  int n = 1;
-  bool periodic = false;
-  double centre(int i) const { return mul_add(i + 0.5, h, lo); }
-  // the cell along the axis of a coordinate: wrapped on a periodic axis (one
-  // shift almost always; positions drift less than a skin past the period
-  // between neighbour builds), clamped on a bounded one
-  int cell(double x) const {
-    int c = static_cast<int>(std::floor((x - lo) * inv_h));
-    if (!periodic) return std::clamp(c, 0, n - 1);
-    if (c < 0) c += n;
-    else if (c >= n) c -= n;
-    if (c < 0 || c >= n) c = ((c % n) + n) % n;
-    return c;
-  }
-  double min_image(double d) const {
-    if (!periodic) return d;
-    return d > 0.5 * period ? d - period : (d < -0.5 * period ? d + period : d);
-  }
-};
 
 // The cell fields of the last coupling step, x-fastest cell order. Gradients
 // are 3 doubles per cell (x, y, z). v and grad_v are null when the lattice has
@@ -49,7 +26,7 @@ struct SampleAxis {
 struct GasCellFields {
   const double *u, *v, *w, *eps;
   const double *grad_u, *grad_v, *grad_w, *grad_eps;
-  SampleAxis axis[3];
+  LatticeAxis axis[3];
   double eps_min = 0.0;  // the porosity's lower clamp
 };
 
@@ -67,7 +44,7 @@ inline double along(const double* grad, std::size_t c, Vec3d dr) {
 }  // namespace sample_detail
 
 inline GasSample sample_gas(const GasCellFields& f, Vec3d pos, Vec3d vel) {
-  const SampleAxis* ax = f.axis;
+  const LatticeAxis* ax = f.axis;
   const int i = ax[0].cell(pos.x), j = ax[1].cell(pos.y), k = ax[2].cell(pos.z);
   const std::size_t c = static_cast<std::size_t>(i) + static_cast<std::size_t>(ax[0].n) *
                                                           (static_cast<std::size_t>(j) + static_cast<std::size_t>(ax[1].n) * k);

@@ -52,7 +52,7 @@ inline void store_as_i32(std::int32_t* dst, const Batch<Arch>& v) {
 
 // The cell along one axis as a double, and the lanes it could not wrap.
 template <class Arch>
-inline Batch<Arch> sample_cell(const SampleAxis& ax, const Batch<Arch>& x, unsigned& stray) {
+inline Batch<Arch> sample_cell(const LatticeAxis& ax, const Batch<Arch>& x, unsigned& stray) {
   using B = Batch<Arch>;
   const B c = xsimd::floor((x - B(ax.lo)) * B(ax.inv_h));
   const B n(static_cast<double>(ax.n)), zero(0.0);
@@ -65,7 +65,7 @@ inline Batch<Arch> sample_cell(const SampleAxis& ax, const Batch<Arch>& x, unsig
 }
 
 template <class Arch>
-inline Batch<Arch> sample_offset(const SampleAxis& ax, const Batch<Arch>& x, const Batch<Arch>& cell) {
+inline Batch<Arch> sample_offset(const LatticeAxis& ax, const Batch<Arch>& x, const Batch<Arch>& cell) {
   using B = Batch<Arch>;
   const B d = x - mul_add(cell + B(0.5), B(ax.h), B(ax.lo));
   if (!ax.periodic) return d;
@@ -90,7 +90,7 @@ void sample_gas_batch(const GasCellFields& f, const double* x, const double* y, 
   using B = simd_detail::Batch<Arch>;
   using I = simd_detail::IndexBatch<Arch>;
   constexpr std::size_t W = B::size;
-  const SampleAxis* ax = f.axis;
+  const LatticeAxis* ax = f.axis;
   for (std::size_t l = 0; l < count; l += W) {
     const bool full = l + W <= count;
     const unsigned valid = full ? (1u << W) - 1u : (1u << (count - l)) - 1u;

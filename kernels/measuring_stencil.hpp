@@ -28,7 +28,7 @@
 #include <cstddef>
 
 #include "kernels/sphere_lens.hpp"  // sphere_intersection_volume
-#include "kernels/vec3.hpp"         // mul_add
+#include "kernels/lattice_axis.hpp"  // LatticeAxis; mul_add
 
 namespace slugflow {
 
@@ -42,32 +42,18 @@ inline int reach_span(double reach, double cell_size, int cells) {
   return std::min(cells, static_cast<int>(std::floor(2.0 * reach / cell_size * (1.0 + 2 * kReachWidening))) + 1);
 }
 
-struct StencilAxis {
-  double lo = 0.0;      // lattice origin
-  double h = 1.0;       // cell size
-  double inv_h = 1.0;   // 1 / h
-  double period = 1.0;  // n h
-  int n = 1;            // cells along the axis
-  int span = 1;         // stencil length, ≤ kMaxReachSpan
-  bool periodic = false;
+// A lattice axis with the stencil a reach can span along it.
+struct StencilAxis : LatticeAxis {
+  int span = 1;        // stencil length, ≤ kMaxReachSpan
   bool whole = false;  // periodic and span == n: every cell once, at its nearest image
-
-  // Cell c's centre, rounded once (both kernels use it).
-  double centre(int c) const { return mul_add(c + 0.5, h, lo); }
 };
 
-// The axis of a uniform lattice (origin lo, n cells of size h) for reaches up
-// to reach_max.
-inline StencilAxis make_stencil_axis(double lo, double h, int n, bool periodic, double reach_max) {
+// The stencil axis of a lattice axis for reaches up to reach_max.
+inline StencilAxis make_stencil_axis(const LatticeAxis& lattice, double reach_max) {
   StencilAxis ax;
-  ax.lo = lo;
-  ax.h = h;
-  ax.inv_h = 1.0 / h;
-  ax.period = n * h;
-  ax.n = n;
-  ax.span = reach_span(reach_max, h, n);
-  ax.periodic = periodic;
-  ax.whole = periodic && ax.span == n;
+  static_cast<LatticeAxis&>(ax) = lattice;
+  ax.span = reach_span(reach_max, lattice.h, lattice.n);
+  ax.whole = lattice.periodic && ax.span == lattice.n;
   return ax;
 }
 
@@ -82,8 +68,7 @@ struct MeasuringStencil {
 inline void stencil_axis(const StencilAxis& ax, double x, double reach, int* cell, double* dist2) {
   if (ax.whole) {
     for (int c = 0; c < ax.n; ++c) {
-      double d = ax.centre(c) - x;
-      d = d > 0.5 * ax.period ? d - ax.period : (d < -0.5 * ax.period ? d + ax.period : d);
+      const double d = ax.min_image(ax.centre(c) - x);
       cell[c] = c;
       dist2[c] = d * d;
     }

@@ -128,6 +128,27 @@ TYPED_TEST(LensSimd, MatchesScalarLaneByLane) {
   check_lens_against_scalar<TypeParam>();
 }
 
+// A coordinate along `ax` for the lane-by-lane tests below: on a face, on a
+// centre, just inside `reach` of a centre, drifted up to `drift` outside the
+// extent (between neighbour builds), with probability `far` a few periods
+// away, else uniform; on a bounded axis kept `margin` inside the extent
+// (margin < 0: not kept).
+double lane_test_coordinate(const LatticeAxis& ax, std::mt19937_64& rng, double reach, double drift, double far,
+                            double margin) {
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double pick = u(rng), c = std::floor(u(rng) * ax.n);
+  double x;
+  if (pick < 0.2) x = ax.lo + c * ax.h;                                               // a face
+  else if (pick < 0.35) x = ax.centre(static_cast<int>(c));                           // a centre
+  else if (pick < 0.5) x = ax.centre(static_cast<int>(c)) + (pick < 0.425 ? 1 : -1) * reach * (1 - 1e-9);
+  else if (pick < 0.6) x = ax.lo - drift * u(rng);                                    // drifted below the extent
+  else if (pick < 0.7) x = ax.lo + ax.period + drift * u(rng);                        // and above it
+  else if (pick < 0.7 + far) x = ax.lo + (u(rng) < 0.5 ? -3.3 : 4.1) * ax.period;     // far away
+  else x = ax.lo + u(rng) * ax.period;
+  if (!ax.periodic && margin >= 0) x = std::clamp(x, ax.lo + margin, ax.lo + ax.period - margin);
+  return x;
+}
+
 // The measuring-sphere stencil and its lenses (kernels/measuring_stencil_simd.hpp)
 // against the scalar reference measuring_lenses, lane by lane, for every tail
 // length, on three lattices: the paper's (x periodic, y periodic with one cell,
@@ -156,34 +177,17 @@ void check_stencil_against_scalar() {
     st.measuring_radius = rm;
     const double r_max = 0.0025;
     for (int a = 0; a < 3; ++a)  // shifted origins on x and y
-      st.axis[a] = make_stencil_axis(a == 0 ? 0.0037 : a == 1 ? -0.001 : 0.0, cs.h[a], cs.n[a], cs.periodic[a], rm + r_max);
+      st.axis[a] = make_stencil_axis(lattice_axis(a == 0 ? 0.0037 : a == 1 ? -0.001 : 0.0, cs.h[a], cs.n[a], cs.periodic[a]),
+                                     rm + r_max);
     ASSERT_TRUE(st.axis[1].whole);  // each case has a whole axis
     const std::size_t slots = static_cast<std::size_t>(st.slots());
     std::mt19937_64 rng(23);
-    std::uniform_real_distribution<double> u(0.0, 1.0), radius(0.001, r_max);
+    std::uniform_real_distribution<double> radius(0.001, r_max);
     for (std::size_t count = 1; count <= 4 * W + W - 1; ++count) {
       std::vector<double> pos[3], rb(count);
       for (std::size_t l = 0; l < count; ++l) {
         rb[l] = radius(rng);
-        for (int a = 0; a < 3; ++a) {
-          const StencilAxis& ax = st.axis[a];
-          const double pick = u(rng), c = std::floor(u(rng) * ax.n);
-          double x;
-          if (pick < 0.2)
-            x = ax.lo + c * ax.h;  // a face
-          else if (pick < 0.35)
-            x = ax.centre(static_cast<int>(c));  // a centre
-          else if (pick < 0.5)
-            x = ax.centre(static_cast<int>(c)) + (pick < 0.425 ? 1 : -1) * (rm + rb[l]) * (1 - 1e-9);
-          else if (pick < 0.6)
-            x = ax.lo - 0.0015 * u(rng);  // drifted below the extent
-          else if (pick < 0.7)
-            x = ax.lo + ax.period + 0.0015 * u(rng);  // and above it
-          else
-            x = ax.lo + u(rng) * ax.period;
-          if (!ax.periodic) x = std::clamp(x, ax.lo + rb[l], ax.lo + ax.period - rb[l]);
-          pos[a].push_back(x);
-        }
+        for (int a = 0; a < 3; ++a) pos[a].push_back(lane_test_coordinate(st.axis[a], rng, rm + rb[l], 0.0015, 0.0, rb[l]));
       }
       const std::size_t stride = (count + W - 1) / W * W;
       std::vector<double> cell(slots * stride, -1.0), vol(slots * stride, -1.0);
@@ -261,21 +265,12 @@ void check_sample_against_scalar() {
                     {},              0.36};
     // an x origin beyond one period (idle tail lanes, at 0, then sit far outside)
     const double lo[3] = {5.0, -0.001, 0.0};
-    for (int a = 0; a < 3; ++a) f.axis[a] = {lo[a], len[a] / n[a], n[a] / len[a], len[a], n[a], a < 2};
+    for (int a = 0; a < 3; ++a) f.axis[a] = lattice_axis(lo[a], len[a] / n[a], n[a], a < 2);
     for (std::size_t count = 1; count <= 4 * W + W - 1; ++count) {
       std::vector<double> pos[3], vel[3];
       for (std::size_t l = 0; l < count; ++l)
         for (int a = 0; a < 3; ++a) {
-          const SampleAxis& ax = f.axis[a];
-          const double pick = u(rng), c = std::floor(u(rng) * ax.n);
-          double x;
-          if (pick < 0.2) x = ax.lo + c * ax.h;                                  // a face
-          else if (pick < 0.3) x = ax.centre(static_cast<int>(c));               // a centre
-          else if (pick < 0.4) x = ax.lo - 0.002 * u(rng);                       // drifted below the extent
-          else if (pick < 0.5) x = ax.lo + ax.period + 0.002 * u(rng);           // and above it
-          else if (pick < 0.52) x = ax.lo + (u(rng) < 0.5 ? -3.3 : 4.1) * ax.period;  // far away
-          else x = ax.lo + u(rng) * ax.period;
-          pos[a].push_back(x);
+          pos[a].push_back(lane_test_coordinate(f.axis[a], rng, 0.008, 0.002, 0.02, -1.0));
           vel[a].push_back(value(rng));
         }
       const std::size_t padded = (count + W - 1) / W * W;

@@ -159,8 +159,7 @@ void CoupledSystem::particle_forces() {
                        &grad_eps_[0].x,
                        {},
                        eps_min};
-  for (int a = 0; a < 3; ++a)
-    fields.axis[a] = {g.lo[a], g.h[a], 1.0 / g.h[a], g.n[a] * g.h[a], g.n[a], g.periodic[a]};
+  for (int a = 0; a < 3; ++a) fields.axis[a] = g.axis(a);
   static_assert(sizeof(Vec3d) == 3 * sizeof(double), "the gradients are read as 3 doubles per cell");
   const bool simd = scene_.simd;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kBlock), [&](const tbb::blocked_range<std::size_t>& range) {

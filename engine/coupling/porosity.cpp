@@ -89,7 +89,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     MeasuringStencil stencil;
     stencil.measuring_radius = rm;
     for (int a = 0; a < 3; ++a) {
-      stencil.axis[a] = make_stencil_axis(g.lo[a], g.h[a], g.n[a], g.periodic[a], rm + r_max);
+      stencil.axis[a] = make_stencil_axis(g.axis(a), rm + r_max);
       if (stencil.axis[a].span > kMaxReachSpan)  // the scene loader refuses such grids; a direct caller gets this
         throw std::invalid_argument("porosity: the measuring sphere spans more than 8 gas cells along an axis");
     }

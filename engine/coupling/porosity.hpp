@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "engine/particles.hpp"
-#include "kernels/measuring_stencil.hpp"  // kMaxReachSpan, reach_span (the scene loader checks them)
+#include "kernels/measuring_stencil.hpp"  // kMaxReachSpan, reach_span (the scene loader checks them); LatticeAxis
 #include "kernels/sphere_lens.hpp"        // sphere_intersection_volume
 
 namespace slugflow {
@@ -61,13 +61,8 @@ struct CellLattice {
     for (int a = 0; a < 3; ++a) idx[a] = cell_along(a, (pos[a] - lo[a]) / h[a]);
     return index(idx[0], idx[1], idx[2]);
   }
-  // The same with the reciprocal cell sizes given (a hot loop computes them
-  // once: a multiplication per axis instead of a division). A point within
-  // rounding of a face may land in either cell.
-  std::size_t cell_of(const double pos[3], const double inv_h[3], int idx[3]) const {
-    for (int a = 0; a < 3; ++a) idx[a] = cell_along(a, (pos[a] - lo[a]) * inv_h[a]);
-    return index(idx[0], idx[1], idx[2]);
-  }
+  // Axis a as the coupling kernels take it (kernels/lattice_axis.hpp).
+  LatticeAxis axis(int a) const { return lattice_axis(lo[a], h[a], n[a], periodic[a]); }
   // The cell index along an axis of a coordinate in cell units (x − lo)/h.
   int cell_along(int axis, double cell_units) const {
     const int c = static_cast<int>(std::floor(cell_units));
