@@ -47,7 +47,8 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
   out.solid_volume.assign(nc, 0.0);
   out.porosity.resize(nc);
   out.measuring_volume.resize(nc);
-  out.offsets.assign(p.size() + 1, 0);
+  out.offsets.resize(p.size() + 1);  // both models write every offset past the first
+  out.offsets[0] = 0;
   out.cell.clear();
   out.weight.clear();
   const double rm = 0.5 * opt.sphere_diameter;
