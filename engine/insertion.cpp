@@ -34,14 +34,26 @@ ParticleStore insert_particles(const Scene& scene) {
   auto cell_index = [&](double x, double y, double z) {
     return coord(x, 0) + static_cast<std::size_t>(n[0]) * (coord(y, 1) + static_cast<std::size_t>(n[1]) * coord(z, 2));
   };
-  // The cell at offset (dx, dy, dz) from ci, wrapped on periodic axes; −1 past a bounded one.
+  // The cell at offset (dx, dy, dz) from ci, wrapped on periodic axes; −1 past
+  // a bounded one. The three neighbours of every cell along each axis are
+  // tabulated once: the packed fill asks for 27 cells per centre and sweep,
+  // which were 81 integer modulos.
+  std::array<std::vector<std::ptrdiff_t>, 3> along;
+  for (int a = 0; a < 3; ++a) {
+    along[a].resize(3 * static_cast<std::size_t>(n[a]));
+    for (int q = 0; q < n[a]; ++q)
+      for (int d = -1; d <= 1; ++d) {
+        int t = q + d;
+        if (per[a]) t = ((t % n[a]) + n[a]) % n[a];
+        along[a][static_cast<std::size_t>(3 * q + d + 1)] = per[a] || (t >= 0 && t < n[a]) ? t : -1;
+      }
+  }
   auto offset_cell = [&](const int ci[3], int dx, int dy, int dz) -> std::ptrdiff_t {
-    int q[3] = {ci[0] + dx, ci[1] + dy, ci[2] + dz};
-    for (int a = 0; a < 3; ++a) {
-      if (per[a]) q[a] = ((q[a] % n[a]) + n[a]) % n[a];
-      else if (q[a] < 0 || q[a] >= n[a]) return -1;
-    }
-    return q[0] + static_cast<std::ptrdiff_t>(n[0]) * (q[1] + static_cast<std::ptrdiff_t>(n[1]) * q[2]);
+    const std::ptrdiff_t qx = along[0][static_cast<std::size_t>(3 * ci[0] + dx + 1)];
+    const std::ptrdiff_t qy = along[1][static_cast<std::size_t>(3 * ci[1] + dy + 1)];
+    const std::ptrdiff_t qz = along[2][static_cast<std::size_t>(3 * ci[2] + dz + 1)];
+    if (qx < 0 || qy < 0 || qz < 0) return -1;
+    return qx + static_cast<std::ptrdiff_t>(n[0]) * (qy + static_cast<std::ptrdiff_t>(n[1]) * qz);
   };
 
   for (std::size_t k = 0; k < scene.inserts.size(); ++k) {
@@ -73,19 +85,27 @@ ParticleStore insert_particles(const Scene& scene) {
       std::vector<std::array<double, 3>> c(m);
       for (auto& q : c) q = {ux(rng), uy(rng), uz(rng)};
       const std::size_t ncell = grid.size();
-      std::vector<std::int32_t> head(ncell), next(m);
+      // The cell list of each sweep as runs of one array (counting sort), each
+      // cell's run in descending index: the order the head-inserted linked
+      // list it replaces visited (so the sweeps move the centres exactly as
+      // before, bit for bit), read sequentially instead of by pointer chasing,
+      // and the partners j > i of a cell are a prefix of its run.
+      std::vector<std::int32_t> run_start(ncell + 1), run(m), fill(ncell);
+      std::vector<std::size_t> bin(m);
       const double dd = 2 * r, tol = 1e-4 * dd;
       constexpr int kMaxSweeps = 20000;
       double worst = 0;
       int sweep = 0;
       bool verify = false;
       for (; sweep < kMaxSweeps; ++sweep) {
-        std::fill(head.begin(), head.end(), -1);
+        std::fill(run_start.begin(), run_start.end(), 0);
         for (std::size_t i = 0; i < m; ++i) {
-          const std::size_t cc = cell_index(c[i][0], c[i][1], c[i][2]);
-          next[i] = head[cc];
-          head[cc] = static_cast<std::int32_t>(i);
+          bin[i] = cell_index(c[i][0], c[i][1], c[i][2]);
+          ++run_start[bin[i] + 1];
         }
+        for (std::size_t q = 0; q < ncell; ++q) run_start[q + 1] += run_start[q];
+        std::copy(run_start.begin(), run_start.end() - 1, fill.begin());
+        for (std::size_t i = m; i-- > 0;) run[static_cast<std::size_t>(fill[bin[i]]++)] = static_cast<std::int32_t>(i);
         worst = 0;
         for (std::size_t i = 0; i < m; ++i) {
           const int ci[3] = {coord(c[i][0], 0), coord(c[i][1], 1), coord(c[i][2], 2)};
@@ -96,8 +116,9 @@ ParticleStore insert_particles(const Scene& scene) {
                 if (oc < 0) continue;
                 const std::size_t cc = static_cast<std::size_t>(oc);
                 // the other new centres (each pair once: j > i), moved both ways
-                for (std::int32_t j = head[cc]; j >= 0; j = next[static_cast<std::size_t>(j)]) {
-                  if (static_cast<std::size_t>(j) <= i) continue;
+                for (std::int32_t e = run_start[cc]; e < run_start[cc + 1]; ++e) {
+                  const std::int32_t j = run[static_cast<std::size_t>(e)];
+                  if (static_cast<std::size_t>(j) <= i) break;
                   const Vec3d d = box.min_image(Vec3d{c[i][0] - c[j][0], c[i][1] - c[j][1], c[i][2] - c[j][2]});
                   const double dist2 = norm2(d);
                   if (dist2 >= dd * dd) continue;
