@@ -7,9 +7,9 @@
 //
 // Per particle the scalar law costs two square roots, a division, log10, exp
 // and pow (= exp·log): ~150 cycles of libm calls that do not vectorise. xsimd's
-// batch versions of the same functions (Cephes-style polynomials, ~1 ulp) run
-// 8 lanes (AVX-512) or 4 (AVX2) at a time. The finite form at w → 0 carries
-// over: log10(0) = −∞ in xsimd as in libm, so χ → 3.7 and β stays finite.
+// batch versions of the same functions (Cephes-style polynomials, ~1 ulp; exp
+// and log in place of pow) run 8 lanes (AVX-512) or 4 (AVX2) at a time. The
+// finite form at w → 0 carries over: log10(0) = −∞ in xsimd as in libm, so χ → 3.7 and β stays finite.
 //
 // Tail: the last n mod W lanes are loaded from a padded copy whose idle lanes
 // hold a harmless particle (R = 1, ε = 1, w = 1) and are not stored back.
@@ -40,8 +40,11 @@ xsimd::batch<double, Arch> di_felice_beta(const DragParams& p, xsimd::batch<doub
   const B root = B(0.63) * xsimd::sqrt(slip_speed) + B(4.8) / xsimd::sqrt(a);
   const B l = B(1.5) - xsimd::log10(re_p);
   const B chi = B(3.7) - B(0.65) * xsimd::exp(B(-0.5) * l * l);
-  return B(0.5 * p.gas_density * std::numbers::pi) * radius * radius * xsimd::pow(porosity, B(2.0) - chi) * root *
-         root;
+  // ε^{2−χ} as exp((2 − χ) ln ε): ε > 0, so pow's sign and integer-exponent
+  // cases are dead weight (BM_DragBeta's batch loop: 68 → 58 µs per 11 000
+  // particles; 1.1e-15 of the scalar law's std::pow at the most)
+  const B eps_power = xsimd::exp((B(2.0) - chi) * xsimd::log(porosity));
+  return B(0.5 * p.gas_density * std::numbers::pi) * radius * radius * eps_power * root * root;
 }
 
 // beta[i] = di_felice_beta(p, radius[i], porosity[i], slip_speed[i]) for i < n.
