@@ -60,6 +60,7 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   Fx_.assign(nc, 0.0);
   Fy_.assign(nc, 0.0);
   Fz_.assign(nc, 0.0);
+  for (auto* g : {&grad_u_, &grad_v_, &grad_w_, &grad_eps_, &grad_p_}) g->assign(nc, Vec3d{0, 0, 0});
 }
 
 void CoupledSystem::step() {
@@ -106,27 +107,25 @@ void CoupledSystem::step() {
   finish_gas(true);
 }
 
-void CoupledSystem::cell_gradients() {
+void CoupledSystem::gas_gradients() {
   // Eq. 5 needs ∇φ_c of the cell holding each particle: evaluate the
-  // least-squares gradients once per cell and coupling step (a few thousand
-  // cells) instead of once per particle and field.
+  // least-squares gradients once per cell and gas step (a few thousand cells)
+  // instead of once per particle and field. Each cell writes only its own
+  // gradients: parallel, the same for any thread count.
   const gas::GasState& s = gas_->state();
-  const std::size_t nc = lattice_.cells();
   const bool has_v = lattice_.n[1] > 1;
   const bool lsq = interpolation_ == InterpolationModel::least_squares;
-  for (auto* g : {&grad_u_, &grad_v_, &grad_w_, &grad_eps_, &grad_p_}) g->assign(nc, Vec3d{0, 0, 0});
-  // Each cell writes only its own gradients: parallel, the same for any thread
-  // count (serial, this drew ~13 % of the drag phase's samples at 1 thread).
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nc, 256), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t c = r.begin(); c != r.end(); ++c) {
-      grad_p_[c] = gradient_.gradient(s.p, c);  // the pressure-gradient force needs it in either model
-      if (!lsq) continue;                        // nearest cell: φ_p = φ_c (zero gradient)
-      grad_u_[c] = gradient_.gradient(s.u, c);
-      if (has_v) grad_v_[c] = gradient_.gradient(s.v, c);
-      grad_w_[c] = gradient_.gradient(s.w, c);
-      grad_eps_[c] = gradient_.gradient(eps_, c);
-    }
-  });
+  tbb::parallel_for(
+      tbb::blocked_range<std::size_t>(0, lattice_.cells(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t c = r.begin(); c != r.end(); ++c) {
+          grad_p_[c] = gradient_.gradient(s.p, c);  // the pressure-gradient force needs it in either model
+          if (!lsq) continue;                       // nearest cell: φ_p = φ_c (zero gradient)
+          grad_u_[c] = gradient_.gradient(s.u, c);
+          if (has_v) grad_v_[c] = gradient_.gradient(s.v, c);
+          grad_w_[c] = gradient_.gradient(s.w, c);
+        }
+      });
+  gas_gradients_current_ = true;
 }
 
 void CoupledSystem::particle_forces() {
@@ -135,7 +134,12 @@ void CoupledSystem::particle_forces() {
   reaction_x_.resize(n);
   reaction_y_.resize(n);
   reaction_z_.resize(n);
-  cell_gradients();
+  if (!gas_gradients_current_) gas_gradients();
+  if (interpolation_ == InterpolationModel::least_squares)
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, lattice_.cells(), 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t c = r.begin(); c != r.end(); ++c) grad_eps_[c] = gradient_.gradient(eps_, c);
+                      });
   const gas::GasState& s = gas_->state();
   const double rho = scene_.gas.density;
   const std::array<double, 3> gvec = scene_.gravity ? scene_.gravity_vector : std::array<double, 3>{0, 0, 0};
@@ -242,6 +246,7 @@ void CoupledSystem::solve_gas() {
   gas::ForceField F{Fx_, Fy_, Fz_, {}};
   stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
   ++stats_.gas_steps;
+  gas_gradients();  // for the next coupling step's drag (here, they overlap the DEM step too)
   gas_end_ = std::chrono::steady_clock::now();
 }
 
@@ -310,6 +315,7 @@ void CoupledSystem::update_porosity() {
       s.u[c] = s.u_old[c] = u0 / eps_[c];
     }
     gas_->reset_fluxes();
+    gas_gradients_current_ = false;
   }
 }
 

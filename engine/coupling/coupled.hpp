@@ -83,11 +83,15 @@ class CoupledSystem {
     ar(porosity_.weight);
     ar(porosity_.lens);
     ar(*gas_);
+    gas_gradients_current_ = false;  // a function of the gas state, recomputed when next needed
     dem_.enable_fluid_force(gas_on_);
   }
 
  private:
-  void cell_gradients();
+  // ∇u, ∇v, ∇w and ∇p* of the cells from the gas state; at the end of every gas
+  // step (on the solve's task, alongside the DEM step) and before the drag of
+  // a coupling step whose gas state changed otherwise (the initial gas, a resume).
+  void gas_gradients();
   void update_porosity();
   void particle_forces();
   void porosity_and_forces();  // the coupling step up to the spreading and the gas solve
@@ -111,7 +115,11 @@ class CoupledSystem {
   std::unique_ptr<gas::GasSolver> gas_;
   PorosityField porosity_;
   std::vector<double> eps_, Fx_, Fy_, Fz_, reaction_x_, reaction_y_, reaction_z_;
-  std::vector<Vec3d> grad_u_, grad_v_, grad_w_, grad_eps_, grad_p_;  // per cell, of the last coupling step
+  // Per cell: the gas fields' gradients of the last gas step and ∇ε of the
+  // current coupling step (zero for what the interpolation model or the grid
+  // leaves out: the nearest cell, a one-cell y).
+  std::vector<Vec3d> grad_u_, grad_v_, grad_w_, grad_eps_, grad_p_;
+  bool gas_gradients_current_ = false;
   bool gas_on_ = false;
   double reference_porosity_sum_ = 0;
   CouplingStats stats_;

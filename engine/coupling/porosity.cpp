@@ -196,6 +196,8 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
 void spread_particle_forces(const PorosityField& field, const CellLattice& g, std::span<const double> fx,
                             std::span<const double> fy, std::span<const double> fz, std::span<double> Fx,
                             std::span<double> Fy, std::span<double> Fz) {
+  if (field.owner.size() != field.cell.size())
+    throw std::logic_error("spread_particle_forces: the weights have no owners (run compute_porosity first)");
   std::fill(Fx.begin(), Fx.end(), 0.0);
   std::fill(Fy.begin(), Fy.end(), 0.0);
   std::fill(Fz.begin(), Fz.end(), 0.0);
