@@ -537,6 +537,7 @@ Scene read_scene(toml::table& root, const std::string& source) {
     g.alpha_p = r.number("gas.alpha_p", 1.0, Range{0, 1, true, false});
     g.pressure_tolerance = r.number("gas.pressure_tolerance", 1e-3, Range{0, 1, true, true});
     g.extrapolate_start = r.boolean("gas.extrapolate_start", true);
+    g.factorization = r.choice("gas.factorization", "step", {"step", "iteration"});
     g.concurrent = r.boolean("gas.concurrent", true);
     if (g.enabled) {
       if (!s.periodic[0] || s.periodic[2])

@@ -68,6 +68,10 @@ struct GasSpec {
   // Start each gas step's SIMPLE iterations from the linear extrapolation of
   // the last two steps (GasParams::extrapolate_start); false: from the last step.
   bool extrapolate_start = true;
+  // When SIMPLE recomputes its SIP factorisations (GasParams::factorization):
+  // "step", at the first iteration of each gas step (the later iterations
+  // precondition with those factors), or "iteration", at every iteration.
+  std::string factorization = "step";
   // Solve the gas on a task while the DEM step runs (CoupledSystem::step):
   // bitwise the same results; false runs the phases one after another.
   bool concurrent = true;

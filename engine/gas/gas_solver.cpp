@@ -9,6 +9,17 @@
 namespace slugflow::gas {
 
 namespace {
+// A solve with SIP factors kept from an earlier SIMPLE iteration gives up
+// once its residual has grown tenfold or after 50 iterations: those factors no
+// longer fit the matrix (a stationary iteration with a poor preconditioner
+// diverges or crawls), and the caller starts again with fresh ones. (The slug
+// run's solves take ~1.5 momentum and ~8 pressure iterations.)
+SolveControl guarded(SolveControl c) {
+  c.max_growth = 10.0;
+  c.max_iterations = std::min(c.max_iterations, 50);
+  return c;
+}
+
 [[noreturn]] void fail(const std::string& key, double value, const std::string& range) {
   std::ostringstream o;
   o << key << " = " << value << " is outside " << range;
@@ -39,7 +50,7 @@ void GasState::resize(const Grid& g) {
 }
 
 GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
-    : g_(g), bc_(bc), prm_(prm), sip_mom_(prm.sip), sip_p_(prm.sip) {
+    : g_(g), bc_(bc), prm_(prm), sip_mom_{SipSolver(prm.sip), SipSolver(prm.sip), SipSolver(prm.sip)}, sip_p_(prm.sip) {
   g_.validate();
   bc_.validate(g_);
   prm_.validate();
@@ -569,7 +580,7 @@ void GasSolver::assemble_pressure_correction(double dt) {
   for_cells(fast, edge);
 }
 
-double GasSolver::solve_pressure_correction() {
+double GasSolver::solve_pressure_correction(bool refactorize) {
   const bool singular = !bc_.has_outlet();
   const std::size_t n = g_.cells();
   // A pure Neumann / periodic correction equation has the constants as its null
@@ -583,10 +594,19 @@ double GasSolver::solve_pressure_correction() {
       b1_[c] -= m1;
     }
   }
-  sip_p_.factorize(pc_);
+  if (refactorize) sip_p_.factorize(pc_);
   std::fill(pp0_.begin(), pp0_.end(), 0.0);
   SolveControl ctl = prm_.pressure_solve;
-  SolveStats st = sip_p_.solve(b0_, pp0_, ctl);
+  SolveStats st = sip_p_.solve(b0_, pp0_, refactorize ? ctl : guarded(ctl));
+  // The step's first factors no longer fit this matrix: fresh ones, from the
+  // start. (The p'1 solve below has the same matrix and factors as this one,
+  // so where this one converges, so does that.)
+  if (!st.converged && !refactorize) {
+    plin_ += st.iterations;
+    sip_p_.factorize(pc_);
+    std::fill(pp0_.begin(), pp0_.end(), 0.0);
+    st = sip_p_.solve(b0_, pp0_, ctl);
+  }
   last_pstats_ = st;
   plin_ += st.iterations;
   if (!bc_.periodic_x()) return 0.0;
@@ -694,6 +714,13 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   plin_ = 0;
   int mlin = 0;
   for (int it = 0; it < prm_.max_iterations; ++it) {
+    // SIP factors: of this iteration's matrices, or (Factorization::PerStep) of
+    // the step's first iteration, whose matrices differ from the later ones by
+    // the flux and a_P updates of one SIMPLE iteration. The residuals always
+    // use the current matrix, so the solves converge to the same solutions;
+    // only the preconditioner is older. The factors never outlive the step, so
+    // checkpoints need not hold them.
+    const bool refactorize = it == 0 || prm_.factorization == Factorization::PerIteration;
     cell_gradient(s_.p, false, gradp_);
     start_[0] = s_.u;  // the iteration's starting velocities (same size: no allocation)
     start_[1] = s_.v;
@@ -704,8 +731,19 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
       std::vector<double>& vel = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
       assemble_momentum(m, dt, fpf);
       if (prm_.quick) deferred_quick(m);
-      sip_mom_.factorize(mom_);
-      const SolveStats ms = sip_mom_.solve(mom_.b, vel, prm_.momentum_solve);
+      SolveStats ms;
+      if (refactorize) {
+        sip_mom_[m].factorize(mom_);
+        ms = sip_mom_[m].solve(mom_.b, vel, prm_.momentum_solve);
+      } else {
+        ms = sip_mom_[m].solve(mom_.b, vel, guarded(prm_.momentum_solve));
+        if (!ms.converged) {  // the step's first factors no longer fit this matrix: fresh ones, from the start
+          mlin += ms.iterations;
+          vel = start_[m];
+          sip_mom_[m].factorize(mom_);
+          ms = sip_mom_[m].solve(mom_.b, vel, prm_.momentum_solve);
+        }
+      }
       mlin += ms.iterations;
       if (m == 0 && bc_.periodic_x()) mlin += flowrate_predictor();
     }
@@ -714,7 +752,7 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
     double mres = 0.0;
     for (std::size_t c = 0; c < n; ++c) mres += std::abs(b0_[c]);
     const double ref = prm_.rho * prm_.velocity_scale * g_.ly * g_.lz;
-    const double Gp = solve_pressure_correction();
+    const double Gp = solve_pressure_correction(refactorize);
     correct(Gp);
     double dmax = 0.0;  // velocity change over the whole iteration, correction included
     for (int a = 0; a < nactive_; ++a) {
@@ -809,7 +847,7 @@ int GasSolver::flowrate_predictor() {
     b0_[c] = V * kappa(c);
     ug_[c] = 0.0;
   }
-  const SolveStats st = sip_mom_.solve(b0_, ug_, prm_.momentum_solve);
+  const SolveStats st = sip_mom_[0].solve(b0_, ug_, prm_.momentum_solve);
   const double qg = predict_flowrate(ug_, false);
   if (!(std::abs(qg) > 0.0)) return st.iterations;
   const double dG = (prm_.mass_flow - predict_flowrate(s_.u, true)) / qg;

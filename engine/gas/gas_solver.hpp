@@ -26,6 +26,18 @@ enum class PressureForm {
   EpsGradP,  // −ε∇P (set II, "model A")
 };
 
+// When the SIMPLE loop recomputes the SIP factors of its momentum and
+// pressure-correction matrices (see GasSolver::step).
+enum class Factorization {
+  PerIteration,  // every SIMPLE iteration, for its own matrices
+  // The first iteration of each time step; the later ones precondition with
+  // those factors while they fit (a solve whose residual grows tenfold, or
+  // that needs more than 50 iterations, starts again with fresh ones). Meant
+  // for small time steps, where the time term dominates the matrices and they
+  // change little between iterations (the coupled slug run's default).
+  PerStep,
+};
+
 struct GasParams {
   double rho = 1.205;   // gas density [kg/m³]
   double mu = 1.0e-5;   // dynamic viscosity [Pa s] (SPEC table value)
@@ -52,6 +64,7 @@ struct GasParams {
   SolveControl momentum_solve{1e-4, 0.0, 100};   // inner solves: SIMPLE iterates anyway
   SolveControl pressure_solve{1e-10, 0.0, 2000};
   SipOptions sip{};
+  Factorization factorization = Factorization::PerIteration;
 
   void validate() const;  // throws std::invalid_argument naming key, value, range
 };
@@ -163,7 +176,7 @@ class GasSolver {
   [[nodiscard]] inline double face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const;
   void rhie_chow_fluxes();
   void assemble_pressure_correction(double dt);
-  double solve_pressure_correction();  // returns G'
+  double solve_pressure_correction(bool refactorize);  // returns G'
   void correct(double Gp);
   double predict_flowrate(std::span<const double> vel, bool rhie_chow) const;
   int flowrate_predictor();
@@ -191,7 +204,8 @@ class GasSolver {
   int nactive_ = 0;
 
   StencilMatrix mom_, pc_;
-  SipSolver sip_mom_, sip_p_;
+  std::array<SipSolver, 3> sip_mom_;  // one per momentum component (their factors may outlive an iteration)
+  SipSolver sip_p_;
   std::array<std::vector<double>, 3> dcoef_;   // V κ / aP per momentum component
   std::array<std::vector<double>, 3> gradp_;   // cell pressure gradient
   std::array<std::vector<double>, 3> pcoef_;   // pressure-correction face coefficients (per face)

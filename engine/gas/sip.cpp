@@ -254,6 +254,7 @@ SolveStats SipSolver::solve(std::span<const double> b, std::span<double> x, cons
     for (std::size_t c = 0; c < n_; ++c) x[c] += R[c];
     ++st.iterations;
     res = resid(r_);
+    if (ctl.max_growth > 0 && !(res <= ctl.max_growth * st.initial_residual)) break;  // (NaN too)
   }
   st.final_residual = res;
   return st;

@@ -54,6 +54,10 @@ struct SolveControl {
   double rel_tol = 1e-8;
   double abs_tol = 0.0;
   int max_iterations = 1000;
+  // > 0: give up (converged = false) as soon as ‖r‖₂ > max_growth ‖r0‖₂, the
+  // sign of a preconditioner that no longer fits the matrix (SIP factors kept
+  // from an earlier SIMPLE iteration); 0: iterate to max_iterations.
+  double max_growth = 0.0;
 };
 
 }  // namespace slugflow::gas

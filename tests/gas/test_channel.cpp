@@ -36,7 +36,8 @@ struct PoiseuilleResult {
 // velocity Us and uniform porosity eps. Exact: u(z) = 6 U z (H − z)/H², U = Us/eps
 // the interstitial mean; the momentum balance 0 = κ G + ε μ u'' gives
 // G = 12 μ ε U/(κ H²): 12 μ Us/H² for −∇P, 12 μ Us/(ε H²) for −ε∇P.
-PoiseuilleResult poiseuille(int nx, int nz, double Us, double eps, PressureForm form, bool gravity) {
+PoiseuilleResult poiseuille(int nx, int nz, double Us, double eps, PressureForm form, bool gravity,
+                            Factorization factorization = Factorization::PerIteration) {
   const Grid g = paper_grid(nx, nz);
   GasParams prm;
   prm.rho = kRho;
@@ -47,6 +48,7 @@ PoiseuilleResult poiseuille(int nx, int nz, double Us, double eps, PressureForm 
   prm.velocity_scale = Us;
   prm.tolerance = 1e-10;
   prm.max_iterations = 3000;
+  prm.factorization = factorization;
   GasSolver s(g, Boundaries::periodic_channel(), prm);
   std::vector<double> e(g.cells(), eps);
   s.state().eps = e;
@@ -104,6 +106,23 @@ TEST(Poiseuille, PaperGridProfileAndPressureDrop) {
   EXPECT_NEAR(r.st.mass_flow / (kRho * 0.05 * kLth * kH), 1.0, 1e-12);
   RecordProperty("G_rel_error", sci(r.G_err));
   RecordProperty("u_rel_error", sci(r.u_err));
+}
+
+// Factorization::PerStep on a problem it is not meant for: one huge step from
+// rest, whose matrices change completely over its SIMPLE iterations, so the
+// first iteration's SIP factors soon stop fitting. The guarded solves must
+// notice (residual growth or the 50-iteration cap) and refactorise, and the
+// step must reach the same discrete solution to the same 1e-6 as above.
+TEST(Poiseuille, FactorsKeptPastTheirFitAreReplaced) {
+  const auto r = poiseuille(180, 7, 0.05, 1.0, PressureForm::GradP, true, Factorization::PerStep);
+  ASSERT_TRUE(r.st.converged) << r.st.iterations << " " << r.st.mass_residual << " " << r.st.momentum_residual;
+  EXPECT_NEAR(r.G_discrete_err, 0.0, 1e-6);
+  EXPECT_LT(r.u_err, 1.1 / 49.0);
+  EXPECT_LT(r.hydro_err, 1e-9);
+  const auto ref = poiseuille(180, 7, 0.05, 1.0, PressureForm::GradP, true);
+  std::printf("per step: %d SIMPLE iterations, %d + %d SIP iterations; per iteration: %d, %d + %d\n", r.st.iterations,
+              r.st.momentum_linear_iterations, r.st.pressure_linear_iterations, ref.st.iterations,
+              ref.st.momentum_linear_iterations, ref.st.pressure_linear_iterations);
 }
 
 // Uniform ε = 0.6 with both pressure formulations: G differs by the factor ε.

@@ -73,6 +73,7 @@ struct RunResult {
   int steps = 0;
   int max_iterations = 0;
   double mean_iterations = 0;
+  double mean_linear_iterations = 0;  // momentum + pressure SIP iterations per step
   double worst_cell_imbalance = 0;  // / ṁ
   double worst_flow_error = 0;      // |flow through any x-plane − ṁ(+storage)| / ṁ
   double worst_mass_residual = 0;
@@ -84,7 +85,8 @@ struct RunResult {
 // the solver's implicit β u (ForceField::drag_coefficient) plus the explicit
 // −β v_s; otherwise all explicit, β (u^n − v_s) from the previous step's
 // velocity, as the coupling does.
-RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_start = true) {
+RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_start = true,
+                Factorization factorization = Factorization::PerIteration) {
   const Grid g{180, 1, 7, kLa, kLth, kH};
   GasParams prm;
   prm.rho = kRho;
@@ -95,6 +97,7 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_
   prm.tolerance = 1e-6;  // the coupling's default gas.tolerance
   prm.max_iterations = 200;
   prm.extrapolate_start = extrapolate_start;
+  prm.factorization = factorization;
   GasSolver s(g, Boundaries::periodic_channel(), prm);
   const std::size_t nc = g.cells();
   std::vector<double> eps(nc), fx(nc, 0.0), b(nc, 0.0);
@@ -110,7 +113,7 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_
   double vol0 = 0;
   for (double e : eps) vol0 += e;
   RunResult r;
-  long total_it = 0;
+  long total_it = 0, total_linear = 0;
   for (int step = 0; step < n; ++step) {
     x_s += v_s * kDt;
     slug_porosity(g, x_s, eps);
@@ -133,6 +136,7 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_
     if (!ss.converged) return r;
     r.steps = step + 1;
     total_it += ss.iterations;
+    total_linear += ss.momentum_linear_iterations + ss.pressure_linear_iterations;
     r.max_iterations = std::max(r.max_iterations, ss.iterations);
     r.worst_mass_residual = std::max(r.worst_mass_residual, ss.mass_residual);
     r.pressure_drop = ss.pressure_drop;
@@ -152,9 +156,24 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_
     }
   }
   r.mean_iterations = static_cast<double>(total_it) / std::max(r.steps, 1);
+  r.mean_linear_iterations = static_cast<double>(total_linear) / std::max(r.steps, 1);
   r.u = st.u;
   r.w = st.w;
   return r;
+}
+
+// Two 400-step runs that must reach the same steps up to the SIMPLE tolerance
+// (1e-6 of U_s per step): velocities to 1e-5 U_s, pressure drops to 1e-6
+// relative. Returns the largest velocity difference.
+double expect_same_steps(const RunResult& a, const RunResult& b) {
+  EXPECT_EQ(a.steps, 400);
+  EXPECT_EQ(b.steps, 400);
+  double du = 0;
+  for (std::size_t c = 0; c < std::min(a.u.size(), b.u.size()); ++c)
+    du = std::max({du, std::abs(a.u[c] - b.u[c]), std::abs(a.w[c] - b.w[c])});
+  EXPECT_LT(du, 1e-5 * kUs);
+  EXPECT_NEAR(a.pressure_drop, b.pressure_drop, 1e-6 * std::abs(b.pressure_drop));
+  return du;
 }
 
 }  // namespace
@@ -212,15 +231,31 @@ TEST(MovingSlug, PaperTimeStepConvergesEveryStepImplicitDrag) {
 TEST(MovingSlug, ExtrapolatedStartConvergesToTheSameStepsInFewerIterations) {
   const RunResult on = drive(400, 1.0, false, 0.405, true);
   const RunResult off = drive(400, 1.0, false, 0.405, false);
-  ASSERT_EQ(on.steps, 400);
-  ASSERT_EQ(off.steps, 400);
-  double du = 0;
-  for (std::size_t c = 0; c < on.u.size(); ++c)
-    du = std::max({du, std::abs(on.u[c] - off.u[c]), std::abs(on.w[c] - off.w[c])});
-  EXPECT_LT(du, 1e-5 * kUs);
-  EXPECT_NEAR(on.pressure_drop, off.pressure_drop, 1e-6 * std::abs(off.pressure_drop));
+  const double du = expect_same_steps(on, off);
   EXPECT_LT(on.mean_iterations, off.mean_iterations - 0.5);
   std::printf("extrapolated start: mean SIMPLE iterations %.2f (previous-step start %.2f), max |du| %.3g U_s, "
               "pressure drop %.6f vs %.6f Pa\n",
               on.mean_iterations, off.mean_iterations, du / kUs, on.pressure_drop, off.pressure_drop);
+}
+
+// gas.factorization = "step" (the coupled scenes' default) keeps the SIP factors of a step's
+// first SIMPLE iteration for its later iterations, which then precondition
+// with factors of slightly older matrices (the residuals use the current
+// ones). The steps must converge to the same solutions as with factors of
+// every iteration ("iteration") up to the SIMPLE tolerance, with the same
+// bounds as the start test above (measured: 1.0e-8 U_s; the pressure drops
+// agree to 10 digits), and with at most 5 % more SIMPLE or SIP iterations
+// (measured: 2.975 SIMPLE iterations per step in both, 181.09 against 181.06
+// SIP iterations).
+TEST(MovingSlug, FactorsOfTheStepsFirstIterationGiveTheSameSteps) {
+  const RunResult per_step = drive(400, 1.0, false, 0.405, true, Factorization::PerStep);
+  const RunResult per_iteration = drive(400, 1.0, false, 0.405, true, Factorization::PerIteration);
+  const double du = expect_same_steps(per_step, per_iteration);
+  EXPECT_LE(per_step.mean_iterations, 1.05 * per_iteration.mean_iterations);
+  EXPECT_LE(per_step.mean_linear_iterations, 1.05 * per_iteration.mean_linear_iterations);
+  std::printf(
+      "factors per step: max |du| %.3g U_s, pressure drop %.10g vs %.10g Pa, SIMPLE iterations %.3f vs "
+      "%.3f, SIP iterations %.3f vs %.3f per step\n",
+      du / kUs, per_step.pressure_drop, per_iteration.pressure_drop, per_step.mean_iterations,
+      per_iteration.mean_iterations, per_step.mean_linear_iterations, per_iteration.mean_linear_iterations);
 }
