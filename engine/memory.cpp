@@ -48,8 +48,8 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   if (coupled) {
     const PorosityField& f = coupled->porosity();
     m.coupling_bytes = bytes(f.porosity) + bytes(f.solid_volume) + bytes(f.measuring_volume) + bytes(f.offsets) +
-                       bytes(f.cell) + bytes(f.owner) + bytes(f.weight) + bytes(f.lens) + bytes(f.slot_cell) +
-                       bytes(f.slot_owner) + bytes(f.slot_lens) + bytes(f.slot_weight);
+                       bytes(f.cell) + bytes(f.weight) + bytes(f.lens) + bytes(f.slot_cell) + bytes(f.slot_lens) +
+                       bytes(f.slot_weight);
     const gas::GasState& s = coupled->gas().state();
     for (const auto* v : {&s.u, &s.v, &s.w, &s.p, &s.eps, &s.u_old, &s.v_old, &s.w_old, &s.eps_old})
       m.gas_bytes += bytes(*v);

@@ -50,7 +50,6 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
   out.offsets.resize(p.size() + 1);  // both models write every offset past the first
   out.offsets[0] = 0;
   out.cell.clear();
-  out.owner.clear();
   out.weight.clear();
   const double rm = 0.5 * opt.sphere_diameter;
 
@@ -64,7 +63,6 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
       const std::size_t c = g.cell_of(pos, idx);
       out.solid_volume[c] += 4.0 / 3.0 * std::numbers::pi * p.radius[q] * p.radius[q] * p.radius[q];
       out.cell.push_back(static_cast<std::int32_t>(c));
-      out.owner.push_back(static_cast<std::int32_t>(q));
       out.weight.push_back(1.0);
       out.offsets[q + 1] = static_cast<std::int32_t>(out.cell.size());
     }
@@ -104,7 +102,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     const std::size_t block = std::clamp<std::size_t>(kBlockEntries / slots / 8 * 8, 8, 256);
     const std::size_t blocks = (n + block - 1) / block;
     for (auto* v : {&out.slot_lens, &out.slot_weight}) v->resize(blocks * block * slots);
-    for (auto* v : {&out.slot_cell, &out.slot_owner}) v->resize(blocks * block * slots);
+    out.slot_cell.resize(blocks * block * slots);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
       alignas(64) double block_cell[kBlockEntries], block_lens[kBlockEntries];
       for (std::size_t b = r.begin(); b != r.end(); ++b) {
@@ -118,7 +116,6 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
                              block_lens + l, block);
         }
         std::int32_t* slot_cell = out.slot_cell.data() + b0 * slots;
-        std::int32_t* slot_owner = out.slot_owner.data() + b0 * slots;
         double* slot_lens = out.slot_lens.data() + b0 * slots;
         double* slot_weight = out.slot_weight.data() + b0 * slots;
         std::size_t e = 0;  // the block's entries so far
@@ -131,13 +128,11 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
           double total = 0;
           for (std::size_t s = 0; s < slots; ++s) total += block_lens[s * block + l];  // (vol ≥ 0)
           const std::size_t first = e;
-          const auto owner = static_cast<std::int32_t>(b0 + l);
           if (total > 0) {
             const double inv = 1.0 / total;
             for (std::size_t s = 0; s < slots; ++s) {
               const double vol = block_lens[s * block + l];
               slot_cell[e] = static_cast<std::int32_t>(block_cell[s * block + l]);
-              slot_owner[e] = owner;
               slot_lens[e] = vol;
               slot_weight[e] = vol * inv;
               e += vol > 0;
@@ -153,7 +148,6 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
             const double pos[3] = {p.x[q], p.y[q], p.z[q]};
             int idx[3];
             slot_cell[e] = static_cast<std::int32_t>(g.cell_of(pos, idx));
-            slot_owner[e] = owner;
             slot_lens[e] = 0.0;
             slot_weight[e] = 1.0;
             ++e;
@@ -168,10 +162,8 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     const std::size_t entries = static_cast<std::size_t>(out.offsets[n]);
     for (auto* v : {&out.weight, &out.lens})
       if (entries > v->capacity()) v->reserve(entries + entries / 8);
-    for (auto* v : {&out.cell, &out.owner})
-      if (entries > v->capacity()) v->reserve(entries + entries / 8);
+    if (entries > out.cell.capacity()) out.cell.reserve(entries + entries / 8);
     out.cell.resize(entries);
-    out.owner.resize(entries);
     out.weight.resize(entries);
     out.lens.resize(entries);
     // Each block's run to its place in the CSR.
@@ -181,7 +173,6 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         const std::size_t dst = static_cast<std::size_t>(out.offsets[b0]);
         const std::size_t count = static_cast<std::size_t>(out.offsets[std::min(b0 + block, n)]) - dst;
         std::copy_n(out.slot_cell.data() + from, count, out.cell.data() + dst);
-        std::copy_n(out.slot_owner.data() + from, count, out.owner.data() + dst);
         std::copy_n(out.slot_lens.data() + from, count, out.lens.data() + dst);
         std::copy_n(out.slot_weight.data() + from, count, out.weight.data() + dst);
       }
@@ -196,23 +187,18 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
 void spread_particle_forces(const PorosityField& field, const CellLattice& g, std::span<const double> fx,
                             std::span<const double> fy, std::span<const double> fz, std::span<double> Fx,
                             std::span<double> Fy, std::span<double> Fz) {
-  if (field.owner.size() != field.cell.size())
-    throw std::logic_error("spread_particle_forces: the weights have no owners (run compute_porosity first)");
   std::fill(Fx.begin(), Fx.end(), 0.0);
   std::fill(Fy.begin(), Fy.end(), 0.0);
   std::fill(Fz.begin(), Fz.end(), 0.0);
   const double inv_v = 1.0 / g.cell_volume();
-  // One flat pass over the weights with their owners, not a loop over the
-  // particles with an inner loop over each one's 1–6 weights: that inner trip
-  // count changes from particle to particle and mispredicted about once per
-  // particle. Same sums in the same order.
-  for (std::size_t e = 0; e < field.cell.size(); ++e) {
-    const std::size_t c = static_cast<std::size_t>(field.cell[e]), q = static_cast<std::size_t>(field.owner[e]);
-    const double w = field.weight[e] * inv_v;
-    Fx[c] += w * fx[q];
-    Fy[c] += w * fy[q];
-    Fz[c] += w * fz[q];
-  }
+  for (std::size_t q = 0; q + 1 < field.offsets.size(); ++q)
+    for (std::int32_t e = field.offsets[q]; e < field.offsets[q + 1]; ++e) {
+      const std::size_t c = static_cast<std::size_t>(field.cell[e]);
+      const double w = field.weight[e] * inv_v;
+      Fx[c] += w * fx[q];
+      Fy[c] += w * fy[q];
+      Fz[c] += w * fz[q];
+    }
 }
 
 }  // namespace slugflow

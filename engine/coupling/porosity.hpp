@@ -79,11 +79,10 @@ struct PorosityField {
   std::vector<double> measuring_volume;     // ΔV_sphere (or cell volume) per cell [m³]
   std::vector<std::int32_t> offsets;        // per particle, size N + 1
   std::vector<std::int32_t> cell;           // cell of each weight
-  std::vector<std::int32_t> owner;          // particle of each weight (the inverse of offsets)
   std::vector<double> weight;               // normalised w_ic, Σ_c w_ic = 1 per particle
   std::vector<double> lens;                 // a_i V_p,i per weight [m³] (0 for the centroid fallback)
   // Scratch and cache of compute_porosity (kept so the time loop does not allocate).
-  std::vector<std::int32_t> slot_cell, slot_owner;
+  std::vector<std::int32_t> slot_cell;
   std::vector<double> slot_lens, slot_weight;
   double cached_sphere_radius = -1, cached_h[3] = {}, cached_lo[3] = {};
   int cached_n[3] = {};
