@@ -37,7 +37,7 @@ ParticleStore insert_particles(const Scene& scene) {
   // The cell at offset (dx, dy, dz) from ci, wrapped on periodic axes; −1 past
   // a bounded one. The three neighbours of every cell along each axis are
   // tabulated once: the packed fill asks for 27 cells per centre and sweep,
-  // which were 81 integer modulos.
+  // each of which cost two integer modulos per periodic axis.
   std::array<std::vector<std::ptrdiff_t>, 3> along;
   for (int a = 0; a < 3; ++a) {
     along[a].resize(3 * static_cast<std::size_t>(n[a]));

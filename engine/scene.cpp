@@ -812,8 +812,11 @@ MemoryEstimate estimate_memory(const Scene& s) {
     }
   // Morton rank, code, inverse, stencil offset and up to 27 stencil entries, cell start and fill
   e.neighbor_grid_bytes = list_cells * (4 + 8 + 4 + 4 + 27 * 4 + 4 + 4);
-  if (s.gas.enabled)  // velocity, pressure, porosity, old values, face fluxes, 7-point coefficients, SIP factors
-    e.gas_bytes = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2] * 64 * sizeof(double);
+  // velocity, pressure, porosity, old values, face fluxes, 7-point coefficients, and
+  // SIP factors (7 arrays and 2 work vectors each) for the pressure correction and
+  // each of the 3 momentum components (gas.factorization = "step" keeps them apart)
+  if (s.gas.enabled)
+    e.gas_bytes = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2] * 82 * sizeof(double);
   return e;
 }
 

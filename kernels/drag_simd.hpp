@@ -9,7 +9,8 @@
 // and pow (= exp·log): ~150 cycles of libm calls that do not vectorise. xsimd's
 // batch versions of the same functions (Cephes-style polynomials, ~1 ulp; exp
 // and log in place of pow) run 8 lanes (AVX-512) or 4 (AVX2) at a time. The
-// finite form at w → 0 carries over: log10(0) = −∞ in xsimd as in libm, so χ → 3.7 and β stays finite.
+// finite form at w → 0 carries over: log10(0) = −∞ in xsimd as in libm, so
+// χ → 3.7 and β stays finite.
 //
 // Tail: the last n mod W lanes are loaded from a padded copy whose idle lanes
 // hold a harmless particle (R = 1, ε = 1, w = 1) and are not stored back.

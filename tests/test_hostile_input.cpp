@@ -386,7 +386,7 @@ TEST(HostileInput, EstimateFollowsItsStatedParts) {
   EXPECT_DOUBLE_EQ(e.insertion_grid_bytes, 450.0 * 3 * 12 * 24);
   EXPECT_DOUBLE_EQ(e.neighbor_grid_bytes, 300.0 * 2 * 8 * 136);
   const MemoryEstimate g = estimate_memory(load_scene("builtin:slug"));
-  EXPECT_DOUBLE_EQ(g.gas_bytes, 180.0 * 1 * 7 * 64 * 8);
+  EXPECT_DOUBLE_EQ(g.gas_bytes, 180.0 * 1 * 7 * 82 * 8);
 }
 
 // A scene is refused iff its estimate exceeds memory.limit (default: the
@@ -408,11 +408,14 @@ TEST(HostileInput, HugeCountsAreRefusedBeforeAllocating) {
   const double need = estimate_memory(would).total();
   ASSERT_GT(need, ram) << "this machine has more than " << need << " bytes: pick a larger count";
   const std::vector<Case> cases = {
-      {"40 million particles", kBase, huge,
+      {"40 million particles",
+       kBase,
+       huge,
        {"the scene needs an estimated", "40000000 particles x", "memory.limit", "(the physical memory)"}},
-      {"a gas grid in a long channel", slug_text(),
+      {"a gas grid in a long channel",
+       slug_text(),
        {"domain.length=[1000.0, 0.013, 0.05]", "gas.cells=[4096, 1, 7]", "memory.limit=1e7"},
-       {"the scene needs an estimated", "gas 1.47e+07 B", "memory.limit = 1e+07 bytes"}},
+       {"the scene needs an estimated", "gas 1.88e+07 B", "memory.limit = 1e+07 bytes"}},
   };
   EXPECT_ALL_REFUSED(cases);
   // the limit is the boundary: just above the estimate loads, just below is refused

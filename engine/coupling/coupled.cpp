@@ -89,7 +89,8 @@ void CoupledSystem::step() {
   // The DEM step reads the fluid forces just computed from the gas of the
   // previous coupling step; the gas solve reads only ε and the spread forces
   // (eps_, Fx_…, the coupling's own arrays, which the DEM step does not touch)
-  // and writes only its own state, which the next coupling step reads. So the
+  // and writes only its own state and the gas gradients (grad_u_…, read by the
+  // next coupling step's drag, never by the DEM step). So the
   // two are independent: the solve (serial, ~1/3 of a coupled step) runs on a
   // task while the DEM step's parallel loops take the other threads, and each
   // computes exactly what it computes in turn.
@@ -238,8 +239,9 @@ void CoupledSystem::porosity_and_forces() {
 }
 
 // The reaction forces spread onto the cells (serial, ~23 000 weights on the
-// slug scene: 2.08 per particle), then the gas step. Both read only the coupling's own arrays, so
-// both belong to the part that can run alongside the DEM step.
+// slug scene: 2.08 per particle), the gas step and the gas gradients. All read
+// and write only the coupling's and the gas solver's own arrays, so all belong
+// to the part that can run alongside the DEM step.
 void CoupledSystem::solve_gas() {
   spread_begin_ = std::chrono::steady_clock::now();
   spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);

@@ -15,6 +15,7 @@
 //   III −∇P    f_d/ε − ρf V_p g      Σ (f_d/ε) / ΔV         ("model B")
 #include <chrono>
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include "engine/coupling/interpolation.hpp"
@@ -26,6 +27,7 @@
 #include "kernels/gas_sample_simd.hpp"
 
 namespace slugflow {
+class CheckpointReader;  // engine/checkpoint.hpp
 
 struct CouplingStats {
   std::int64_t gas_steps = 0;
@@ -83,7 +85,9 @@ class CoupledSystem {
     ar(porosity_.weight);
     ar(porosity_.lens);
     ar(*gas_);
-    gas_gradients_current_ = false;  // a function of the gas state, recomputed when next needed
+    // The gas gradients are a function of the gas state: recomputed after a
+    // read (not after a write, which changes nothing).
+    if constexpr (std::is_same_v<Ar, CheckpointReader>) gas_gradients_current_ = false;
     dem_.enable_fluid_force(gas_on_);
   }
 

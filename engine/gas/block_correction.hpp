@@ -25,7 +25,9 @@ class XBlockCorrection {
  public:
   void setup(const StencilMatrix& A);
   // x += c, with c from the plane sums of the residual r = b − A x, and
-  // r −= A c (cheap: c is uniform over each plane), so r stays b − A x.
+  // r −= A c (cheap: c is uniform over each plane), so r stays b − A x for the
+  // A of setup() (with factors kept past a change of A, SipSolver::solve
+  // recomputes r from the current A after every sweep).
   void apply(std::span<double> r, std::span<double> x);
 
  private:

@@ -12,8 +12,10 @@ namespace {
 // A solve with SIP factors kept from an earlier SIMPLE iteration gives up
 // once its residual has grown tenfold or after 50 iterations: those factors no
 // longer fit the matrix (a stationary iteration with a poor preconditioner
-// diverges or crawls), and the caller starts again with fresh ones. (The slug
-// run's solves take ~1.5 momentum and ~8 pressure iterations.)
+// diverges or crawls), and GasSolver::solve_guarded starts it again with fresh
+// ones. (The slug run's solves take ~1.5 momentum and ~8 pressure iterations;
+// a solve that needs more than 50 even with fresh factors always pays for a
+// failed try first: Factorization::PerStep does not suit such matrices.)
 SolveControl guarded(SolveControl c) {
   c.max_growth = 10.0;
   c.max_iterations = std::min(c.max_iterations, 50);
@@ -580,6 +582,31 @@ void GasSolver::assemble_pressure_correction(double dt) {
   for_cells(fast, edge);
 }
 
+void GasSolver::factorize(SipSolver& sip, const StencilMatrix& A) {
+  sip.factorize(A);
+  ++factorizations_;
+}
+
+SolveStats GasSolver::solve_guarded(SipSolver& sip, const StencilMatrix& A, std::span<const double> b,
+                                    std::span<double> x, const std::vector<double>* restart, const SolveControl& ctl,
+                                    bool& fresh) {
+  if (fresh) return sip.solve(b, x, ctl);
+  SolveStats st = sip.solve(b, x, guarded(ctl));
+  if (st.converged) return st;
+  // The kept factors no longer fit A: fresh ones, from the solve's start.
+  const int wasted = st.iterations;
+  if (restart != nullptr)
+    std::copy(restart->begin(), restart->end(), x.begin());
+  else
+    std::fill(x.begin(), x.end(), 0.0);
+  factorize(sip, A);
+  ++refactorizations_;
+  fresh = true;
+  st = sip.solve(b, x, ctl);
+  st.iterations += wasted;
+  return st;
+}
+
 double GasSolver::solve_pressure_correction(bool refactorize) {
   const bool singular = !bc_.has_outlet();
   const std::size_t n = g_.cells();
@@ -594,19 +621,11 @@ double GasSolver::solve_pressure_correction(bool refactorize) {
       b1_[c] -= m1;
     }
   }
-  if (refactorize) sip_p_.factorize(pc_);
+  bool fresh = refactorize;
+  if (fresh) factorize(sip_p_, pc_);
   std::fill(pp0_.begin(), pp0_.end(), 0.0);
   SolveControl ctl = prm_.pressure_solve;
-  SolveStats st = sip_p_.solve(b0_, pp0_, refactorize ? ctl : guarded(ctl));
-  // The step's first factors no longer fit this matrix: fresh ones, from the
-  // start. (The p'1 solve below has the same matrix and factors as this one,
-  // so where this one converges, so does that.)
-  if (!st.converged && !refactorize) {
-    plin_ += st.iterations;
-    sip_p_.factorize(pc_);
-    std::fill(pp0_.begin(), pp0_.end(), 0.0);
-    st = sip_p_.solve(b0_, pp0_, ctl);
-  }
+  const SolveStats st = solve_guarded(sip_p_, pc_, b0_, pp0_, nullptr, ctl, fresh);
   last_pstats_ = st;
   plin_ += st.iterations;
   if (!bc_.periodic_x()) return 0.0;
@@ -621,7 +640,8 @@ double GasSolver::solve_pressure_correction(bool refactorize) {
   const double b1n = norm2(b1_);
   if (b1n > 0.0) {
     const SolveControl warm{0.0, std::max(ctl.abs_tol, ctl.rel_tol * b1n), ctl.max_iterations};
-    SolveStats st1 = sip_p_.solve(b1_, pp1_, warm);
+    // (a restart with fresh factors starts from 0: the same stopping rule as the cold start)
+    const SolveStats st1 = solve_guarded(sip_p_, pc_, b1_, pp1_, nullptr, warm, fresh);
     plin_ += st1.iterations;
   }
   const double hx = g_.dx();
@@ -712,6 +732,7 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   if (prm_.extrapolate_start) extrapolate_start_guess(dt);
   SimpleStats st;
   plin_ = 0;
+  factorizations_ = refactorizations_ = 0;
   int mlin = 0;
   for (int it = 0; it < prm_.max_iterations; ++it) {
     // SIP factors: of this iteration's matrices, or (Factorization::PerStep) of
@@ -731,21 +752,11 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
       std::vector<double>& vel = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
       assemble_momentum(m, dt, fpf);
       if (prm_.quick) deferred_quick(m);
-      SolveStats ms;
-      if (refactorize) {
-        sip_mom_[m].factorize(mom_);
-        ms = sip_mom_[m].solve(mom_.b, vel, prm_.momentum_solve);
-      } else {
-        ms = sip_mom_[m].solve(mom_.b, vel, guarded(prm_.momentum_solve));
-        if (!ms.converged) {  // the step's first factors no longer fit this matrix: fresh ones, from the start
-          mlin += ms.iterations;
-          vel = start_[m];
-          sip_mom_[m].factorize(mom_);
-          ms = sip_mom_[m].solve(mom_.b, vel, prm_.momentum_solve);
-        }
-      }
+      bool fresh = refactorize;
+      if (fresh) factorize(sip_mom_[m], mom_);
+      const SolveStats ms = solve_guarded(sip_mom_[m], mom_, mom_.b, vel, &start_[m], prm_.momentum_solve, fresh);
       mlin += ms.iterations;
-      if (m == 0 && bc_.periodic_x()) mlin += flowrate_predictor();
+      if (m == 0 && bc_.periodic_x()) mlin += flowrate_predictor(fresh);
     }
     rhie_chow_fluxes();
     assemble_pressure_correction(dt);
@@ -772,6 +783,8 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
   st.mass_flow = flow_through_x_plane(0);
   st.momentum_linear_iterations = mlin;
   st.pressure_linear_iterations = plin_;
+  st.factorizations = factorizations_;
+  st.refactorizations = refactorizations_;
   st.last_pressure_solve = last_pstats_;
   return st;
 }
@@ -840,14 +853,15 @@ double GasSolver::predict_flowrate(std::span<const double> vel, bool rhie_chow) 
 // steps, growing by 1.7e-5 per step; mass residual stuck at 1.05e-6).
 // Q(u* + δG u_G) = Q(u*) + δG Q_interp(u_G), since the offset does not depend
 // on the current velocities.
-int GasSolver::flowrate_predictor() {
+int GasSolver::flowrate_predictor(bool& fresh) {
   const std::size_t n = g_.cells();
   const double V = g_.volume();
   for (std::size_t c = 0; c < n; ++c) {
     b0_[c] = V * kappa(c);
     ug_[c] = 0.0;
   }
-  const SolveStats st = sip_mom_[0].solve(b0_, ug_, prm_.momentum_solve);
+  // u's matrix and factors (mom_ still holds u's coefficients)
+  const SolveStats st = solve_guarded(sip_mom_[0], mom_, b0_, ug_, nullptr, prm_.momentum_solve, fresh);
   const double qg = predict_flowrate(ug_, false);
   if (!(std::abs(qg) > 0.0)) return st.iterations;
   const double dG = (prm_.mass_flow - predict_flowrate(s_.u, true)) / qg;

@@ -32,7 +32,8 @@ enum class Factorization {
   PerIteration,  // every SIMPLE iteration, for its own matrices
   // The first iteration of each time step; the later ones precondition with
   // those factors while they fit (a solve whose residual grows tenfold, or
-  // that needs more than 50 iterations, starts again with fresh ones). Meant
+  // that needs more than 50 iterations, starts again with fresh ones, which
+  // then serve the rest of the step). Meant
   // for small time steps, where the time term dominates the matrices and they
   // change little between iterations (the coupled slug run's default).
   PerStep,
@@ -100,6 +101,8 @@ struct SimpleStats {
   double mass_flow = 0.0;          // through the x = 0 plane [kg/s]
   int momentum_linear_iterations = 0;
   int pressure_linear_iterations = 0;
+  int factorizations = 0;    // SIP factorisations in the step
+  int refactorizations = 0;  // of them, those that replaced kept factors that no longer fit (PerStep)
   SolveStats last_pressure_solve{};
 };
 
@@ -179,7 +182,14 @@ class GasSolver {
   double solve_pressure_correction(bool refactorize);  // returns G'
   void correct(double Gp);
   double predict_flowrate(std::span<const double> vel, bool rhie_chow) const;
-  int flowrate_predictor();
+  int flowrate_predictor(bool& fresh);  // fresh: whether sip_mom_[0] holds u's current factors (updated)
+  // factorize() counted; solve_guarded: sip.solve(b, x, ctl) with fresh factors,
+  // else a guarded solve with the kept ones that, failing, restarts from
+  // `restart` (null: 0) with fresh factors of A (and sets fresh).
+  void factorize(SipSolver& sip, const StencilMatrix& A);
+  SolveStats solve_guarded(SipSolver& sip, const StencilMatrix& A, std::span<const double> b, std::span<double> x,
+                           const std::vector<double>* restart, const SolveControl& ctl, bool& fresh);
+  int factorizations_ = 0, refactorizations_ = 0;  // of the current step
 
   // Every cell once: fast(c, line, k) for the cells whose faces in the active
   // directions are all interior with the plain neighbours c ± 1, c ± nx,

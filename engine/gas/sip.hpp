@@ -16,8 +16,9 @@
 // For ny = 1 the y arrays do not exist and the sweeps are 5-point.
 //
 // Reuse: factorize() once per matrix; solve() may be called many times with
-// new right-hand sides while the coefficients are unchanged (the SIMPLE loop
-// does two pressure-correction solves per factorisation in the periodic case).
+// new right-hand sides (the SIMPLE loop does two pressure-correction solves
+// per factorisation in the periodic case), and, with older factors, after the
+// coefficients changed a little (GasParams::factorization = PerStep).
 //
 // Periodic x couplings (aW at i = 0, aE at i = nx−1) are not in the factors:
 // they enter only through the residual r = b − A x, i.e. they are lagged by
@@ -55,9 +56,13 @@ class SipSolver {
  public:
   explicit SipSolver(SipOptions opt = {}) : opt_(opt) {}
 
-  // Compute L and U for A. A must stay alive and unchanged until the next factorize().
+  // Compute L and U for A. A must stay alive until the next factorize(); its
+  // coefficients may change in between (GasParams::factorization = PerStep):
+  // solve() then preconditions with factors of the older coefficients.
   void factorize(const StencilMatrix& A);
-  // Iterate from the given x. Uses the matrix passed to factorize().
+  // Iterate from the given x. The residuals use the current coefficients of
+  // the matrix passed to factorize(), so a converged solve solves it as it is
+  // now; SolveControl::max_growth stops one whose factors no longer fit.
   SolveStats solve(std::span<const double> b, std::span<double> x, const SolveControl& ctl);
   // Solve with A.b as the right-hand side.
   SolveStats solve(std::span<double> x, const SolveControl& ctl) { return solve(A_->b, x, ctl); }

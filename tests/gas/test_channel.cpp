@@ -111,8 +111,10 @@ TEST(Poiseuille, PaperGridProfileAndPressureDrop) {
 // Factorization::PerStep on a problem it is not meant for: one huge step from
 // rest, whose matrices change completely over its SIMPLE iterations, so the
 // first iteration's SIP factors soon stop fitting. The guarded solves must
-// notice (residual growth or the 50-iteration cap) and refactorise, and the
-// step must reach the same discrete solution to the same 1e-6 as above.
+// notice (residual growth or the 50-iteration cap) and refactorise (measured:
+// 10 factorisations, 7 of them replacing kept ones, against 726 with fresh
+// factors every iteration), and the step must reach the same discrete solution to the same
+// 1e-6 as above.
 TEST(Poiseuille, FactorsKeptPastTheirFitAreReplaced) {
   const auto r = poiseuille(180, 7, 0.05, 1.0, PressureForm::GradP, true, Factorization::PerStep);
   ASSERT_TRUE(r.st.converged) << r.st.iterations << " " << r.st.mass_residual << " " << r.st.momentum_residual;
@@ -120,9 +122,15 @@ TEST(Poiseuille, FactorsKeptPastTheirFitAreReplaced) {
   EXPECT_LT(r.u_err, 1.1 / 49.0);
   EXPECT_LT(r.hydro_err, 1e-9);
   const auto ref = poiseuille(180, 7, 0.05, 1.0, PressureForm::GradP, true);
-  std::printf("per step: %d SIMPLE iterations, %d + %d SIP iterations; per iteration: %d, %d + %d\n", r.st.iterations,
-              r.st.momentum_linear_iterations, r.st.pressure_linear_iterations, ref.st.iterations,
-              ref.st.momentum_linear_iterations, ref.st.pressure_linear_iterations);
+  EXPECT_GT(r.st.refactorizations, 0);
+  EXPECT_LT(r.st.factorizations, ref.st.factorizations);
+  EXPECT_EQ(ref.st.refactorizations, 0);
+  std::printf(
+      "per step: %d SIMPLE iterations, %d + %d SIP iterations, %d factorisations (%d replacing kept ones); "
+      "per iteration: %d, %d + %d, %d\n",
+      r.st.iterations, r.st.momentum_linear_iterations, r.st.pressure_linear_iterations, r.st.factorizations,
+      r.st.refactorizations, ref.st.iterations, ref.st.momentum_linear_iterations, ref.st.pressure_linear_iterations,
+      ref.st.factorizations);
 }
 
 // Uniform ε = 0.6 with both pressure formulations: G differs by the factor ε.

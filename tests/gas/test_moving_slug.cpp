@@ -74,6 +74,7 @@ struct RunResult {
   int max_iterations = 0;
   double mean_iterations = 0;
   double mean_linear_iterations = 0;  // momentum + pressure SIP iterations per step
+  double mean_factorizations = 0;     // SIP factorisations per step
   double worst_cell_imbalance = 0;  // / ṁ
   double worst_flow_error = 0;      // |flow through any x-plane − ṁ(+storage)| / ṁ
   double worst_mass_residual = 0;
@@ -113,7 +114,7 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_
   double vol0 = 0;
   for (double e : eps) vol0 += e;
   RunResult r;
-  long total_it = 0, total_linear = 0;
+  long total_it = 0, total_linear = 0, total_factorizations = 0;
   for (int step = 0; step < n; ++step) {
     x_s += v_s * kDt;
     slug_porosity(g, x_s, eps);
@@ -137,6 +138,7 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_
     r.steps = step + 1;
     total_it += ss.iterations;
     total_linear += ss.momentum_linear_iterations + ss.pressure_linear_iterations;
+    total_factorizations += ss.factorizations;
     r.max_iterations = std::max(r.max_iterations, ss.iterations);
     r.worst_mass_residual = std::max(r.worst_mass_residual, ss.mass_residual);
     r.pressure_drop = ss.pressure_drop;
@@ -157,6 +159,7 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_
   }
   r.mean_iterations = static_cast<double>(total_it) / std::max(r.steps, 1);
   r.mean_linear_iterations = static_cast<double>(total_linear) / std::max(r.steps, 1);
+  r.mean_factorizations = static_cast<double>(total_factorizations) / std::max(r.steps, 1);
   r.u = st.u;
   r.w = st.w;
   return r;
@@ -246,16 +249,20 @@ TEST(MovingSlug, ExtrapolatedStartConvergesToTheSameStepsInFewerIterations) {
 // bounds as the start test above (measured: 1.0e-8 U_s; the pressure drops
 // agree to 10 digits), and with at most 5 % more SIMPLE or SIP iterations
 // (measured: 2.975 SIMPLE iterations per step in both, 181.09 against 181.06
-// SIP iterations).
+// SIP iterations), while factorising three matrices per step (u, w, p′; no
+// kept factors had to be replaced) instead of three per SIMPLE iteration.
 TEST(MovingSlug, FactorsOfTheStepsFirstIterationGiveTheSameSteps) {
   const RunResult per_step = drive(400, 1.0, false, 0.405, true, Factorization::PerStep);
   const RunResult per_iteration = drive(400, 1.0, false, 0.405, true, Factorization::PerIteration);
   const double du = expect_same_steps(per_step, per_iteration);
   EXPECT_LE(per_step.mean_iterations, 1.05 * per_iteration.mean_iterations);
   EXPECT_LE(per_step.mean_linear_iterations, 1.05 * per_iteration.mean_linear_iterations);
+  EXPECT_DOUBLE_EQ(per_iteration.mean_factorizations, 3.0 * per_iteration.mean_iterations);
+  EXPECT_DOUBLE_EQ(per_step.mean_factorizations, 3.0);
   std::printf(
       "factors per step: max |du| %.3g U_s, pressure drop %.10g vs %.10g Pa, SIMPLE iterations %.3f vs "
-      "%.3f, SIP iterations %.3f vs %.3f per step\n",
+      "%.3f, SIP iterations %.3f vs %.3f, factorisations %.3f vs %.3f per step\n",
       du / kUs, per_step.pressure_drop, per_iteration.pressure_drop, per_step.mean_iterations,
-      per_iteration.mean_iterations, per_step.mean_linear_iterations, per_iteration.mean_linear_iterations);
+      per_iteration.mean_iterations, per_step.mean_linear_iterations, per_iteration.mean_linear_iterations,
+      per_step.mean_factorizations, per_iteration.mean_factorizations);
 }
