@@ -3,6 +3,7 @@
 // mean solid concentration exceeds 0.4).
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <numbers>
 
@@ -100,33 +101,37 @@ TEST(SlugDiagnostics, TracksTheFrontAcrossThePeriodAndCountsTheSolidFlow) {
 
 // Eqs. 17–19: the means over the slug's particles of the axial particle–fluid,
 // particle–wall and particle–particle forces over the weight, from the store's
-// fluid force, the wall-contact force and the rest of the contact force.
+// fluid force, the wall-contact force and the rest of the contact force. The
+// block's particles all carry the same forces (1 w fluid, −0.25 w wall, 0.1 w
+// between particles), so the means are those numbers exactly, whichever of the
+// block's end particles the slug's ends take in. A sparse floor row outside
+// the slug (one sphere per 1 cm slab: concentration 0.005, no slug) carries
+// forces 50 times larger: counting any of them, or dividing by the count of
+// all particles, moves every mean far beyond the 1e-12 allowed. Once with the
+// slug inside the period, once across the periodic seam (the membership's wrap).
 TEST(SlugDiagnostics, AxialForcesOverWeightAreMeansOverTheSlugParticles) {
-  ParticleStore p = block(0.5, 0.42);
-  SlugTracker tracker(lx, ly * lz, 180);
-  const SlugSample s = tracker.sample(p, 0.0);
-  ASSERT_EQ(s.slugs.size(), 1u);
-  std::vector<double> wall(p.size(), 0.0);
-  const double g = 9.81, w = p.mass[0] * g;
-  double fluid_sum = 0, wall_sum = 0, particle_sum = 0;
-  std::int64_t n = 0;
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    p.fluid_fx[i] = (1.0 + 0.001 * static_cast<double>(i % 7)) * w;
-    wall[i] = -0.25 * w * static_cast<double>(i % 3);
-    p.fx[i] = wall[i] + 0.1 * w;  // contacts: wall part plus a particle part of 0.1 w
-    const double x = p.x[i];
-    if (x >= s.slugs[0].tail && x < s.slugs[0].tail + s.slugs[0].length) {
-      fluid_sum += p.fluid_fx[i] / w;
-      wall_sum += wall[i] / w;
-      particle_sum += 0.1;
-      ++n;
+  for (const auto& [x0, row_from, row_to] : {std::array{0.5, 1.1, 1.7}, std::array{1.6, 0.4, 1.3}}) {
+    ParticleStore p = block(x0, 0.42);
+    const std::size_t in_block = p.size();
+    for (double x = row_from; x < row_to; x += 0.01) p.add(x + 0.005, 0.5 * ly, r, r, 922.0);
+    SlugTracker tracker(lx, ly * lz, 180);
+    const SlugSample s = tracker.sample(p, 0.0);
+    ASSERT_EQ(s.slugs.size(), 1u) << "block at " << x0;
+    ASSERT_LE(s.slugs[0].particles, static_cast<std::int64_t>(in_block));
+    const double g = 9.81, w = p.mass[0] * g;
+    std::vector<double> wall(p.size());
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      const double scale = i < in_block ? 1.0 : 50.0;
+      p.fluid_fx[i] = scale * w;
+      wall[i] = -0.25 * scale * w;
+      p.fx[i] = wall[i] + 0.1 * scale * w;  // contacts: the wall part plus a particle part
     }
+    const SlugForces f = slug_axial_forces(p, s.slugs[0], lx, wall, g);
+    EXPECT_NEAR(f.fluid, 1.0, 1e-12) << "block at " << x0;
+    EXPECT_NEAR(f.wall, -0.25, 1e-12) << "block at " << x0;
+    EXPECT_NEAR(f.particle, 0.1, 1e-12) << "block at " << x0;
+    EXPECT_NEAR(f.total, 0.85, 1e-12) << "block at " << x0;
   }
-  const SlugForces f = slug_axial_forces(p, s.slugs[0], lx, wall, g);
-  EXPECT_NEAR(f.fluid, fluid_sum / n, 1e-12);
-  EXPECT_NEAR(f.wall, wall_sum / n, 1e-12);
-  EXPECT_NEAR(f.particle, particle_sum / n, 1e-12);
-  EXPECT_NEAR(f.total, f.fluid + f.wall + f.particle, 1e-12);
 }
 
 }  // namespace
