@@ -50,10 +50,7 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
     m.coupling_bytes = bytes(f.porosity) + bytes(f.solid_volume) + bytes(f.measuring_volume) + bytes(f.offsets) +
                        bytes(f.cell) + bytes(f.weight) + bytes(f.lens) + bytes(f.slot_cell) + bytes(f.slot_lens) +
                        bytes(f.slot_weight);
-    const gas::GasState& s = coupled->gas().state();
-    for (const auto* v : {&s.u, &s.v, &s.w, &s.p, &s.eps, &s.u_old, &s.v_old, &s.w_old, &s.eps_old})
-      m.gas_bytes += bytes(*v);
-    for (const auto& v : s.flux) m.gas_bytes += bytes(v);
+    m.gas_bytes = coupled->gas().memory_bytes();
   }
   m.peak_rss_bytes = peak_rss_bytes();
   return m;

@@ -16,7 +16,7 @@ struct MemoryReport {
   std::size_t neighbor_list_bytes = 0;   // CSR offsets and partners (half list: + partner index and reactions)
   std::size_t history_bytes = 0;         // tangential history beside each list entry (3 doubles)
   std::size_t coupling_bytes = 0;        // porosity field: per-particle weights, cells, lenses, per-cell ε
-  std::size_t gas_bytes = 0;             // gas state per cell (u, v, w, p, ε, old values, face fluxes)
+  std::size_t gas_bytes = 0;             // the gas solver: state, matrices, SIP factors, SIMPLE arrays
   std::int64_t peak_rss_bytes = 0;       // getrusage ru_maxrss of the whole process, set-up included
   std::size_t counted_bytes() const {
     return particle_store_bytes + neighbor_list_bytes + history_bytes + coupling_bytes + gas_bytes;

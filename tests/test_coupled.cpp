@@ -2,11 +2,14 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 #include <tbb/global_control.h>
 
 #include "engine/coupling/coupled.hpp"
+#include "engine/memory.hpp"
+#include "engine/scene.hpp"
 #include "test_support.hpp"
 
 namespace slugflow {
@@ -162,6 +165,39 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p);
   EXPECT_EQ(gas_on->pressure_drop(), gas_off->pressure_drop());
   EXPECT_GT(gas_on->pressure_drop(), 0.0);
+}
+
+}  // namespace
+}  // namespace slugflow
+
+namespace slugflow {
+namespace {
+
+// The memory report counts the whole gas solver (state, both matrices, the SIP
+// factors of the pressure correction and of each momentum component, the
+// SIMPLE arrays), and the scene loader's estimate, which refuses scenes above
+// memory.limit, stays an upper bound for it without overstating it by more
+// than a quarter (measured on this 12 x 1 x 12 grid: 0.895 of the estimate).
+TEST(MemoryReport, GasBytesCountTheSolverWithinTheLoadersEstimate) {
+  const double a = 0.013 / 3, len = 12 * a;
+  const Scene scene = test::test_scene(
+      {"domain.length=[" + std::to_string(len) + ", 0.013, " + std::to_string(len) + "]",
+       "domain.periodic=[true, true, false]", "walls[1].position=" + std::to_string(len), "time.dt=2e-5",
+       "gas.enabled=true", "gas.cells=[12, 1, 12]", "gas.superficial_velocity=0.5", "gas.start_time=0.0"},
+      test::z_walls);
+  ParticleStore p;
+  for (int i = 0; i < 12; ++i) p.fix(p.add((i + 0.5) * a, 0.5 * a, 0.5 * a, 0.002, 922.0));
+  DemSystem dem(scene, std::move(p));
+  CoupledSystem coupled(dem, scene);
+  coupled.run_steps(3);
+  const MemoryReport m = measure_memory(dem, &coupled);
+  const double estimate = estimate_memory(scene).gas_bytes;
+  const double cells = 144, state = (9 * cells + 13 * 12 + 12 * 13) * sizeof(double);  // cell fields and face fluxes
+  EXPECT_GT(static_cast<double>(m.gas_bytes), 4 * state) << "the matrices and SIP factors are missing";
+  EXPECT_LE(static_cast<double>(m.gas_bytes), estimate);
+  EXPECT_GE(static_cast<double>(m.gas_bytes), 0.75 * estimate);
+  std::printf("gas bytes: measured %zu, estimate %.0f (%.3f)\n", m.gas_bytes, estimate,
+              static_cast<double>(m.gas_bytes) / estimate);
 }
 
 }  // namespace

@@ -29,6 +29,11 @@ class XBlockCorrection {
   // A of setup() (with factors kept past a change of A, SipSolver::solve
   // recomputes r from the current A after every sweep).
   void apply(std::span<double> r, std::span<double> x);
+  [[nodiscard]] std::size_t memory_bytes() const {
+    std::size_t b = 0;
+    for (const auto* v : {&pA_, &pW_, &pE_, &pR_, &pY_, &pZ_, &pC_, &pD_, &inplane_}) b += v->capacity() * sizeof(double);
+    return b;
+  }
 
  private:
   const StencilMatrix* A_ = nullptr;

@@ -140,6 +140,11 @@ class GasSolver {
   // P at a cell centre without the periodic mean drop: p* + ρ g·r.
   double pressure(std::size_t c) const;
 
+  // Bytes the solver holds (capacities): the state, both matrices, the SIP
+  // factors of the pressure correction and of each momentum component, and the
+  // SIMPLE loop's per-cell and per-face arrays.
+  [[nodiscard]] std::size_t memory_bytes() const;
+
   // The matrices of the last SIMPLE iteration (for the SIP-vs-Eigen test).
   const StencilMatrix& momentum_matrix() const { return mom_; }
   const StencilMatrix& pressure_matrix() const { return pc_; }

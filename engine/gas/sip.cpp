@@ -219,6 +219,12 @@ void SipSolver::apply_preconditioner(std::span<double> r) {
   std::copy(R, R + n_, r.begin());
 }
 
+std::size_t SipSolver::memory_bytes() const {
+  std::size_t b = block_.memory_bytes();
+  for (const auto* v : {&lw_, &ls_, &lb_, &ue_, &un_, &ut_, &bp_, &work_, &r_}) b += v->capacity() * sizeof(double);
+  return b;
+}
+
 SolveStats SipSolver::solve(std::span<const double> b, std::span<double> x, const SolveControl& ctl) {
   if (A_ == nullptr) throw std::logic_error("SipSolver::solve called before factorize()");
   if (b.size() != n_ || x.size() != n_) throw std::invalid_argument("SipSolver::solve: size mismatch");

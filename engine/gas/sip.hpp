@@ -70,6 +70,8 @@ class SipSolver {
   // One forward + backward sweep on r in place (δ = M⁻¹ r). Public for benchmarks.
   void apply_preconditioner(std::span<double> r);
   [[nodiscard]] bool block_correction_active() const { return use_block_; }
+  // Bytes of the factors, the work vectors and the block correction's arrays (capacities).
+  [[nodiscard]] std::size_t memory_bytes() const;
 
  private:
   template <bool HasY>
