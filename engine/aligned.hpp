@@ -25,4 +25,10 @@ struct AlignedAllocator {
 template <class T>
 using aligned_vector = std::vector<T, AlignedAllocator<T>>;
 
+// Bytes the vectors hold (their capacities), for the memory report.
+template <class... V>
+std::size_t capacity_bytes(const V&... v) {
+  return (std::size_t{0} + ... + (v.capacity() * sizeof(typename V::value_type)));
+}
+
 }  // namespace slugflow

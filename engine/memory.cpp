@@ -4,16 +4,13 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engine/aligned.hpp"
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 
 namespace slugflow {
 
 namespace {
-template <class V>
-std::size_t bytes(const V& v) {
-  return v.capacity() * sizeof(typename V::value_type);
-}
 }  // namespace
 
 std::int64_t peak_rss_bytes() {
@@ -39,17 +36,16 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   MemoryReport m;
   ParticleStore& p = dem.particles();
   m.particles = p.size();
-  p.for_each_field([&](const auto& field) { m.particle_store_bytes += bytes(field); });
-  m.particle_store_bytes += bytes(p.index_of_id);
+  p.for_each_field([&](const auto& field) { m.particle_store_bytes += capacity_bytes(field); });
+  m.particle_store_bytes += capacity_bytes(p.index_of_id);
   const NeighborList& nl = dem.neighbor_list();
-  m.neighbor_list_bytes = bytes(nl.offsets) + bytes(nl.neighbor) + bytes(nl.partner_offsets) + bytes(nl.partner_entry);
-  m.neighbor_list_bytes += bytes(nl.reactions);
-  m.history_bytes = bytes(nl.hist_x) + bytes(nl.hist_y) + bytes(nl.hist_z);
+  m.neighbor_list_bytes =
+      capacity_bytes(nl.offsets, nl.neighbor, nl.partner_offsets, nl.partner_entry, nl.reactions);
+  m.history_bytes = capacity_bytes(nl.hist_x, nl.hist_y, nl.hist_z);
   if (coupled) {
     const PorosityField& f = coupled->porosity();
-    m.coupling_bytes = bytes(f.porosity) + bytes(f.solid_volume) + bytes(f.measuring_volume) + bytes(f.offsets) +
-                       bytes(f.cell) + bytes(f.weight) + bytes(f.lens) + bytes(f.slot_cell) + bytes(f.slot_lens) +
-                       bytes(f.slot_weight);
+    m.coupling_bytes = capacity_bytes(f.porosity, f.solid_volume, f.measuring_volume, f.offsets, f.cell, f.weight,
+                                      f.lens, f.slot_cell, f.slot_lens, f.slot_weight);
     m.gas_bytes = coupled->gas().memory_bytes();
   }
   m.peak_rss_bytes = peak_rss_bytes();

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdio>
 #include <numbers>
+#include <string>
+#include <vector>
 
 #include <tbb/global_control.h>
 
@@ -17,6 +19,19 @@ namespace {
 
 constexpr double pi = std::numbers::pi;
 
+// A periodic box of 12 x 3 x 12 lattice spacings a = 13/3 mm (x and z of
+// length 12 a, y the paper's 13 mm), walls at z = 0 and 12 a, gas from t = 0
+// at 0.5 m/s superficial; `extra` adds the gas grid and any other keys.
+constexpr double kBedSpacing = 0.013 / 3, kBedLength = 12 * kBedSpacing;
+Scene bed_scene(std::vector<std::string> extra) {
+  std::vector<std::string> keys = {
+      "domain.length=[" + std::to_string(kBedLength) + ", 0.013, " + std::to_string(kBedLength) + "]",
+      "domain.periodic=[true, true, false]", "walls[1].position=" + std::to_string(kBedLength), "time.dt=2e-5",
+      "gas.enabled=true", "gas.superficial_velocity=0.5", "gas.start_time=0.0"};
+  keys.insert(keys.end(), extra.begin(), extra.end());
+  return test::test_scene(keys, test::z_walls);
+}
+
 // A fixed simple-cubic bed (spacing a = 13/3 mm) filling a periodic box of
 // 4 x 1 x 4 gas cells of 13 mm, each cell holding the same 3 x 3 x 3 block of
 // the lattice, so ε is uniform; symmetry planes top and bottom, no gravity.
@@ -27,14 +42,10 @@ constexpr double pi = std::numbers::pi;
 // flowrate-constrained periodic solve. Set II (−ε∇P in the gas, Σ f_d to it)
 // gives ε G = n f_d with the same f_d.
 double fixed_bed_pressure_gradient(const std::string& formulation, double& predicted) {
-  const double a = 0.013 / 3, len = 12 * a;
-  const Scene scene = test::test_scene(
-      {"domain.length=[" + std::to_string(len) + ", 0.013, " + std::to_string(len) + "]",
-       "domain.periodic=[true, true, false]", "walls[1].position=" + std::to_string(len), "time.dt=2e-5",
-       "gas.enabled=true", "gas.cells=[4, 1, 4]", "gas.z_boundaries=\"symmetry\"", "gas.superficial_velocity=0.5",
-       "gas.start_time=0.0", "gas.formulation=\"" + formulation + "\"", "gas.tolerance=1e-9",
-       "gas.max_iterations=2000"},
-      test::z_walls);
+  const double a = kBedSpacing, len = kBedLength;
+  const Scene scene = bed_scene({"gas.cells=[4, 1, 4]", "gas.z_boundaries=\"symmetry\"",
+                                 "gas.formulation=\"" + formulation + "\"", "gas.tolerance=1e-9",
+                                 "gas.max_iterations=2000"});
   ParticleStore p;
   for (int k = 0; k < 12; ++k)
     for (int j = 0; j < 3; ++j)
@@ -179,12 +190,8 @@ namespace {
 // memory.limit, stays an upper bound for it without overstating it by more
 // than a quarter (measured on this 12 x 1 x 12 grid: 0.895 of the estimate).
 TEST(MemoryReport, GasBytesCountTheSolverWithinTheLoadersEstimate) {
-  const double a = 0.013 / 3, len = 12 * a;
-  const Scene scene = test::test_scene(
-      {"domain.length=[" + std::to_string(len) + ", 0.013, " + std::to_string(len) + "]",
-       "domain.periodic=[true, true, false]", "walls[1].position=" + std::to_string(len), "time.dt=2e-5",
-       "gas.enabled=true", "gas.cells=[12, 1, 12]", "gas.superficial_velocity=0.5", "gas.start_time=0.0"},
-      test::z_walls);
+  const double a = kBedSpacing;
+  const Scene scene = bed_scene({"gas.cells=[12, 1, 12]"});
   ParticleStore p;
   for (int i = 0; i < 12; ++i) p.fix(p.add((i + 0.5) * a, 0.5 * a, 0.5 * a, 0.002, 922.0));
   DemSystem dem(scene, std::move(p));

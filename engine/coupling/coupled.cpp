@@ -12,6 +12,17 @@
 
 namespace slugflow {
 
+namespace {
+// f(c) for every cell c, in parallel: each call writes only cell c's values,
+// so the result is the same for any thread count.
+template <class F>
+void for_each_cell(std::size_t cells, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t c = r.begin(); c != r.end(); ++c) f(c);
+  });
+}
+}  // namespace
+
 CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), scene_(scene) {
   const GasSpec& g = scene.gas;
   for (int a = 0; a < 3; ++a) {
@@ -112,21 +123,17 @@ void CoupledSystem::step() {
 void CoupledSystem::gas_gradients() {
   // Eq. 5 needs ∇φ_c of the cell holding each particle: evaluate the
   // least-squares gradients once per cell and gas step (a few thousand cells)
-  // instead of once per particle and field. Each cell writes only its own
-  // gradients: parallel, the same for any thread count.
+  // instead of once per particle and field.
   const gas::GasState& s = gas_->state();
   const bool has_v = lattice_.n[1] > 1;
   const bool lsq = interpolation_ == InterpolationModel::least_squares;
-  tbb::parallel_for(
-      tbb::blocked_range<std::size_t>(0, lattice_.cells(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t c = r.begin(); c != r.end(); ++c) {
-          grad_p_[c] = gradient_.gradient(s.p, c);  // the pressure-gradient force needs it in either model
-          if (!lsq) continue;                       // nearest cell: φ_p = φ_c (zero gradient)
-          grad_u_[c] = gradient_.gradient(s.u, c);
-          if (has_v) grad_v_[c] = gradient_.gradient(s.v, c);
-          grad_w_[c] = gradient_.gradient(s.w, c);
-        }
-      });
+  for_each_cell(lattice_.cells(), [&](std::size_t c) {
+    grad_p_[c] = gradient_.gradient(s.p, c);  // the pressure-gradient force needs it in either model
+    if (!lsq) return;                         // nearest cell: φ_p = φ_c (zero gradient)
+    grad_u_[c] = gradient_.gradient(s.u, c);
+    if (has_v) grad_v_[c] = gradient_.gradient(s.v, c);
+    grad_w_[c] = gradient_.gradient(s.w, c);
+  });
   gas_gradients_current_ = true;
 }
 
@@ -138,10 +145,7 @@ void CoupledSystem::particle_forces() {
   reaction_z_.resize(n);
   if (!gas_gradients_current_) gas_gradients();
   if (interpolation_ == InterpolationModel::least_squares)
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, lattice_.cells(), 256),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-                        for (std::size_t c = r.begin(); c != r.end(); ++c) grad_eps_[c] = gradient_.gradient(eps_, c);
-                      });
+    for_each_cell(lattice_.cells(), [&](std::size_t c) { grad_eps_[c] = gradient_.gradient(eps_, c); });
   const gas::GasState& s = gas_->state();
   const double rho = scene_.gas.density;
   const std::array<double, 3> gvec = scene_.gravity ? scene_.gravity_vector : std::array<double, 3>{0, 0, 0};

@@ -17,6 +17,7 @@
 #include <span>
 #include <vector>
 
+#include "engine/aligned.hpp"
 #include "engine/gas/stencil_matrix.hpp"
 
 namespace slugflow::gas {
@@ -30,9 +31,7 @@ class XBlockCorrection {
   // recomputes r from the current A after every sweep).
   void apply(std::span<double> r, std::span<double> x);
   [[nodiscard]] std::size_t memory_bytes() const {
-    std::size_t b = 0;
-    for (const auto* v : {&pA_, &pW_, &pE_, &pR_, &pY_, &pZ_, &pC_, &pD_, &inplane_}) b += v->capacity() * sizeof(double);
-    return b;
+    return capacity_bytes(pA_, pW_, pE_, pR_, pY_, pZ_, pC_, pD_, inplane_);
   }
 
  private:

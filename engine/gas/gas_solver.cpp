@@ -6,6 +6,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "engine/aligned.hpp"
+
 namespace slugflow::gas {
 
 namespace {
@@ -871,16 +873,11 @@ int GasSolver::flowrate_predictor(bool& fresh) {
 }
 
 std::size_t GasSolver::memory_bytes() const {
-  std::size_t b = 0;
-  auto add = [&b](const auto& v) { b += v.capacity() * sizeof(v[0]); };
-  for (const auto* v : {&s_.u, &s_.v, &s_.w, &s_.p, &s_.eps, &s_.u_old, &s_.v_old, &s_.w_old, &s_.eps_old}) add(*v);
-  for (const auto* m : {&mom_, &pc_})
-    for (const auto* v : {&m->aP, &m->aW, &m->aE, &m->aS, &m->aN, &m->aB, &m->aT, &m->b}) add(*v);
+  std::size_t b = capacity_bytes(s_.u, s_.v, s_.w, s_.p, s_.eps, s_.u_old, s_.v_old, s_.w_old, s_.eps_old);
+  for (const StencilMatrix* m : {&mom_, &pc_}) b += capacity_bytes(m->aP, m->aW, m->aE, m->aS, m->aN, m->aB, m->aT, m->b);
   for (const auto* set : {&s_.flux, &dcoef_, &gradp_, &pcoef_, &wgt_, &ratio0_, &flux_n_, &start_, &hist_flux_})
-    for (const auto& v : *set) add(v);
-  for (const auto* v : {&b0_, &b1_, &pp0_, &pp1_, &ug_, &hist_u_, &hist_v_, &hist_w_, &hist_p_}) add(*v);
-  add(interior_lines_);
-  add(edge_cells_);
+    b += capacity_bytes((*set)[0], (*set)[1], (*set)[2]);
+  b += capacity_bytes(b0_, b1_, pp0_, pp1_, ug_, hist_u_, hist_v_, hist_w_, hist_p_, interior_lines_, edge_cells_);
   for (const SipSolver& sip : sip_mom_) b += sip.memory_bytes();
   return b + sip_p_.memory_bytes();
 }

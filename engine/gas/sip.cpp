@@ -4,6 +4,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "engine/aligned.hpp"
+
 namespace slugflow::gas {
 
 namespace {
@@ -220,9 +222,7 @@ void SipSolver::apply_preconditioner(std::span<double> r) {
 }
 
 std::size_t SipSolver::memory_bytes() const {
-  std::size_t b = block_.memory_bytes();
-  for (const auto* v : {&lw_, &ls_, &lb_, &ue_, &un_, &ut_, &bp_, &work_, &r_}) b += v->capacity() * sizeof(double);
-  return b;
+  return block_.memory_bytes() + capacity_bytes(lw_, ls_, lb_, ue_, un_, ut_, bp_, work_, r_);
 }
 
 SolveStats SipSolver::solve(std::span<const double> b, std::span<double> x, const SolveControl& ctl) {

@@ -113,8 +113,8 @@ TEST(Poiseuille, PaperGridProfileAndPressureDrop) {
 // first iteration's SIP factors soon stop fitting. The guarded solves must
 // notice (residual growth or the 50-iteration cap) and refactorise (measured:
 // 10 factorisations, 7 of them replacing kept ones, against 726 with fresh
-// factors every iteration), and the step must reach the same discrete solution to the same
-// 1e-6 as above.
+// factors every iteration), and the step must reach the same discrete
+// solution to the same 1e-6 as above.
 TEST(Poiseuille, FactorsKeptPastTheirFitAreReplaced) {
   const auto r = poiseuille(180, 7, 0.05, 1.0, PressureForm::GradP, true, Factorization::PerStep);
   ASSERT_TRUE(r.st.converged) << r.st.iterations << " " << r.st.mass_residual << " " << r.st.momentum_residual;
