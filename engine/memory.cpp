@@ -45,7 +45,7 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   if (coupled) {
     const PorosityField& f = coupled->porosity();
     m.coupling_bytes = capacity_bytes(f.porosity, f.solid_volume, f.measuring_volume, f.offsets, f.cell, f.weight,
-                                      f.lens, f.slot_cell, f.slot_lens, f.slot_weight);
+                                      f.lens, f.slot_cell, f.slot_lens, f.slot_weight, f.block_entries);
     m.gas_bytes = coupled->gas().memory_bytes();
   }
   m.peak_rss_bytes = peak_rss_bytes();

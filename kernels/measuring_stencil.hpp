@@ -26,9 +26,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 
-#include "kernels/sphere_lens.hpp"  // sphere_intersection_volume
 #include "kernels/lattice_axis.hpp"  // LatticeAxis; mul_add
+#include "kernels/sphere_lens.hpp"   // sphere_intersection_volume
 
 namespace slugflow {
 
@@ -117,6 +118,48 @@ inline void measuring_lenses(const MeasuringStencil& st, double x, double y, dou
         volume[s * stride] = d2 < reach2 ? sphere_intersection_volume(st.measuring_radius, radius, std::sqrt(d2)) : 0.0;
       }
     }
+}
+
+// The hits of `count` particles' stencils packed into one CSR run: the cells
+// and volumes as measuring_lenses leaves them (slot-major, `stride`), and for
+// each particle l in order its slots with a positive volume, in slot order,
+// with the normalised force weight w = a_s / Σ_s a_s (the misses, ~2/3 of the
+// paper grid's stencil, are 0; so is a lens whose √d² rounds up to the reach).
+// A particle that meets no measuring sphere (in the paper's channel one near
+// y = 0 can miss all of them) gets a single entry: centre_cell(l), the cell
+// holding its centre, with volume 0 and weight 1, so that its volume is absent
+// from ε as in eq. 6 but its force still reaches the gas. Writes
+// entries[l] = the particle's entry count and returns the run's length. The
+// outputs need room for count × slots entries (plus one: the fixed trip count
+// below writes each slot and advances only past a hit).
+template <class CentreCell>
+std::size_t compact_lenses(const double* cell, const double* volume, std::size_t stride, std::size_t slots,
+                           std::size_t count, CentreCell&& centre_cell, std::int32_t* out_cell, double* out_volume,
+                           double* out_weight, std::int32_t* entries) {
+  std::size_t e = 0;
+  for (std::size_t l = 0; l < count; ++l) {
+    double total = 0;
+    for (std::size_t s = 0; s < slots; ++s) total += volume[s * stride + l];  // (vol ≥ 0)
+    const std::size_t first = e;
+    if (total > 0) {
+      // Branch-free, fixed trip count: the hits are unpredictable.
+      const double inv = 1.0 / total;
+      for (std::size_t s = 0; s < slots; ++s) {
+        const double vol = volume[s * stride + l];
+        out_cell[e] = static_cast<std::int32_t>(cell[s * stride + l]);
+        out_volume[e] = vol;
+        out_weight[e] = vol * inv;
+        e += vol > 0;
+      }
+    } else {
+      out_cell[e] = centre_cell(l);
+      out_volume[e] = 0.0;
+      out_weight[e] = 1.0;
+      ++e;
+    }
+    entries[l] = static_cast<std::int32_t>(e - first);
+  }
+  return e;
 }
 
 }  // namespace slugflow

@@ -24,8 +24,11 @@
 #include <xsimd/xsimd.hpp>
 #pragma GCC diagnostic pop
 
+#include <bit>
 #include <cassert>
 #include <cstddef>
+#include <cstdint>
+#include <type_traits>
 
 #include "kernels/contact_forces_simd.hpp"  // simd_detail::load_lanes; FusedMultiplyAdd for batches
 #include "kernels/measuring_stencil.hpp"
@@ -108,6 +111,108 @@ void measuring_lenses_batch(const MeasuringStencil& st, const double* x, const d
         }
       }
   }
+}
+
+namespace simd_detail {
+
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+// r[a][b] → r[b][a] for an 8 × 8 block of doubles held as 8 rows: unpack the
+// row pairs, then exchange 128-bit and 256-bit halves (24 shuffles; the
+// all-lanes masked forms, which GCC 12 does not flag for _mm512_undefined_pd).
+inline void transpose_8x8(__m512d r[8]) {
+  __m512d t[8], u[8];
+  for (int q = 0; q < 4; ++q) {
+    t[2 * q] = _mm512_maskz_unpacklo_pd(0xFF, r[2 * q], r[2 * q + 1]);      // r0_0 r1_0 r0_2 r1_2 …
+    t[2 * q + 1] = _mm512_maskz_unpackhi_pd(0xFF, r[2 * q], r[2 * q + 1]);  // r0_1 r1_1 r0_3 r1_3 …
+  }
+  const __m512i even_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+  const __m512i odd_pairs = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  for (int q = 0; q < 2; ++q) {  // rows 4q..4q+3: u[4q + c] holds columns c and c + 4
+    u[4 * q + 0] = _mm512_permutex2var_pd(t[4 * q], even_pairs, t[4 * q + 2]);
+    u[4 * q + 1] = _mm512_permutex2var_pd(t[4 * q + 1], even_pairs, t[4 * q + 3]);
+    u[4 * q + 2] = _mm512_permutex2var_pd(t[4 * q], odd_pairs, t[4 * q + 2]);
+    u[4 * q + 3] = _mm512_permutex2var_pd(t[4 * q + 1], odd_pairs, t[4 * q + 3]);
+  }
+  for (int c = 0; c < 4; ++c) {
+    r[c] = _mm512_maskz_shuffle_f64x2(0xFF, u[c], u[4 + c], 0x44);      // low halves: column c
+    r[c + 4] = _mm512_maskz_shuffle_f64x2(0xFF, u[c], u[4 + c], 0xEE);  // high halves: column c + 4
+  }
+}
+
+// compact_lenses for stencils of at most 8 slots, 8 particles at a time: the
+// slot rows of a batch are loaded whole (Σ_s a_s and 1/Σ as batch operations,
+// in the reference's order), transposed to one vector per particle, and each
+// particle's hits are packed by a register compress and one masked store per
+// output (AVX-512's compress to memory is microcoded on Zen 4; the register
+// form is not). Bitwise the reference's outputs: the same sums, the same
+// division and product per weight, the same truncation of the cells.
+template <class CentreCell>
+std::size_t compact_lenses_avx512(const double* cell, const double* volume, std::size_t stride, std::size_t slots,
+                                  std::size_t count, CentreCell&& centre_cell, std::int32_t* out_cell,
+                                  double* out_volume, double* out_weight, std::int32_t* entries) {
+  std::size_t e = 0;
+  for (std::size_t l0 = 0; l0 < count; l0 += 8) {
+    __m512d v[8], c[8];
+    __m512d total = _mm512_setzero_pd();
+    for (std::size_t s = 0; s < 8; ++s) {
+      if (s < slots) {
+        v[s] = _mm512_loadu_pd(volume + s * stride + l0);
+        c[s] = _mm512_loadu_pd(cell + s * stride + l0);
+        total = _mm512_add_pd(total, v[s]);
+      } else {
+        v[s] = c[s] = _mm512_setzero_pd();  // no slot: a miss
+      }
+    }
+    alignas(64) double tot[8], inv[8];
+    _mm512_store_pd(tot, total);
+    _mm512_store_pd(inv, _mm512_div_pd(_mm512_set1_pd(1.0), total));  // (lanes with Σ = 0 are not read)
+    transpose_8x8(v);
+    transpose_8x8(c);
+    const std::size_t lanes = std::min<std::size_t>(8, count - l0);
+    for (std::size_t l = 0; l < lanes; ++l) {
+      if (tot[l] > 0) {
+        const __mmask8 hit = _mm512_cmp_pd_mask(v[l], _mm512_setzero_pd(), _CMP_GT_OQ);
+        const unsigned n = static_cast<unsigned>(std::popcount(static_cast<unsigned>(hit)));
+        const __mmask8 first = static_cast<__mmask8>((1u << n) - 1u);
+        _mm512_mask_storeu_pd(out_volume + e, first, _mm512_maskz_compress_pd(hit, v[l]));
+        _mm512_mask_storeu_pd(out_weight + e, first,
+                              _mm512_maskz_compress_pd(hit, _mm512_mul_pd(v[l], _mm512_set1_pd(inv[l]))));
+        _mm256_mask_storeu_epi32(out_cell + e, first,
+                                 _mm256_maskz_compress_epi32(hit, _mm512_maskz_cvttpd_epi32(0xFF, c[l])));
+        entries[l0 + l] = static_cast<std::int32_t>(n);
+        e += n;
+      } else {
+        out_cell[e] = centre_cell(l0 + l);
+        out_volume[e] = 0.0;
+        out_weight[e] = 1.0;
+        entries[l0 + l] = 1;
+        ++e;
+      }
+    }
+  }
+  return e;
+}
+#endif
+
+}  // namespace simd_detail
+
+// compact_lenses over batches (the same contract and bitwise the same run),
+// for the outputs of measuring_lenses_batch: it reads whole batches of every
+// slot row, so `stride` must be a multiple of W and ≥ count with all W lanes
+// of the last batch written (the kernel above stores them). AVX-512 with at
+// most 8 slots (the paper grid has 6); otherwise the scalar reference (AVX2
+// has no compress instruction).
+template <class Arch, class CentreCell>
+std::size_t compact_lenses_batch(const double* cell, const double* volume, std::size_t stride, std::size_t slots,
+                                 std::size_t count, CentreCell&& centre_cell, std::int32_t* out_cell,
+                                 double* out_volume, double* out_weight, std::int32_t* entries) {
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)
+    if (slots <= 8)
+      return simd_detail::compact_lenses_avx512(cell, volume, stride, slots, count, centre_cell, out_cell, out_volume,
+                                                out_weight, entries);
+#endif
+  return compact_lenses(cell, volume, stride, slots, count, centre_cell, out_cell, out_volume, out_weight, entries);
 }
 
 }  // namespace slugflow

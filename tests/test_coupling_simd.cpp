@@ -15,6 +15,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <random>
 #include <string>
@@ -236,6 +237,73 @@ TYPED_TEST_SUITE(StencilSimd, test::BuiltArchs);
 TYPED_TEST(StencilSimd, MatchesScalarLaneByLane) {
   if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
   check_stencil_against_scalar<TypeParam>();
+}
+
+// The packing of the stencil hits into the CSR run (compact_lenses_batch)
+// against the scalar reference compact_lenses, for every tail length and for
+// 1 to 9 slots (9: past the AVX-512 path's 8, the reference itself): random
+// volumes with ~2/3 misses, some particles with no hit at all (the centre-cell
+// entry), cells up to the paper grid's 1260. Bitwise: the same sums, division
+// and products (a lane or slot mix-up, or a sum in another order, changes bits).
+// Independently of the reference: each particle's entries are its positive
+// slots in slot order, and its weights sum to 1 within 1e-15.
+template <class Arch>
+void check_compaction_against_scalar() {
+  constexpr std::size_t W = xsimd::batch<double, Arch>::size;
+  std::mt19937_64 rng(41);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (std::size_t slots = 1; slots <= 9; ++slots)
+    for (std::size_t count = 1; count <= 4 * W + W - 1; ++count) {
+      const std::size_t stride = (count + W - 1) / W * W;
+      std::vector<double> cell(slots * stride), vol(slots * stride);
+      for (std::size_t q = 0; q < cell.size(); ++q) {
+        cell[q] = std::floor(1260 * u(rng));
+        vol[q] = u(rng) < 0.35 ? 1e-7 * u(rng) : 0.0;
+      }
+      for (std::size_t l = 0; l < count; l += 3)  // every third particle: no hit
+        for (std::size_t s = 0; s < slots; ++s) vol[s * stride + l] = 0.0;
+      auto centre = [](std::size_t l) { return static_cast<std::int32_t>(7 * l + 1); };
+      const std::size_t room = count * slots + 1;
+      std::vector<std::int32_t> c_ref(room, -1), c_simd(room, -1), n_ref(count, -1), n_simd(count, -1);
+      std::vector<double> v_ref(room, -1), v_simd(room, -1), w_ref(room, -1), w_simd(room, -1);
+      const std::size_t e_ref = compact_lenses(cell.data(), vol.data(), stride, slots, count, centre, c_ref.data(),
+                                               v_ref.data(), w_ref.data(), n_ref.data());
+      const std::size_t e_simd = compact_lenses_batch<Arch>(cell.data(), vol.data(), stride, slots, count, centre,
+                                                            c_simd.data(), v_simd.data(), w_simd.data(), n_simd.data());
+      const std::string where = fmt::format("{} slots, {} particles", slots, count);
+      ASSERT_EQ(e_simd, e_ref) << where;
+      ASSERT_EQ(n_simd, n_ref) << where;
+      for (std::size_t e = 0; e < e_ref; ++e) {
+        ASSERT_EQ(c_simd[e], c_ref[e]) << where << ", entry " << e;
+        ASSERT_EQ(std::bit_cast<std::uint64_t>(v_simd[e]), std::bit_cast<std::uint64_t>(v_ref[e]))
+            << where << ", entry " << e;
+        ASSERT_EQ(std::bit_cast<std::uint64_t>(w_simd[e]), std::bit_cast<std::uint64_t>(w_ref[e]))
+            << where << ", entry " << e;
+      }
+      std::size_t e = 0;
+      for (std::size_t l = 0; l < count; ++l) {
+        std::vector<std::int32_t> hits;
+        for (std::size_t s = 0; s < slots; ++s)
+          if (vol[s * stride + l] > 0) hits.push_back(static_cast<std::int32_t>(cell[s * stride + l]));
+        if (hits.empty()) hits.push_back(centre(l));
+        ASSERT_EQ(static_cast<std::size_t>(n_simd[l]), hits.size()) << where << ", particle " << l;
+        double sum = 0;
+        for (std::size_t h = 0; h < hits.size(); ++h, ++e) {
+          EXPECT_EQ(c_simd[e], hits[h]) << where << ", particle " << l;
+          sum += w_simd[e];
+        }
+        EXPECT_NEAR(sum, 1.0, 1e-15) << where << ", particle " << l;
+      }
+    }
+}
+
+template <class Arch>
+class CompactSimd : public ::testing::Test {};
+TYPED_TEST_SUITE(CompactSimd, test::BuiltArchs);
+
+TYPED_TEST(CompactSimd, MatchesScalarBitwise) {
+  if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
+  check_compaction_against_scalar<TypeParam>();
 }
 
 // The gas sampled at the particles (kernels/gas_sample_simd.hpp) against the

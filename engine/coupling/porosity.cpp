@@ -8,6 +8,7 @@
 #include <numbers>
 #include <numeric>
 #include <stdexcept>
+#include <utility>
 
 #include "engine/analysis.hpp"
 #include "kernels/measuring_stencil_simd.hpp"
@@ -39,6 +40,20 @@ double measuring_volume(const CellLattice& g, int i, int j, int k, double radius
   return v;
 }
 
+// max_q R_q over batches: the serial max is a chain of ~n dependent compares.
+double largest_radius(const aligned_vector<double>& radius) {
+  using B = xsimd::batch<double, NativeArch>;
+  constexpr std::size_t W = B::size;
+  const std::size_t n = radius.size(), whole = n / W * W;
+  B acc(0.0);
+  for (std::size_t q = 0; q < whole; q += W) acc = xsimd::max(acc, B::load_unaligned(radius.data() + q));
+  alignas(64) double lane[W];  // (xsimd 8.1 has no reduce_max)
+  acc.store_aligned(lane);
+  double r_max = 0;
+  for (double r : lane) r_max = std::max(r_max, r);
+  for (std::size_t q = whole; q < n; ++q) r_max = std::max(r_max, radius[q]);
+  return r_max;
+}
 
 }  // namespace
 
@@ -85,8 +100,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     // slots (S bounds the cells any particle's reach can span), then a
     // compaction into the CSR. The stencil and its lenses come from the kernel
     // (kernels/measuring_stencil*.hpp) for a block of particles at a time, slot-major.
-    double r_max = 0;
-    for (std::size_t q = 0; q < n; ++q) r_max = std::max(r_max, p.radius[q]);
+    const double r_max = largest_radius(p.radius);
     MeasuringStencil stencil;
     stencil.measuring_radius = rm;
     for (int a = 0; a < 3; ++a) {
@@ -103,6 +117,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     const std::size_t blocks = (n + block - 1) / block;
     for (auto* v : {&out.slot_lens, &out.slot_weight}) v->resize(blocks * block * slots);
     out.slot_cell.resize(blocks * block * slots);
+    out.block_entries.resize(blocks);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
       alignas(64) double block_cell[kBlockEntries], block_lens[kBlockEntries];
       for (std::size_t b = r.begin(); b != r.end(); ++b) {
@@ -115,71 +130,60 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
             measuring_lenses(stencil, p.x[b0 + l], p.y[b0 + l], p.z[b0 + l], p.radius[b0 + l], block_cell + l,
                              block_lens + l, block);
         }
-        std::int32_t* slot_cell = out.slot_cell.data() + b0 * slots;
-        double* slot_lens = out.slot_lens.data() + b0 * slots;
-        double* slot_weight = out.slot_weight.data() + b0 * slots;
-        std::size_t e = 0;  // the block's entries so far
-        for (std::size_t l = 0; l < m; ++l) {
-          // Keep the cells with a positive volume (misses, ~2/3 of the paper
-          // grid's stencil, are 0; so is a lens whose √d² rounds up to the
-          // reach) with the normalised force weights, w_ic = a_i(c) / Σ_c a_i(c).
-          // Branch-free, fixed trip counts: every slot is written and the fill
-          // advances only for a hit (the misses are unpredictable).
-          double total = 0;
-          for (std::size_t s = 0; s < slots; ++s) total += block_lens[s * block + l];  // (vol ≥ 0)
-          const std::size_t first = e;
-          if (total > 0) {
-            const double inv = 1.0 / total;
-            for (std::size_t s = 0; s < slots; ++s) {
-              const double vol = block_lens[s * block + l];
-              slot_cell[e] = static_cast<std::int32_t>(block_cell[s * block + l]);
-              slot_lens[e] = vol;
-              slot_weight[e] = vol * inv;
-              e += vol > 0;
-            }
-          } else {
-            // The measuring spheres do not cover the domain: in the paper's
-            // channel (spheres of 6 mm radius on a 10 x 7.1 mm lattice, centred
-            // in a 13 mm thickness) a particle near y = 0 can miss all of them.
-            // Its volume is then absent from ε, as in eq. 6, but its force must
-            // still reach the gas: it goes whole to the cell holding its centre
-            // (the centroid rule).
-            const std::size_t q = b0 + l;
-            const double pos[3] = {p.x[q], p.y[q], p.z[q]};
-            int idx[3];
-            slot_cell[e] = static_cast<std::int32_t>(g.cell_of(pos, idx));
-            slot_lens[e] = 0.0;
-            slot_weight[e] = 1.0;
-            ++e;
-          }
-          out.offsets[b0 + l + 1] = static_cast<std::int32_t>(e - first);
-        }
+        // The hits with their force weights, packed into the block's run of its
+        // slot region; a particle that misses every measuring sphere goes whole
+        // to the cell holding its centre (kernels/measuring_stencil.hpp).
+        auto centre_cell = [&](std::size_t l) {
+          const double pos[3] = {p.x[b0 + l], p.y[b0 + l], p.z[b0 + l]};
+          int idx[3];
+          return static_cast<std::int32_t>(g.cell_of(pos, idx));
+        };
+        const std::size_t at = b0 * slots;
+        std::int32_t* entries = out.offsets.data() + b0 + 1;
+        if (opt.simd)
+          compact_lenses_batch<NativeArch>(block_cell, block_lens, block, slots, m, centre_cell,
+                                           out.slot_cell.data() + at, out.slot_lens.data() + at,
+                                           out.slot_weight.data() + at, entries);
+        else
+          compact_lenses(block_cell, block_lens, block, slots, m, centre_cell, out.slot_cell.data() + at,
+                         out.slot_lens.data() + at, out.slot_weight.data() + at, entries);
+        // the counts to offsets within the block; the block's base follows
+        std::partial_sum(entries, entries + m, entries);
+        out.block_entries[b] = entries[m - 1];
       }
     });
-    std::partial_sum(out.offsets.begin(), out.offsets.end(), out.offsets.begin());
+    // Each block's base: its place in the CSR (a few hundred blocks, serial).
+    std::int32_t base = 0;
+    for (std::size_t b = 0; b < blocks; ++b) base += std::exchange(out.block_entries[b], base);
     // The entry count moves with the particles: grow with 1/8 slack, so a new
     // maximum by a few entries does not reallocate in the time loop.
-    const std::size_t entries = static_cast<std::size_t>(out.offsets[n]);
+    const std::size_t entries = static_cast<std::size_t>(base);
     for (auto* v : {&out.weight, &out.lens})
       if (entries > v->capacity()) v->reserve(entries + entries / 8);
     if (entries > out.cell.capacity()) out.cell.reserve(entries + entries / 8);
     out.cell.resize(entries);
     out.weight.resize(entries);
     out.lens.resize(entries);
-    // Each block's run to its place in the CSR.
+    // Each block's offsets made global, and its run copied to its place in the CSR.
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
       for (std::size_t b = r.begin(); b != r.end(); ++b) {
         const std::size_t b0 = b * block, from = b0 * slots;
-        const std::size_t dst = static_cast<std::size_t>(out.offsets[b0]);
-        const std::size_t count = static_cast<std::size_t>(out.offsets[std::min(b0 + block, n)]) - dst;
+        const std::int32_t first = out.block_entries[b];
+        const std::size_t count = static_cast<std::size_t>(b + 1 < blocks ? out.block_entries[b + 1] : base) -
+                                  static_cast<std::size_t>(first);
+        for (std::size_t q = b0 + 1, q_end = std::min(b0 + block, n) + 1; q < q_end; ++q) out.offsets[q] += first;
+        const std::size_t dst = static_cast<std::size_t>(first);
         std::copy_n(out.slot_cell.data() + from, count, out.cell.data() + dst);
         std::copy_n(out.slot_lens.data() + from, count, out.lens.data() + dst);
         std::copy_n(out.slot_weight.data() + from, count, out.weight.data() + dst);
       }
     });
     // Solid volumes summed serially in particle order: independent of the
-    // thread count (and cheap beside the lens evaluations).
-    for (std::size_t e = 0; e < out.cell.size(); ++e) out.solid_volume[static_cast<std::size_t>(out.cell[e])] += out.lens[e];
+    // thread count. (~20 µs on the slug scene: a chain of adds to the few
+    // cells a run of neighbours shares. On a TBB task alongside the copy above
+    // it was no faster at 2 threads in alternating processes: 95-121 µs for
+    // the whole porosity against 99-184.)
+    for (std::size_t e = 0; e < entries; ++e) out.solid_volume[static_cast<std::size_t>(out.cell[e])] += out.lens[e];
   }
   for (std::size_t c = 0; c < nc; ++c) out.porosity[c] = 1.0 - out.solid_volume[c] / out.measuring_volume[c];
 }
