@@ -209,18 +209,19 @@ void DemSystem::compute_forces() {
   }
 }
 
-void DemSystem::step() {
+double DemSystem::kick_drift(std::size_t begin, std::size_t end) {
   ParticleView v = particles_.view();
+  const double dt = scene_.dt;
+  kernels_.kick(v, 0.5 * dt, gravity_, fluid_view(), begin, end);
+  return kernels_.drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(), dt, begin,
+                        end);
+}
+
+void DemSystem::step() {
   const std::size_t n = particles_.size();
-  const double dt = scene_.dt, half = 0.5 * dt;
   double max_disp2;
   {
     ScopedPhase t(phases_.integration);
-    auto kick_drift = [&](std::size_t b, std::size_t e) {
-      kernels_.kick(v, half, gravity_, fluid_view(), b, e);
-      return kernels_.drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(), dt, b,
-                            e);
-    };
     // max is exact and associative: the reduction is thread-count independent
     max_disp2 = n <= grain ? kick_drift(0, n)
                            : tbb::parallel_reduce(
@@ -230,6 +231,12 @@ void DemSystem::step() {
                                  },
                                  [](double a, double b) { return std::max(a, b); });
   }
+  step_after_drift(max_disp2);
+}
+
+void DemSystem::step_after_drift(double max_disp2) {
+  const std::size_t n = particles_.size();
+  const double dt = scene_.dt, half = 0.5 * dt;
   if (builder_.displacement_exceeds_half_skin(max_disp2)) rebuild_neighbors();
   compute_forces();
   {

@@ -66,6 +66,15 @@ class DemSystem {
   DemSystem(const Scene& scene, ParticleStore particles);
 
   void step();
+  // The same step in two parts, for a caller that runs the first inside its
+  // own particle loop (the coupling's drag phase, while the particles are in
+  // cache): kick_drift over [begin, end), every particle once (the half-kick
+  // with the current forces, the drift; returns the largest squared
+  // displacement since the last neighbour build), then step_after_drift with
+  // the largest of those. step() is exactly these two; only the first is not
+  // timed here (the caller's phase holds it).
+  double kick_drift(std::size_t begin, std::size_t end);
+  void step_after_drift(double max_disp2);
   void run_steps(std::int64_t n) {
     for (std::int64_t i = 0; i < n; ++i) step();
   }

@@ -11,9 +11,10 @@ struct PhaseTimes {
   double neighbor = 0;     // wrap, bin, re-sort, Verlet build
   double contacts = 0;     // particle–particle forces
   double walls = 0;        // particle–wall forces
-  double integration = 0;  // kicks, drift, displacement test
+  double integration = 0;  // kicks, drift, displacement test (a coupling step's first kick and drift: in drag)
   double porosity = 0;     // porosity and particle→cell weights (coupling)
-  double drag = 0;         // gas properties at particles, particle–fluid forces, spreading
+  double drag = 0;         // gas properties at particles, particle–fluid forces, spreading; on a coupling
+                           // step also the first half-kick and drift, fused into its particle loop
   double gas = 0;          // gas solve (SIMPLE with SIP)
   double output = 0;       // frames, series, summary
   double other = 0;        // stability checks, reductions

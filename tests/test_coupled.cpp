@@ -147,34 +147,49 @@ TEST(CoupledSettling, SingleSphereReachesTheDiFeliceTerminalVelocity) {
 // runs. The two read and write disjoint data, so the run must be bitwise the
 // run with the phases in turn: every particle field and the gas after 300
 // coupled steps on 2 threads, with neighbour rebuilds (and their Morton
-// re-sorts) falling inside the overlapped steps (a 2 µm skin).
+// re-sorts) falling inside the overlapped steps (a 2 µm skin). Both fuse the
+// DEM step's first half-kick and drift into the drag loop, so both must also
+// equal the unfused order: the whole coupling step (couple()), then a whole
+// DEM step (DemSystem::step, whose kick-drift is its own loop).
 TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
-  auto run = [](bool concurrent) {
+  enum class Order { concurrent, in_turn, unfused };
+  auto run = [](Order order) {
     auto o = test::small_slug_overrides();
-    o.push_back(std::string("gas.concurrent=") + (concurrent ? "true" : "false"));
+    o.push_back(std::string("gas.concurrent=") + (order == Order::concurrent ? "true" : "false"));
     o.push_back("neighbor.skin=2e-6");
     const Scene scene = load_scene("builtin:slug", o);
     auto dem = std::make_unique<DemSystem>(scene);
     auto coupled = std::make_unique<CoupledSystem>(*dem, scene);
-    coupled->run_steps(300);
+    coupled->step();  // turns the gas and the fluid force on (the unfused order then couples every step by hand)
+    for (int k = 1; k < 300; ++k) {
+      if (order != Order::unfused) {
+        coupled->step();
+        continue;
+      }
+      coupled->couple();
+      dem->step();
+    }
     return std::pair{std::move(dem), std::move(coupled)};
   };
-  const auto [dem_on, gas_on] = run(true);
-  const auto [dem_off, gas_off] = run(false);
+  const auto [dem_on, gas_on] = run(Order::concurrent);
   EXPECT_GE(dem_on->neighbor_builds(), 3);
-  const ParticleStore &a = dem_on->particles(), &b = dem_off->particles();
-  ASSERT_EQ(a.size(), b.size());
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    ASSERT_EQ(a.x[i], b.x[i]) << i;
-    ASSERT_EQ(a.z[i], b.z[i]) << i;
-    ASSERT_EQ(a.vx[i], b.vx[i]) << i;
-    ASSERT_EQ(a.wy[i], b.wy[i]) << i;
-    ASSERT_EQ(a.fluid_fx[i], b.fluid_fx[i]) << i;
+  for (const Order other : {Order::in_turn, Order::unfused}) {
+    const auto [dem_off, gas_off] = run(other);
+    const char* name = other == Order::in_turn ? "in turn" : "unfused";
+    const ParticleStore &a = dem_on->particles(), &b = dem_off->particles();
+    ASSERT_EQ(a.size(), b.size());
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a.x[i], b.x[i]) << name << ", particle " << i;
+      ASSERT_EQ(a.z[i], b.z[i]) << name << ", particle " << i;
+      ASSERT_EQ(a.vx[i], b.vx[i]) << name << ", particle " << i;
+      ASSERT_EQ(a.wy[i], b.wy[i]) << name << ", particle " << i;
+      ASSERT_EQ(a.fluid_fx[i], b.fluid_fx[i]) << name << ", particle " << i;
+    }
+    EXPECT_EQ(gas_on->gas().state().u, gas_off->gas().state().u) << name;
+    EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p) << name;
+    EXPECT_EQ(gas_on->pressure_drop(), gas_off->pressure_drop()) << name;
   }
-  EXPECT_EQ(gas_on->gas().state().u, gas_off->gas().state().u);
-  EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p);
-  EXPECT_EQ(gas_on->pressure_drop(), gas_off->pressure_drop());
   EXPECT_GT(gas_on->pressure_drop(), 0.0);
 }
 

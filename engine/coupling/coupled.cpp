@@ -91,14 +91,22 @@ void CoupledSystem::step() {
   // One-way coupling has no gas solve to overlap.
   const bool overlap = solves_gas() && scene_.gas.concurrent &&
                        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
+  // Both ways, the DEM step's first half-kick and drift run inside the drag
+  // phase's loop (particle_forces): per particle the same operations on the
+  // same values as in DemSystem::step, so the same bits.
   if (!overlap) {
-    couple();
-    dem_.step();
+    const double max_disp2 = porosity_and_forces(true);
+    if (solves_gas()) {
+      solve_gas();
+      finish_gas(false);
+    }
+    dem_.step_after_drift(max_disp2);
     return;
   }
-  porosity_and_forces();
+  const double max_disp2 = porosity_and_forces(true);
   // The DEM step reads the fluid forces just computed from the gas of the
-  // previous coupling step; the gas solve reads only ε and the spread forces
+  // previous coupling step (its kick-drift already ran with them); the gas
+  // solve reads only ε and the spread forces
   // (eps_, Fx_…, the coupling's own arrays, which the DEM step does not touch)
   // and writes only its own state and the gas gradients (grad_u_…, read by the
   // next coupling step's drag, never by the DEM step). So the
@@ -108,7 +116,7 @@ void CoupledSystem::step() {
   tbb::task_group solving;
   solving.run([this] { solve_gas(); });
   try {
-    dem_.step();
+    dem_.step_after_drift(max_disp2);
   } catch (...) {
     try {
       solving.wait();  // the task uses this object: finish it before unwinding
@@ -137,7 +145,7 @@ void CoupledSystem::gas_gradients() {
   gas_gradients_current_ = true;
 }
 
-void CoupledSystem::particle_forces() {
+double CoupledSystem::particle_forces(bool with_kick_drift) {
   ParticleStore& p = dem_.particles();
   const std::size_t n = p.size();
   reaction_x_.resize(n);
@@ -172,12 +180,14 @@ void CoupledSystem::particle_forces() {
   for (int a = 0; a < 3; ++a) fields.axis[a] = g.axis(a);
   static_assert(sizeof(Vec3d) == 3 * sizeof(double), "the gradients are read as 3 doubles per cell");
   const bool simd = scene_.simd;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kBlock), [&](const tbb::blocked_range<std::size_t>& range) {
+  const std::size_t blocks = (n + kBlock - 1) / kBlock;
+  block_disp2_.resize(blocks);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& range) {
     alignas(64) double radius[kBlock], eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
     alignas(64) std::int32_t cell[kBlock];
-    for (std::size_t b0 = range.begin(); b0 < range.end(); b0 += kBlock) {
-      const std::size_t m = std::min(kBlock, range.end() - b0);
+    for (std::size_t b = range.begin(); b != range.end(); ++b) {
+      const std::size_t b0 = b * kBlock, m = std::min(kBlock, n - b0);
       // (1) the gas at the particles: cell, ε and the slip u − v
       if (simd) {
         sample_gas_batch<DragArch>(fields, p.x.data() + b0, p.y.data() + b0, p.z.data() + b0, p.vx.data() + b0,
@@ -217,29 +227,35 @@ void CoupledSystem::particle_forces() {
         reaction_y_[i] = reaction.y;
         reaction_z_[i] = reaction.z;
       }
+      // (4) the DEM step's first half-kick and drift, with these forces
+      if (with_kick_drift) block_disp2_[b] = dem_.kick_drift(b0, b0 + m);
     }
   });
+  if (!with_kick_drift) return 0.0;
+  return blocks == 0 ? 0.0 : *std::max_element(block_disp2_.begin(), block_disp2_.end());  // exact: any order
 }
 
 // Each phase is timed into the DEM system's PhaseTimes (so the phase table, the
 // checkpointed totals and the --trace events come from the same clock readings).
 void CoupledSystem::couple() {
-  porosity_and_forces();
+  porosity_and_forces(false);
   if (!solves_gas()) return;
   solve_gas();
   finish_gas(false);
 }
 
-void CoupledSystem::porosity_and_forces() {
+double CoupledSystem::porosity_and_forces(bool with_kick_drift) {
   {
     ScopedPhase t(dem_.phase_times().porosity);
     update_porosity();
   }
+  double max_disp2;
   {
-    ScopedPhase t(dem_.phase_times().drag);
-    particle_forces();
+    ScopedPhase t(dem_.phase_times().drag);  // (with the kick-drift: the first integration is timed as drag)
+    max_disp2 = particle_forces(with_kick_drift);
   }
   if (!solves_gas()) ++stats_.gas_steps;  // one-way: the particles feel the held gas, the gas feels nothing
+  return max_disp2;
 }
 
 // The reaction forces spread onto the cells (serial, ~23 000 weights on the

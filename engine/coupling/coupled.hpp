@@ -97,8 +97,13 @@ class CoupledSystem {
   // a coupling step whose gas state changed otherwise (the initial gas, a resume).
   void gas_gradients();
   void update_porosity();
-  void particle_forces();
-  void porosity_and_forces();  // the coupling step up to the spreading and the gas solve
+  // The fluid forces on the particles and their reactions. With
+  // `with_kick_drift` each block of particles then takes the DEM step's first
+  // half-kick and drift (DemSystem::kick_drift) while it is in cache; returns
+  // the largest squared displacement since the last neighbour build (else 0).
+  double particle_forces(bool with_kick_drift);
+  // The coupling step up to the spreading and the gas solve (see particle_forces).
+  double porosity_and_forces(bool with_kick_drift);
   bool solves_gas() const { return scene_.gas.solve; }  // two-way coupling (false: the gas is held)
   // The gas solve of a coupling step, timed by its own clock (it may run on
   // another thread, where ScopedPhase must not record); finish_gas() adds the
@@ -119,6 +124,7 @@ class CoupledSystem {
   std::unique_ptr<gas::GasSolver> gas_;
   PorosityField porosity_;
   std::vector<double> eps_, Fx_, Fy_, Fz_, reaction_x_, reaction_y_, reaction_z_;
+  std::vector<double> block_disp2_;  // particle_forces: per block, the kick-drift's largest squared displacement
   // Per cell: the gas fields' gradients of the last gas step and ∇ε of the
   // current coupling step (zero for what the interpolation model or the grid
   // leaves out: the nearest cell, a one-cell y).
