@@ -178,12 +178,28 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         std::copy_n(out.slot_weight.data() + from, count, out.weight.data() + dst);
       }
     });
-    // Solid volumes summed serially in particle order: independent of the
-    // thread count. (~20 µs on the slug scene: a chain of adds to the few
-    // cells a run of neighbours shares. On a TBB task alongside the copy above
-    // it was no faster at 2 threads in alternating processes: 95-121 µs for
-    // the whole porosity against 99-184.)
-    for (std::size_t e = 0; e < entries; ++e) out.solid_volume[static_cast<std::size_t>(out.cell[e])] += out.lens[e];
+    // Solid volumes: Σ of the lenses per cell. In entry order this is a chain
+    // of adds through memory (the particles that follow one another share
+    // their cells: ~3 cycles per entry, ~20 µs on the slug scene, serial).
+    // Instead the entries' four quarters are summed into four arrays in one
+    // interleaved loop, whose chains are independent, and the four sums are
+    // added per cell: ((q0 + q1) + q2) + q3, in each quarter entry order. A
+    // fixed grouping of the entries: independent of the thread count.
+    constexpr std::size_t kParts = 4;
+    out.solid_partial.assign(kParts * nc, 0.0);
+    const std::size_t quarter = entries / kParts;
+    double* part[kParts];
+    for (std::size_t k = 0; k < kParts; ++k) part[k] = out.solid_partial.data() + k * nc;
+    const std::int32_t* cell = out.cell.data();
+    const double* lens = out.lens.data();
+    for (std::size_t e = 0; e < quarter; ++e)
+      for (std::size_t k = 0; k < kParts; ++k) {
+        const std::size_t at = k * quarter + e;
+        part[k][static_cast<std::size_t>(cell[at])] += lens[at];
+      }
+    for (std::size_t e = kParts * quarter; e < entries; ++e)
+      part[kParts - 1][static_cast<std::size_t>(cell[e])] += lens[e];
+    for (std::size_t c = 0; c < nc; ++c) out.solid_volume[c] = ((part[0][c] + part[1][c]) + part[2][c]) + part[3][c];
   }
   for (std::size_t c = 0; c < nc; ++c) out.porosity[c] = 1.0 - out.solid_volume[c] / out.measuring_volume[c];
 }

@@ -84,6 +84,7 @@ struct PorosityField {
   // Scratch and cache of compute_porosity (kept so the time loop does not allocate).
   std::vector<std::int32_t> slot_cell;
   std::vector<double> slot_lens, slot_weight;
+  std::vector<double> solid_partial;        // the solid volumes of the entries' four quarters, per cell
   std::vector<std::int32_t> block_entries;  // per block of particles: its entry count, then its first entry
   double cached_sphere_radius = -1, cached_h[3] = {}, cached_lo[3] = {};
   int cached_n[3] = {};
