@@ -3,6 +3,9 @@
 // (BM_DragBeta/1) on the same data (the paper's radius, a porosity 0.36–1 and
 // slip speeds from 0 to 30 m/s), one thread. The whole coupled step and the
 // porosity kernel are in bench_coupled and bench_kernels' sweep.
+// BM_FluidForces: the force on each particle and its reaction from β, the slip
+// and ∇p* of its cell (formulation I, the paper's), scalar fluid_forces vs
+// fluid_forces_batch, 11 000 particles over the paper's 1260 cells.
 // BM_GasSample: the gas velocity and porosity at the particles, scalar
 // sample_gas vs sample_gas_batch, on the paper's grid.
 // BM_MeasuringStencil: the porosity's per-particle stencil search with its lenses,
@@ -16,6 +19,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <random>
 #include <vector>
 
@@ -55,6 +59,38 @@ void BM_DragBeta(benchmark::State& state) {
   state.SetLabel(simd ? DragArch::name() : "scalar");
 }
 BENCHMARK(BM_DragBeta)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
+
+void BM_FluidForces(benchmark::State& state) {
+  const bool simd = state.range(0) != 0;
+  const std::size_t n = 11000, cells = 1260;
+  std::mt19937_64 rng(2);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<double> radius(n, 0.002), eps(n), beta(n), sx(n), sy(n), sz(n), inv_mass(n, 1.0 / 4.4e-5);
+  std::vector<double> grad_p(3 * cells), out[6];
+  std::vector<std::int32_t> cell(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    eps[i] = 0.36 + 0.64 * u(rng), beta[i] = 1e-3 * u(rng);
+    sx[i] = 10 * u(rng), sy[i] = 0.0, sz[i] = u(rng) - 0.5;
+    cell[i] = static_cast<std::int32_t>(cells * i / n);  // Morton-sorted particles: neighbours share cells
+  }
+  for (double& g : grad_p) g = 1e3 * (u(rng) - 0.5);
+  for (auto& o : out) o.assign(n, 0.0);
+  FluidForceParams fp;
+  fp.gravity[2] = -9.81;
+  fp.mean_gradient = 4.1e3;
+  auto forces = simd ? &fluid_forces_batch<DragArch> : &fluid_forces;
+  for (auto _ : state) {
+    forces(fp, radius.data(), eps.data(), beta.data(), sx.data(), sy.data(), sz.data(), cell.data(), grad_p.data(),
+           inv_mass.data(), n, out[0].data(), out[1].data(), out[2].data(), out[3].data(), out[4].data(),
+           out[5].data());
+    benchmark::DoNotOptimize(out[0].data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["particles_per_s"] =
+      benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(simd ? DragArch::name() : "scalar");
+}
+BENCHMARK(BM_FluidForces)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 // The scalar loop with GCC's vectoriser off: GCC 12 if-converts and
 // vectorises the flat reference loop itself (/0 runs as fast as /1).

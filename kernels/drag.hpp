@@ -14,6 +14,9 @@
 // f_d → 5.76 π η R ε^{1−χ} (u − v): the Stokes-like limit (Stokes: 6 π η R).
 // This form is exact everywhere else (same algebra, no approximation).
 #include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <numbers>
 
 #include "kernels/vec3.hpp"
 
@@ -43,6 +46,64 @@ inline Vec3d di_felice_drag(const DragParams& p, double radius, double porosity,
                             Vec3d particle_velocity) {
   const Vec3d slip = gas_velocity - particle_velocity;
   return di_felice_beta(p, radius, porosity, std::sqrt(norm2(slip))) * slip;
+}
+
+// The particle–fluid force and its reaction on the gas from the drag f_d =
+// β (u − v), in the coupling's formulation (SPEC §4; Zhou et al. 2010 sets):
+//   I:   f = f_d − V_p ∇P,  reaction = f
+//   II:  f = f_d − V_p ∇P,  reaction = f_d (the gas's ε∇p carries the rest)
+//   III: f = f_d / ε − ρf V_p g,  reaction = f_d / ε
+// with ∇P = ∇p* + ρf g − G x̂ (p* the periodic part of the pressure, G its mean
+// gradient along x: eq. 8). A fixed particle (1/m = 0) feels nothing but still
+// resists the gas: f = 0, the reaction kept.
+struct FluidForceParams {
+  int formulation = 1;            // 1, 2 or 3
+  double gas_density = 1.205;     // ρf [kg/m³]
+  double gravity[3] = {0, 0, 0};  // g [m/s²] (zero when the scene has no gravity)
+  double mean_gradient = 0;       // G [Pa/m]
+};
+
+template <class T>
+struct FluidForceT {
+  Vec3<T> on_particle, reaction;
+};
+
+// One particle (T = double) or a batch of them (T = xsimd::batch): the same
+// expressions in the same order for both.
+template <class T>
+inline FluidForceT<T> fluid_force(const FluidForceParams& fp, T radius, T eps, T beta, Vec3<T> slip,
+                                  Vec3<T> grad_p_star) {
+  const Vec3<T> fd = beta * slip;
+  const T vp = T(4.0 / 3.0 * std::numbers::pi) * radius * radius * radius;
+  const double rho = fp.gas_density;
+  const double* g = fp.gravity;
+  if (fp.formulation == 3) {
+    const Vec3<T> f_eps = (T(1.0) / eps) * fd;
+    const T rho_vp = T(rho) * vp;
+    return {f_eps - Vec3<T>{rho_vp * T(g[0]), rho_vp * T(g[1]), rho_vp * T(g[2])}, f_eps};
+  }
+  const Vec3<T> grad_p = grad_p_star + Vec3<T>{T(rho * g[0] - fp.mean_gradient), T(rho * g[1]), T(rho * g[2])};
+  const Vec3<T> f = fd - vp * grad_p;
+  return {f, fp.formulation == 1 ? f : fd};
+}
+
+// fluid_force for particles l < count: ε, β and the slip (sx, sy, sz) per
+// particle, ∇p* of its cell from grad_p (3 doubles per cell); f into (fx, fy,
+// fz), the reaction into (rx, ry, rz). The scalar reference of fluid_forces_batch.
+inline void fluid_forces(const FluidForceParams& fp, const double* radius, const double* eps, const double* beta,
+                         const double* sx, const double* sy, const double* sz, const std::int32_t* cell,
+                         const double* grad_p, const double* inv_mass, std::size_t count, double* fx, double* fy,
+                         double* fz, double* rx, double* ry, double* rz) {
+  for (std::size_t l = 0; l < count; ++l) {
+    const double* gp = grad_p + 3 * static_cast<std::size_t>(cell[l]);
+    const FluidForceT<double> r =
+        fluid_force<double>(fp, radius[l], eps[l], beta[l], {sx[l], sy[l], sz[l]}, {gp[0], gp[1], gp[2]});
+    const bool fixed = inv_mass[l] == 0.0;
+    fx[l] = fixed ? 0.0 : r.on_particle.x;
+    fy[l] = fixed ? 0.0 : r.on_particle.y;
+    fz[l] = fixed ? 0.0 : r.on_particle.z;
+    rx[l] = r.reaction.x, ry[l] = r.reaction.y, rz[l] = r.reaction.z;
+  }
 }
 
 }  // namespace slugflow

@@ -19,12 +19,12 @@
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #pragma GCC diagnostic ignored "-Wuninitialized"
-#include <xsimd/xsimd.hpp>
-
 #include <algorithm>
 #include <cstddef>
 #include <numbers>
+#include <xsimd/xsimd.hpp>
 
+#include "kernels/contact_forces_simd.hpp"  // simd_detail: gather, load_lanes, store_lanes, load_indices
 #include "kernels/drag.hpp"
 #include "kernels/simd_arch.hpp"
 
@@ -70,6 +70,50 @@ void di_felice_beta_batch(const DragParams& p, const double* radius, const doubl
   std::copy(slip_speed + i, slip_speed + n, w);
   di_felice_beta<Arch>(p, B::load_aligned(r), B::load_aligned(e), B::load_aligned(w)).store_aligned(out);
   std::copy(out, out + m, beta + i);
+}
+
+// fluid_forces over batches (the same contract; tested lane by lane against
+// it). Per batch: 3 gathers of ∇p* by cell, the rest lane-wise; the last
+// count mod W lanes are loaded and stored masked, so the arrays need no padding.
+template <class Arch>
+void fluid_forces_batch(const FluidForceParams& fp, const double* radius, const double* eps, const double* beta,
+                        const double* sx, const double* sy, const double* sz, const std::int32_t* cell,
+                        const double* grad_p, const double* inv_mass, std::size_t count, double* fx, double* fy,
+                        double* fz, double* rx, double* ry, double* rz) {
+  using B = simd_detail::Batch<Arch>;
+  using I = simd_detail::IndexBatch<Arch>;
+  constexpr std::size_t W = B::size;
+  for (std::size_t l = 0; l < count; l += W) {
+    const bool full = l + W <= count;
+    const unsigned valid = full ? (1u << W) - 1u : (1u << (count - l)) - 1u;
+    auto load = [&](const double* src) {
+      return full ? B::load_unaligned(src + l) : simd_detail::load_lanes<Arch>(src + l, valid);
+    };
+    // idle lanes read cell 0 (load_indices_masked): inside the array
+    const I c =
+        full ? simd_detail::load_indices<Arch>(cell + l) : simd_detail::load_indices_masked<Arch>(cell + l, valid);
+    const I c3 = c + c + c, one(1);
+    const Vec3<B> grad_p_star{simd_detail::gather<Arch>(grad_p, c3), simd_detail::gather<Arch>(grad_p, c3 + one),
+                              simd_detail::gather<Arch>(grad_p, c3 + one + one)};
+    // idle lanes: ε = 0 gives inf/NaN in their lanes only, never stored
+    const FluidForceT<B> r =
+        fluid_force<B>(fp, load(radius), load(eps), load(beta), {load(sx), load(sy), load(sz)}, grad_p_star);
+    const auto fixed = load(inv_mass) == B(0.0);
+    const B zero(0.0);
+    const B out[6] = {xsimd::select(fixed, zero, r.on_particle.x),
+                      xsimd::select(fixed, zero, r.on_particle.y),
+                      xsimd::select(fixed, zero, r.on_particle.z),
+                      r.reaction.x,
+                      r.reaction.y,
+                      r.reaction.z};
+    double* dst[6] = {fx, fy, fz, rx, ry, rz};
+    for (int q = 0; q < 6; ++q) {
+      if (full)
+        out[q].store_unaligned(dst[q] + l);
+      else
+        simd_detail::store_lanes<Arch>(dst[q] + l, valid, out[q]);
+    }
+  }
 }
 
 using DragArch = NativeArch;  // the coupling's instruction set (kernels/simd_arch.hpp)

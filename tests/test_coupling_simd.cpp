@@ -239,6 +239,71 @@ TYPED_TEST(StencilSimd, MatchesScalarLaneByLane) {
   check_stencil_against_scalar<TypeParam>();
 }
 
+// The particle–fluid forces over batches (fluid_forces_batch) against the
+// scalar reference fluid_forces, for every tail length and the three
+// formulations: random radii, ε, β, slips and cell gradients, every fifth
+// particle fixed (its force 0, its reaction kept). The same expressions in the
+// same order; GCC may contract a product and a sum into an FMA differently in
+// the scalar and the batch code, so 1e-15 of each component's scale (a lane
+// mix-up, a wrong cell or formulation moves a force by O(1) of it).
+template <class Arch>
+void check_fluid_forces_against_scalar() {
+  constexpr std::size_t W = xsimd::batch<double, Arch>::size;
+  std::mt19937_64 rng(53);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const std::size_t cells = 1260;
+  std::vector<double> grad_p(3 * cells);
+  for (double& g : grad_p) g = 2e4 * (u(rng) - 0.5);
+  for (const int formulation : {1, 2, 3}) {
+    FluidForceParams fp;
+    fp.formulation = formulation;
+    fp.gas_density = 1.205;
+    fp.gravity[2] = -9.81;
+    fp.mean_gradient = 4.1e3;
+    for (std::size_t count = 1; count <= 4 * W + W - 1; ++count) {
+      std::vector<double> radius(count), eps(count), beta(count), sx(count), sy(count), sz(count), inv_mass(count);
+      std::vector<std::int32_t> cell(count);
+      for (std::size_t l = 0; l < count; ++l) {
+        radius[l] = 0.001 + 0.002 * u(rng);
+        eps[l] = 0.36 + 0.64 * u(rng);
+        beta[l] = 1e-3 * u(rng);
+        sx[l] = 10 * (u(rng) - 0.3), sy[l] = u(rng) - 0.5, sz[l] = 2 * (u(rng) - 0.5);
+        inv_mass[l] = l % 5 == 2 ? 0.0 : 1.0 / (1e-4 * (1 + u(rng)));
+        cell[l] = static_cast<std::int32_t>(cells * u(rng));
+      }
+      std::vector<double> ref[6], got[6];
+      for (int q = 0; q < 6; ++q) ref[q].assign(count, -1.0), got[q].assign(count, -1.0);
+      fluid_forces(fp, radius.data(), eps.data(), beta.data(), sx.data(), sy.data(), sz.data(), cell.data(),
+                   grad_p.data(), inv_mass.data(), count, ref[0].data(), ref[1].data(), ref[2].data(), ref[3].data(),
+                   ref[4].data(), ref[5].data());
+      fluid_forces_batch<Arch>(fp, radius.data(), eps.data(), beta.data(), sx.data(), sy.data(), sz.data(), cell.data(),
+                               grad_p.data(), inv_mass.data(), count, got[0].data(), got[1].data(), got[2].data(),
+                               got[3].data(), got[4].data(), got[5].data());
+      for (int q = 0; q < 6; ++q) {
+        double scale = 0;
+        for (double v : ref[q]) scale = std::max(scale, std::abs(v));
+        for (std::size_t l = 0; l < count; ++l)
+          ASSERT_NEAR(got[q][l], ref[q][l], 1e-15 * scale)
+              << "formulation " << formulation << ", " << count << " particles, lane " << l << ", output " << q;
+      }
+      for (std::size_t l = 0; l < count; ++l)  // a fixed particle feels nothing but still resists the gas
+        if (inv_mass[l] == 0.0) {
+          EXPECT_EQ(got[0][l], 0.0);
+          EXPECT_NE(got[3][l], 0.0);
+        }
+    }
+  }
+}
+
+template <class Arch>
+class FluidForceSimd : public ::testing::Test {};
+TYPED_TEST_SUITE(FluidForceSimd, test::BuiltArchs);
+
+TYPED_TEST(FluidForceSimd, MatchesScalarLaneByLane) {
+  if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
+  check_fluid_forces_against_scalar<TypeParam>();
+}
+
 // The packing of the stencil hits into the CSR run (compact_lenses_batch)
 // against the scalar reference compact_lenses, for every tail length and for
 // 1 to 9 slots (9: past the AVX-512 path's 8, the reference itself): random

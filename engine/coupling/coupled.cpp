@@ -155,9 +155,11 @@ double CoupledSystem::particle_forces(bool with_kick_drift) {
   if (interpolation_ == InterpolationModel::least_squares)
     for_each_cell(lattice_.cells(), [&](std::size_t c) { grad_eps_[c] = gradient_.gradient(eps_, c); });
   const gas::GasState& s = gas_->state();
-  const double rho = scene_.gas.density;
-  const std::array<double, 3> gvec = scene_.gravity ? scene_.gravity_vector : std::array<double, 3>{0, 0, 0};
-  const double G = s.mean_pressure_gradient;  // P = p* + ρ g·r − G x
+  FluidForceParams fluid;
+  fluid.formulation = formulation_;
+  fluid.gas_density = scene_.gas.density;
+  for (int a = 0; a < 3; ++a) fluid.gravity[a] = scene_.gravity ? scene_.gravity_vector[a] : 0.0;
+  fluid.mean_gradient = s.mean_pressure_gradient;  // P = p* + ρ g·r − G x
   const bool has_v = lattice_.n[1] > 1;
   const double eps_min = scene_.gas.min_porosity;
   const CellLattice& g = lattice_;
@@ -165,7 +167,9 @@ double CoupledSystem::particle_forces(bool with_kick_drift) {
   // over blocks, identical for any thread count. Per sub-block of kBlock
   // particles: (1) interpolate u, ε and take ∇P of the particle's cell into
   // SoA scratch; (2) the drag coefficients β over the scratch, SIMD;
-  // (3) f_d = β (u − v) and the formulation's force and reaction.
+  // (3) f_d = β (u − v) and the formulation's force and reaction
+  // (kernels/drag.hpp, over batches with kernels.simd); (4) with the
+  // kick-drift, the DEM step's first integration of the block.
   constexpr std::size_t kBlock = 256;
   GasCellFields fields{s.u.data(),
                        has_v ? s.v.data() : nullptr,
@@ -183,7 +187,7 @@ double CoupledSystem::particle_forces(bool with_kick_drift) {
   const std::size_t blocks = (n + kBlock - 1) / kBlock;
   block_disp2_.resize(blocks);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& range) {
-    alignas(64) double radius[kBlock], eps[kBlock], slip_speed[kBlock], beta[kBlock];
+    alignas(64) double eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
     alignas(64) std::int32_t cell[kBlock];
     for (std::size_t b = range.begin(); b != range.end(); ++b) {
@@ -199,34 +203,15 @@ double CoupledSystem::particle_forces(bool with_kick_drift) {
           cell[l] = gs.cell, eps[l] = gs.eps, sx[l] = gs.slip.x, sy[l] = gs.slip.y, sz[l] = gs.slip.z;
         }
       }
-      for (std::size_t l = 0; l < m; ++l) radius[l] = p.radius[b0 + l];
       // (2) |u − v| in a loop of its own, so that GCC vectorises the square roots, and β
       for (std::size_t l = 0; l < m; ++l) slip_speed[l] = std::sqrt(sx[l] * sx[l] + sy[l] * sy[l] + sz[l] * sz[l]);
+      const double* radius = p.radius.data() + b0;
       di_felice_beta_batch<DragArch>(drag_, radius, eps, slip_speed, beta, m);
-      // (3) the forces
-      for (std::size_t l = 0; l < m; ++l) {
-        const std::size_t i = b0 + l;
-        const Vec3d fd = beta[l] * Vec3d{sx[l], sy[l], sz[l]};
-        const double r = radius[l];
-        const double vp = 4.0 / 3.0 * std::numbers::pi * r * r * r;
-        Vec3d f, reaction;
-        if (formulation_ == 3) {
-          f = (1.0 / eps[l]) * fd - Vec3d{rho * vp * gvec[0], rho * vp * gvec[1], rho * vp * gvec[2]};
-          reaction = (1.0 / eps[l]) * fd;
-        } else {
-          // ∇P = ∇p* + ρ g − G x̂ (the cell's least-squares gradient of p*)
-          const Vec3d gradp = grad_p_[cell[l]] + Vec3d{rho * gvec[0] - G, rho * gvec[1], rho * gvec[2]};
-          f = fd - vp * gradp;
-          reaction = formulation_ == 1 ? f : fd;
-        }
-        if (p.inv_mass[i] == 0.0) f = {0, 0, 0};  // a fixed particle feels nothing, but still resists the gas
-        p.fluid_fx[i] = f.x;
-        p.fluid_fy[i] = f.y;
-        p.fluid_fz[i] = f.z;
-        reaction_x_[i] = reaction.x;
-        reaction_y_[i] = reaction.y;
-        reaction_z_[i] = reaction.z;
-      }
+      // (3) the forces and their reactions
+      auto forces = simd ? &fluid_forces_batch<DragArch> : &fluid_forces;
+      forces(fluid, radius, eps, beta, sx, sy, sz, cell, &grad_p_[0].x, p.inv_mass.data() + b0, m,
+             p.fluid_fx.data() + b0, p.fluid_fy.data() + b0, p.fluid_fz.data() + b0, reaction_x_.data() + b0,
+             reaction_y_.data() + b0, reaction_z_.data() + b0);
       // (4) the DEM step's first half-kick and drift, with these forces
       if (with_kick_drift) block_disp2_[b] = dem_.kick_drift(b0, b0 + m);
     }
