@@ -668,12 +668,13 @@ Scene read_scene(toml::table& root, const std::string& source) {
   const MemoryEstimate mem = estimate_memory(s);
   const double limit = s.memory_limit > 0 ? s.memory_limit : physical_memory_bytes();
   if (limit > 0 && !(mem.total() <= limit))
-    r.fail(fmt::format("the scene needs an estimated {:.3g} bytes ({:.3g} GB): {} particles x {:.0f} bytes = {:.3g} B, "
-                       "insertion grid {:.3g} B, neighbour cells {:.3g} B, gas {:.3g} B; allowed up to "
-                       "memory.limit = {:.3g} bytes{} (lower insert[].count, coarsen gas.cells or shrink the domain)",
-                       mem.total(), mem.total() / 1e9, s.particle_count(), mem.per_particle, mem.particle_bytes,
-                       mem.insertion_grid_bytes, mem.neighbor_grid_bytes, mem.gas_bytes, limit,
-                       s.memory_limit > 0 ? "" : " (the physical memory)"));
+    r.fail(fmt::format(
+        "the scene needs an estimated {:.3g} bytes ({:.3g} GB): {} particles x {:.0f} bytes = {:.3g} B, "
+        "insertion grid {:.3g} B, neighbour cells {:.3g} B, gas {:.3g} B, coupling cells {:.3g} B; allowed up to "
+        "memory.limit = {:.3g} bytes{} (lower insert[].count, coarsen gas.cells or shrink the domain)",
+        mem.total(), mem.total() / 1e9, s.particle_count(), mem.per_particle, mem.particle_bytes,
+        mem.insertion_grid_bytes, mem.neighbor_grid_bytes, mem.gas_bytes, mem.coupling_grid_bytes, limit,
+        s.memory_limit > 0 ? "" : " (the physical memory)"));
   s.resolved = root;
   return s;
 }
@@ -815,8 +816,16 @@ MemoryEstimate estimate_memory(const Scene& s) {
   // velocity, pressure, porosity, old values, face fluxes, 7-point coefficients, and
   // SIP factors (7 arrays and 2 work vectors each) for the pressure correction and
   // each of the 3 momentum components (gas.factorization = "step" keeps them apart)
-  if (s.gas.enabled)
-    e.gas_bytes = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2] * 82 * sizeof(double);
+  // The coupling's per-cell fields: ε, porosity, solid and measuring volumes,
+  // the solid volumes' four partial sums, the spread force (3), the five
+  // gradients (15), and the least-squares gradient stencil (its offset and up
+  // to 6 neighbours with a 3-vector coefficient each).
+  if (s.gas.enabled) {
+    const double cells = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2];
+    e.gas_bytes = cells * 82 * sizeof(double);
+    e.coupling_grid_bytes =
+        cells * (26 * sizeof(double) + sizeof(std::int32_t) + 6 * (sizeof(std::int32_t) + 3 * sizeof(double)));
+  }
   return e;
 }
 

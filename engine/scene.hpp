@@ -152,7 +152,10 @@ struct MemoryEstimate {
   double insertion_grid_bytes = 0;
   double neighbor_grid_bytes = 0;
   double gas_bytes = 0;
-  double total() const { return particle_bytes + insertion_grid_bytes + neighbor_grid_bytes + gas_bytes; }
+  double coupling_grid_bytes = 0;  // the coupling's per-cell fields
+  double total() const {
+    return particle_bytes + insertion_grid_bytes + neighbor_grid_bytes + gas_bytes + coupling_grid_bytes;
+  }
 };
 MemoryEstimate estimate_memory(const Scene& s);
 // Physical memory of the machine [bytes] (sysconf; 0 if unknown).

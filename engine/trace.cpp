@@ -8,7 +8,8 @@
 namespace slugflow {
 
 namespace {
-constexpr std::size_t events_per_step = 16;  // a step has ~8: 2 integration, contacts, walls, [neighbor], [other], [output], 3 coupling
+constexpr std::size_t events_per_step = 16;  // a step has ~8: 1-2 integration (1 on a coupling step), contacts, walls,
+                                             // [neighbor], [other], [output], 3 coupling
 constexpr const char* phase_names[11] = {"neighbor", "contacts", "walls", "integration", "porosity", "drag",
                                          "gas",      "output",   "other", "step",        "end"};
 }  // namespace

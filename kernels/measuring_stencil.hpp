@@ -130,8 +130,9 @@ inline void measuring_lenses(const MeasuringStencil& st, double x, double y, dou
 // holding its centre, with volume 0 and weight 1, so that its volume is absent
 // from ε as in eq. 6 but its force still reaches the gas. Writes
 // entries[l] = the particle's entry count and returns the run's length. The
-// outputs need room for count × slots entries (plus one: the fixed trip count
-// below writes each slot and advances only past a hit).
+// outputs need room for count × slots entries (the fixed trip count below
+// writes each slot at the fill and advances it only past a hit, so it writes
+// up to one junk entry after the run, never past that room).
 template <class CentreCell>
 std::size_t compact_lenses(const double* cell, const double* volume, std::size_t stride, std::size_t slots,
                            std::size_t count, CentreCell&& centre_cell, std::int32_t* out_cell, double* out_volume,

@@ -208,9 +208,12 @@ std::size_t compact_lenses_batch(const double* cell, const double* volume, std::
                                  double* out_volume, double* out_weight, std::int32_t* entries) {
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)
-    if (slots <= 8)
+    if (slots <= 8) {
+      assert(stride % 8 == 0 && stride >= count);  // whole batches of every slot row are read
+
       return simd_detail::compact_lenses_avx512(cell, volume, stride, slots, count, centre_cell, out_cell, out_volume,
                                                 out_weight, entries);
+    }
 #endif
   return compact_lenses(cell, volume, stride, slots, count, centre_cell, out_cell, out_volume, out_weight, entries);
 }

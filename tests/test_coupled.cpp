@@ -180,11 +180,13 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
     const ParticleStore &a = dem_on->particles(), &b = dem_off->particles();
     ASSERT_EQ(a.size(), b.size());
     for (std::size_t i = 0; i < a.size(); ++i) {
-      ASSERT_EQ(a.x[i], b.x[i]) << name << ", particle " << i;
-      ASSERT_EQ(a.z[i], b.z[i]) << name << ", particle " << i;
-      ASSERT_EQ(a.vx[i], b.vx[i]) << name << ", particle " << i;
-      ASSERT_EQ(a.wy[i], b.wy[i]) << name << ", particle " << i;
-      ASSERT_EQ(a.fluid_fx[i], b.fluid_fx[i]) << name << ", particle " << i;
+      const double* fa[] = {&a.x[i],  &a.y[i],  &a.z[i],  &a.vx[i],       &a.vy[i],      &a.vz[i],
+                            &a.wx[i], &a.wy[i], &a.wz[i], &a.fluid_fx[i], &a.fluid_fz[i]};
+      const double* fb[] = {&b.x[i],  &b.y[i],  &b.z[i],  &b.vx[i],       &b.vy[i],      &b.vz[i],
+                            &b.wx[i], &b.wy[i], &b.wz[i], &b.fluid_fx[i], &b.fluid_fz[i]};
+      for (std::size_t q = 0; q < std::size(fa); ++q)
+        ASSERT_EQ(*fa[q], *fb[q]) << name << ", particle " << i << ", field " << q
+                                  << " (x y z vx vy vz wx wy wz fluid_fx fluid_fz)";
     }
     EXPECT_EQ(gas_on->gas().state().u, gas_off->gas().state().u) << name;
     EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p) << name;

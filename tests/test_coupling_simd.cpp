@@ -345,6 +345,9 @@ void check_compaction_against_scalar() {
         ASSERT_EQ(std::bit_cast<std::uint64_t>(w_simd[e]), std::bit_cast<std::uint64_t>(w_ref[e]))
             << where << ", entry " << e;
       }
+      for (std::size_t e = e_simd; e < room && slots <= 8;
+           ++e)  // the masked stores leave the rest alone (9: the reference's junk entry)
+        ASSERT_TRUE(c_simd[e] == -1 && v_simd[e] == -1 && w_simd[e] == -1) << where << ", slot " << e << " written";
       std::size_t e = 0;
       for (std::size_t l = 0; l < count; ++l) {
         std::vector<std::int32_t> hits;
@@ -368,6 +371,11 @@ TYPED_TEST_SUITE(CompactSimd, test::BuiltArchs);
 
 TYPED_TEST(CompactSimd, MatchesScalarBitwise) {
   if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
+  if constexpr (!std::is_same_v<TypeParam, xsimd::avx512f>)
+    GTEST_SKIP() << "no batch compaction for this instruction set: it is the scalar reference";
+#if !defined(__AVX512VL__)
+  FAIL() << "an AVX-512 build without AVX-512VL: compact_lenses_batch falls back to the reference";
+#endif
   check_compaction_against_scalar<TypeParam>();
 }
 

@@ -2,12 +2,13 @@
 
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 #include <tbb/task_group.h>
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <numbers>
 
 namespace slugflow {
@@ -94,13 +95,19 @@ void CoupledSystem::step() {
   // Both ways, the DEM step's first half-kick and drift run inside the drag
   // phase's loop (particle_forces): per particle the same operations on the
   // same values as in DemSystem::step, so the same bits.
+  // A gas error surfaces after the DEM step either way, so the particles are
+  // never left between the kick-drift and the rest of their step.
   if (!overlap) {
     const double max_disp2 = porosity_and_forces(true);
-    if (solves_gas()) {
-      solve_gas();
-      finish_gas(false);
-    }
+    std::exception_ptr gas_error;
+    if (solves_gas()) try {
+        solve_gas();
+      } catch (...) {
+        gas_error = std::current_exception();
+      }
     dem_.step_after_drift(max_disp2);
+    if (gas_error) std::rethrow_exception(gas_error);
+    if (solves_gas()) finish_gas(false, true);
     return;
   }
   const double max_disp2 = porosity_and_forces(true);
@@ -125,7 +132,7 @@ void CoupledSystem::step() {
     throw;  // the DEM step's error comes first
   }
   solving.wait();  // rethrows a gas-solver exception
-  finish_gas(true);
+  finish_gas(true, true);
 }
 
 void CoupledSystem::gas_gradients() {
@@ -226,7 +233,7 @@ void CoupledSystem::couple() {
   porosity_and_forces(false);
   if (!solves_gas()) return;
   solve_gas();
-  finish_gas(false);
+  finish_gas(false, false);
 }
 
 double CoupledSystem::porosity_and_forces(bool with_kick_drift) {
@@ -258,7 +265,7 @@ void CoupledSystem::solve_gas() {
   gas_end_ = std::chrono::steady_clock::now();
 }
 
-void CoupledSystem::finish_gas(bool concurrent) {
+void CoupledSystem::finish_gas(bool concurrent, bool after_dem_step) {
   // the spreading counts as drag (the particle–fluid forces), the rest as gas
   double& drag = dem_.phase_times().drag;
   double& gas = dem_.phase_times().gas;
@@ -269,8 +276,8 @@ void CoupledSystem::finish_gas(bool concurrent) {
     record(*trace, &drag, spread_begin_, gas_begin_);
     record(*trace, &gas, gas_begin_, gas_end_);
   }
-  // the coupling step's own step and time (a concurrent solve is checked after the DEM step)
-  const std::int64_t step = dem_.step_count() - (concurrent ? 1 : 0);
+  // the coupling step's own step and time (checked after the DEM step, but for couple())
+  const std::int64_t step = dem_.step_count() - (after_dem_step ? 1 : 0);
   if (!stats_.last.converged)
     throw StabilityError(
         fmt::format("gas solve did not converge at step {} (t = {:.6g} s): {} SIMPLE iterations, "

@@ -41,9 +41,12 @@ class CoupledSystem {
   // `dem` must outlive this object; the scene's gas section must be enabled.
   CoupledSystem(DemSystem& dem, const Scene& scene);
 
-  // One DEM step, preceded by a coupling step when one is due. With
-  // gas.concurrent the coupling step's gas solve runs on a TBB task while the
-  // DEM step runs (see coupled.cpp); the result is bitwise the same.
+  // One DEM step, preceded by a coupling step when one is due: the porosity,
+  // the drag with the DEM step's first half-kick and drift fused into its
+  // loop, the gas solve, then the rest of the DEM step. With gas.concurrent
+  // the gas solve runs on a TBB task alongside the rest of the DEM step (see
+  // coupled.cpp); the result is bitwise the same. A gas error is thrown after
+  // the DEM step, so the state is then that of a whole step.
   void step();
   void run_steps(std::int64_t n) {
     for (std::int64_t i = 0; i < n; ++i) step();
@@ -110,7 +113,7 @@ class CoupledSystem {
   // time and the trace event (on its own track when it ran concurrently) on
   // the time loop's thread.
   void solve_gas();
-  void finish_gas(bool concurrent);
+  void finish_gas(bool concurrent, bool after_dem_step);
   std::chrono::steady_clock::time_point spread_begin_, gas_begin_, gas_end_;
 
   DemSystem& dem_;

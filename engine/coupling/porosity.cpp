@@ -122,17 +122,10 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
       alignas(64) double block_cell[kBlockEntries], block_lens[kBlockEntries];
       for (std::size_t b = r.begin(); b != r.end(); ++b) {
         const std::size_t b0 = b * block, m = std::min(block, n - b0);
-        if (opt.simd) {
-          measuring_lenses_batch<NativeArch>(stencil, p.x.data() + b0, p.y.data() + b0, p.z.data() + b0,
-                                             p.radius.data() + b0, m, block_cell, block_lens, block);
-        } else {
-          for (std::size_t l = 0; l < m; ++l)
-            measuring_lenses(stencil, p.x[b0 + l], p.y[b0 + l], p.z[b0 + l], p.radius[b0 + l], block_cell + l,
-                             block_lens + l, block);
-        }
-        // The hits with their force weights, packed into the block's run of its
-        // slot region; a particle that misses every measuring sphere goes whole
-        // to the cell holding its centre (kernels/measuring_stencil.hpp).
+        // The stencils' lenses, then the hits with their force weights packed
+        // into the block's run of its slot region; a particle that misses every
+        // measuring sphere goes whole to the cell holding its centre
+        // (kernels/measuring_stencil.hpp).
         auto centre_cell = [&](std::size_t l) {
           const double pos[3] = {p.x[b0 + l], p.y[b0 + l], p.z[b0 + l]};
           int idx[3];
@@ -140,13 +133,20 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         };
         const std::size_t at = b0 * slots;
         std::int32_t* entries = out.offsets.data() + b0 + 1;
-        if (opt.simd)
-          compact_lenses_batch<NativeArch>(block_cell, block_lens, block, slots, m, centre_cell,
-                                           out.slot_cell.data() + at, out.slot_lens.data() + at,
-                                           out.slot_weight.data() + at, entries);
-        else
-          compact_lenses(block_cell, block_lens, block, slots, m, centre_cell, out.slot_cell.data() + at,
-                         out.slot_lens.data() + at, out.slot_weight.data() + at, entries);
+        std::int32_t* run_cell = out.slot_cell.data() + at;
+        double* run_lens = out.slot_lens.data() + at;
+        double* run_weight = out.slot_weight.data() + at;
+        if (opt.simd) {
+          measuring_lenses_batch<NativeArch>(stencil, p.x.data() + b0, p.y.data() + b0, p.z.data() + b0,
+                                             p.radius.data() + b0, m, block_cell, block_lens, block);
+          compact_lenses_batch<NativeArch>(block_cell, block_lens, block, slots, m, centre_cell, run_cell, run_lens,
+                                           run_weight, entries);
+        } else {
+          for (std::size_t l = 0; l < m; ++l)
+            measuring_lenses(stencil, p.x[b0 + l], p.y[b0 + l], p.z[b0 + l], p.radius[b0 + l], block_cell + l,
+                             block_lens + l, block);
+          compact_lenses(block_cell, block_lens, block, slots, m, centre_cell, run_cell, run_lens, run_weight, entries);
+        }
         // the counts to offsets within the block; the block's base follows
         std::partial_sum(entries, entries + m, entries);
         out.block_entries[b] = entries[m - 1];
