@@ -10,6 +10,8 @@
 // sample_gas vs sample_gas_batch, on the paper's grid.
 // BM_MeasuringStencil: the porosity's per-particle stencil search with its lenses,
 // scalar measuring_lenses vs measuring_lenses_batch, on the paper's grid.
+// BM_CompactLenses: the packing of those stencils' hits into the CSR run with
+// their weights, scalar compact_lenses vs compact_lenses_batch, same particles.
 // BM_SphereLens: the porosity's lens volumes, scalar sphere_intersection_volume
 // (/0; /2 with GCC's vectoriser off) vs the xsimd kernel (/1), 88 000 pairs (8 per particle for
 // 11 000 particles; the slug scene has 2.08), the paper's 6 mm sphere and 2 mm particle,
@@ -166,6 +168,56 @@ void BM_MeasuringStencil(benchmark::State& state) {
   state.SetLabel(simd ? NativeArch::name() : "scalar");
 }
 BENCHMARK(BM_MeasuringStencil)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
+
+// The hits of the stencils above (the lenses of every block evaluated once,
+// outside the timed loop) packed per block into its run, as compute_porosity
+// does: the scalar reference compact_lenses vs compact_lenses_batch.
+// range(0): 0 scalar, 1 xsimd.
+void BM_CompactLenses(benchmark::State& state) {
+  const bool simd = state.range(0) != 0;
+  const std::size_t n = 11000, block = 256;
+  MeasuringStencil st;
+  const int cells[3] = {180, 1, 7};
+  const double len[3] = {1.8, 0.013, 0.05};
+  for (int a = 0; a < 3; ++a)
+    st.axis[a] = make_stencil_axis(lattice_axis(0.0, len[a] / cells[a], cells[a], a < 2), st.measuring_radius + 0.002);
+  const std::size_t slots = static_cast<std::size_t>(st.slots()), blocks = (n + block - 1) / block;
+  std::mt19937_64 rng(3);
+  std::vector<double> pos[3], radius(n, 0.002);
+  for (int a = 0; a < 3; ++a) {
+    std::uniform_real_distribution<double> u(a == 2 ? 0.002 : 0.0, a == 2 ? len[a] - 0.002 : len[a]);
+    for (std::size_t q = 0; q < n; ++q) pos[a].push_back(u(rng));
+  }
+  std::vector<double> cell(blocks * slots * block), volume(blocks * slots * block);
+  for (std::size_t b = 0; b < blocks; ++b)
+    measuring_lenses_batch<NativeArch>(
+        st, pos[0].data() + b * block, pos[1].data() + b * block, pos[2].data() + b * block, radius.data() + b * block,
+        std::min(block, n - b * block), cell.data() + b * slots * block, volume.data() + b * slots * block, block);
+  std::vector<std::int32_t> out_cell(slots * n), entries(n);
+  std::vector<double> out_volume(slots * n), out_weight(slots * n);
+  auto centre = [](std::size_t) { return std::int32_t{0}; };
+  std::size_t total = 0;
+  for (auto _ : state) {
+    total = 0;
+    for (std::size_t b = 0; b < blocks; ++b) {
+      const std::size_t b0 = b * block, m = std::min(block, n - b0), at = b0 * slots;
+      const double* c = cell.data() + b0 * slots;
+      const double* v = volume.data() + b0 * slots;
+      total +=
+          simd ? compact_lenses_batch<NativeArch>(c, v, block, slots, m, centre, out_cell.data() + at,
+                                                  out_volume.data() + at, out_weight.data() + at, entries.data() + b0)
+               : compact_lenses(c, v, block, slots, m, centre, out_cell.data() + at, out_volume.data() + at,
+                                out_weight.data() + at, entries.data() + b0);
+    }
+    benchmark::DoNotOptimize(out_weight.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["particles_per_s"] =
+      benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["entries_per_particle"] = static_cast<double>(total) / static_cast<double>(n);
+  state.SetLabel(simd ? NativeArch::name() : "scalar");
+}
+BENCHMARK(BM_CompactLenses)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 // The gas at the particles (cell, ε and slip from the cell values and
 // gradients) on the paper's grid, 11 000 particles at random in the channel,
