@@ -195,6 +195,50 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   EXPECT_GT(gas_on->pressure_drop(), 0.0);
 }
 
+// The fused kick-drift on the scenes' other coupling modes: gas every third
+// DEM step (the steps between couple nothing and run DemSystem::step whole)
+// and one-way coupling (gas.solve = false: the held gas, no solve), each on 2
+// threads against the unfused order by hand: couple() on the due steps, then
+// DemSystem::step. Bitwise, every particle field after 120 steps.
+TEST(CoupledFusedStep, EqualsTheUnfusedOrderWithIntervalsAndHeldGas) {
+  tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+  for (const char* mode : {"gas.coupling_interval=3", "gas.solve=false"}) {
+    auto run = [&](bool fused) {
+      auto o = test::small_slug_overrides();
+      o.push_back(mode);
+      o.push_back("neighbor.skin=2e-6");
+      const Scene scene = load_scene("builtin:slug", o);
+      auto dem = std::make_unique<DemSystem>(scene);
+      auto coupled = std::make_unique<CoupledSystem>(*dem, scene);
+      coupled->step();  // turns the gas and the fluid force on
+      for (std::int64_t k = 1; k < 120; ++k) {
+        if (fused) {
+          coupled->step();
+          continue;
+        }
+        if (k % scene.gas.coupling_interval == 0) coupled->couple();
+        dem->step();
+      }
+      return std::pair{std::move(dem), std::move(coupled)};
+    };
+    const auto [dem_a, gas_a] = run(true);
+    const auto [dem_b, gas_b] = run(false);
+    const ParticleStore &a = dem_a->particles(), &b = dem_b->particles();
+    ASSERT_EQ(a.size(), b.size());
+    double moved = 0;  // the run must do something: the particles move under gas and gravity
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const double* fa[] = {&a.x[i], &a.y[i], &a.z[i], &a.vx[i], &a.vy[i], &a.vz[i], &a.wx[i], &a.wy[i], &a.wz[i]};
+      const double* fb[] = {&b.x[i], &b.y[i], &b.z[i], &b.vx[i], &b.vy[i], &b.vz[i], &b.wx[i], &b.wy[i], &b.wz[i]};
+      for (std::size_t q = 0; q < std::size(fa); ++q)
+        ASSERT_EQ(*fa[q], *fb[q]) << mode << ", particle " << i << ", field " << q << " (x y z vx vy vz wx wy wz)";
+      moved = std::max(moved, std::abs(a.vx[i]));
+    }
+    EXPECT_GT(moved, 0.0) << mode;
+    EXPECT_EQ(gas_a->pressure_drop(), gas_b->pressure_drop()) << mode;
+    EXPECT_EQ(gas_a->stats().gas_steps, gas_b->stats().gas_steps) << mode;
+  }
+}
+
 }  // namespace
 }  // namespace slugflow
 
