@@ -128,25 +128,38 @@ void BM_SphereLens(benchmark::State& state) {
 }
 BENCHMARK(BM_SphereLens)->Arg(0)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
+// The porosity's stencil on the paper's gas grid (180 x 1 x 7 cells, 6 slots
+// per particle) and 11 000 particles of R = 2 mm at random in the channel.
+struct PaperGridParticles {
+  static constexpr std::size_t n = 11000;
+  MeasuringStencil st;
+  std::vector<double> pos[3], radius = std::vector<double>(n, 0.002);
+  PaperGridParticles() {
+    const int cells[3] = {180, 1, 7};
+    const double len[3] = {1.8, 0.013, 0.05};
+    for (int a = 0; a < 3; ++a)
+      st.axis[a] =
+          make_stencil_axis(lattice_axis(0.0, len[a] / cells[a], cells[a], a < 2), st.measuring_radius + 0.002);
+    std::mt19937_64 rng(3);
+    for (int a = 0; a < 3; ++a) {
+      std::uniform_real_distribution<double> u(a == 2 ? 0.002 : 0.0, a == 2 ? len[a] - 0.002 : len[a]);
+      for (std::size_t q = 0; q < n; ++q) pos[a].push_back(u(rng));
+    }
+  }
+  std::size_t slots() const { return static_cast<std::size_t>(st.slots()); }
+};
+
 // The porosity's stencil search and lenses per particle on the paper's gas grid
 // (180 x 1 x 7 cells, 6 slots per particle), 11 000 particles at random in the
 // channel, in blocks of 256 as compute_porosity calls it: the scalar reference
 // measuring_lenses vs measuring_lenses_batch. range(0): 0 scalar, 1 xsimd.
 void BM_MeasuringStencil(benchmark::State& state) {
   const bool simd = state.range(0) != 0;
-  const std::size_t n = 11000, block = 256;
-  MeasuringStencil st;
-  const int cells[3] = {180, 1, 7};
-  const double len[3] = {1.8, 0.013, 0.05};
-  for (int a = 0; a < 3; ++a)
-    st.axis[a] = make_stencil_axis(lattice_axis(0.0, len[a] / cells[a], cells[a], a < 2), st.measuring_radius + 0.002);
-  const std::size_t slots = static_cast<std::size_t>(st.slots());
-  std::mt19937_64 rng(3);
-  std::vector<double> pos[3], radius(n, 0.002);
-  for (int a = 0; a < 3; ++a) {
-    std::uniform_real_distribution<double> u(a == 2 ? 0.002 : 0.0, a == 2 ? len[a] - 0.002 : len[a]);
-    for (std::size_t q = 0; q < n; ++q) pos[a].push_back(u(rng));
-  }
+  const PaperGridParticles d;
+  const std::size_t n = d.n, block = 256, slots = d.slots();
+  const MeasuringStencil& st = d.st;
+  const auto& pos = d.pos;
+  const auto& radius = d.radius;
   std::vector<double> cell(slots * block), volume(slots * block);
   for (auto _ : state) {
     for (std::size_t b0 = 0; b0 < n; b0 += block) {
@@ -175,19 +188,11 @@ BENCHMARK(BM_MeasuringStencil)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::k
 // range(0): 0 scalar, 1 xsimd.
 void BM_CompactLenses(benchmark::State& state) {
   const bool simd = state.range(0) != 0;
-  const std::size_t n = 11000, block = 256;
-  MeasuringStencil st;
-  const int cells[3] = {180, 1, 7};
-  const double len[3] = {1.8, 0.013, 0.05};
-  for (int a = 0; a < 3; ++a)
-    st.axis[a] = make_stencil_axis(lattice_axis(0.0, len[a] / cells[a], cells[a], a < 2), st.measuring_radius + 0.002);
-  const std::size_t slots = static_cast<std::size_t>(st.slots()), blocks = (n + block - 1) / block;
-  std::mt19937_64 rng(3);
-  std::vector<double> pos[3], radius(n, 0.002);
-  for (int a = 0; a < 3; ++a) {
-    std::uniform_real_distribution<double> u(a == 2 ? 0.002 : 0.0, a == 2 ? len[a] - 0.002 : len[a]);
-    for (std::size_t q = 0; q < n; ++q) pos[a].push_back(u(rng));
-  }
+  const PaperGridParticles d;
+  const std::size_t n = d.n, block = 256, slots = d.slots(), blocks = (n + block - 1) / block;
+  const MeasuringStencil& st = d.st;
+  const auto& pos = d.pos;
+  const auto& radius = d.radius;
   std::vector<double> cell(blocks * slots * block), volume(blocks * slots * block);
   for (std::size_t b = 0; b < blocks; ++b)
     measuring_lenses_batch<NativeArch>(

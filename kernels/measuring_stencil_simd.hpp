@@ -210,7 +210,6 @@ std::size_t compact_lenses_batch(const double* cell, const double* volume, std::
   if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)
     if (slots <= 8) {
       assert(stride % 8 == 0 && stride >= count);  // whole batches of every slot row are read
-
       return simd_detail::compact_lenses_avx512(cell, volume, stride, slots, count, centre_cell, out_cell, out_volume,
                                                 out_weight, entries);
     }
