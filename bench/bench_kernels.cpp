@@ -63,7 +63,7 @@ Scene pile_scene(int particles, double dt) {
 struct PileData {
   std::size_t n = 0;
   std::vector<double> x, y, z, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, radius, mass, inv_mass, inv_inertia;
-  std::vector<std::int32_t> offsets, neighbor, contacts;
+  std::vector<std::int32_t> offsets, neighbor, owner, contacts;
   std::vector<double> hist_x, hist_y, hist_z, hist0_x, hist0_y, hist0_z, max_overlap;
   std::vector<double> ref_fx, ref_fy, ref_fz;  // scalar reference on the initial history
   Box box;
@@ -79,7 +79,7 @@ struct PileData {
             ty.data(), tz.data(), radius.data(), mass.data(), inv_mass.data(), inv_inertia.data()};
   }
   NeighborView list() {
-    NeighborView v{offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
+    NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
     if (half) v.reactions = partners.view().reactions;
     return v;
   }
@@ -109,7 +109,7 @@ PileData& settled_pile(int particles) {
   for (auto* v : {&d->fx, &d->fy, &d->fz, &d->tx, &d->ty, &d->tz, &d->max_overlap}) v->assign(d->n, 0.0);
   d->contacts.assign(d->n, 0);
   const NeighborList& nl = dem.neighbor_list();
-  d->offsets = nl.offsets, d->neighbor = nl.neighbor;
+  d->offsets = nl.offsets, d->neighbor = nl.neighbor, d->owner = nl.owner;
   copy(d->hist0_x, nl.hist_x), copy(d->hist0_y, nl.hist_y), copy(d->hist0_z, nl.hist_z);
   d->hist_x = d->hist0_x, d->hist_y = d->hist0_y, d->hist_z = d->hist0_z;
   d->box = dem.box();
@@ -143,6 +143,8 @@ PileData& half_pile() {
     d->offsets.push_back(static_cast<std::int32_t>(d->neighbor.size()));
   }
   d->hist_x = d->hist0_x, d->hist_y = d->hist0_y, d->hist_z = d->hist0_z;
+  d->owner.resize(d->neighbor.size());
+  fill_owners(d->offsets.data(), d->n, d->owner.data());
   d->half = true;
   d->partners.offsets = d->offsets, d->partners.neighbor = d->neighbor;
   d->partners.index_partners(d->n);

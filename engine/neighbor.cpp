@@ -245,6 +245,7 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
       }
     }
   });
+  list.index_owners();
   if (half) list.index_partners(n);
 
   // 7. Reference positions for the half-skin displacement test.
@@ -252,6 +253,12 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
   std::copy(p.y.begin(), p.y.end(), p.y_build.begin());
   std::copy(p.z.begin(), p.z.end(), p.z_build.begin());
   ++stats_.builds;
+}
+
+void NeighborList::index_owners() {
+  reserve_with_slack(owner, neighbor.size());
+  owner.resize(neighbor.size());
+  if (!offsets.empty()) fill_owners(offsets.data(), offsets.size() - 1, owner.data());
 }
 
 void NeighborList::index_partners(std::size_t n) {

@@ -68,6 +68,7 @@ struct NeighborList {
   bool half = true;
   std::vector<std::int32_t> offsets;  // size n + 1
   std::vector<std::int32_t> neighbor;
+  std::vector<std::int32_t> owner;  // per entry: i, with offsets[i] <= entry < offsets[i + 1]
   aligned_vector<double> hist_x, hist_y, hist_z;
   // half list: the partner index (size n + 1, and one per entry) and each
   // entry's reaction, rewritten at every force evaluation
@@ -75,6 +76,8 @@ struct NeighborList {
   aligned_vector<PairReaction> reactions;
 
   std::size_t pairs() const { return neighbor.size(); }  // list entries (a full list: 2 per pair)
+  // Fills `owner` from offsets.
+  void index_owners();
   // Builds the partner index from offsets and neighbor and sizes the reactions.
   void index_partners(std::size_t particle_count);
   template <class Ar>
@@ -83,6 +86,7 @@ struct NeighborList {
   void serialize(Ar& ar) {
     ar(offsets);
     ar(neighbor);
+    index_owners();  // derived from offsets: rebuilt, not stored
     ar(hist_x);
     ar(hist_y);
     ar(hist_z);
@@ -91,7 +95,7 @@ struct NeighborList {
     reactions.resize(half ? neighbor.size() : 0);
   }
   NeighborView view() {
-    NeighborView v{offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
+    NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
     if (half) v.reactions = {reactions.data(), partner_offsets.data(), partner_entry.data()};
     return v;
   }

@@ -45,9 +45,16 @@ struct PairReactionView {
 struct NeighborView {
   const std::int32_t* offsets;
   const std::int32_t* neighbor;
+  const std::int32_t* owner;  // per entry, the particle whose entry it is (the SIMD kernel walks the entries flat)
   double *hist_x, *hist_y, *hist_z;
   PairReactionView reactions{};  // half list only
 };
+
+// owner[k] = i for the entries offsets[i] <= k < offsets[i + 1] of particles [0, n).
+inline void fill_owners(const std::int32_t* offsets, std::size_t n, std::int32_t* owner) {
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::int32_t k = offsets[i]; k < offsets[i + 1]; ++k) owner[k] = static_cast<std::int32_t>(i);
+}
 
 // Which list a pair kernel walks.
 // FullList: every pair twice (i→j and j→i); each side evaluates its own

@@ -9,20 +9,22 @@
 // instantiated for T = xsimd::batch<double, Arch>: one lane per contact.
 //
 // Strategy: compact, then evaluate (measured in bench/bench_kernels.cpp).
-// In a settled pile a particle lists ~15 partners of which ~4.6 touch, so
-// evaluating the laws over i's entries W at a time (2 AVX-512 batches of which
-// ~30 % of the lanes carry a contact) wastes most of the expensive lanes.
-// Instead, per block of the range:
-//   1. distance pass, over each particle's contiguous list entries W at a time:
-//      gather x, y, z, R of the partners, minimum image, test; zero the history
-//      of the entries that are apart (masked store); append the touching
-//      entries (entry k, partner j, d, |d|², R_j; a compress/permute store) and
-//      i's own fields (broadcast stores) to a small buffer (~45 kB for AVX-512);
+// In a settled pile a particle lists ~6.5 partners (half list; ~13 full) of
+// which ~2.3 (~4.6) touch, so evaluating the laws over the list entries W at a
+// time would waste most of the expensive lanes. Instead, per range:
+//   1. distance pass, over the range's list entries as one flat run, W at a
+//      time whoever owns them (the owner of each entry comes with the list):
+//      gather x, y, z, R of the partners, read the owners' by row loads,
+//      minimum image, test; zero the history of the entries that are apart
+//      (masked store); append the touching entries (entry k, partner j,
+//      owner i, d, |d|², R_i, R_j; compress/permute stores) to a small buffer
+//      (~30 kB for AVX-512);
 //   2. law pass, when the buffer is full and at the end: the laws over the
 //      buffer W contacts at a time, every lane a contact (only the last batch
 //      has a masked tail: its idle lanes repeat the last contact, whose values
 //      they recompute bit for bit, so the history scatter writes each entry
-//      once with one value);
+//      once with one value); the owners' velocities, spins and inverse masses
+//      and inertias by row loads, the partners' by gathers;
 //   3. reduction: each particle sums its contacts in list order, starting from
 //      0 (full list), exactly as the scalar loop does, so the result depends
 //      neither on the lane a contact lands in nor on how [begin, end) is split.
@@ -31,18 +33,18 @@
 //      a partner in the range at once (else stored at the entry): an order
 //      fixed by the list and by `begin` (the engine's chunks are fixed).
 //
-// Measured (1222-particle settled pile, 13.1 list entries and 4.63 contacts per
-// particle, Mindlin + rolling, 1 thread, best of 1500 calls on this noisy 2-core
-// EPYC; bench/bench_kernels.cpp gives the medians): scalar 212 ns/particle;
-// AVX-512 109 ns, of which the distance pass 42 ns (~11 cycles per listed
-// pair) and the law pass ~66 ns (~14 ns, ~50 cycles per contact); AVX2 137 ns
-// (distance pass 71 ns). The law pass has ~8 sqrt and ~9 divisions per
-// contact but is not bound by them: sharing the divisions (4 instead of 9)
-// measured the same, and so did one gather fewer in the distance pass
-// (PERFORMANCE.md, "Why the targets are out of reach"). Evaluating the
-// laws over i's own entries instead (no compaction) would run the law pass on
-// ~2 batches per particle instead of 0.58 (AVX-512), ~3.4x its cost: slower
-// than the scalar loop, so it was not kept.
+// Measured (bench_kernels BM_PairHalfSimd, 1222-particle settled pile, half
+// list, 6.53 entries and 4.69 contacts per particle, Mindlin + rolling, 1
+// thread, alternating runs of the two builds): the per-particle distance pass
+// (each particle's entries W at a time, its fields broadcast into the buffer)
+// took 82.8 and 83.8 ns per particle, the flat one 71.9 and 75.2 (AVX2 106.8
+// → 94.5); on the 11 000-particle pile the whole DEM step went from 904 and
+// 830 µs to 561 and 567 (2 threads). The per-particle loop left most lanes of
+// its ~1 batch per particle idle and mispredicted its exit at every particle,
+// which exposed the gathers' latency. The law pass has ~8 sqrt and ~9
+// divisions per contact but is not bound by them: sharing the divisions (4
+// instead of 9) measured the same (PERFORMANCE.md, "Why the targets are out
+// of reach").
 //
 // Determinism: every lane computes a pure function of its own contact, and the
 // per-particle sums run in list order, so the result is bitwise identical for
@@ -315,9 +317,66 @@ inline Batch<Arch> min_image(const Box& box, Batch<Arch> d, int axis) {
   return xsimd::select(d > half, d - box.len[axis], xsimd::select(d < -half, d + box.len[axis], d));
 }
 
+// src[l'] for each lane's l' = rel[l] in [0, W), from one load of the W
+// doubles at src whose lanes are in `span` (bit l: src[l] may be read; the
+// others are neither read nor needed) and one permutation (the masked form:
+// no _mm512_undefined_pd, see above). The rows of
+// consecutive particles without a gather (see OwnerRows).
+template <class Arch>
+inline Batch<Arch> load_near(const double* src, const IndexBatch<Arch>& rel, unsigned span) {
+#if XSIMD_WITH_AVX512F
+  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)
+    return _mm512_maskz_permutexvar_pd(0xFF, rel, _mm512_maskz_loadu_pd(static_cast<__mmask8>(span), src));
+#endif
+#if XSIMD_WITH_AVX2
+  if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
+    // 64-bit lane r is the 32-bit pair (2r, 2r + 1) of the 8 x 32 permutation
+    const __m256d row = _mm256_maskload_pd(src, lane_mask_4x64(span));
+    const __m256i twice = _mm256_slli_epi64(rel, 1);
+    const __m256i pair = _mm256_or_si256(twice, _mm256_slli_epi64(_mm256_add_epi64(twice, _mm256_set1_epi64x(1)), 32));
+    return _mm256_castsi256_pd(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(row), pair));
+  }
+#endif
+  constexpr std::size_t W = Batch<Arch>::size;
+  alignas(64) std::int64_t at[W];
+  alignas(64) double lane[W];
+  rel.store_aligned(at);
+  for (std::size_t l = 0; l < W; ++l) {
+    const std::size_t r = static_cast<std::size_t>(at[l]) & (W - 1);
+    lane[l] = ((span >> r) & 1u) ? src[r] : 0.0;
+  }
+  return Batch<Arch>::load_aligned(lane);
+}
+
+// Per-particle fields for W lanes of ascending particle indices (list
+// entries or contacts in list order: their owners). The lanes mostly belong
+// to 1–3 consecutive particles, so when the last lies within W of the first
+// a row load and a permutation replace the gather (Zen 5: a gather of 8 is
+// ~8 loads); otherwise (particles without entries between them) the gather.
+template <class Arch>
+struct OwnerRows {
+  using I = IndexBatch<Arch>;
+  static constexpr std::size_t W = Batch<Arch>::size;
+  I index;             // the particles
+  std::int64_t first;  // index[0]
+  I rel;               // index − first
+  unsigned span = 0;   // lanes [0, last − first] of the row at `first` (all when not near)
+  bool near = false;
+  // `last`: the largest index among the lanes that are used.
+  OwnerRows(const I& particles, std::int64_t first_particle, std::int64_t last_particle)
+      : index(particles), first(first_particle), rel(particles - I(first_particle)) {
+    const std::int64_t reach = last_particle - first_particle;
+    near = reach < static_cast<std::int64_t>(W);
+    span = near ? (2u << reach) - 1u : 0u;
+  }
+  Batch<Arch> load(const double* field) const {
+    return near ? load_near<Arch>(field + first, rel, span) : gather<Arch>(field, index);
+  }
+};
+
 // The touching contacts waiting for the law pass, struct of arrays. `capacity`
 // contacts (a multiple of W) plus W slots for the padded tail and for the
-// W-wide broadcast stores of i's fields.
+// W-wide packed stores.
 template <std::size_t W>
 struct TouchingContacts {
   static constexpr std::size_t capacity = 192;
@@ -328,10 +387,7 @@ struct TouchingContacts {
   alignas(64) std::int64_t partner[slots];  // j
   alignas(64) std::int64_t owner[slots];    // i
   // from the distance pass
-  alignas(64) double dx[slots], dy[slots], dz[slots], dist2[slots], r_j[slots];
-  // i's own fields, stored once per batch of i's entries
-  alignas(64) double r_i[slots], vx_i[slots], vy_i[slots], vz_i[slots], wx_i[slots], wy_i[slots], wz_i[slots];
-  alignas(64) double inv_mass_i[slots], reduced_mass_fallback[slots], inv_inertia_i[slots];
+  alignas(64) double dx[slots], dy[slots], dz[slots], dist2[slots], r_i[slots], r_j[slots];
   // results of the law pass
   alignas(64) double fx[slots], fy[slots], fz[slots], tx[slots], ty[slots], tz[slots], overlap[slots];
   alignas(64) double tjx[slots], tjy[slots], tjz[slots];  // half list: the torque on j
@@ -352,23 +408,23 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     c.entry[s] = c.entry[l];
     c.partner[s] = c.partner[l];
     c.owner[s] = c.owner[l];
-    c.dx[s] = c.dx[l], c.dy[s] = c.dy[l], c.dz[s] = c.dz[l], c.dist2[s] = c.dist2[l], c.r_j[s] = c.r_j[l];
-    c.r_i[s] = c.r_i[l], c.vx_i[s] = c.vx_i[l], c.vy_i[s] = c.vy_i[l], c.vz_i[s] = c.vz_i[l];
-    c.wx_i[s] = c.wx_i[l], c.wy_i[s] = c.wy_i[l], c.wz_i[s] = c.wz_i[l];
-    c.inv_mass_i[s] = c.inv_mass_i[l], c.reduced_mass_fallback[s] = c.reduced_mass_fallback[l];
-    if constexpr (Rolling::needs_spin) c.inv_inertia_i[s] = c.inv_inertia_i[l];  // else never written
+    c.dx[s] = c.dx[l], c.dy[s] = c.dy[l], c.dz[s] = c.dz[l], c.dist2[s] = c.dist2[l];
+    c.r_i[s] = c.r_i[l], c.r_j[s] = c.r_j[l];
   }
 
-  // Per contact (all lanes busy), Mindlin + rolling: streams 17 doubles from
-  // the buffer (d, |d|², R_j, k, j and i's 10 fields: 136 B, L1), gathers 11
+  // Per contact (all lanes busy), Mindlin + rolling: streams 8 doubles from
+  // the buffer (d, |d|², R_i, R_j, k, j, i: 64 B, L1), reads i's 8 fields
+  // (v, ω, 1/m, 1/I: a row load and a permutation per field and batch, the
+  // contacts of a batch belonging to ~3 consecutive owners), gathers 11
   // (j's v, ω, 1/m, 1/I and the 3 history components: 88 B from up to 11
   // cache lines, L1/L2 for a sorted pile), scatters 3 and stores 7 (80 B).
   // Arithmetic ~180 flops, of which 8 sqrt (|d|, √(R*δ), c_n, the history
   // rescale, |δt|, √(1 − δt/δt,max), c_t, |ω_ij|) and 9 divisions (n̂, R*, m_ij,
   // the rescale, δt/δt,max, c_t, the spring, the rolling cap and direction),
-  // +1 division when a lane slides. Measured ~50 cycles per contact (AVX-512).
+  // +1 division when a lane slides.
   for (std::size_t s = 0; s < count; s += W) {
     const I j = I::load_aligned(c.partner + s);
+    const OwnerRows<Arch> own(I::load_aligned(c.owner + s), c.owner[s], c.owner[s + W - 1]);
     const Vec3<B> d{B::load_aligned(c.dx + s), B::load_aligned(c.dy + s), B::load_aligned(c.dz + s)};
     const B r_i = B::load_aligned(c.r_i + s);
     const B r_j = B::load_aligned(c.r_j + s);
@@ -380,22 +436,23 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     g.n = (1.0 / dist) * d;
     g.overlap = overlap;
     g.r_eff = r_i * r_j / rsum;
-    const B inv_mass_sum = B::load_aligned(c.inv_mass_i + s) + gather<Arch>(p.inv_mass, j);
-    g.m_eff = 1.0 / xsimd::select(inv_mass_sum > 0.0, inv_mass_sum, B::load_aligned(c.reduced_mass_fallback + s));
+    const B inv_mass_sum = own.load(p.inv_mass) + gather<Arch>(p.inv_mass, j);
+    const auto both_fixed = inv_mass_sum <= 0.0;  // then the scalar loop's 1/m_i
+    g.m_eff =
+        1.0 / (xsimd::any(both_fixed) ? xsimd::select(both_fixed, 1.0 / own.load(p.mass), inv_mass_sum) : inv_mass_sum);
     g.arm_i = r_i - 0.5 * overlap;
     g.arm_j = r_j - 0.5 * overlap;
     if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i, d_j and the inertias
       g.diameter_i = 2.0 * r_i;
       g.diameter_j = 2.0 * r_j;
-      g.inv_inertia_sum = B::load_aligned(c.inv_inertia_i + s) + gather<Arch>(p.inv_inertia, j);
+      g.inv_inertia_sum = own.load(p.inv_inertia) + gather<Arch>(p.inv_inertia, j);
     } else {
       g.diameter_i = g.diameter_j = g.inv_inertia_sum = B(0.0);
     }
-    const ContactKinematicsT<B> kin{
-        {B::load_aligned(c.vx_i + s), B::load_aligned(c.vy_i + s), B::load_aligned(c.vz_i + s)},
-        {gather<Arch>(p.vx, j), gather<Arch>(p.vy, j), gather<Arch>(p.vz, j)},
-        {B::load_aligned(c.wx_i + s), B::load_aligned(c.wy_i + s), B::load_aligned(c.wz_i + s)},
-        {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
+    const ContactKinematicsT<B> kin{{own.load(p.vx), own.load(p.vy), own.load(p.vz)},
+                                    {gather<Arch>(p.vx, j), gather<Arch>(p.vy, j), gather<Arch>(p.vz, j)},
+                                    {own.load(p.wx), own.load(p.wy), own.load(p.wz)},
+                                    {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
     Vec3<B> h{B(0.0), B(0.0), B(0.0)};
     I k;
     if constexpr (Tangential::uses_history) {
@@ -429,10 +486,12 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     const std::int64_t i = c.owner[s];
     Vec3d force{p.fx[i], p.fy[i], p.fz[i]}, torque{p.tx[i], p.ty[i], p.tz[i]};
     double max_overlap = diag.max_overlap[i];
+    std::int32_t touching = 0;
     for (; s < count && c.owner[s] == i; ++s) {
       force += Vec3d{c.fx[s], c.fy[s], c.fz[s]};
       torque += Vec3d{c.tx[s], c.ty[s], c.tz[s]};
       max_overlap = c.overlap[s] > max_overlap ? c.overlap[s] : max_overlap;
+      ++touching;
       if constexpr (List::half) {  // the reaction on j: added now if j is in the range, else stored
         const std::int64_t j = c.partner[s];
         if (static_cast<std::size_t>(j) >= begin && static_cast<std::size_t>(j) < end) {
@@ -449,6 +508,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     p.fx[i] = force.x, p.fy[i] = force.y, p.fz[i] = force.z;
     p.tx[i] = torque.x, p.ty[i] = torque.y, p.tz[i] = torque.z;
     diag.max_overlap[i] = max_overlap;
+    diag.contacts[i] += touching;  // (half list: reactions from lower owners may have come first)
   }
   c.count = 0;
 }
@@ -467,13 +527,6 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   for (std::size_t l = 0; l < W; ++l) lane_index[l] = static_cast<std::int64_t>(l);
   const I lanes = I::load_aligned(lane_index);
 
-  // Distance pass, per listed pair: 1 index load, 4 gathers (x, y, z, R_j),
-  // ~12 flops; with history a masked store of zeros to the entries that are
-  // apart. Per batch with a contact: 7 packed (compress/permute) stores of the
-  // touching lanes into the buffer, and ~once per particle 11 broadcast stores
-  // of i's fields. Branch-free but for "any contact in this batch" and the tail.
-  // Measured ~42 ns per particle (AVX-512; ~11 cycles per listed pair), most of
-  // it waiting on the 4 gathers.
   // Every sum starts at 0 before the range's first particle (a half list's
   // reactions from lower owners arrive before a particle's own turn).
   for (std::size_t i = begin; i != end; ++i) {
@@ -482,74 +535,63 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
     diag.max_overlap[i] = 0.0;
     diag.contacts[i] = 0;
   }
+  // Distance pass over the range's entries as one flat run, W at a time
+  // whoever owns them (the owners ascend with the entries): the batches are
+  // full but for the range's last, and the loop has no per-particle control
+  // flow (walking each particle's ~6.5 half-list entries on their own left
+  // most lanes idle and a mispredicted loop exit per particle, PERFORMANCE.md).
+  // Per batch of W entries: 2 index loads, 4 gathers (x, y, z, R of the
+  // partners), i's x, y, z, R as row loads and permutations (OwnerRows), ~12
+  // flops; with history a masked store of zeros to the entries that are
+  // apart; 9 packed (compress/permute) stores of the touching lanes into the
+  // buffer. Branch-free but for the buffer flush and the range's tail.
   const I range_begin(static_cast<std::int64_t>(begin)), range_end(static_cast<std::int64_t>(end));
-  for (std::size_t i = begin; i != end; ++i) {
-    const B xi(p.x[i]), yi(p.y[i]), zi(p.z[i]), ri(p.radius[i]);
-    std::int32_t touching = 0;
-    std::size_t filled_to = 0;  // i's fields are in the buffer slots [.., filled_to)
-    const std::size_t k_end = static_cast<std::size_t>(nl.offsets[i + 1]);
-    for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[i]); k0 < k_end; k0 += W) {
-      if (c.count + W > c.capacity) {
-        simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
-        filled_to = 0;
-      }
-      const std::size_t m = k_end - k0;  // entries left
-      const unsigned valid = m >= W ? all_lanes : (1u << m) - 1u;
-      const I j = m >= W ? simd_detail::load_indices<Arch>(nl.neighbor + k0)
-                         : simd_detail::load_indices_masked<Arch>(nl.neighbor + k0, valid);
-      const Vec3<B> d{simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.x, j) - xi, 0),
-                      simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.y, j) - yi, 1),
-                      simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.z, j) - zi, 2)};
-      const B rj = simd_detail::gather<Arch>(p.radius, j);
-      const B rsum = ri + rj;
-      const B dist2 = norm2(d);
-      // else apart: the contact, and its history, end
-      const unsigned bits = simd_detail::lane_bits<Arch>(dist2 < rsum * rsum) & valid;
-      if constexpr (Tangential::uses_history) {
-        const unsigned apart = valid & ~bits;
-        simd_detail::zero_lanes<Arch>(nl.hist_x + k0, apart);
-        simd_detail::zero_lanes<Arch>(nl.hist_y + k0, apart);
-        simd_detail::zero_lanes<Arch>(nl.hist_z + k0, apart);
-      }
-      // apart, partner beyond the range: no reaction, a zero line for
-      // add_external_reactions (inside the range nothing is stored)
-      if constexpr (List::half) {
-        const unsigned outside = valid & ~bits & simd_detail::lane_bits_i64<Arch>((j >= range_end) | (j < range_begin));
-        for (unsigned a = outside; a != 0; a &= a - 1) nl.reactions.pair[k0 + std::countr_zero(a)] = {};
-      }
-      if (bits == 0) continue;
-      const std::size_t at = c.count;
-      const int added = std::popcount(bits);
-      // i's fields for the contacts appended now: W-wide broadcasts at the slot
-      // the first lands in (the buffer has W slots of slack for this), unless an
-      // earlier batch of i's already covered those slots (~4.6 contacts < W:
-      // usually one broadcast per particle).
-      if (at + static_cast<std::size_t>(added) > filled_to) {
-        ri.store_unaligned(c.r_i + at);
-        B(p.vx[i]).store_unaligned(c.vx_i + at);
-        B(p.vy[i]).store_unaligned(c.vy_i + at);
-        B(p.vz[i]).store_unaligned(c.vz_i + at);
-        B(p.wx[i]).store_unaligned(c.wx_i + at);
-        B(p.wy[i]).store_unaligned(c.wy_i + at);
-        B(p.wz[i]).store_unaligned(c.wz_i + at);
-        B(p.inv_mass[i]).store_unaligned(c.inv_mass_i + at);
-        B(1.0 / p.mass[i]).store_unaligned(c.reduced_mass_fallback + at);  // the scalar loop's 1/m_i
-        if constexpr (Rolling::needs_spin) B(p.inv_inertia[i]).store_unaligned(c.inv_inertia_i + at);
-        I(static_cast<std::int64_t>(i)).store_unaligned(c.owner + at);
-        filled_to = at + W;
-      }
-      // the touching lanes, in list order
-      simd_detail::pack_store<Arch>(c.entry + at, bits, lanes + I(static_cast<std::int64_t>(k0)));
-      simd_detail::pack_store<Arch>(c.partner + at, bits, j);
-      simd_detail::pack_store<Arch>(c.dx + at, bits, d.x);
-      simd_detail::pack_store<Arch>(c.dy + at, bits, d.y);
-      simd_detail::pack_store<Arch>(c.dz + at, bits, d.z);
-      simd_detail::pack_store<Arch>(c.dist2 + at, bits, dist2);
-      simd_detail::pack_store<Arch>(c.r_j + at, bits, rj);
-      touching += added;
-      c.count += static_cast<std::size_t>(added);
+  const std::size_t k_end = static_cast<std::size_t>(nl.offsets[end]);
+  for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[begin]); k0 < k_end; k0 += W) {
+    if (c.count + W > c.capacity)
+      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
+    const std::size_t m = k_end - k0;  // entries left
+    const bool full = m >= W;
+    const unsigned valid = full ? all_lanes : (1u << m) - 1u;
+    const I j = full ? simd_detail::load_indices<Arch>(nl.neighbor + k0)
+                     : simd_detail::load_indices_masked<Arch>(nl.neighbor + k0, valid);
+    const I i = full ? simd_detail::load_indices<Arch>(nl.owner + k0)
+                     : simd_detail::load_indices_masked<Arch>(nl.owner + k0, valid);
+    const simd_detail::OwnerRows<Arch> own(i, nl.owner[k0], nl.owner[k0 + (full ? W : m) - 1]);
+    const B ri = own.load(p.radius);
+    const Vec3<B> d{simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.x, j) - own.load(p.x), 0),
+                    simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.y, j) - own.load(p.y), 1),
+                    simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.z, j) - own.load(p.z), 2)};
+    const B rj = simd_detail::gather<Arch>(p.radius, j);
+    const B rsum = ri + rj;
+    const B dist2 = norm2(d);
+    // else apart: the contact, and its history, end
+    const unsigned bits = simd_detail::lane_bits<Arch>(dist2 < rsum * rsum) & valid;
+    if constexpr (Tangential::uses_history) {
+      const unsigned apart = valid & ~bits;
+      simd_detail::zero_lanes<Arch>(nl.hist_x + k0, apart);
+      simd_detail::zero_lanes<Arch>(nl.hist_y + k0, apart);
+      simd_detail::zero_lanes<Arch>(nl.hist_z + k0, apart);
     }
-    diag.contacts[i] += touching;  // (half list: reactions from lower owners may have come first)
+    // apart, partner beyond the range: no reaction, a zero line for
+    // add_external_reactions (inside the range nothing is stored)
+    if constexpr (List::half) {
+      const unsigned outside = valid & ~bits & simd_detail::lane_bits_i64<Arch>((j >= range_end) | (j < range_begin));
+      for (unsigned a = outside; a != 0; a &= a - 1) nl.reactions.pair[k0 + std::countr_zero(a)] = {};
+    }
+    // the touching lanes, in list order (a batch without any stores junk
+    // into the slack and adds nothing)
+    const std::size_t at = c.count;
+    simd_detail::pack_store<Arch>(c.entry + at, bits, lanes + I(static_cast<std::int64_t>(k0)));
+    simd_detail::pack_store<Arch>(c.partner + at, bits, j);
+    simd_detail::pack_store<Arch>(c.owner + at, bits, i);
+    simd_detail::pack_store<Arch>(c.dx + at, bits, d.x);
+    simd_detail::pack_store<Arch>(c.dy + at, bits, d.y);
+    simd_detail::pack_store<Arch>(c.dz + at, bits, d.z);
+    simd_detail::pack_store<Arch>(c.dist2 + at, bits, dist2);
+    simd_detail::pack_store<Arch>(c.r_i + at, bits, ri);
+    simd_detail::pack_store<Arch>(c.r_j + at, bits, rj);
+    c.count += static_cast<std::size_t>(std::popcount(bits));
   }
   simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
 }

@@ -189,9 +189,12 @@ struct NoRolling {
 };
 
 // ---- one contact -------------------------------------------------------------
+// always_inline: GCC 12 kept the batch instantiation out of line, passing its
+// ~30 batch arguments and results through memory (bench_kernels
+// BM_PairHalfSimd, minima of 7 in alternating runs: 72.3 -> 71.1, 73.1 -> 71.3 ns).
 template <class Tangential, class Rolling, class T>
-inline ContactResultT<T> contact_on_i(const ContactParams& p, const ContactGeometryT<T>& g,
-                                      const ContactKinematicsT<T>& k, Vec3<T>& history) {
+[[gnu::always_inline]] inline ContactResultT<T> contact_on_i(const ContactParams& p, const ContactGeometryT<T>& g,
+                                                             const ContactKinematicsT<T>& k, Vec3<T>& history) {
   using std::abs;
   using std::sqrt;
   const Vec3<T> n = g.n;

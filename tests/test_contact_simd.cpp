@@ -35,7 +35,7 @@ namespace {
 struct KernelData {
   std::size_t n = 0;
   std::vector<double> x, y, z, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, radius, mass, inv_mass, inv_inertia;
-  std::vector<std::int32_t> offsets, neighbor;
+  std::vector<std::int32_t> offsets, neighbor, owner;
   std::vector<double> hist_x, hist_y, hist_z;
   std::vector<std::int32_t> contacts;
   std::vector<double> max_overlap;
@@ -45,6 +45,11 @@ struct KernelData {
   std::vector<std::int32_t> partner_offsets, partner_entry;
   aligned_vector<PairReaction> react;
 
+  // The entries' owners, from offsets (the SIMD kernel walks the entries flat).
+  void index_owners() {
+    owner.resize(neighbor.size());
+    fill_owners(offsets.data(), n, owner.data());
+  }
   // Makes this a half list of its own entries: partner index and reactions.
   void make_half() {
     half = true;
@@ -71,7 +76,7 @@ struct KernelData {
             ty.data(),  tz.data(), radius.data(), mass.data(), inv_mass.data(), inv_inertia.data()};
   }
   NeighborView list() {
-    NeighborView v{offsets.data(), neighbor.data(), hist_x.data(), hist_y.data(), hist_z.data()};
+    NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
     if (half) v.reactions = {react.data(), partner_offsets.data(), partner_entry.data()};
     return v;
   }
@@ -300,6 +305,9 @@ KernelData random_configuration(std::size_t width, const ContactParams& cp, std:
     d.inv_mass[i] = d.inv_inertia[i] = 0.0;
     d.vx[i] = d.vy[i] = d.vz[i] = d.wx[i] = d.wy[i] = d.wz[i] = 0.0;
   }
+  // and touching (1/m_i + 1/m_j = 0: m_ij falls back to m_i)
+  d.x[8] = d.x[7] + 0.9 * (d.radius[7] + d.radius[8]), d.y[8] = d.y[7], d.z[8] = d.z[7];
+  if (d.x[8] >= lo[0] + len) d.x[8] -= len;
   const std::size_t W = width;
   const std::size_t lengths[] = {0, 1, W - 1, W, W + 1, 2 * W - 1, 2 * W, 2 * W + 1, 15, 3, 12, 2};
   d.offsets.assign(1, 0);
@@ -341,6 +349,7 @@ KernelData random_configuration(std::size_t width, const ContactParams& cp, std:
     }
     d.offsets.push_back(static_cast<std::int32_t>(d.neighbor.size()));
   }
+  d.index_owners();
   return d;
 }
 
@@ -365,7 +374,7 @@ const KernelData& settled_heap() {
     copy(d.wx, p.wx), copy(d.wy, p.wy), copy(d.wz, p.wz);
     copy(d.radius, p.radius), copy(d.mass, p.mass), copy(d.inv_mass, p.inv_mass), copy(d.inv_inertia, p.inv_inertia);
     const NeighborList& nl = dem.neighbor_list();
-    d.offsets = nl.offsets, d.neighbor = nl.neighbor;
+    d.offsets = nl.offsets, d.neighbor = nl.neighbor, d.owner = nl.owner;
     copy(d.hist_x, nl.hist_x), copy(d.hist_y, nl.hist_y), copy(d.hist_z, nl.hist_z);
     d.box = dem.box();
     return d;
@@ -386,6 +395,7 @@ KernelData half_of(const KernelData& full) {
     }
     h.offsets.push_back(static_cast<std::int32_t>(h.neighbor.size()));
   }
+  h.index_owners();
   h.make_half();
   return h;
 }
@@ -423,6 +433,40 @@ TYPED_TEST(ContactSimd, RandomNoHistoryRolling) {
 }
 TYPED_TEST(ContactSimd, RandomNoHistoryNoRolling) {
   check_random<TypeParam, NoHistoryTangential, NoRolling>(14, "no history, no rolling");
+}
+
+// The random configuration with only the first entry of every third
+// particle: W consecutive entries, and the contacts among them, belong to
+// owners more than W apart, so the kernel reads the owners' fields by gather
+// (OwnerRows' fallback) instead of one row of W particles.
+template <class Arch, class Tangential, class Rolling>
+void check_sparse(std::uint64_t seed, const char* what) {
+  constexpr std::size_t W = xsimd::batch<double, Arch>::size;
+  std::mt19937_64 rng(seed);
+  const ContactParams cp = paper_params();
+  const KernelData dense = random_configuration(W, cp, rng);
+  KernelData d = dense;
+  d.neighbor.clear(), d.hist_x.clear(), d.hist_y.clear(), d.hist_z.clear();
+  d.offsets.assign(1, 0);
+  for (std::size_t i = 0; i < dense.n; ++i) {
+    const std::int32_t k = dense.offsets[i];
+    if (i % 3 == 0 && k < dense.offsets[i + 1]) {
+      d.neighbor.push_back(dense.neighbor[k]);
+      d.hist_x.push_back(dense.hist_x[k]), d.hist_y.push_back(dense.hist_y[k]), d.hist_z.push_back(dense.hist_z[k]);
+    }
+    d.offsets.push_back(static_cast<std::int32_t>(d.neighbor.size()));
+  }
+  d.index_owners();
+  ASSERT_GT(d.neighbor.size(), 3 * W);
+  expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
+  expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+  d.make_half();
+  expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
+  expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+}
+
+TYPED_TEST(ContactSimd, SparseListMindlinRolling) {
+  check_sparse<TypeParam, MindlinTangential, ConstantTorqueRolling>(15, "sparse, Mindlin + rolling");
 }
 
 template <class Arch, class Tangential, class Rolling>
@@ -491,6 +535,7 @@ KernelData polydisperse_symmetric(std::mt19937_64& rng) {
     }
     d.offsets.push_back(static_cast<std::int32_t>(d.neighbor.size()));
   }
+  d.index_owners();
   return d;
 }
 
