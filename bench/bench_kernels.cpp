@@ -123,6 +123,9 @@ PileData& settled_pile(int particles) {
   return *cache;
 }
 
+// The engine's fixed chunks (engine/dem.cpp): the half list is evaluated over them.
+constexpr std::size_t kChunk = 256;
+
 // The same pile with the half list: the entries j > i of the full one, with
 // their history; the scalar full-list forces stay the reference (the two agree
 // to rounding, tests/test_contact_simd.cpp).
@@ -146,7 +149,8 @@ PileData& half_pile() {
   d->owner.resize(d->neighbor.size());
   fill_owners(d->offsets.data(), d->n, d->owner.data());
   d->half = true;
-  d->partners.offsets = d->offsets, d->partners.neighbor = d->neighbor;
+  d->partners.offsets = d->offsets, d->partners.neighbor = d->neighbor, d->partners.owner = d->owner;
+  d->partners.chunk = kChunk;
   d->partners.index_partners(d->n);
   cache = std::move(d);
   return *cache;
@@ -162,7 +166,7 @@ void evaluate_pairs(PileData& d, PairKernel kernel) {
     kernel(d.view(), d.list(), d.box, d.cp, 0, d.n, d.diag());
     return;
   }
-  constexpr std::size_t chunk = 256;
+  constexpr std::size_t chunk = kChunk;
   for (std::size_t b = 0; b < d.n; b += chunk)
     kernel(d.view(), d.list(), d.box, d.cp, b, std::min(d.n, b + chunk), d.diag());
   for (std::size_t b = 0; b < d.n; b += chunk)

@@ -162,6 +162,7 @@ void DemSystem::init() {
   builder_ = NeighborBuilder(box_, rmax, scene_.skin, scene_.sort_interval);
   builder_.set_simd(scene_.simd);
   list_.half = scene_.half_list;
+  list_.chunk = grain;  // the pair kernel's ranges (for_blocks)
   const std::size_t n = particles_.size();
   pair_contacts_.assign(n, 0);
   wall_contacts_.assign(n, 0);

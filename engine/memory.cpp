@@ -39,8 +39,8 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   p.for_each_field([&](const auto& field) { m.particle_store_bytes += capacity_bytes(field); });
   m.particle_store_bytes += capacity_bytes(p.index_of_id);
   const NeighborList& nl = dem.neighbor_list();
-  m.neighbor_list_bytes =
-      capacity_bytes(nl.offsets, nl.neighbor, nl.owner, nl.partner_offsets, nl.partner_entry, nl.reactions);
+  m.neighbor_list_bytes = capacity_bytes(nl.offsets, nl.neighbor, nl.owner, nl.crossing_offsets, nl.crossing_entry,
+                                         nl.crossing_partner, nl.reactions);
   m.history_bytes = capacity_bytes(nl.hist_x, nl.hist_y, nl.hist_z);
   if (coupled) {
     const PorosityField& f = coupled->porosity();

@@ -262,20 +262,31 @@ void NeighborList::index_owners() {
 }
 
 void NeighborList::index_partners(std::size_t n) {
-  // Counting sort of the entries by partner, walking them in order: each
-  // partner's entries come out in the order of their owners (deterministic).
+  // Counting sort of the crossing entries by partner, walking the entries in
+  // order: each partner's come out in the order of their owners (deterministic).
   const std::size_t pairs = neighbor.size();
-  partner_offsets.assign(n + 1, 0);
-  for (std::size_t k = 0; k < pairs; ++k) ++partner_offsets[static_cast<std::size_t>(neighbor[k]) + 1];
-  std::partial_sum(partner_offsets.begin(), partner_offsets.end(), partner_offsets.begin());
-  reserve_with_slack(partner_entry, pairs);
-  partner_entry.resize(pairs);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::int32_t k = offsets[i]; k < offsets[i + 1]; ++k)
-      partner_entry[static_cast<std::size_t>(partner_offsets[static_cast<std::size_t>(neighbor[k])]++)] = k;
+  auto crosses = [&](std::size_t k) {
+    return static_cast<std::size_t>(owner[k]) / chunk != static_cast<std::size_t>(neighbor[k]) / chunk;
+  };
+  crossing_offsets.assign(n + 1, 0);
+  for (std::size_t k = 0; k < pairs; ++k)
+    if (crosses(k)) ++crossing_offsets[static_cast<std::size_t>(neighbor[k]) + 1];
+  std::partial_sum(crossing_offsets.begin(), crossing_offsets.end(), crossing_offsets.begin());
+  const std::size_t crossing = static_cast<std::size_t>(crossing_offsets[n]);
+  reserve_with_slack(crossing_entry, crossing);
+  reserve_with_slack(crossing_partner, crossing);
+  crossing_entry.resize(crossing);
+  crossing_partner.resize(crossing);
+  for (std::size_t k = 0; k < pairs; ++k) {
+    if (!crosses(k)) continue;
+    const std::int32_t j = neighbor[k];
+    const std::size_t at = static_cast<std::size_t>(crossing_offsets[static_cast<std::size_t>(j)]++);
+    crossing_entry[at] = static_cast<std::int32_t>(k);
+    crossing_partner[at] = j;
+  }
   // the cursors ran each partner's start to its end, i.e. to the next start
-  for (std::size_t j = n; j > 0; --j) partner_offsets[j] = partner_offsets[j - 1];
-  partner_offsets[0] = 0;
+  for (std::size_t j = n; j > 0; --j) crossing_offsets[j] = crossing_offsets[j - 1];
+  crossing_offsets[0] = 0;
   reserve_with_slack(reactions, pairs);
   reactions.resize(pairs);
 }

@@ -15,7 +15,7 @@
 // it, and is either
 //   half (the default): each pair once, as an entry of its lower index i. The
 //     pair kernel evaluates the contact once; a reaction on a j outside the
-//     kernel's chunk is stored beside the entry, and the partner index (per j,
+//     kernel's chunk is stored beside the entry, and the crossing entries (per j,
 //     its entries as a partner, in the order of their owners) lets
 //     add_external_reactions add those (kernels/contact_forces.hpp). Measured
 //     in PERFORMANCE.md against
@@ -27,6 +27,7 @@
 // (δt of j relative to i is −δt of i relative to j).
 #include <array>
 #include <cstdint>
+#include <type_traits>
 #include <vector>
 
 #include "engine/aligned.hpp"
@@ -35,6 +36,8 @@
 #include "kernels/contact_forces.hpp"
 
 namespace slugflow {
+
+class CheckpointReader;  // engine/checkpoint.hpp
 
 // Cell grid over the box, with the Morton rank of each cell and, for each cell,
 // the distinct cells of its 27-stencil (fewer where a periodic axis has < 3
@@ -70,33 +73,38 @@ struct NeighborList {
   std::vector<std::int32_t> neighbor;
   std::vector<std::int32_t> owner;  // per entry: i, with offsets[i] <= entry < offsets[i + 1]
   aligned_vector<double> hist_x, hist_y, hist_z;
-  // half list: the partner index (size n + 1, and one per entry) and each
+  // half list: the pair kernel's ranges (the engine's fixed chunks,
+  // engine/dem.cpp), the crossing entries for them (PairReactionView: per
+  // partner, size n + 1; entry and partner per crossing entry) and each
   // entry's reaction, rewritten at every force evaluation
-  std::vector<std::int32_t> partner_offsets, partner_entry;
+  std::size_t chunk = 256;
+  std::vector<std::int32_t> crossing_offsets, crossing_entry, crossing_partner;
   aligned_vector<PairReaction> reactions;
 
   std::size_t pairs() const { return neighbor.size(); }  // list entries (a full list: 2 per pair)
   // Fills `owner` from offsets.
   void index_owners();
-  // Builds the partner index from offsets and neighbor and sizes the reactions.
+  // Builds the crossing entries from offsets, neighbor, owner and chunk, and
+  // sizes the reactions.
   void index_partners(std::size_t particle_count);
+  // Checkpoints. `half` and `chunk` come from the scene and the engine; the
+  // owners and the crossing entries derive from the list, and the reactions
+  // are scratch, rewritten before they are read: rebuilt on loading, not stored.
   template <class Ar>
-  // Checkpoints. `half` comes from the scene; the reactions are scratch,
-  // rewritten before they are read: resized, not stored.
   void serialize(Ar& ar) {
     ar(offsets);
     ar(neighbor);
-    index_owners();  // derived from offsets: rebuilt, not stored
     ar(hist_x);
     ar(hist_y);
     ar(hist_z);
-    ar(partner_offsets);
-    ar(partner_entry);
-    reactions.resize(half ? neighbor.size() : 0);
+    if constexpr (std::is_same_v<Ar, CheckpointReader>) {
+      index_owners();
+      if (half) index_partners(offsets.size() - 1);
+    }
   }
   NeighborView view() {
     NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
-    if (half) v.reactions = {reactions.data(), partner_offsets.data(), partner_entry.data()};
+    if (half) v.reactions = {reactions.data(), crossing_offsets.data(), crossing_entry.data(), crossing_partner.data()};
     return v;
   }
 };

@@ -33,12 +33,15 @@ struct alignas(64) PairReaction {
 };
 
 // The half list's reactions, per entry k of owner i (partner j), written by the
-// pair kernel; and per particle j the entries that name it as the partner
-// (CSR, in the order of their owners), which add_external_reactions walks.
+// pair kernel; and the crossing entries, those whose owner lies in another of
+// the pair kernel's fixed chunks than their partner, sorted by partner and
+// within a partner by entry (the order of the owners): add_external_reactions
+// walks them flat.
 struct PairReactionView {
   PairReaction* pair = nullptr;           // one per entry
-  const std::int32_t* offsets = nullptr;  // size n + 1
-  const std::int32_t* entry = nullptr;
+  const std::int32_t* offsets = nullptr;  // size n + 1: partner j's crossing entries are [offsets[j], offsets[j + 1])
+  const std::int32_t* entry = nullptr;    // per crossing entry: k
+  const std::int32_t* partner = nullptr;  // per crossing entry: j
 };
 
 // CSR neighbour list with the tangential history of each entry beside it.
@@ -164,39 +167,26 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
 
 // Half list: adds to f, τ and the diagnostics of particles [begin, end) the
 // reactions stored at the entries that name them as the partner and whose
-// owner lies outside [begin, end) (the pair kernel over the same range added
-// the others itself), in list order. The engine calls both over the same fixed
-// chunks (engine/dem.cpp), so only the pairs that cross a chunk boundary pass
-// through here. One cache line per entry, zero for an apart pair. The loop is
-// branch-free: the lines are mostly cache misses, and a branch on a loaded
-// value (`overlap > 0 ? f : 0` compiled to one) waits for each miss in turn
-// instead of overlapping them.
+// owner lies in another chunk (the pair kernel over [begin, end) added the
+// others itself), in list order. [begin, end) must be one of the chunks the
+// crossing entries were sorted for (NeighborList::chunk; the engine calls both
+// kernels over those fixed chunks, engine/dem.cpp). One cache line per entry,
+// zero for an apart pair, mostly cache misses. The loop is flat over the
+// range's crossing entries (~20 % of a settled pile's entries with chunks of
+// 256): walking every particle's entries as a partner and skipping the ones
+// inside mispredicted its loop exits at every particle. It is branch-free: a
+// branch on a loaded value (`overlap > 0 ? f : 0` compiled to one) waits for
+// each miss in turn instead of overlapping them.
 inline void add_external_reactions(ParticleView p, NeighborView nl, std::size_t begin, std::size_t end,
                                    ContactDiagnosticsView diag) {
   const PairReactionView& r = nl.reactions;
-  // the entries of the owners in [begin, end): added by the pair kernel
-  const std::int32_t inside_lo = nl.offsets[begin], inside_hi = nl.offsets[end];
-  for (std::size_t j = begin; j != end; ++j) {
-    Vec3d force{p.fx[j], p.fy[j], p.fz[j]}, torque{p.tx[j], p.ty[j], p.tz[j]};
-    std::int32_t touching = diag.contacts[j];
-    double max_overlap = diag.max_overlap[j];
-    auto add = [&](std::int32_t k) {
-      const PairReaction& q = r.pair[k];
-      force += Vec3d{q.fx, q.fy, q.fz};
-      torque += Vec3d{q.tx, q.ty, q.tz};
-      touching += static_cast<std::int32_t>(q.touching);
-      max_overlap = std::max(q.overlap, max_overlap);
-    };
-    // sorted by entry: owners below the range, inside it (skipped), above it
-    std::int32_t e = r.offsets[j];
-    const std::int32_t e_end = r.offsets[j + 1];
-    for (; e < e_end && r.entry[e] < inside_lo; ++e) add(r.entry[e]);
-    while (e < e_end && r.entry[e] < inside_hi) ++e;
-    for (; e < e_end; ++e) add(r.entry[e]);
-    p.fx[j] = force.x, p.fy[j] = force.y, p.fz[j] = force.z;
-    p.tx[j] = torque.x, p.ty[j] = torque.y, p.tz[j] = torque.z;
-    diag.contacts[j] = touching;
-    diag.max_overlap[j] = max_overlap;
+  for (std::int32_t c = r.offsets[begin], c_end = r.offsets[end]; c != c_end; ++c) {
+    const std::size_t j = static_cast<std::size_t>(r.partner[c]);
+    const PairReaction& q = r.pair[r.entry[c]];
+    p.fx[j] += q.fx, p.fy[j] += q.fy, p.fz[j] += q.fz;
+    p.tx[j] += q.tx, p.ty[j] += q.ty, p.tz[j] += q.tz;
+    diag.contacts[j] += static_cast<std::int32_t>(q.touching);
+    diag.max_overlap[j] = std::max(q.overlap, diag.max_overlap[j]);
   }
 }
 

@@ -32,6 +32,10 @@ namespace slugflow {
 namespace {
 
 // Owning copies of everything the kernels read and write.
+// The chunks a half list is evaluated over (as the engine's fixed blocks, of
+// 37 particles here: most chunks have pairs leaving them and pairs inside them).
+constexpr std::size_t kChunk = 37;
+
 struct KernelData {
   std::size_t n = 0;
   std::vector<double> x, y, z, vx, vy, vz, wx, wy, wz, fx, fy, fz, tx, ty, tz, radius, mass, inv_mass, inv_inertia;
@@ -40,9 +44,10 @@ struct KernelData {
   std::vector<std::int32_t> contacts;
   std::vector<double> max_overlap;
   Box box;
-  // half list: the partner index and the reactions (they start as garbage)
+  // half list: the crossing entries for chunks of kChunk and the reactions
+  // (they start as garbage)
   bool half = false;
-  std::vector<std::int32_t> partner_offsets, partner_entry;
+  std::vector<std::int32_t> crossing_offsets, crossing_entry, crossing_partner;
   aligned_vector<PairReaction> react;
 
   // The entries' owners, from offsets (the SIMD kernel walks the entries flat).
@@ -50,13 +55,14 @@ struct KernelData {
     owner.resize(neighbor.size());
     fill_owners(offsets.data(), n, owner.data());
   }
-  // Makes this a half list of its own entries: partner index and reactions.
+  // Makes this a half list of its own entries: crossing entries and reactions.
   void make_half() {
     half = true;
     NeighborList l;
-    l.offsets = offsets, l.neighbor = neighbor;
+    l.offsets = offsets, l.neighbor = neighbor, l.owner = owner;
+    l.chunk = kChunk;
     l.index_partners(n);
-    partner_offsets = l.partner_offsets, partner_entry = l.partner_entry;
+    crossing_offsets = l.crossing_offsets, crossing_entry = l.crossing_entry, crossing_partner = l.crossing_partner;
     const double junk = 12345.0;
     react.assign(neighbor.size(), PairReaction{junk, junk, junk, junk, junk, junk, junk, junk});
   }
@@ -77,7 +83,7 @@ struct KernelData {
   }
   NeighborView list() {
     NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
-    if (half) v.reactions = {react.data(), partner_offsets.data(), partner_entry.data()};
+    if (half) v.reactions = {react.data(), crossing_offsets.data(), crossing_entry.data(), crossing_partner.data()};
     return v;
   }
   ContactDiagnosticsView diag() { return {contacts.data(), max_overlap.data()}; }
@@ -120,12 +126,11 @@ std::vector<double> largest_contact_force(const KernelData& in, const ContactPar
 }
 
 // A half list is evaluated as the engine does (engine/dem.cpp): the pair kernel
-// over chunks of `chunk` particles, then add_external_reactions over the same
+// over chunks of kChunk particles, then add_external_reactions over the same
 // chunks; `reverse` runs the chunks of both passes in the opposite order.
-// 37 particles: most chunks have pairs leaving them and pairs inside them.
-constexpr std::size_t kChunk = 37;
 template <class Kernel>
-void half_list_forces(KernelData& d, Kernel kernel, std::size_t chunk = kChunk, bool reverse = false) {
+void half_list_forces(KernelData& d, Kernel kernel, bool reverse = false) {
+  constexpr std::size_t chunk = kChunk;
   const std::size_t chunks = (d.n + chunk - 1) / chunk;
   auto range = [&](std::size_t c) {
     const std::size_t at = reverse ? chunks - 1 - c : c;
@@ -136,14 +141,11 @@ void half_list_forces(KernelData& d, Kernel kernel, std::size_t chunk = kChunk, 
     add_external_reactions(d.view(), d.list(), range(c).first, range(c).second, d.diag());
 }
 template <class Tangential, class Rolling>
-void scalar_forces(KernelData& d, const ContactParams& cp, std::size_t chunk = kChunk) {
+void scalar_forces(KernelData& d, const ContactParams& cp) {
   if (d.half)
-    half_list_forces(
-        d,
-        [&](std::size_t b, std::size_t e) {
-          pair_contact_forces<Tangential, Rolling, HalfList>(d.view(), d.list(), d.box, cp, b, e, d.diag());
-        },
-        chunk);
+    half_list_forces(d, [&](std::size_t b, std::size_t e) {
+      pair_contact_forces<Tangential, Rolling, HalfList>(d.view(), d.list(), d.box, cp, b, e, d.diag());
+    });
   else
     pair_contact_forces<Tangential, Rolling, FullList>(d.view(), d.list(), d.box, cp, 0, d.n, d.diag());
 }
@@ -156,7 +158,7 @@ void simd_forces(KernelData& d, const ContactParams& cp, std::size_t begin, std:
         [&](std::size_t b, std::size_t e) {
           pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList>(d.view(), d.list(), d.box, cp, b, e, d.diag());
         },
-        kChunk, reverse);
+        reverse);
   else
     pair_contact_forces_simd<Arch, Tangential, Rolling, FullList>(d.view(), d.list(), d.box, cp, begin, end, d.diag());
 }

@@ -363,8 +363,9 @@ TEST(NeighborBuildSimd, IdenticalToScalarAndBruteForce) {
         ASSERT_TRUE(ps.id == pv.id);  // the same permutation
         EXPECT_TRUE(ls.offsets == lv.offsets);
         EXPECT_TRUE(ls.neighbor == lv.neighbor);
-        EXPECT_TRUE(ls.partner_offsets == lv.partner_offsets);
-        EXPECT_TRUE(ls.partner_entry == lv.partner_entry);
+        EXPECT_TRUE(ls.crossing_offsets == lv.crossing_offsets);
+        EXPECT_TRUE(ls.crossing_entry == lv.crossing_entry);
+        EXPECT_TRUE(ls.crossing_partner == lv.crossing_partner);
         if (build == 0 || build == 2) {
           std::size_t listed = 0;
           for (std::size_t i = 0; i < pv.size(); ++i) {

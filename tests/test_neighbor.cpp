@@ -60,6 +60,7 @@ TEST(VerletList, EqualsBruteForceSearch) {
       NeighborBuilder builder(box, 0.0025, skin, sort_interval);
       NeighborList list;
       list.half = half;
+      list.chunk = 64;  // several chunks, so that pairs cross them
       builder.build(p, list);
       std::size_t listed = 0;
       for (std::size_t i = 0; i < p.size(); ++i) {
@@ -76,19 +77,32 @@ TEST(VerletList, EqualsBruteForceSearch) {
         listed += got.size();
       }
       EXPECT_GT(listed, half ? 1500u : 3000u);  // the test must have pairs to check
-      if (half) {  // the partner index: exactly the entries naming j, in increasing entry (owner) order
-        ASSERT_EQ(list.partner_offsets.size(), p.size() + 1);
+      ASSERT_EQ(list.owner.size(), list.neighbor.size());
+      for (std::size_t i = 0; i < p.size(); ++i)
+        for (std::int32_t k = list.offsets[i]; k < list.offsets[i + 1]; ++k)
+          ASSERT_EQ(list.owner[k], static_cast<std::int32_t>(i)) << "entry " << k;
+      if (half) {  // the crossing entries: exactly the entries naming j from an owner in
+                   // another chunk, in increasing entry (owner) order
+        ASSERT_EQ(list.crossing_offsets.size(), p.size() + 1);
         std::vector<std::vector<std::int32_t>> expect(p.size());
-        for (std::size_t k = 0; k < list.neighbor.size(); ++k)
-          expect[static_cast<std::size_t>(list.neighbor[k])].push_back(static_cast<std::int32_t>(k));
+        std::size_t crossing = 0;
+        for (std::size_t i = 0; i < p.size(); ++i)
+          for (std::int32_t k = list.offsets[i]; k < list.offsets[i + 1]; ++k) {
+            const std::size_t j = static_cast<std::size_t>(list.neighbor[k]);
+            if (i / 64 == j / 64) continue;
+            expect[j].push_back(k);
+            ++crossing;
+          }
+        EXPECT_GT(crossing, 50u);
         for (std::size_t j = 0; j < p.size(); ++j) {
-          const std::vector<std::int32_t> got(list.partner_entry.begin() + list.partner_offsets[j],
-                                              list.partner_entry.begin() + list.partner_offsets[j + 1]);
+          const auto b = list.crossing_offsets[j], e = list.crossing_offsets[j + 1];
+          const std::vector<std::int32_t> got(list.crossing_entry.begin() + b, list.crossing_entry.begin() + e);
           EXPECT_EQ(got, expect[j]) << "particle " << j;
+          for (auto c = b; c < e; ++c) EXPECT_EQ(list.crossing_partner[c], static_cast<std::int32_t>(j));
         }
         EXPECT_EQ(list.reactions.size(), list.neighbor.size());
       } else {
-        EXPECT_TRUE(list.partner_entry.empty());
+        EXPECT_TRUE(list.crossing_entry.empty());
       }
       if (sort_interval == 1) {  // sorted: cell ranks are non-decreasing along the store
         const CellGrid& g = builder.grid();
