@@ -69,7 +69,7 @@ struct PileData {
   Box box;
   ContactParams cp;
   std::int64_t touching = 0;
-  // half list: the partner index and the reactions
+  // half list: the crossing entries and the reactions
   bool half = false;
   NeighborList partners;
 

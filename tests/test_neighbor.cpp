@@ -49,7 +49,9 @@ using test::random_particles;
 // Every pair within r_i + r_j + skin (minimum image) is listed, and no other:
 // compared with an O(N²) search, with and without the Morton re-sort, for the
 // full list (each pair at both particles) and the half list (each pair once, at
-// its lower index, and in the partner index of the higher one, in owner order).
+// its lower index; its crossing entries, those whose owner lies in another
+// chunk than the partner, listed per partner in owner order), and every
+// entry's owner.
 TEST(VerletList, EqualsBruteForceSearch) {
   const Box box = channel_box();
   const double skin = 0.002;
