@@ -89,6 +89,10 @@ std::uint64_t fnv1a64(std::string_view bytes, std::uint64_t h) {
   return h;
 }
 
+void CheckpointReader::fail(const std::string& why) const {
+  throw CheckpointError(fmt::format("{}: damaged checkpoint: {}", what_, why));
+}
+
 std::size_t CheckpointReader::size(std::size_t element_bytes) {
   std::uint64_t n;
   std::memcpy(&n, take(sizeof n), sizeof n);

@@ -43,7 +43,8 @@ struct CheckpointError : std::runtime_error {
 
 // 2: the coupling's phase clocks moved into PhaseTimes; 3: the half neighbour
 // list; 4: the list without its kind (the scene's); 5: the gas step's stats
-// (in CouplingStats) count SIP factorisations
+// (in CouplingStats) count SIP factorisations; 6: the half list's partner
+// index is no longer stored (its crossing entries derive from the list)
 inline constexpr std::uint32_t kCheckpointVersion = 6;
 
 // FNV-1a, 64 bit (Fowler–Noll–Vo): one xor and one multiply per byte. Not
@@ -110,6 +111,9 @@ class CheckpointReader {
  public:
   // `what` names the file in errors.
   CheckpointReader(std::string_view bytes, std::string what) : bytes_(bytes), what_(std::move(what)) {}
+  // A part read back whole but inconsistent (a valid checksum does not prove
+  // the contents): throws the CheckpointError naming the file.
+  [[noreturn]] void fail(const std::string& why) const;
 
   template <class T>
   void operator()(T& v) {

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "engine/neighbor.hpp"
@@ -113,6 +114,10 @@ class DemSystem {
   void serialize(Ar& ar) {
     ar(particles_);
     ar(list_);  // its kind follows the scene, whose text the checkpoint must match
+    if constexpr (std::is_same_v<Ar, CheckpointReader>)
+      if (list_.offsets.size() != particles_.size() + 1)
+        ar.fail("a neighbour list of " + std::to_string(list_.offsets.size()) + " offsets for " +
+                std::to_string(particles_.size()) + " particles");
     ar(builder_);
     ar(pair_contacts_);
     ar(wall_contacts_);

@@ -1,8 +1,6 @@
 #include "engine/neighbor.hpp"
 
-#include "kernels/neighbor_simd.hpp"
-#include "kernels/simd_arch.hpp"
-
+#include <fmt/format.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -10,6 +8,9 @@
 #include <cmath>
 #include <numeric>
 #include <stdexcept>
+
+#include "kernels/neighbor_simd.hpp"
+#include "kernels/simd_arch.hpp"
 
 namespace slugflow {
 
@@ -261,7 +262,25 @@ void NeighborList::index_owners() {
   if (!offsets.empty()) fill_owners(offsets.data(), offsets.size() - 1, owner.data());
 }
 
+std::string NeighborList::inconsistency(std::size_t n) const {
+  if (offsets.size() != n + 1) return fmt::format("{} offsets for {} particles", offsets.size(), n);
+  if (offsets[0] != 0) return fmt::format("the first offset is {}, not 0", offsets[0]);
+  for (std::size_t i = 0; i < n; ++i)
+    if (offsets[i + 1] < offsets[i])
+      return fmt::format("offsets[{}] = {} < offsets[{}] = {}", i + 1, offsets[i + 1], i, offsets[i]);
+  if (static_cast<std::size_t>(offsets[n]) != neighbor.size())
+    return fmt::format("the offsets end at {}, the list has {} entries", offsets[n], neighbor.size());
+  for (std::size_t k = 0; k < neighbor.size(); ++k)
+    if (neighbor[k] < 0 || static_cast<std::size_t>(neighbor[k]) >= n)
+      return fmt::format("entry {} names particle {}, outside [0, {})", k, neighbor[k], n);
+  for (const auto* h : {&hist_x, &hist_y, &hist_z})
+    if (h->size() != neighbor.size())
+      return fmt::format("{} history values for {} entries", h->size(), neighbor.size());
+  return {};
+}
+
 void NeighborList::index_partners(std::size_t n) {
+  if (owner.size() != neighbor.size()) throw std::logic_error("NeighborList::index_partners: owners not indexed");
   // Counting sort of the crossing entries by partner, walking the entries in
   // order: each partner's come out in the order of their owners (deterministic).
   const std::size_t pairs = neighbor.size();

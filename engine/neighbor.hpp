@@ -16,8 +16,10 @@
 //   half (the default): each pair once, as an entry of its lower index i. The
 //     pair kernel evaluates the contact once; a reaction on a j outside the
 //     kernel's chunk is stored beside the entry, and the crossing entries (per j,
-//     its entries as a partner, in the order of their owners) lets
-//     add_external_reactions add those (kernels/contact_forces.hpp). Measured
+//     its entries as a partner from owners in another chunk, in the order of
+//     their owners) let add_external_reactions add those
+//     (kernels/contact_forces.hpp). The kernels must run over exactly the
+//     chunks of `chunk` particles the crossing entries were sorted for. Measured
 //     in PERFORMANCE.md against
 //   full: each pair as i→j and j→i, each side evaluating its own contact.
 // Either way every particle's sums run in an order fixed by the list (and the
@@ -27,6 +29,7 @@
 // (δt of j relative to i is −δt of i relative to j).
 #include <array>
 #include <cstdint>
+#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -84,9 +87,13 @@ struct NeighborList {
   std::size_t pairs() const { return neighbor.size(); }  // list entries (a full list: 2 per pair)
   // Fills `owner` from offsets.
   void index_owners();
-  // Builds the crossing entries from offsets, neighbor, owner and chunk, and
-  // sizes the reactions.
+  // Builds the crossing entries from offsets, neighbor, owner (index_owners
+  // first) and chunk, and sizes the reactions.
   void index_partners(std::size_t particle_count);
+  // What makes this list unusable for `particle_count` particles (offsets not
+  // n + 1 ascending from 0 to the entry count, a partner outside [0, n), a
+  // history of another length), or "" when it is consistent.
+  std::string inconsistency(std::size_t particle_count) const;
   // Checkpoints. `half` and `chunk` come from the scene and the engine; the
   // owners and the crossing entries derive from the list, and the reactions
   // are scratch, rewritten before they are read: rebuilt on loading, not stored.
@@ -97,14 +104,17 @@ struct NeighborList {
     ar(hist_x);
     ar(hist_y);
     ar(hist_z);
-    if constexpr (std::is_same_v<Ar, CheckpointReader>) {
+    if constexpr (std::is_same_v<Ar, CheckpointReader>) {  // the rebuild indexes with what was read
+      const std::size_t n = offsets.empty() ? 0 : offsets.size() - 1;
+      if (const std::string why = inconsistency(n); !why.empty()) ar.fail("neighbour list: " + why);
       index_owners();
-      if (half) index_partners(offsets.size() - 1);
+      if (half) index_partners(n);
     }
   }
   NeighborView view() {
     NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
-    if (half) v.reactions = {reactions.data(), crossing_offsets.data(), crossing_entry.data(), crossing_partner.data()};
+    if (half)
+      v.reactions = {reactions.data(), crossing_offsets.data(), crossing_entry.data(), crossing_partner.data(), chunk};
     return v;
   }
 };

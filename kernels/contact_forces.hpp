@@ -6,12 +6,14 @@
 // history and diagnostics, so the result does not depend on how the range is
 // split. With the half list a kernel also writes the particles of its range
 // that are partners (and the reaction lines of its owners' entries), so the
-// order of the sums depends on the range: the engine uses fixed chunks
-// (HalfList below, engine/dem.cpp).
+// order of the sums depends on the range, and the ranges must be exactly the
+// chunks the list's crossing entries were sorted for: the engine uses fixed
+// chunks (HalfList below, engine/dem.cpp).
 //
 // Cost per listed pair (scalar reference): one minimum image and distance test;
 // for a touching pair ~150 flops (two sqrt for the normal, history rotation and
 // one sqrt + one division for the Mindlin law, one sqrt for rolling).
+#include <cassert>
 #include <cstddef>
 #include <cstdint>
 
@@ -42,6 +44,7 @@ struct PairReactionView {
   const std::int32_t* offsets = nullptr;  // size n + 1: partner j's crossing entries are [offsets[j], offsets[j + 1])
   const std::int32_t* entry = nullptr;    // per crossing entry: k
   const std::int32_t* partner = nullptr;  // per crossing entry: j
+  std::size_t chunk = 0;                  // the pair kernel's ranges: [c chunk, (c + 1) chunk)
 };
 
 // CSR neighbour list with the tangential history of each entry beside it.
@@ -67,9 +70,11 @@ inline void fill_owners(const std::int32_t* offsets, std::size_t n, std::int32_t
 //   the range too, the reaction to j; a reaction leaving the range is stored
 //   beside the entry, and add_external_reactions over the same range adds
 //   those afterwards. Half the distance tests and half the laws, exact
-//   Newton's third law (f_j = −f_i). Every sum runs in an order fixed by the
-//   list and the ranges: the engine uses fixed chunks of particles, so the
-//   result is bitwise independent of the thread count (not of the chunk size).
+//   Newton's third law (f_j = −f_i). The ranges must be the chunks of
+//   PairReactionView::chunk particles (a smaller range would drop reactions,
+//   a larger one add some twice). Every sum runs in an order fixed by the
+//   list and the chunks, so the result is bitwise independent of the thread
+//   count (not of the chunk size).
 struct FullList {
   static constexpr bool half = false;
 };
@@ -86,7 +91,8 @@ struct Wall {
 
 // Particle–particle contacts: overwrites f and τ of particles [begin, end)
 // (with a half list: their contacts as owners and the reactions from owners in
-// the range; add_external_reactions over the same range adds the rest).
+// the range, which must be one of the list's chunks; add_external_reactions
+// over the same range adds the rest).
 template <class Tangential, class Rolling, class List = FullList>
 void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const ContactParams& cp, std::size_t begin,
                          std::size_t end, ContactDiagnosticsView diag) {
@@ -180,6 +186,7 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
 inline void add_external_reactions(ParticleView p, NeighborView nl, std::size_t begin, std::size_t end,
                                    ContactDiagnosticsView diag) {
   const PairReactionView& r = nl.reactions;
+  assert(r.chunk > 0 && begin % r.chunk == 0 && (end == begin + r.chunk || (end == p.n && end - begin < r.chunk)));
   for (std::int32_t c = r.offsets[begin], c_end = r.offsets[end]; c != c_end; ++c) {
     const std::size_t j = static_cast<std::size_t>(r.partner[c]);
     const PairReaction& q = r.pair[r.entry[c]];

@@ -437,7 +437,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     g.overlap = overlap;
     g.r_eff = r_i * r_j / rsum;
     const B inv_mass_sum = own.load(p.inv_mass) + gather<Arch>(p.inv_mass, j);
-    const auto both_fixed = inv_mass_sum <= 0.0;  // then the scalar loop's 1/m_i
+    const auto both_fixed = !(inv_mass_sum > 0.0);  // then the scalar loop's 1/m_i
     g.m_eff =
         1.0 / (xsimd::any(both_fixed) ? xsimd::select(both_fixed, 1.0 / own.load(p.mass), inv_mass_sum) : inv_mass_sum);
     g.arm_i = r_i - 0.5 * overlap;

@@ -113,6 +113,43 @@ TEST(Checkpoint, EncodeDecodeRoundTrip) {
   EXPECT_TRUE(encode_checkpoint(test::scene_text(scene), r.parts()) == slurp(p));
 }
 
+// A neighbour list read back whole but inconsistent (a valid checksum does not
+// prove the contents) is refused before the rebuild of its owners and
+// crossing entries indexes with it.
+TEST(Checkpoint, InconsistentNeighbourListIsRefused) {
+  auto read_back = [](NeighborList written) {
+    CheckpointWriter w;
+    w(written);
+    NeighborList back;
+    back.half = true;
+    CheckpointReader r(w.bytes(), "list.bin");
+    try {
+      r(back);
+    } catch (const CheckpointError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  NeighborList good;  // 3 particles: 0 lists 1 and 2, 1 lists 2
+  good.offsets = {0, 2, 3, 3};
+  good.neighbor = {1, 2, 2};
+  good.hist_x = good.hist_y = good.hist_z = {0.0, 0.0, 0.0};
+  EXPECT_EQ(read_back(good), "accepted");
+  NeighborList bad = good;
+  bad.offsets = {0, 3, 2, 3};
+  EXPECT_CONTAINS(read_back(bad), "list.bin: damaged checkpoint: neighbour list: offsets[2] = 2 < offsets[1] = 3");
+  bad = good, bad.neighbor[1] = 7;
+  EXPECT_CONTAINS(read_back(bad), "entry 1 names particle 7, outside [0, 3)");
+  bad = good, bad.offsets.back() = 5;
+  EXPECT_CONTAINS(read_back(bad), "the offsets end at 5, the list has 3 entries");
+  bad = good, bad.offsets.front() = 1;
+  EXPECT_CONTAINS(read_back(bad), "the first offset is 1");
+  bad = good, bad.hist_y.pop_back();
+  EXPECT_CONTAINS(read_back(bad), "2 history values for 3 entries");
+  bad = good, bad.offsets.clear();
+  EXPECT_CONTAINS(read_back(bad), "0 offsets for 0 particles");
+}
+
 class Damaged : public ::testing::Test {
  protected:
   void SetUp() override {

@@ -83,7 +83,8 @@ struct KernelData {
   }
   NeighborView list() {
     NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
-    if (half) v.reactions = {react.data(), crossing_offsets.data(), crossing_entry.data(), crossing_partner.data()};
+    if (half)
+      v.reactions = {react.data(), crossing_offsets.data(), crossing_entry.data(), crossing_partner.data(), kChunk};
     return v;
   }
   ContactDiagnosticsView diag() { return {contacts.data(), max_overlap.data()}; }
@@ -269,7 +270,8 @@ void expect_split_invariant(const KernelData& in, const ContactParams& cp, std::
   EXPECT_TRUE(same(whole.max_overlap, split.max_overlap));
   EXPECT_TRUE(whole.contacts == split.contacts);
   EXPECT_TRUE(whole.react.size() == split.react.size() &&
-              std::memcmp(whole.react.data(), split.react.data(), whole.react.size() * sizeof(PairReaction)) == 0);
+              (whole.react.empty() ||  // (memcmp of a null pointer is undefined even for 0 bytes)
+               std::memcmp(whole.react.data(), split.react.data(), whole.react.size() * sizeof(PairReaction)) == 0));
 }
 
 // ---- (a) random configurations built by hand -----------------------------------
