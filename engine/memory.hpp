@@ -13,8 +13,7 @@ class CoupledSystem;
 struct MemoryReport {
   std::size_t particles = 0;  // count the per-particle figure divides by
   std::size_t particle_store_bytes = 0;  // every SLUGFLOW_PARTICLE_FIELDS field, wall history, id map
-  std::size_t neighbor_list_bytes =
-      0;  // CSR offsets, partners and owners (half list: + crossing entries and reactions)
+  std::size_t neighbor_list_bytes = 0;   // CSR offsets, partners, owners (half: + crossing entries, reactions)
   std::size_t history_bytes = 0;         // tangential history beside each list entry (3 doubles)
   std::size_t coupling_bytes = 0;        // porosity field: per-particle weights, cells, lenses, per-cell ε
   std::size_t gas_bytes = 0;             // the gas solver: state, matrices, SIP factors, SIMPLE arrays

@@ -64,6 +64,7 @@
 #include <xsimd/xsimd.hpp>
 #pragma GCC diagnostic pop
 
+#include <algorithm>
 #include <bit>
 #include <cstddef>
 #include <cstdint>
@@ -259,6 +260,37 @@ inline void store_lanes(double* dst, unsigned lanes, const Batch<Arch>& v) {
     if ((lanes >> l) & 1u) dst[l] = lane[l];
 }
 
+// W elements from i on, or the `valid` ones of them in the tail batch: the
+// masked tail of a range (integrator, walls, neighbour test, pair kernel,
+// fluid forces).
+template <class Arch>
+struct LaneRange {
+  static constexpr std::size_t W = Batch<Arch>::size;
+  std::size_t i;
+  unsigned valid;  // bit l: element i + l is in the range
+  bool full;
+  Batch<Arch> load(const double* src) const {
+    return full ? Batch<Arch>::load_unaligned(src + i) : load_lanes<Arch>(src + i, valid);
+  }
+  // int32 indices widened to int64 lanes (the idle lanes 0: a valid index)
+  IndexBatch<Arch> indices(const std::int32_t* src) const {
+    return full ? load_indices<Arch>(src + i) : load_indices_masked<Arch>(src + i, valid);
+  }
+  void store(double* dst, const Batch<Arch>& v) const {
+    if (full)
+      v.store_unaligned(dst + i);
+    else
+      store_lanes<Arch>(dst + i, valid, v);
+  }
+};
+
+template <class Arch>
+inline LaneRange<Arch> lanes_at(std::size_t i, std::size_t end) {
+  constexpr std::size_t W = Batch<Arch>::size;
+  const std::size_t m = std::min(W, end - i);
+  return {i, m == W ? (1u << W) - 1u : (1u << m) - 1u, m == W};
+}
+
 // dst[l] = 0 for the lanes l in `lanes`; the others are neither read nor written.
 template <class Arch>
 inline void zero_lanes(double* dst, unsigned lanes) {
@@ -360,7 +392,7 @@ struct OwnerRows {
   I index;             // the particles
   std::int64_t first;  // index[0]
   I rel;               // index − first
-  unsigned span = 0;   // lanes [0, last − first] of the row at `first` (all when not near)
+  unsigned span = 0;   // lanes [0, last − first] of the row at `first` (when near)
   bool near = false;
   // `last`: the largest index among the lanes that are used.
   OwnerRows(const I& particles, std::int64_t first_particle, std::int64_t last_particle)
@@ -522,7 +554,6 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   using I = simd_detail::IndexBatch<Arch>;
   constexpr std::size_t W = B::size;
   simd_detail::TouchingContacts<W> c;
-  constexpr unsigned all_lanes = (1u << W) - 1u;
   alignas(64) std::int64_t lane_index[W];
   for (std::size_t l = 0; l < W; ++l) lane_index[l] = static_cast<std::int64_t>(l);
   const I lanes = I::load_aligned(lane_index);
@@ -539,7 +570,7 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   // whoever owns them (the owners ascend with the entries): the batches are
   // full but for the range's last, and the loop has no per-particle control
   // flow (walking each particle's ~6.5 half-list entries on their own left
-  // most lanes idle and a mispredicted loop exit per particle, PERFORMANCE.md).
+  // most lanes idle and a mispredicted loop exit per particle: the header).
   // Per batch of W entries: 2 index loads, 4 gathers (x, y, z, R of the
   // partners), i's x, y, z, R as row loads and permutations (OwnerRows), ~12
   // flops; with history a masked store of zeros to the entries that are
@@ -550,14 +581,11 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[begin]); k0 < k_end; k0 += W) {
     if (c.count + W > c.capacity)
       simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
-    const std::size_t m = k_end - k0;  // entries left
-    const bool full = m >= W;
-    const unsigned valid = full ? all_lanes : (1u << m) - 1u;
-    const I j = full ? simd_detail::load_indices<Arch>(nl.neighbor + k0)
-                     : simd_detail::load_indices_masked<Arch>(nl.neighbor + k0, valid);
-    const I i = full ? simd_detail::load_indices<Arch>(nl.owner + k0)
-                     : simd_detail::load_indices_masked<Arch>(nl.owner + k0, valid);
-    const simd_detail::OwnerRows<Arch> own(i, nl.owner[k0], nl.owner[k0 + (full ? W : m) - 1]);
+    const simd_detail::LaneRange<Arch> r = simd_detail::lanes_at<Arch>(k0, k_end);
+    const unsigned valid = r.valid;
+    const I j = r.indices(nl.neighbor);
+    const I i = r.indices(nl.owner);
+    const simd_detail::OwnerRows<Arch> own(i, nl.owner[k0], nl.owner[k0 + std::popcount(valid) - 1]);
     const B ri = own.load(p.radius);
     const Vec3<B> d{simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.x, j) - own.load(p.x), 0),
                     simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.y, j) - own.load(p.y), 1),

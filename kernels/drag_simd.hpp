@@ -24,7 +24,7 @@
 #include <numbers>
 #include <xsimd/xsimd.hpp>
 
-#include "kernels/contact_forces_simd.hpp"  // simd_detail: gather, load_lanes, store_lanes, load_indices
+#include "kernels/contact_forces_simd.hpp"  // simd_detail: gather, LaneRange
 #include "kernels/drag.hpp"
 #include "kernels/simd_arch.hpp"
 
@@ -84,35 +84,23 @@ void fluid_forces_batch(const FluidForceParams& fp, const double* radius, const 
   using I = simd_detail::IndexBatch<Arch>;
   constexpr std::size_t W = B::size;
   for (std::size_t l = 0; l < count; l += W) {
-    const bool full = l + W <= count;
-    const unsigned valid = full ? (1u << W) - 1u : (1u << (count - l)) - 1u;
-    auto load = [&](const double* src) {
-      return full ? B::load_unaligned(src + l) : simd_detail::load_lanes<Arch>(src + l, valid);
-    };
-    // idle lanes read cell 0 (load_indices_masked): inside the array
-    const I c =
-        full ? simd_detail::load_indices<Arch>(cell + l) : simd_detail::load_indices_masked<Arch>(cell + l, valid);
+    const simd_detail::LaneRange<Arch> lanes = simd_detail::lanes_at<Arch>(l, count);
+    // idle lanes read cell 0 (LaneRange::indices): inside the array
+    const I c = lanes.indices(cell);
     const I c3 = c + c + c, one(1);
     const Vec3<B> grad_p_star{simd_detail::gather<Arch>(grad_p, c3), simd_detail::gather<Arch>(grad_p, c3 + one),
                               simd_detail::gather<Arch>(grad_p, c3 + one + one)};
     // idle lanes: ε = 0 gives inf/NaN in their lanes only, never stored
-    const FluidForceT<B> r =
-        fluid_force<B>(fp, load(radius), load(eps), load(beta), {load(sx), load(sy), load(sz)}, grad_p_star);
-    const auto fixed = load(inv_mass) == B(0.0);
+    const FluidForceT<B> r = fluid_force<B>(fp, lanes.load(radius), lanes.load(eps), lanes.load(beta),
+                                            {lanes.load(sx), lanes.load(sy), lanes.load(sz)}, grad_p_star);
+    const auto fixed = lanes.load(inv_mass) == B(0.0);
     const B zero(0.0);
-    const B out[6] = {xsimd::select(fixed, zero, r.on_particle.x),
-                      xsimd::select(fixed, zero, r.on_particle.y),
-                      xsimd::select(fixed, zero, r.on_particle.z),
-                      r.reaction.x,
-                      r.reaction.y,
-                      r.reaction.z};
-    double* dst[6] = {fx, fy, fz, rx, ry, rz};
-    for (int q = 0; q < 6; ++q) {
-      if (full)
-        out[q].store_unaligned(dst[q] + l);
-      else
-        simd_detail::store_lanes<Arch>(dst[q] + l, valid, out[q]);
-    }
+    lanes.store(fx, xsimd::select(fixed, zero, r.on_particle.x));
+    lanes.store(fy, xsimd::select(fixed, zero, r.on_particle.y));
+    lanes.store(fz, xsimd::select(fixed, zero, r.on_particle.z));
+    lanes.store(rx, r.reaction.x);
+    lanes.store(ry, r.reaction.y);
+    lanes.store(rz, r.reaction.z);
   }
 }
 

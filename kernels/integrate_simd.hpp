@@ -36,36 +36,13 @@
 #include <cstddef>
 #include <type_traits>
 
-#include "kernels/contact_forces_simd.hpp"  // simd_detail: Batch, load_lanes, store_lanes; FusedMultiplyAdd for batches
+#include "kernels/contact_forces_simd.hpp"  // simd_detail: Batch, LaneRange; FusedMultiplyAdd for batches
 #include "kernels/integrate.hpp"
 #include "kernels/particle_view.hpp"
 
 namespace slugflow {
 
 namespace simd_detail {
-
-// W particles from i on, or the `valid` ones of them in the tail batch.
-template <class Arch>
-struct LaneRange {
-  static constexpr std::size_t W = Batch<Arch>::size;
-  std::size_t i;
-  unsigned valid;  // bit l: particle i + l is in the range
-  bool full;
-  Batch<Arch> load(const double* src) const {
-    return full ? Batch<Arch>::load_unaligned(src + i) : load_lanes<Arch>(src + i, valid);
-  }
-  void store(double* dst, const Batch<Arch>& v) const {
-    if (full) v.store_unaligned(dst + i);
-    else store_lanes<Arch>(dst + i, valid, v);
-  }
-};
-
-template <class Arch>
-inline LaneRange<Arch> lanes_at(std::size_t i, std::size_t end) {
-  constexpr std::size_t W = Batch<Arch>::size;
-  const std::size_t m = std::min(W, end - i);
-  return {i, m == W ? (1u << W) - 1u : (1u << m) - 1u, m == W};
-}
 
 }  // namespace simd_detail
 

@@ -32,8 +32,7 @@
 #include <type_traits>
 
 #include "kernels/box.hpp"
-#include "kernels/contact_forces_simd.hpp"  // simd_detail: Batch, lane_bits, gather, min_image, load_indices*
-#include "kernels/integrate_simd.hpp"       // simd_detail::LaneRange
+#include "kernels/contact_forces_simd.hpp"  // simd_detail: Batch, LaneRange, lane_bits, gather, min_image
 #include "kernels/vec3.hpp"
 
 namespace slugflow {
@@ -134,16 +133,15 @@ std::int32_t accept_candidates_simd(const CandidateFields& c, const Box& box, co
     const unsigned valid = m >= W ? all_lanes : (1u << m) - 1u;
     B xj, yj, zj, rj;
     unsigned self;
+    const simd_detail::LaneRange<Arch> r{k0, valid, m >= W};
     if (index) {
-      const I j = m >= W ? simd_detail::load_indices<Arch>(index + k0)
-                         : simd_detail::load_indices_masked<Arch>(index + k0, valid);
+      const I j = r.indices(index);
       xj = simd_detail::gather<Arch>(c.x, j);
       yj = simd_detail::gather<Arch>(c.y, j);
       zj = simd_detail::gather<Arch>(c.z, j);
       rj = simd_detail::gather<Arch>(c.radius, j);
       self = simd_detail::excluded_lanes_i32<Arch>(index + k0, valid, q.self, q.half);
     } else {
-      const simd_detail::LaneRange<Arch> r{k0, valid, m >= W};
       xj = r.load(c.x), yj = r.load(c.y), zj = r.load(c.z), rj = r.load(c.radius);
       const std::size_t s = static_cast<std::size_t>(q.self);
       if (q.half)  // the lanes k0 + l <= i

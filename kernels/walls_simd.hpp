@@ -30,9 +30,8 @@
 #include <cstdint>
 
 #include "kernels/contact_forces.hpp"
-#include "kernels/contact_forces_simd.hpp"
+#include "kernels/contact_forces_simd.hpp"  // simd_detail::LaneRange
 #include "kernels/contact_laws.hpp"
-#include "kernels/integrate_simd.hpp"  // simd_detail::LaneRange
 #include "kernels/particle_view.hpp"
 
 namespace slugflow {

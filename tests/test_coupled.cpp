@@ -143,6 +143,20 @@ TEST(CoupledSettling, SingleSphereReachesTheDiFeliceTerminalVelocity) {
   EXPECT_NEAR(-vz, vt, 0.001 * vt);
 }
 
+// Every position, velocity and spin of a and b bitwise equal (with
+// `fluid_force`, also the x and z fluid force), the first difference named.
+void expect_same_particles(const ParticleStore& a, const ParticleStore& b, const std::string& where, bool fluid_force) {
+  ASSERT_EQ(a.size(), b.size()) << where;
+  decltype(ParticleStore::x) ParticleStore::*const fields[] = {
+      &ParticleStore::x,  &ParticleStore::y,        &ParticleStore::z,       &ParticleStore::vx,
+      &ParticleStore::vy, &ParticleStore::vz,       &ParticleStore::wx,      &ParticleStore::wy,
+      &ParticleStore::wz, &ParticleStore::fluid_fx, &ParticleStore::fluid_fz};
+  const char* names[] = {"x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fluid_fx", "fluid_fz"};
+  for (std::size_t q = 0; q < (fluid_force ? 11u : 9u); ++q)
+    for (std::size_t i = 0; i < a.size(); ++i)
+      ASSERT_EQ((a.*fields[q])[i], (b.*fields[q])[i]) << where << ", particle " << i << ", " << names[q];
+}
+
 // gas.concurrent (the default) solves the gas on a task while the DEM step
 // runs. The two read and write disjoint data, so the run must be bitwise the
 // run with the phases in turn: every particle field and the gas after 300
@@ -177,17 +191,7 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   for (const Order other : {Order::in_turn, Order::unfused}) {
     const auto [dem_off, gas_off] = run(other);
     const char* name = other == Order::in_turn ? "in turn" : "unfused";
-    const ParticleStore &a = dem_on->particles(), &b = dem_off->particles();
-    ASSERT_EQ(a.size(), b.size());
-    for (std::size_t i = 0; i < a.size(); ++i) {
-      const double* fa[] = {&a.x[i],  &a.y[i],  &a.z[i],  &a.vx[i],       &a.vy[i],      &a.vz[i],
-                            &a.wx[i], &a.wy[i], &a.wz[i], &a.fluid_fx[i], &a.fluid_fz[i]};
-      const double* fb[] = {&b.x[i],  &b.y[i],  &b.z[i],  &b.vx[i],       &b.vy[i],      &b.vz[i],
-                            &b.wx[i], &b.wy[i], &b.wz[i], &b.fluid_fx[i], &b.fluid_fz[i]};
-      for (std::size_t q = 0; q < std::size(fa); ++q)
-        ASSERT_EQ(*fa[q], *fb[q]) << name << ", particle " << i << ", field " << q
-                                  << " (x y z vx vy vz wx wy wz fluid_fx fluid_fz)";
-    }
+    expect_same_particles(dem_on->particles(), dem_off->particles(), name, true);
     EXPECT_EQ(gas_on->gas().state().u, gas_off->gas().state().u) << name;
     EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p) << name;
     EXPECT_EQ(gas_on->pressure_drop(), gas_off->pressure_drop()) << name;
@@ -223,16 +227,9 @@ TEST(CoupledFusedStep, EqualsTheUnfusedOrderWithIntervalsAndHeldGas) {
     };
     const auto [dem_a, gas_a] = run(true);
     const auto [dem_b, gas_b] = run(false);
-    const ParticleStore &a = dem_a->particles(), &b = dem_b->particles();
-    ASSERT_EQ(a.size(), b.size());
+    expect_same_particles(dem_a->particles(), dem_b->particles(), mode, false);
     double moved = 0;  // the run must do something: the particles move under gas and gravity
-    for (std::size_t i = 0; i < a.size(); ++i) {
-      const double* fa[] = {&a.x[i], &a.y[i], &a.z[i], &a.vx[i], &a.vy[i], &a.vz[i], &a.wx[i], &a.wy[i], &a.wz[i]};
-      const double* fb[] = {&b.x[i], &b.y[i], &b.z[i], &b.vx[i], &b.vy[i], &b.vz[i], &b.wx[i], &b.wy[i], &b.wz[i]};
-      for (std::size_t q = 0; q < std::size(fa); ++q)
-        ASSERT_EQ(*fa[q], *fb[q]) << mode << ", particle " << i << ", field " << q << " (x y z vx vy vz wx wy wz)";
-      moved = std::max(moved, std::abs(a.vx[i]));
-    }
+    for (double vx : dem_a->particles().vx) moved = std::max(moved, std::abs(vx));
     EXPECT_GT(moved, 0.0) << mode;
     EXPECT_EQ(gas_a->pressure_drop(), gas_b->pressure_drop()) << mode;
     EXPECT_EQ(gas_a->stats().gas_steps, gas_b->stats().gas_steps) << mode;

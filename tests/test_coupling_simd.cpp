@@ -345,8 +345,8 @@ void check_compaction_against_scalar() {
         ASSERT_EQ(std::bit_cast<std::uint64_t>(w_simd[e]), std::bit_cast<std::uint64_t>(w_ref[e]))
             << where << ", entry " << e;
       }
-      for (std::size_t e = e_simd; e < room && slots <= 8;
-           ++e)  // the masked stores leave the rest alone (9: the reference's junk entry)
+      // the masked stores leave the rest alone (9 slots: the reference's junk entry)
+      for (std::size_t e = e_simd; e < room && slots <= 8; ++e)
         ASSERT_TRUE(c_simd[e] == -1 && v_simd[e] == -1 && w_simd[e] == -1) << where << ", slot " << e << " written";
       std::size_t e = 0;
       for (std::size_t l = 0; l < count; ++l) {
