@@ -816,14 +816,15 @@ MemoryEstimate estimate_memory(const Scene& s) {
   e.neighbor_grid_bytes = list_cells * (4 + 8 + 4 + 4 + 27 * 4 + 4 + 4);
   // velocity, pressure, porosity, old values, face fluxes, 7-point coefficients, and
   // SIP factors (7 arrays and 2 work vectors each) for the pressure correction and
-  // each of the 3 momentum components (gas.factorization = "step" keeps them apart)
+  // each of the 3 momentum components (gas.factorization = "step" keeps them apart),
+  // and the momentum assembly's two per-cell sums and its zero source
   // The coupling's per-cell fields: ε, porosity, solid and measuring volumes,
   // the solid volumes' four partial sums, the spread force (3), the five
   // gradients (15), and the least-squares gradient stencil (its offset and up
   // to 6 neighbours with a 3-vector coefficient each).
   if (s.gas.enabled) {
     const double cells = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2];
-    e.gas_bytes = cells * 82 * sizeof(double);
+    e.gas_bytes = cells * 85 * sizeof(double);
     e.coupling_grid_bytes =
         cells * (26 * sizeof(double) + sizeof(std::int32_t) + 6 * (sizeof(std::int32_t) + 3 * sizeof(double)));
   }

@@ -387,7 +387,7 @@ TEST(HostileInput, EstimateFollowsItsStatedParts) {
   EXPECT_DOUBLE_EQ(e.insertion_grid_bytes, 450.0 * 3 * 12 * 24);
   EXPECT_DOUBLE_EQ(e.neighbor_grid_bytes, 300.0 * 2 * 8 * 136);
   const MemoryEstimate g = estimate_memory(load_scene("builtin:slug"));
-  EXPECT_DOUBLE_EQ(g.gas_bytes, 180.0 * 1 * 7 * 82 * 8);
+  EXPECT_DOUBLE_EQ(g.gas_bytes, 180.0 * 1 * 7 * 85 * 8);
   EXPECT_DOUBLE_EQ(g.coupling_grid_bytes, 180.0 * 1 * 7 * (26 * 8 + 4 + 6 * 28));
   EXPECT_EQ(e.coupling_grid_bytes, 0.0);  // no gas: no coupling cells
 }
@@ -418,7 +418,7 @@ TEST(HostileInput, HugeCountsAreRefusedBeforeAllocating) {
       {"a gas grid in a long channel",
        slug_text(),
        {"domain.length=[1000.0, 0.013, 0.05]", "gas.cells=[4096, 1, 7]", "memory.limit=1e7"},
-       {"the scene needs an estimated", "gas 1.88e+07 B", "memory.limit = 1e+07 bytes"}},
+       {"the scene needs an estimated", "gas 1.95e+07 B", "memory.limit = 1e+07 bytes"}},
   };
   EXPECT_ALL_REFUSED(cases);
   // the limit is the boundary: just above the estimate loads, just below is refused

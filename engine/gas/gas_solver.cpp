@@ -82,7 +82,7 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
     gradp_[d].assign(act ? n : 0, 0.0);
     pcoef_[d].assign(s_.flux[d].size(), 0.0);
   }
-  for (auto* f : {&b0_, &b1_, &pp0_, &pp1_, &ug_}) f->assign(n, 0.0);
+  for (auto* f : {&b0_, &b1_, &pp0_, &pp1_, &ug_, &sum_aP_, &sum_b_, &zeros_}) f->assign(n, 0.0);
   for (int d = 0; d < 3; ++d) start_[d].assign(n, 0.0);
   for (auto* f : {&hist_u_, &hist_v_, &hist_w_, &hist_p_}) f->assign(n, 0.0);
   for (int d = 0; d < 3; ++d) hist_flux_[d].assign(s_.flux[d].size(), 0.0);
@@ -155,7 +155,10 @@ void GasSolver::classify_cells() {
       for (int i = 1; i + 1 < g_.nx; ++i) fast[g_.index(i, j, k)] = 1;
     }
   for (std::size_t c = 0; c < fast.size(); ++c)
-    if (!fast[c]) edge_cells_.push_back(c);
+    if (!fast[c])
+      edge_cells_.push_back({c, static_cast<int>(c % static_cast<std::size_t>(g_.nx)),
+                             static_cast<int>((c / static_cast<std::size_t>(g_.nx)) % static_cast<std::size_t>(g_.ny)),
+                             static_cast<int>(c / (static_cast<std::size_t>(g_.nx) * g_.ny))});
 }
 
 template <class Fast, class Edge>
@@ -165,8 +168,7 @@ void GasSolver::for_cells(Fast&& fast, Edge&& edge) const {
     const std::size_t k = line / ny, base = line * nx;
     for (std::size_t c = base + 1; c + 1 < base + nx; ++c) fast(c, line, k);
   }
-  for (const std::size_t c : edge_cells_)
-    edge(c, static_cast<int>(c % nx), static_cast<int>((c / nx) % ny), static_cast<int>(c / (nx * ny)));
+  for (const EdgeCell& e : edge_cells_) edge(e.c, e.i, e.j, e.k);
 }
 
 namespace {
@@ -261,73 +263,34 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
 // from the previous iterate (deferred_quick). D_f = μ ε_f A_f / h.
 // Sources: −V κ_P ∂p/∂x_m (+ V κ_P G for m = x, periodic), ρ ε_P g_m V,
 // −F_pf,m V. Under-relaxation (Patankar): a_P ← a_P/α, b += (1−α) a_P φ_prev.
-// Cost: one division per cell (for the interpolation weight and 1/a_P); the
-// per-direction factors μA/h and ρV/dt are taken out of the loop (a division
-// has ~13 cycles of latency; the loop was divider-bound with ~10 per cell).
+//
+// Two passes: the faces (a_N, and the sums a_P = a0 + Σ a_N and b of the time
+// term and the boundaries, per cell) and then finish_momentum(), the sources
+// and the derived coefficients of every cell in one straight loop. The second
+// holds the step's only division per cell; as one loop over contiguous arrays
+// it runs in SIMD lanes (in the cell loop with the faces it was scalar, a
+// third of this function's samples).
 void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
   StencilMatrix& M = mom_;
   const double V = g_.volume(), rho = prm_.rho, mu = prm_.mu;
-  const std::vector<double>& phi = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
   const std::vector<double>& phi0 = m == 0 ? s_.u_old : m == 1 ? s_.v_old : s_.w_old;
-  std::span<const double> force = m == 0 ? fpf.x : m == 1 ? fpf.y : fpf.z;
   const bool per = bc_.periodic_x();
-  std::vector<double>* lo_arr[3] = {&M.aW, &M.aS, &M.aB};
-  std::vector<double>* hi_arr[3] = {&M.aE, &M.aN, &M.aT};
-  const double G = s_.mean_pressure_gradient;
+  double* lo_arr[3] = {M.aW.data(), M.aS.data(), M.aB.data()};
+  double* hi_arr[3] = {M.aE.data(), M.aN.data(), M.aT.data()};
+  double* sum_aP = sum_aP_.data();
+  double* sum_b = sum_b_.data();
   const double storage = rho * V / dt;  // a0 = ρ ε⁰ V/dt
   std::array<double, 3> face_diffusion{}, wall_diffusion{};  // μA/h (× ε_f), μA/(h/2) (× ε_P)
   for (int d = 0; d < 3; ++d) {
     face_diffusion[d] = mu * area_[d] / h_[d];
     wall_diffusion[d] = mu * area_[d] / (0.5 * h_[d]);
   }
-  const double inv_alpha = 1.0 / prm_.alpha_u;
-  const double gravity_source = prm_.pressure_form == PressureForm::GradP ? rho * prm_.gravity[m] * V : 0.0;
-  // The cell's sources, relaxation and derived coefficients, once its a_P (of
-  // the time term and the faces) and b are summed.
-  auto finish = [&](std::size_t c, double a0, double aP, double b) {
-    const double kap = kappa(c);
-    b -= V * kap * gradp_[m][c];
-    if (m == 0 && per) b += V * kap * G;
-    // Gravity through the modified pressure p* = P − ρ g·r (see step()):
-    //   −∇P + ρ ε g = −∇p* − ρ (1 − ε) g     (GradP)
-    //   −ε∇P + ρ ε g = −ε∇p*                 (EpsGradP)
-    // so particle-free gas carries no body force at all and a hydrostatic
-    // P is represented exactly whatever the interpolation weights.
-    b -= (1.0 - s_.eps[c]) * gravity_source;
-    if (!force.empty()) b -= force[c] * V;
-    if (!fpf.drag_coefficient.empty()) aP += fpf.drag_coefficient[c] * V;
-    // Interpolation weight of the cell pressure gradient: ε Vκ over the
-    // steady part of a_P (no time term, no relaxation), so that the
-    // weighted face pressures, and with them a steady state, do not depend
-    // on dt or α.
-    const double steady = std::max(aP - a0, 1e-300);
-    aP *= inv_alpha;
-    b += (1.0 - prm_.alpha_u) * aP * phi[c];
-    // 1/(a_P − a0) and 1/a_P from one division (two per cell were a fifth
-    // of this loop's samples): q = 1/((a_P − a0) a_P); the plain pair when
-    // the product would leave the normal range
-    const double product = steady * aP;
-    double inv_aP, inv_steady;
-    if (product > 1e-290 && product < 1e290) {
-      const double q = 1.0 / product;
-      inv_aP = steady * q;
-      inv_steady = aP * q;
-    } else {
-      inv_aP = 1.0 / aP;
-      inv_steady = 1.0 / steady;
-    }
-    wgt_[m][c] = s_.eps[c] * V * kap * inv_steady;
-    M.aP[c] = aP;
-    M.b[c] = b;
-    dcoef_[m][c] = V * kap * inv_aP;
-    ratio0_[m][c] = a0 * inv_aP;
-  };
   // An interior face: a_N = D_f + max(−F_out, 0).
   auto interior = [&](int d, int s, std::size_t c, std::size_t nb, std::size_t fi) {
     const double Fout = (s ? 1.0 : -1.0) * s_.flux[d][fi];
     const double D = face_diffusion[d] * 0.5 * (s_.eps[c] + s_.eps[nb]);
     const double anb = D + std::max(-Fout, 0.0);
-    (s ? *hi_arr[d] : *lo_arr[d])[c] = anb;
+    (s ? hi_arr[d] : lo_arr[d])[c] = anb;
     return anb;
   };
   auto fast = [&](std::size_t c, std::size_t line, std::size_t k) {
@@ -339,7 +302,8 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
       aP += interior(d, 0, c, c - st, lo);
       aP += interior(d, 1, c, c + st, lo + st);
     }
-    finish(c, a0, aP, a0 * phi0[c]);
+    sum_aP[c] = aP;
+    sum_b[c] = a0 * phi0[c];
   };
   auto edge = [&](std::size_t c, int i, int j, int k) {
     const int q[3] = {i, j, k};
@@ -356,7 +320,7 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
           continue;
         }
         const double Fout = (s ? 1.0 : -1.0) * s_.flux[d][fi];
-        (s ? *hi_arr[d] : *lo_arr[d])[c] = 0.0;
+        (s ? hi_arr[d] : lo_arr[d])[c] = 0.0;
         const FaceBc& bcf = bc_.faces[d][s];
         const double Db = wall_diffusion[d] * s_.eps[c];
         switch (bcf.type) {
@@ -379,9 +343,90 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
         }
       }
     }
-    finish(c, a0, aP, b);
+    sum_aP[c] = aP;
+    sum_b[c] = b;
   };
   for_cells(fast, edge);
+  finish_momentum(m, storage, fpf);
+}
+
+// The cell's sources, relaxation and derived coefficients from its sums a_P
+// (the time term a0 and the faces) and b, for every cell in one loop. What a
+// scene leaves out adds an exact zero (a zero force or β array, G = 0 for
+// m ≠ x), so the loop has no branch but the rare range test below and gives
+// the sums the cell loop with its ifs gave.
+void GasSolver::finish_momentum(int m, double storage, const ForceField& fpf) {
+  StencilMatrix& M = mom_;
+  const std::size_t n = g_.cells();
+  const double V = g_.volume(), rho = prm_.rho;
+  const double* __restrict phi = (m == 0 ? s_.u : m == 1 ? s_.v : s_.w).data();
+  std::span<const double> force = m == 0 ? fpf.x : m == 1 ? fpf.y : fpf.z;
+  const double* __restrict force_of = force.empty() ? zeros_.data() : force.data();
+  const double* __restrict beta = fpf.drag_coefficient.empty() ? zeros_.data() : fpf.drag_coefficient.data();
+  const double* __restrict eps = s_.eps.data();
+  const double* __restrict eps_old = s_.eps_old.data();
+  const double* __restrict gradp = gradp_[m].data();
+  const double* __restrict sum_aP = sum_aP_.data();
+  const double* __restrict sum_b = sum_b_.data();
+  double* __restrict aP_out = M.aP.data();
+  double* __restrict b_out = M.b.data();
+  double* __restrict wgt = wgt_[m].data();
+  double* __restrict dcoef = dcoef_[m].data();
+  double* __restrict ratio0 = ratio0_[m].data();
+  const bool kappa_is_eps = prm_.pressure_form == PressureForm::EpsGradP;
+  const double G = m == 0 && bc_.periodic_x() ? s_.mean_pressure_gradient : 0.0;
+  const double inv_alpha = 1.0 / prm_.alpha_u, keep = 1.0 - prm_.alpha_u;
+  const double gravity_source = prm_.pressure_form == PressureForm::GradP ? rho * prm_.gravity[m] * V : 0.0;
+  int out_of_range = 0;
+  // (ivdep: the arrays are distinct members; GCC ignores __restrict on locals
+  // and would need more run-time alias checks than it allows)
+#pragma GCC ivdep
+  for (std::size_t c = 0; c < n; ++c) {
+    const double a0 = storage * eps_old[c];
+    double aP = sum_aP[c], b = sum_b[c];
+    const double kap = kappa_is_eps ? eps[c] : 1.0;
+    b -= V * kap * gradp[c];
+    b += V * kap * G;
+    // Gravity through the modified pressure p* = P − ρ g·r (see step()):
+    //   −∇P + ρ ε g = −∇p* − ρ (1 − ε) g     (GradP)
+    //   −ε∇P + ρ ε g = −ε∇p*                 (EpsGradP)
+    // so particle-free gas carries no body force at all and a hydrostatic
+    // P is represented exactly whatever the interpolation weights.
+    b -= (1.0 - eps[c]) * gravity_source;
+    b -= force_of[c] * V;
+    aP += beta[c] * V;
+    // Interpolation weight of the cell pressure gradient: ε Vκ over the
+    // steady part of a_P (no time term, no relaxation), so that the
+    // weighted face pressures, and with them a steady state, do not depend
+    // on dt or α.
+    const double steady = std::max(aP - a0, 1e-300);
+    aP *= inv_alpha;
+    b += keep * aP * phi[c];
+    // 1/(a_P − a0) and 1/a_P from one division: q = 1/((a_P − a0) a_P); the
+    // cells where the product leaves the normal range get the plain pair below
+    const double product = steady * aP;
+    out_of_range |= static_cast<int>(
+        !((product > 1e-290) & (product < 1e290)));  // (an int: GCC 12 does not vectorise a bool reduction)
+    const double q = 1.0 / product;
+    wgt[c] = eps[c] * V * kap * (aP * q);
+    aP_out[c] = aP;
+    b_out[c] = b;
+    dcoef[c] = V * kap * (steady * q);
+    ratio0[c] = a0 * (steady * q);
+  }
+  if (!out_of_range) return;
+  for (std::size_t c = 0; c < n; ++c) {
+    const double a0 = storage * eps_old[c];
+    const double aP = aP_out[c];
+    const double steady = std::max(sum_aP[c] + beta[c] * V - a0, 1e-300);
+    const double product = steady * aP;
+    if (product > 1e-290 && product < 1e290) continue;
+    const double kap = kappa_is_eps ? eps[c] : 1.0;
+    const double inv_aP = 1.0 / aP, inv_steady = 1.0 / steady;
+    wgt[c] = eps[c] * V * kap * inv_steady;
+    dcoef[c] = V * kap * inv_aP;
+    ratio0[c] = a0 * inv_aP;
+  }
 }
 
 // QUICK (Leonard 1979) on a uniform grid, flux F ≥ 0 from U to D:
@@ -389,40 +434,72 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
 // Where φ_UU does not exist (next to a wall or an inlet) the face value falls
 // back to central differencing, ½(φ_U + φ_D), still second order. Added as a
 // deferred correction: C_f = F (φ_f^QUICK − φ_U), b_lo −= C_f, b_hi += C_f.
+//
+// Walked line by line along d: a line's faces in order, then its wrap face
+// (periodic x). Each b gets the same two updates in the same order as in a
+// walk of the faces in cell order (its low face's first, except cell 0 of a
+// periodic line, whose wrap face comes last in both), so the sums are the
+// same. Faces 1 … n − 3 of a line have both upwind-upwind cells without a
+// wrap, so they need no boundary logic: 177 of the 180 x faces of a paper
+// line, 4 of the 6 z faces. (The cell-order walk, with two side_of() calls
+// and a face_index() per face, was 12 % of a gas step.)
 void GasSolver::deferred_quick(int m) {
-  const std::vector<double>& phi = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
-  const bool per = bc_.periodic_x();
+  const double* phi = (m == 0 ? s_.u : m == 1 ? s_.v : s_.w).data();
+  double* b = mom_.b.data();
+  const std::size_t nx = static_cast<std::size_t>(g_.nx), ny = static_cast<std::size_t>(g_.ny);
+  const std::size_t nz = static_cast<std::size_t>(g_.nz);
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
-    for (int k = 0; k < g_.nz; ++k)
-      for (int j = 0; j < g_.ny; ++j)
-        for (int i = 0; i < g_.nx; ++i) {
-          const int q[3] = {i, j, k};
-          const std::size_t c = g_.index(i, j, k);  // low cell of the face
-          const Side hi = side_of(g_, per, d, 1, q, c);
-          if (!hi.interior) continue;
-          int f[3] = {i, j, k};
-          f[d] += 1;
-          const double F = s_.flux[d][face_index(d, f[0], f[1], f[2])];
-          std::size_t U, D;
-          Side uu{false, 0};
-          if (F >= 0.0) {
-            U = c;
-            D = hi.nb;
-            uu = side_of(g_, per, d, 0, q, c);
-          } else {
-            U = hi.nb;
-            D = c;
-            int qh[3] = {i, j, k};
-            qh[d] = (q[d] + 1) % g_.n()[d];
-            uu = side_of(g_, per, d, 1, qh, hi.nb);
-          }
-          const double phif = uu.interior ? 0.75 * phi[U] + 0.375 * phi[D] - 0.125 * phi[uu.nb]
-                                          : 0.5 * (phi[U] + phi[D]);
-          const double C = F * (phif - phi[U]);
-          mom_.b[c] -= C;
-          mom_.b[hi.nb] += C;
+    const double* flux = s_.flux[d].data();
+    const bool wrap = d == 0 && bc_.periodic_x();
+    const std::size_t n = static_cast<std::size_t>(g_.n()[d]);
+    if (n < 2) continue;  // no interior face (a periodic x has n ≥ 3)
+    // Along d, cells and faces have the same stride (face_index): the high
+    // face of the line's cell q is f0 + (q + 1) st.
+    const std::size_t st = g_.stride(d);
+    auto line = [&](std::size_t c0, std::size_t f0) {
+      auto correct_face = [&](std::size_t lo, std::size_t hi, double F, double phi_uu, bool has_uu) {
+        const std::size_t U = F >= 0.0 ? lo : hi, D = F >= 0.0 ? hi : lo;
+        const double phif = has_uu ? 0.75 * phi[U] + 0.375 * phi[D] - 0.125 * phi_uu : 0.5 * (phi[U] + phi[D]);
+        const double C = F * (phif - phi[U]);
+        b[lo] -= C;
+        b[hi] += C;
+      };
+      // a face next to the line's ends: its high cell and upwind-upwind cell with the wrap, if any
+      auto end_face = [&](std::size_t q) {
+        const std::size_t qh = q + 1 < n ? q + 1 : 0;
+        const double F = flux[f0 + (q + 1) * st];
+        std::size_t quu = 0;
+        bool has_uu;
+        if (F >= 0.0) {
+          has_uu = q >= 1 || wrap;
+          quu = q >= 1 ? q - 1 : n - 1;
+        } else {
+          has_uu = q + 2 < n || wrap;
+          quu = q + 2 < n ? q + 2 : q + 2 - n;
         }
+        correct_face(c0 + q * st, c0 + qh * st, F, has_uu ? phi[c0 + quu * st] : 0.0, has_uu);
+      };
+      const std::size_t last = n - 2;  // the last face with both cells on the line
+      for (std::size_t q = 0; q <= last; ++q) {
+        if (q == 0 || q + 2 >= n) {
+          end_face(q);
+          continue;
+        }
+        const std::size_t c = c0 + q * st;
+        const double F = flux[f0 + (q + 1) * st];
+        correct_face(c, c + st, F, F >= 0.0 ? phi[c - st] : phi[c + 2 * st], true);
+      }
+      if (wrap) end_face(n - 1);
+    };
+    if (d == 0) {
+      for (std::size_t L = 0; L < ny * nz; ++L) line(L * nx, L * (nx + 1));
+    } else if (d == 1) {
+      for (std::size_t k = 0; k < nz; ++k)
+        for (std::size_t i = 0; i < nx; ++i) line(i + nx * ny * k, i + nx * (ny + 1) * k);
+    } else {
+      for (std::size_t c0 = 0; c0 < nx * ny; ++c0) line(c0, c0);
+    }
   }
 }
 
@@ -877,7 +954,8 @@ std::size_t GasSolver::memory_bytes() const {
   for (const StencilMatrix* m : {&mom_, &pc_}) b += capacity_bytes(m->aP, m->aW, m->aE, m->aS, m->aN, m->aB, m->aT, m->b);
   for (const auto* set : {&s_.flux, &dcoef_, &gradp_, &pcoef_, &wgt_, &ratio0_, &flux_n_, &start_, &hist_flux_})
     b += capacity_bytes((*set)[0], (*set)[1], (*set)[2]);
-  b += capacity_bytes(b0_, b1_, pp0_, pp1_, ug_, hist_u_, hist_v_, hist_w_, hist_p_, interior_lines_, edge_cells_);
+  b += capacity_bytes(b0_, b1_, pp0_, pp1_, ug_, sum_aP_, sum_b_, zeros_, hist_u_, hist_v_, hist_w_, hist_p_,
+                      interior_lines_, edge_cells_);
   for (const SipSolver& sip : sip_mom_) b += sip.memory_bytes();
   return b + sip_p_.memory_bytes();
 }

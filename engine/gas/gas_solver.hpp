@@ -179,6 +179,7 @@ class GasSolver {
   [[nodiscard]] double outlet_pstar(int d, int s, const int q[3]) const;
   void cell_gradient(const std::vector<double>& p, bool correction, std::array<std::vector<double>, 3>& gp) const;
   void assemble_momentum(int m, double dt, const ForceField& fpf);
+  void finish_momentum(int m, double storage, const ForceField& fpf);
   void deferred_quick(int m);
   // inline (and always inlined): defined and used in gas_solver.cpp only
   [[nodiscard]] inline double face_flux_offset(int d, std::size_t L, std::size_t H, std::size_t fi) const;
@@ -205,7 +206,14 @@ class GasSolver {
   template <class Fast, class Edge>
   void for_cells(Fast&& fast, Edge&& edge) const;
   void classify_cells();
-  std::vector<std::size_t> interior_lines_, edge_cells_;
+  // a cell with a boundary or periodic side, with its (i, j, k): three
+  // integer divisions per cell were a visible part of the edge loops
+  struct EdgeCell {
+    std::size_t c;
+    int i, j, k;
+  };
+  std::vector<std::size_t> interior_lines_;
+  std::vector<EdgeCell> edge_cells_;
 
   Grid g_;
   // g_'s cell sizes, their reciprocals and the face areas, computed once (Grid derives
@@ -228,6 +236,9 @@ class GasSolver {
   std::array<std::vector<double>, 3> ratio0_;  // a0 / aR per momentum component (Rhie–Chow history)
   std::array<std::vector<double>, 3> flux_n_;  // face fluxes at the start of the step
   std::vector<double> b0_, b1_, pp0_, pp1_, ug_;
+  // assemble_momentum's per-cell sums of the faces (rewritten every call, not
+  // in checkpoints) and the zero force or β of a scene without them
+  std::vector<double> sum_aP_, sum_b_, zeros_;
   std::array<std::vector<double>, 3> start_;  // velocities at the start of a SIMPLE iteration
   int plin_ = 0;
   SolveStats last_pstats_{};
