@@ -71,7 +71,6 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
   const bool per = bc_.periodic_x();
   mom_.resize(g_, per);
   pc_.resize(g_, per);
-  classify_cells();
   const std::size_t n = g_.cells();
   for (int d = 0; d < 3; ++d) {
     const bool act = (d != 1) || g_.has_y();
@@ -143,42 +142,37 @@ inline Side side_of(const Grid& g, bool periodic_x, int d, int s, const int p[3]
 }
 }  // namespace
 
-void GasSolver::classify_cells() {
-  interior_lines_.clear();
-  edge_cells_.clear();
-  auto inner = [](int q, int n) { return q > 0 && q < n - 1; };
-  std::vector<char> fast(g_.cells(), 0);
-  for (int k = 0; k < g_.nz; ++k)
-    for (int j = 0; j < g_.ny; ++j) {
-      if (!inner(k, g_.nz) || (g_.has_y() && !inner(j, g_.ny))) continue;
-      interior_lines_.push_back(static_cast<std::size_t>(j) + static_cast<std::size_t>(g_.ny) * k);
-      for (int i = 1; i + 1 < g_.nx; ++i) fast[g_.index(i, j, k)] = 1;
-    }
-  for (std::size_t c = 0; c < fast.size(); ++c)
-    if (!fast[c])
-      edge_cells_.push_back({c, static_cast<int>(c % static_cast<std::size_t>(g_.nx)),
-                             static_cast<int>((c / static_cast<std::size_t>(g_.nx)) % static_cast<std::size_t>(g_.ny)),
-                             static_cast<int>(c / (static_cast<std::size_t>(g_.nx) * g_.ny))});
-}
-
+// The cells for direction d, each once: fast(c, lo) for those with both
+// neighbours along d on the grid without a wrap (c ± stride(d); lo is the low
+// face along d in flux[d]'s numbering, face_index, and the high face is
+// lo + stride(d)), edge(c, i, j, k) for the first and last cell of every line
+// along d (a boundary or periodic side). Per direction, so that a cell next to
+// a wall in z is still a fast cell for x: on the paper's 180 × 1 × 7 grid the x
+// pass has 14 edge cells and the z pass 360, where the cells with any boundary
+// side were 370 in every pass. A pass that sums over the directions of a cell
+// runs one direction after the other, in the order of active_, as a cell loop
+// over the directions did.
 template <class Fast, class Edge>
-void GasSolver::for_cells(Fast&& fast, Edge&& edge) const {
+void GasSolver::along(int d, Fast&& fast, Edge&& edge) const {
   const std::size_t nx = static_cast<std::size_t>(g_.nx), ny = static_cast<std::size_t>(g_.ny);
-  for (const std::size_t line : interior_lines_) {
-    const std::size_t k = line / ny, base = line * nx;
-    for (std::size_t c = base + 1; c + 1 < base + nx; ++c) fast(c, line, k);
-  }
-  for (const EdgeCell& e : edge_cells_) edge(e.c, e.i, e.j, e.k);
+  const std::size_t nz = static_cast<std::size_t>(g_.nz);
+  auto id = [](std::size_t q) { return static_cast<int>(q); };
+  for (std::size_t k = 0; k < nz; ++k)
+    for (std::size_t j = 0; j < ny; ++j) {
+      const std::size_t line = j + ny * k, base = line * nx;
+      const bool edge_line = d == 1 ? (j == 0 || j + 1 == ny) : d == 2 ? (k == 0 || k + 1 == nz) : false;
+      if (edge_line) {
+        for (std::size_t i = 0; i < nx; ++i) edge(base + i, id(i), id(j), id(k));
+      } else if (d == 0) {
+        edge(base, 0, id(j), id(k));
+        for (std::size_t c = base + 1; c + 1 < base + nx; ++c) fast(c, c + line);
+        if (nx > 1) edge(base + nx - 1, id(nx - 1), id(j), id(k));
+      } else {
+        const std::size_t lo = d == 1 ? base + nx * k : base;
+        for (std::size_t i = 0; i < nx; ++i) fast(base + i, lo + i);
+      }
+    }
 }
-
-namespace {
-// The low face along d of a cell c on x-line `line` (= j + ny k) in flux[d]'s
-// numbering (face_index); its high face is the next one along d, at
-// + g.stride(d), as is its neighbour.
-inline std::size_t low_face(const Grid& g, int d, std::size_t c, std::size_t line, std::size_t k) {
-  return d == 0 ? c + line : d == 1 ? c + static_cast<std::size_t>(g.nx) * k : c;
-}
-}  // namespace
 
 void GasSolver::reset_fluxes() {
   have_history_ = false;  // a state written by hand: nothing to extrapolate from
@@ -236,9 +230,7 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
       return 0.5 * (p[c] + p[nb]);
     };
     const std::size_t st = g_.stride(d);
-    auto fast = [&](std::size_t c, std::size_t, std::size_t) {
-      gp[d][c] = (interior(c, c + st) - interior(c, c - st)) * inv_h_[d];
-    };
+    auto fast = [&](std::size_t c, std::size_t) { gp[d][c] = (interior(c, c + st) - interior(c, c - st)) * inv_h_[d]; };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
       const Side lo = side_of(g_, bc_.periodic_x(), d, 0, q, c);
@@ -251,7 +243,7 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
       };
       gp[d][c] = (face_value(hi, lo, 1) - face_value(lo, hi, 0)) * inv_h_[d];
     };
-    for_cells(fast, edge);
+    along(d, fast, edge);
   }
 }
 
@@ -293,25 +285,25 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
     (s ? hi_arr[d] : lo_arr[d])[c] = anb;
     return anb;
   };
-  auto fast = [&](std::size_t c, std::size_t line, std::size_t k) {
+  // the time term, then each direction's faces in turn
+  const std::size_t n = g_.cells();
+  for (std::size_t c = 0; c < n; ++c) {
     const double a0 = storage * s_.eps_old[c];
-    double aP = a0;
-    for (int a = 0; a < nactive_; ++a) {
-      const int d = active_[a];
-      const std::size_t st = g_.stride(d), lo = low_face(g_, d, c, line, k);
+    sum_aP[c] = a0;
+    sum_b[c] = a0 * phi0[c];
+  }
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    const std::size_t st = g_.stride(d);
+    auto fast = [&](std::size_t c, std::size_t lo) {
+      double aP = sum_aP[c];
       aP += interior(d, 0, c, c - st, lo);
       aP += interior(d, 1, c, c + st, lo + st);
-    }
-    sum_aP[c] = aP;
-    sum_b[c] = a0 * phi0[c];
-  };
-  auto edge = [&](std::size_t c, int i, int j, int k) {
-    const int q[3] = {i, j, k};
-    const double a0 = storage * s_.eps_old[c];
-    double aP = a0;
-    double b = a0 * phi0[c];
-    for (int a = 0; a < nactive_; ++a) {
-      const int d = active_[a];
+      sum_aP[c] = aP;
+    };
+    auto edge = [&](std::size_t c, int i, int j, int k) {
+      const int q[3] = {i, j, k};
+      double aP = sum_aP[c], b = sum_b[c];
       for (int s = 0; s < 2; ++s) {
         const Side sd = side_of(g_, per, d, s, q, c);
         const std::size_t fi = side_face(d, s, q);
@@ -342,11 +334,11 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
             break;
         }
       }
-    }
-    sum_aP[c] = aP;
-    sum_b[c] = b;
-  };
-  for_cells(fast, edge);
+      sum_aP[c] = aP;
+      sum_b[c] = b;
+    };
+    along(d, fast, edge);
+  }
   finish_momentum(m, storage, fpf);
 }
 
@@ -563,7 +555,7 @@ void GasSolver::rhie_chow_fluxes() {
       pcoef_[d][fi] = coefp;
     };
     const std::size_t st = g_.stride(d);
-    auto fast = [&](std::size_t c, std::size_t line, std::size_t k) { interior(c, c + st, low_face(g_, d, c, line, k) + st); };
+    auto fast = [&](std::size_t c, std::size_t lo) { interior(c, c + st, lo + st); };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
       for (int s = 0; s < 2; ++s) {
@@ -595,7 +587,7 @@ void GasSolver::rhie_chow_fluxes() {
         }
       }
     };
-    for_cells(fast, edge);
+    along(d, fast, edge);
   }
 }
 
@@ -611,54 +603,61 @@ void GasSolver::assemble_pressure_correction(double dt) {
   std::vector<double>* lo_arr[3] = {&M.aW, &M.aS, &M.aB};
   std::vector<double>* hi_arr[3] = {&M.aE, &M.aN, &M.aT};
   const double hx = g_.dx();
-  auto fast = [&](std::size_t c, std::size_t line, std::size_t k) {
-    double aP = 0.0;
-    double imb = rho * (s_.eps[c] - s_.eps_old[c]) * V / dt;
-    double b1 = 0.0;
-    for (int a = 0; a < nactive_; ++a) {
-      const int d = active_[a];
-      const std::size_t st = g_.stride(d), lo = low_face(g_, d, c, line, k);
+  // Per cell a_P, the imbalance (the storage term, then each direction's
+  // faces in turn; b0 is its negative) and b1, in M.aP, b0_ and b1_.
+  const std::size_t n = g_.cells();
+  for (std::size_t c = 0; c < n; ++c) {
+    M.aP[c] = 0.0;
+    b0_[c] = rho * (s_.eps[c] - s_.eps_old[c]) * V / dt;
+    b1_[c] = 0.0;
+  }
+  for (int a = 0; a < nactive_; ++a) {
+    const int d = active_[a];
+    const std::size_t st = g_.stride(d);
+    double* lo_coef = lo_arr[d]->data();
+    double* hi_coef = hi_arr[d]->data();
+    const double* flux = s_.flux[d].data();
+    const double* pcoef = pcoef_[d].data();
+    const bool wrap = d == 0 && per;
+    auto fast = [&](std::size_t c, std::size_t lo) {
+      double aP = M.aP[c], imb = b0_[c], b1 = b1_[c];
       for (int s = 0; s < 2; ++s) {
         const std::size_t fi = s ? lo + st : lo;
         const double sign = s ? 1.0 : -1.0;
-        imb += sign * s_.flux[d][fi];
-        (s ? *hi_arr[d] : *lo_arr[d])[c] = pcoef_[d][fi];
-        aP += pcoef_[d][fi];
-        if (d == 0 && per) b1 -= sign * hx * pcoef_[d][fi];
+        imb += sign * flux[fi];
+        (s ? hi_coef : lo_coef)[c] = pcoef[fi];
+        aP += pcoef[fi];
+        if (wrap) b1 -= sign * hx * pcoef[fi];
       }
-    }
-    M.aP[c] = aP;
-    b0_[c] = -imb;
-    b1_[c] = b1;
-  };
-  auto edge = [&](std::size_t c, int i, int j, int k) {
-    const int q[3] = {i, j, k};
-    double aP = 0.0;
-    double imb = rho * (s_.eps[c] - s_.eps_old[c]) * V / dt;
-    double b1 = 0.0;
-    for (int a = 0; a < nactive_; ++a) {
-      const int d = active_[a];
+      M.aP[c] = aP;
+      b0_[c] = imb;
+      b1_[c] = b1;
+    };
+    auto edge = [&](std::size_t c, int i, int j, int k) {
+      const int q[3] = {i, j, k};
+      double aP = M.aP[c], imb = b0_[c], b1 = b1_[c];
       for (int s = 0; s < 2; ++s) {
         const Side sd = side_of(g_, per, d, s, q, c);
         const std::size_t fi = side_face(d, s, q);
         const double sign = s ? 1.0 : -1.0;
-        imb += sign * s_.flux[d][fi];
-        std::vector<double>& coef = s ? *hi_arr[d] : *lo_arr[d];
+        imb += sign * flux[fi];
+        double* coef = s ? hi_coef : lo_coef;
         if (sd.interior) {
-          coef[c] = pcoef_[d][fi];
-          aP += pcoef_[d][fi];
-          if (d == 0 && per) b1 -= sign * hx * pcoef_[d][fi];
+          coef[c] = pcoef[fi];
+          aP += pcoef[fi];
+          if (wrap) b1 -= sign * hx * pcoef[fi];
         } else {
           coef[c] = 0.0;
-          if (bc_.faces[d][s].type == BcType::Outlet) aP += pcoef_[d][fi];
+          if (bc_.faces[d][s].type == BcType::Outlet) aP += pcoef[fi];
         }
       }
-    }
-    M.aP[c] = aP;
-    b0_[c] = -imb;
-    b1_[c] = b1;
-  };
-  for_cells(fast, edge);
+      M.aP[c] = aP;
+      b0_[c] = imb;
+      b1_[c] = b1;
+    };
+    along(d, fast, edge);
+  }
+  for (std::size_t c = 0; c < n; ++c) b0_[c] = -b0_[c];
 }
 
 void GasSolver::factorize(SipSolver& sip, const StencilMatrix& A) {
@@ -760,7 +759,7 @@ void GasSolver::correct(double Gp) {
       s_.flux[d][fi] += dF;
     };
     const std::size_t st = g_.stride(d);
-    auto fast = [&](std::size_t c, std::size_t line, std::size_t k) { interior(c, c + st, low_face(g_, d, c, line, k) + st); };
+    auto fast = [&](std::size_t c, std::size_t lo) { interior(c, c + st, lo + st); };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
       const Side hi = side_of(g_, per, d, 1, q, c);
@@ -776,7 +775,7 @@ void GasSolver::correct(double Gp) {
         s_.flux[d][f0] -= pcoef_[d][f0] * pp0_[c];
       }
     };
-    for_cells(fast, edge);
+    along(d, fast, edge);
   }
   // Cell velocities.
   cell_gradient(pp0_, true, gradp_);  // gradp_ reused as scratch: recomputed next iteration
@@ -954,8 +953,7 @@ std::size_t GasSolver::memory_bytes() const {
   for (const StencilMatrix* m : {&mom_, &pc_}) b += capacity_bytes(m->aP, m->aW, m->aE, m->aS, m->aN, m->aB, m->aT, m->b);
   for (const auto* set : {&s_.flux, &dcoef_, &gradp_, &pcoef_, &wgt_, &ratio0_, &flux_n_, &start_, &hist_flux_})
     b += capacity_bytes((*set)[0], (*set)[1], (*set)[2]);
-  b += capacity_bytes(b0_, b1_, pp0_, pp1_, ug_, sum_aP_, sum_b_, zeros_, hist_u_, hist_v_, hist_w_, hist_p_,
-                      interior_lines_, edge_cells_);
+  b += capacity_bytes(b0_, b1_, pp0_, pp1_, ug_, sum_aP_, sum_b_, zeros_, hist_u_, hist_v_, hist_w_, hist_p_);
   for (const SipSolver& sip : sip_mom_) b += sip.memory_bytes();
   return b + sip_p_.memory_bytes();
 }

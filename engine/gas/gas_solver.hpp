@@ -204,16 +204,7 @@ class GasSolver {
   // bodies compute the same expressions, so the split changes no bit; the fast
   // one has no boundary logic in its loop.
   template <class Fast, class Edge>
-  void for_cells(Fast&& fast, Edge&& edge) const;
-  void classify_cells();
-  // a cell with a boundary or periodic side, with its (i, j, k): three
-  // integer divisions per cell were a visible part of the edge loops
-  struct EdgeCell {
-    std::size_t c;
-    int i, j, k;
-  };
-  std::vector<std::size_t> interior_lines_;
-  std::vector<EdgeCell> edge_cells_;
+  void along(int d, Fast&& fast, Edge&& edge) const;
 
   Grid g_;
   // g_'s cell sizes, their reciprocals and the face areas, computed once (Grid derives

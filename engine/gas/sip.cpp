@@ -232,12 +232,7 @@ SolveStats SipSolver::solve(std::span<const double> b, std::span<double> x, cons
   const StencilMatrix& A = *A_;
   auto resid = [&](std::span<double> r) {
     multiply(A, x, r);
-    double s = 0.0;
-    for (std::size_t c = 0; c < n_; ++c) {
-      r[c] = b[c] - r[c];
-      s += r[c] * r[c];
-    }
-    return std::sqrt(s);
+    return subtract_from(b, r);
   };
   SolveStats st;
   double* R = work_.data() + pad_;

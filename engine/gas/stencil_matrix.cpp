@@ -85,18 +85,41 @@ void multiply(const StencilMatrix& A, std::span<const double> x, std::span<doubl
 
 double residual(const StencilMatrix& A, std::span<const double> x, std::span<double> r) {
   multiply(A, x, r);
-  double s = 0.0;
-  for (std::size_t c = 0; c < r.size(); ++c) {
-    r[c] = A.b[c] - r[c];
-    s += r[c] * r[c];
-  }
-  return std::sqrt(s);
+  return subtract_from(A.b, r);
+}
+
+// Σ v² in cell order is one chain of dependent adds (~4 cycles a cell; in the
+// SIP solve, where every iteration ends with a residual norm, it was most of
+// SipSolver::solve's own time). kLanes interleaved partial sums, s_l = Σ over
+// c ≡ l (mod kLanes), run in the lanes of one register and are added in a
+// fixed tree at the end: another rounding than the in-order sum, but the same
+// for every run, build width and thread count.
+namespace {
+constexpr std::size_t kLanes = 8;
+
+template <class Square>
+double lane_sum(std::size_t n, Square&& square) {
+  double part[kLanes] = {};
+  std::size_t c = 0;
+  for (; c + kLanes <= n; c += kLanes)
+    for (std::size_t l = 0; l < kLanes; ++l) part[l] += square(c + l);
+  for (std::size_t l = 0; c + l < n; ++l) part[l] += square(c + l);
+  return ((part[0] + part[4]) + (part[2] + part[6])) + ((part[1] + part[5]) + (part[3] + part[7]));
+}
+}  // namespace
+
+double subtract_from(std::span<const double> b, std::span<double> r) {
+  const double* __restrict bb = b.data();
+  double* __restrict rr = r.data();
+  return std::sqrt(lane_sum(r.size(), [&](std::size_t c) {
+    rr[c] = bb[c] - rr[c];
+    return rr[c] * rr[c];
+  }));
 }
 
 double norm2(std::span<const double> v) {
-  double s = 0.0;
-  for (double a : v) s += a * a;
-  return std::sqrt(s);
+  const double* vv = v.data();
+  return std::sqrt(lane_sum(v.size(), [&](std::size_t c) { return vv[c] * vv[c]; }));
 }
 
 }  // namespace slugflow::gas

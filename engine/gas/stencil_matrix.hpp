@@ -40,7 +40,10 @@ struct StencilMatrix {
 double residual(const StencilMatrix& A, std::span<const double> x, std::span<double> r);
 // y = A x (for tests).
 void multiply(const StencilMatrix& A, std::span<const double> x, std::span<double> y);
+// ‖v‖₂, summed in 8 interleaved partial sums (stencil_matrix.cpp).
 double norm2(std::span<const double> v);
+// r ← b − r; returns ‖r‖₂ as norm2 sums it.
+double subtract_from(std::span<const double> b, std::span<double> r);
 
 struct SolveStats {
   int iterations = 0;
