@@ -122,6 +122,30 @@ TEST(StencilMatrix, MultiplyMatchesEigen) {
   }
 }
 
+// norm2 and subtract_from sum the squares in 8 interleaved partial sums
+// (stencil_matrix.cpp) instead of in order. Against the in-order sum in long
+// double for every length from 0 to 40 (every tail of the 8 lanes, several
+// full rounds): each partial sum and their tree are ordinary double sums of
+// positive terms, so the relative error is below (n + 3) u ≈ 1e-14 for n ≤ 40;
+// a lane or tail entry left out or counted twice is off by ≥ 1e-4 here.
+TEST(StencilMatrix, LaneSummedNormsMatchTheInOrderSum) {
+  for (std::size_t n = 0; n <= 40; ++n) {
+    std::vector<double> v(n), b(n), r(n);
+    long double sum = 0, sum_r = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      v[i] = 1.0 + 0.5 * std::sin(1.7 * static_cast<double>(i));  // each term ≥ 0.25 of the largest
+      b[i] = 2.0 * v[i];
+      r[i] = v[i];
+      sum += static_cast<long double>(v[i]) * v[i];
+      sum_r += static_cast<long double>(b[i] - v[i]) * (b[i] - v[i]);
+    }
+    const double expected = std::sqrt(static_cast<double>(sum)), expected_r = std::sqrt(static_cast<double>(sum_r));
+    EXPECT_NEAR(norm2(v), expected, 1e-14 * expected) << "n = " << n;
+    EXPECT_NEAR(subtract_from(b, r), expected_r, 1e-14 * expected_r) << "n = " << n;
+    for (std::size_t i = 0; i < n; ++i) ASSERT_EQ(r[i], b[i] - v[i]) << "r = b - r, n = " << n << ", entry " << i;
+  }
+}
+
 // A singular periodic Laplacian (pressure-correction type, all row sums zero)
 // with a compatible right-hand side: SIP with the x-block correction and
 // SparseLU on the pinned system agree up to the free constant.
