@@ -359,7 +359,7 @@ void GasSolver::finish_momentum(int m, double storage, const ForceField& fpf) {
   const double* __restrict eps_old = s_.eps_old.data();
   const double* __restrict gradp = gradp_[m].data();
   const double* __restrict sum_aP = sum_aP_.data();
-  const double* __restrict sum_b = sum_b_.data();
+  double* __restrict sum_b = sum_b_.data();  // read, then holds a_P − a0 for the fallback below
   double* __restrict aP_out = M.aP.data();
   double* __restrict b_out = M.b.data();
   double* __restrict wgt = wgt_[m].data();
@@ -392,6 +392,7 @@ void GasSolver::finish_momentum(int m, double storage, const ForceField& fpf) {
     // weighted face pressures, and with them a steady state, do not depend
     // on dt or α.
     const double steady = std::max(aP - a0, 1e-300);
+    sum_b[c] = steady;
     aP *= inv_alpha;
     b += keep * aP * phi[c];
     // 1/(a_P − a0) and 1/a_P from one division: q = 1/((a_P − a0) a_P); the
@@ -410,7 +411,7 @@ void GasSolver::finish_momentum(int m, double storage, const ForceField& fpf) {
   for (std::size_t c = 0; c < n; ++c) {
     const double a0 = storage * eps_old[c];
     const double aP = aP_out[c];
-    const double steady = std::max(sum_aP[c] + beta[c] * V - a0, 1e-300);
+    const double steady = sum_b[c];  // the first loop's value: the same range test, whatever the contraction
     const double product = steady * aP;
     if (product > 1e-290 && product < 1e290) continue;
     const double kap = kappa_is_eps ? eps[c] : 1.0;

@@ -197,12 +197,11 @@ class GasSolver {
                            const std::vector<double>* restart, const SolveControl& ctl, bool& fresh);
   int factorizations_ = 0, refactorizations_ = 0;  // of the current step
 
-  // Every cell once: fast(c, line, k) for the cells whose faces in the active
-  // directions are all interior with the plain neighbours c ± 1, c ± nx,
-  // c ± nx ny (the interior lines, 0 < i < nx − 1), then edge(c, i, j, k) for
-  // the rest (boundary faces, the periodic wrap) in ascending order. The two
-  // bodies compute the same expressions, so the split changes no bit; the fast
-  // one has no boundary logic in its loop.
+  // Every cell once for direction d: fast(c, lo) where both neighbours along d
+  // are on the grid without a wrap (c ± stride(d); lo the low face), edge(c, i,
+  // j, k) at the ends of the lines along d (gas_solver.cpp). The two bodies are
+  // the same expressions, but GCC may contract them into FMAs differently, so
+  // which cells are fast can move results by an ulp.
   template <class Fast, class Edge>
   void along(int d, Fast&& fast, Edge&& edge) const;
 
@@ -228,7 +227,8 @@ class GasSolver {
   std::array<std::vector<double>, 3> flux_n_;  // face fluxes at the start of the step
   std::vector<double> b0_, b1_, pp0_, pp1_, ug_;
   // assemble_momentum's per-cell sums of the faces (rewritten every call, not
-  // in checkpoints) and the zero force or β of a scene without them
+  // in checkpoints; finish_momentum leaves each cell's a_P − a0 in sum_b_ for
+  // its fallback) and the zero force or β of a scene without them
   std::vector<double> sum_aP_, sum_b_, zeros_;
   std::array<std::vector<double>, 3> start_;  // velocities at the start of a SIMPLE iteration
   int plin_ = 0;

@@ -76,3 +76,67 @@ TEST(SquareDuct3D, PressureDropSecondOrder) {
   RecordProperty("G_err_16", sci(r16.G_err));
   RecordProperty("order", sci(p));
 }
+
+// The non-periodic 3D path: a velocity inlet, a pressure outlet, no-slip walls
+// on y and z, and a porous block across part of the section that sends the gas
+// around it along y and z. Two properties that need no analytical solution:
+// (1) continuity in every cell after a converged steady solve, checked with
+// continuity_imbalance (which reads the face fluxes through face_index, not
+// through the solver's loops): the pressure correction holds it to its solve
+// tolerance (rel_tol 1e-10 of an initial imbalance ~ρUA): measured 3.0e-16
+// ρ U A_x, asked ≤ 1e-12 ρ U A_x. (2) Mirror symmetry: block and boundaries are
+// symmetric under j → ny − 1 − j, so u, w and p are even and v is odd, up to
+// the solver tolerances (SIP's sweep order is not symmetric; SIMPLE stops at
+// 1e-9 U): measured 2.8e-14 U and 3.0e-14 of the pressure range, asked ≤ 1e-9
+// of each. A face index or a neighbour taken on the wrong side along y or z
+// breaks either; the block drives |v| up to 0.28 U.
+TEST(DuctInletOutlet3D, BlockedFlowConservesMassInEveryCellAndKeepsItsMirrorSymmetry) {
+  const Grid g{16, 6, 6, 0.08, 0.02, 0.02};
+  const double U = 0.05, rho = 1.205;
+  Boundaries b;
+  b.faces[0][0].type = BcType::Inlet;
+  b.faces[0][0].velocity = {U, 0.0, 0.0};
+  b.faces[0][1].type = BcType::Outlet;
+  b.faces[0][1].pressure = 0.0;
+  for (int d = 1; d < 3; ++d) b.faces[d][0].type = b.faces[d][1].type = BcType::Wall;
+  GasParams p;
+  p.rho = rho;
+  p.mu = 1.0e-5;
+  p.gravity = {0, 0, 0};
+  p.velocity_scale = U;
+  p.tolerance = 1e-9;
+  p.max_iterations = 5000;
+  GasSolver s(g, b, p);
+  std::vector<double> eps(g.cells(), 1.0), beta(g.cells(), 0.0);
+  for (int k = 0; k < 3; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 6; i < 10; ++i)
+        if (j < 2 || j >= 4) {
+          eps[g.index(i, j, k)] = 0.5;
+          beta[g.index(i, j, k)] = 1.0e4;
+        }
+  s.state().eps = eps;
+  const SimpleStats st = s.step(1e12, eps, ForceField{{}, {}, {}, beta});
+  ASSERT_TRUE(st.converged) << st.iterations << " SIMPLE iterations, mass " << st.mass_residual;
+  const double flux_scale = rho * U * g.area(0);
+  double worst_imbalance = 0;
+  for (std::size_t c = 0; c < g.cells(); ++c)
+    worst_imbalance = std::max(worst_imbalance, std::abs(s.continuity_imbalance(c)));
+  EXPECT_LE(worst_imbalance, 1e-12 * flux_scale) << "measured " << sci(worst_imbalance / flux_scale) << " rho U A";
+  const GasState& gs = s.state();
+  double p_min = gs.p[0], p_max = gs.p[0], v_max = 0, asym_uvw = 0, asym_p = 0;
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i) {
+        const std::size_t c = g.index(i, j, k), m = g.index(i, g.ny - 1 - j, k);
+        p_min = std::min(p_min, gs.p[c]);
+        p_max = std::max(p_max, gs.p[c]);
+        v_max = std::max(v_max, std::abs(gs.v[c]));
+        asym_uvw =
+            std::max({asym_uvw, std::abs(gs.u[c] - gs.u[m]), std::abs(gs.v[c] + gs.v[m]), std::abs(gs.w[c] - gs.w[m])});
+        asym_p = std::max(asym_p, std::abs(gs.p[c] - gs.p[m]));
+      }
+  ASSERT_GT(v_max, 0.05 * U) << "the block must drive a flow along y for the symmetry to test anything";
+  EXPECT_LE(asym_uvw, 1e-9 * U) << "measured " << sci(asym_uvw / U) << " U";
+  EXPECT_LE(asym_p, 1e-9 * (p_max - p_min)) << "measured " << sci(asym_p / (p_max - p_min)) << " of the range";
+}
