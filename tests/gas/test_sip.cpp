@@ -264,3 +264,98 @@ TEST(SipVsEigen, BiCGSTABAgrees) {
   EXPECT_LT(rel_diff(x, ref), 1e-8);
   RecordProperty("rel_diff", sci(rel_diff(x, ref)));
 }
+
+// The deferred QUICK correction (GasSolver::deferred_quick, walked line by
+// line since deecaee) against a cell-order reference written here from its
+// definition: per interior face, F ≥ 0 from U = low to D = high cell, the
+// upwind-upwind cell UU the low cell's low neighbour (else, for F < 0, the
+// high cell's high neighbour), over the periodic wrap when x is periodic;
+// φ_f = 6/8 φ_U + 3/8 φ_D − 1/8 φ_UU, or ½(φ_U + φ_D) where UU does not exist;
+// C = F (φ_f − φ_U), b_low −= C, b_high += C. The correction is the difference
+// of the w matrices' right-hand sides after one SIMPLE iteration with and
+// without QUICK (everything else the same), on a 7 × 1 × 6 grid with a field
+// and face fluxes of both signs: with an inlet and an outlet in x (the end
+// faces fall back to central), and periodic in x (the wrap face, both signs).
+// b without QUICK is ~1e-12 here (a0 w⁰ with Δt = 1e6 s) and the corrections
+// ~1e-5, so the two sums differ by rounding only: measured 8.0e-17 (inlet and
+// outlet) and 7.1e-17 (periodic) of the largest correction, asked ≤ 1e-12. An
+// upwind-upwind cell taken across the inlet or a wall, or the wrong one over the
+// wrap, is off by 0.08–0.29.
+TEST(GasSolverQuick, DeferredCorrectionMatchesACellOrderReference) {
+  const Grid g{7, 1, 6, 0.07, 0.01, 0.06};
+  for (const bool periodic : {false, true}) {
+    Boundaries bc = Boundaries::periodic_channel();
+    if (!periodic) {
+      bc.faces[0][0].type = BcType::Inlet;
+      bc.faces[0][0].velocity = {0.5, 0.0, 0.0};
+      bc.faces[0][1].type = BcType::Outlet;
+    }
+    auto rhs = [&](bool quick) {
+      GasParams prm;
+      prm.rho = 1.0;
+      prm.gravity = {0, 0, 0};
+      prm.alpha_u = prm.alpha_p = 1.0;
+      prm.max_iterations = 1;
+      prm.extrapolate_start = false;
+      prm.quick = quick;
+      GasSolver s(g, bc, prm);
+      GasState& st = s.state();
+      for (int k = 0; k < g.nz; ++k)
+        for (int i = 0; i < g.nx; ++i) st.w[g.index(i, 0, k)] = std::sin(1.3 * i + 0.7 * k) + 0.2 * i;
+      st.u.assign(g.cells(), 0.3);
+      for (std::size_t f = 0; f < st.flux[0].size(); ++f) st.flux[0][f] = 1e-4 * std::cos(2.1 * static_cast<double>(f));
+      for (std::size_t f = 0; f < st.flux[2].size(); ++f)
+        st.flux[2][f] = 1e-4 * std::sin(1.7 * static_cast<double>(f) + 0.3);
+      if (periodic)  // the wrap face is stored at both ends of each x-line
+        for (int k = 0; k < g.nz; ++k)
+          st.flux[0][static_cast<std::size_t>(k) * (g.nx + 1)] =
+              st.flux[0][static_cast<std::size_t>(k) * (g.nx + 1) + g.nx];
+      const std::vector<double> eps(g.cells(), 1.0);
+      s.step(1e6, eps, {});
+      return s.momentum_matrix().b;  // w is the last component assembled
+    };
+    const std::vector<double> with_quick = rhs(true), without = rhs(false);
+    // the reference, from the fields the assembly saw (w before the step's solve)
+    GasState start;
+    start.resize(g);
+    for (int k = 0; k < g.nz; ++k)
+      for (int i = 0; i < g.nx; ++i) start.w[g.index(i, 0, k)] = std::sin(1.3 * i + 0.7 * k) + 0.2 * i;
+    const std::vector<double>& w = start.w;
+    std::vector<double> ref(g.cells(), 0.0);
+    auto face = [&](std::size_t lo, std::size_t hi, double F, long uu_of_lo, long uu_of_hi) {
+      const std::size_t U = F >= 0 ? lo : hi, D = F >= 0 ? hi : lo;
+      const long uu = F >= 0 ? uu_of_lo : uu_of_hi;
+      const double phif =
+          uu >= 0 ? 0.75 * w[U] + 0.375 * w[D] - 0.125 * w[static_cast<std::size_t>(uu)] : 0.5 * (w[U] + w[D]);
+      const double C = F * (phif - w[U]);
+      ref[lo] -= C;
+      ref[hi] += C;
+    };
+    const int nx = g.nx, nz = g.nz;
+    auto cell = [&](int i, int k) { return static_cast<long>(g.index(i, 0, k)); };
+    auto x_cell = [&](int i, int k) -> long {  // -1: none (no wrap)
+      if (i >= 0 && i < nx) return cell(i, k);
+      return periodic ? cell((i + nx) % nx, k) : -1;
+    };
+    for (int k = 0; k < nz; ++k)
+      for (int i = 0; i < (periodic ? nx : nx - 1); ++i) {  // the face between i and i + 1 (mod nx)
+        const double Fx = 1e-4 * std::cos(2.1 * static_cast<double>(static_cast<std::size_t>(k) * (nx + 1) + i + 1));
+        face(static_cast<std::size_t>(cell(i, k)), static_cast<std::size_t>(x_cell(i + 1, k)), Fx, x_cell(i - 1, k),
+             x_cell(i + 2, k));
+      }
+    for (int k = 0; k + 1 < nz; ++k)
+      for (int i = 0; i < nx; ++i) {  // the face between k and k + 1
+        const double Fz = 1e-4 * std::sin(1.7 * static_cast<double>(g.index(i, 0, k + 1)) + 0.3);
+        face(static_cast<std::size_t>(cell(i, k)), static_cast<std::size_t>(cell(i, k + 1)), Fz,
+             k >= 1 ? cell(i, k - 1) : -1, k + 2 < nz ? cell(i, k + 2) : -1);
+      }
+    double largest = 0, worst = 0;
+    for (std::size_t c = 0; c < g.cells(); ++c) {
+      largest = std::max(largest, std::abs(ref[c]));
+      worst = std::max(worst, std::abs((with_quick[c] - without[c]) - ref[c]));
+    }
+    ASSERT_GT(largest, 1e-7) << "the corrections must dominate the rest of b";
+    EXPECT_LE(worst, 1e-12 * largest) << (periodic ? "periodic" : "inlet/outlet") << ": measured "
+                                      << sci(worst / largest);
+  }
+}
