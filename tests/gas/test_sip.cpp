@@ -283,6 +283,10 @@ TEST(SipVsEigen, BiCGSTABAgrees) {
 // wrap, is off by 0.08–0.29.
 TEST(GasSolverQuick, DeferredCorrectionMatchesACellOrderReference) {
   const Grid g{7, 1, 6, 0.07, 0.01, 0.06};
+  // the field and the fluxes the assembly sees (w before the step's solve), by index
+  auto w_at = [](int i, int k) { return std::sin(1.3 * i + 0.7 * k) + 0.2 * i; };
+  auto flux_x = [](std::size_t f) { return 1e-4 * std::cos(2.1 * static_cast<double>(f)); };
+  auto flux_z = [](std::size_t f) { return 1e-4 * std::sin(1.7 * static_cast<double>(f) + 0.3); };
   for (const bool periodic : {false, true}) {
     Boundaries bc = Boundaries::periodic_channel();
     if (!periodic) {
@@ -301,11 +305,9 @@ TEST(GasSolverQuick, DeferredCorrectionMatchesACellOrderReference) {
       GasSolver s(g, bc, prm);
       GasState& st = s.state();
       for (int k = 0; k < g.nz; ++k)
-        for (int i = 0; i < g.nx; ++i) st.w[g.index(i, 0, k)] = std::sin(1.3 * i + 0.7 * k) + 0.2 * i;
-      st.u.assign(g.cells(), 0.3);
-      for (std::size_t f = 0; f < st.flux[0].size(); ++f) st.flux[0][f] = 1e-4 * std::cos(2.1 * static_cast<double>(f));
-      for (std::size_t f = 0; f < st.flux[2].size(); ++f)
-        st.flux[2][f] = 1e-4 * std::sin(1.7 * static_cast<double>(f) + 0.3);
+        for (int i = 0; i < g.nx; ++i) st.w[g.index(i, 0, k)] = w_at(i, k);
+      for (std::size_t f = 0; f < st.flux[0].size(); ++f) st.flux[0][f] = flux_x(f);
+      for (std::size_t f = 0; f < st.flux[2].size(); ++f) st.flux[2][f] = flux_z(f);
       if (periodic)  // the wrap face is stored at both ends of each x-line
         for (int k = 0; k < g.nz; ++k)
           st.flux[0][static_cast<std::size_t>(k) * (g.nx + 1)] =
@@ -315,12 +317,9 @@ TEST(GasSolverQuick, DeferredCorrectionMatchesACellOrderReference) {
       return s.momentum_matrix().b;  // w is the last component assembled
     };
     const std::vector<double> with_quick = rhs(true), without = rhs(false);
-    // the reference, from the fields the assembly saw (w before the step's solve)
-    GasState start;
-    start.resize(g);
+    std::vector<double> w(g.cells());
     for (int k = 0; k < g.nz; ++k)
-      for (int i = 0; i < g.nx; ++i) start.w[g.index(i, 0, k)] = std::sin(1.3 * i + 0.7 * k) + 0.2 * i;
-    const std::vector<double>& w = start.w;
+      for (int i = 0; i < g.nx; ++i) w[g.index(i, 0, k)] = w_at(i, k);
     std::vector<double> ref(g.cells(), 0.0);
     auto face = [&](std::size_t lo, std::size_t hi, double F, long uu_of_lo, long uu_of_hi) {
       const std::size_t U = F >= 0 ? lo : hi, D = F >= 0 ? hi : lo;
@@ -339,13 +338,13 @@ TEST(GasSolverQuick, DeferredCorrectionMatchesACellOrderReference) {
     };
     for (int k = 0; k < nz; ++k)
       for (int i = 0; i < (periodic ? nx : nx - 1); ++i) {  // the face between i and i + 1 (mod nx)
-        const double Fx = 1e-4 * std::cos(2.1 * static_cast<double>(static_cast<std::size_t>(k) * (nx + 1) + i + 1));
+        const double Fx = flux_x(static_cast<std::size_t>(k) * (nx + 1) + static_cast<std::size_t>(i) + 1);
         face(static_cast<std::size_t>(cell(i, k)), static_cast<std::size_t>(x_cell(i + 1, k)), Fx, x_cell(i - 1, k),
              x_cell(i + 2, k));
       }
     for (int k = 0; k + 1 < nz; ++k)
       for (int i = 0; i < nx; ++i) {  // the face between k and k + 1
-        const double Fz = 1e-4 * std::sin(1.7 * static_cast<double>(g.index(i, 0, k + 1)) + 0.3);
+        const double Fz = flux_z(g.index(i, 0, k + 1));
         face(static_cast<std::size_t>(cell(i, k)), static_cast<std::size_t>(cell(i, k + 1)), Fz,
              k >= 1 ? cell(i, k - 1) : -1, k + 2 < nz ? cell(i, k + 2) : -1);
       }
