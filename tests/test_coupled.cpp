@@ -1,13 +1,13 @@
 // The coupled CFD-DEM step (issue 4) on cases with an independent answer.
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
+#include <tbb/task_arena.h>
 
 #include <cmath>
 #include <cstdio>
 #include <numbers>
 #include <string>
 #include <vector>
-
-#include <tbb/global_control.h>
 
 #include "engine/coupling/coupled.hpp"
 #include "engine/memory.hpp"
@@ -233,6 +233,49 @@ TEST(CoupledFusedStep, EqualsTheUnfusedOrderWithIntervalsAndHeldGas) {
     EXPECT_GT(moved, 0.0) << mode;
     EXPECT_EQ(gas_a->pressure_drop(), gas_b->pressure_drop()) << mode;
     EXPECT_EQ(gas_a->stats().gas_steps, gas_b->stats().gas_steps) << mode;
+  }
+}
+
+// The coupled step on 1, 2 and 3 threads (3 in an arena of its own, more
+// workers than the machine's cores, so other interleavings of the blocks): every
+// particle field, the gas and its pressure drop bitwise equal after 300 steps
+// with neighbour rebuilds. Every parallel loop of the coupling (porosity lenses,
+// drag blocks) and of the DEM step writes per block or per particle and sums in
+// an order fixed by the data, and on 2 or more threads the gas solve overlaps
+// the DEM step, which must change nothing either (issue 5: "results bitwise
+// identical for any thread count").
+TEST(CoupledThreads, BitwiseIdenticalForOneTwoAndThreeThreads) {
+  auto run = [] {
+    auto o = test::small_slug_overrides();
+    o.push_back("neighbor.skin=2e-6");
+    const Scene scene = load_scene("builtin:slug", o);
+    auto dem = std::make_unique<DemSystem>(scene);
+    auto coupled = std::make_unique<CoupledSystem>(*dem, scene);
+    for (int k = 0; k < 300; ++k) coupled->step();
+    return std::pair{std::move(dem), std::move(coupled)};
+  };
+  auto on_threads = [&](int threads) {
+    if (threads <= 2) {
+      tbb::global_control gc(tbb::global_control::max_allowed_parallelism, threads);
+      return run();
+    }
+    tbb::global_control gc(tbb::global_control::max_allowed_parallelism, threads);
+    tbb::task_arena arena(threads);
+    EXPECT_EQ(arena.max_concurrency(), threads);
+    return arena.execute(run);
+  };
+  const auto [dem_1, gas_1] = on_threads(1);
+  EXPECT_GE(dem_1->neighbor_builds(), 3);
+  EXPECT_GT(gas_1->pressure_drop(), 0.0);
+  for (const int threads : {2, 3}) {
+    const auto [dem_n, gas_n] = on_threads(threads);
+    const std::string name = std::to_string(threads) + " threads";
+    expect_same_particles(dem_1->particles(), dem_n->particles(), name, true);
+    EXPECT_EQ(gas_1->gas().state().u, gas_n->gas().state().u) << name;
+    EXPECT_EQ(gas_1->gas().state().w, gas_n->gas().state().w) << name;
+    EXPECT_EQ(gas_1->gas().state().p, gas_n->gas().state().p) << name;
+    EXPECT_EQ(gas_1->pressure_drop(), gas_n->pressure_drop()) << name;
+    EXPECT_EQ(dem_1->neighbor_builds(), dem_n->neighbor_builds()) << name;
   }
 }
 
