@@ -164,8 +164,10 @@ int main(int argc, char** argv) {
       fmt::print("  {:<12} {:>10.3f} {:>7.1f} {:>12.2f}\n", name, t, total > 0 ? 100 * t / total : 0.0,
                  ps > 0 ? 1e9 * t / ps : 0.0);
     if (total > rep.wall_time * 1.001)  // the concurrent gas solve (gas.concurrent) overlaps the DEM phases
-      fmt::print("  (the phases sum to {:.3f} s, more than the wall time: the gas solve ran alongside the DEM step)\n",
-                 total);
+      fmt::print(
+          "  (the phases sum to {:.3f} s, more than the wall time: the gas solve and the next porosity ran alongside "
+          "the DEM step)\n",
+          total);
     const MemoryReport& mem = rep.memory;
     fmt::print("  memory       {:.0f} bytes per particle (store {:.0f}, list {:.0f}, history {:.0f}, coupling {:.0f}, "
                "gas {:.0f}); peak RSS {:.1f} MiB\n",

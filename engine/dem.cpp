@@ -238,7 +238,7 @@ void DemSystem::step() {
 void DemSystem::step_after_drift(double max_disp2) {
   const std::size_t n = particles_.size();
   const double dt = scene_.dt, half = 0.5 * dt;
-  if (builder_.displacement_exceeds_half_skin(max_disp2)) rebuild_neighbors();
+  if (rebuild_due(max_disp2)) rebuild_neighbors();
   compute_forces();
   {
     ScopedPhase t(phases_.integration);

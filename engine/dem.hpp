@@ -89,6 +89,9 @@ class DemSystem {
   NeighborList& neighbor_list() { return list_; }
   const NeighborBuilder& neighbor_builder() const { return builder_; }
   std::int64_t neighbor_builds() const { return builder_.stats().builds; }
+  // Whether step_after_drift(max_disp2) rebuilds the neighbour list (and so
+  // re-sorts, permuting the particle store) before its forces.
+  bool rebuild_due(double max_disp2) const { return builder_.displacement_exceeds_half_skin(max_disp2); }
   const ContactParams& contact_params() const { return params_; }
   const Box& box() const { return box_; }
   const std::vector<Wall>& walls() const { return walls_; }

@@ -43,10 +43,10 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
                                          nl.crossing_partner, nl.reactions);
   m.history_bytes = capacity_bytes(nl.hist_x, nl.hist_y, nl.hist_z);
   if (coupled) {
-    const PorosityField& f = coupled->porosity();
-    m.coupling_bytes =
-        capacity_bytes(f.porosity, f.solid_volume, f.measuring_volume, f.offsets, f.cell, f.weight, f.lens, f.slot_cell,
-                       f.slot_lens, f.slot_weight, f.block_entries, f.solid_partial);
+    for (const PorosityField* f : {&coupled->porosity(), &coupled->porosity_ahead()})
+      m.coupling_bytes +=
+          capacity_bytes(f->porosity, f->solid_volume, f->measuring_volume, f->offsets, f->cell, f->weight, f->lens,
+                         f->slot_cell, f->slot_lens, f->slot_weight, f->block_entries, f->solid_partial);
     m.gas_bytes = coupled->gas().memory_bytes();
   }
   m.peak_rss_bytes = peak_rss_bytes();

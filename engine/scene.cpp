@@ -789,12 +789,13 @@ MemoryEstimate estimate_memory(const Scene& s) {
   double coupling = 0;
   if (s.gas.enabled) {
     // fluid force, 8 weights (cell, weight, lens; a bound: the paper's grid has
-    // 2.1 per particle), and compute_porosity's fixed slots: one cell index, one
-    // volume and one weight per cell the reach can span
+    // 2.1 per particle) and an offset, twice (the porosity field and the one the
+    // gas task computes ahead for the next step), and compute_porosity's fixed
+    // slots: one cell index, one volume and one weight per cell the reach can span
     double slots = 1;
     for (int a = 0; a < 3; ++a)
       slots *= reach_span(0.5 * (s.gas.measuring_diameter + d), s.domain_length[a] / s.gas.cells[a], s.gas.cells[a]);
-    coupling = 3 * sizeof(double) + 8 * (sizeof(std::int32_t) + 2 * sizeof(double)) +
+    coupling = 3 * sizeof(double) + 2 * (8 * (sizeof(std::int32_t) + 2 * sizeof(double)) + sizeof(std::int32_t)) +
                slots * (sizeof(std::int32_t) + 2 * sizeof(double));
   }
   e.per_particle = store + e.neighbor_entries * entry + per_particle_scratch + coupling;
@@ -818,15 +819,16 @@ MemoryEstimate estimate_memory(const Scene& s) {
   // SIP factors (7 arrays and 2 work vectors each) for the pressure correction and
   // each of the 3 momentum components (gas.factorization = "step" keeps them apart),
   // and the momentum assembly's two per-cell sums and its zero source
-  // The coupling's per-cell fields: ε, porosity, solid and measuring volumes,
-  // the solid volumes' four partial sums, the spread force (3), the five
-  // gradients (15), and the least-squares gradient stencil (its offset and up
-  // to 6 neighbours with a 3-vector coefficient each).
+  // The coupling's per-cell fields: ε, porosity, solid and measuring volumes
+  // (twice: also those computed ahead), the solid volumes' four partial sums,
+  // the spread force (3), the five gradients (15), and the least-squares
+  // gradient stencil (its offset and up to 6 neighbours with a 3-vector
+  // coefficient each).
   if (s.gas.enabled) {
     const double cells = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2];
     e.gas_bytes = cells * 85 * sizeof(double);
     e.coupling_grid_bytes =
-        cells * (26 * sizeof(double) + sizeof(std::int32_t) + 6 * (sizeof(std::int32_t) + 3 * sizeof(double)));
+        cells * (30 * sizeof(double) + sizeof(std::int32_t) + 6 * (sizeof(std::int32_t) + 3 * sizeof(double)));
   }
   return e;
 }

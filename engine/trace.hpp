@@ -19,7 +19,8 @@
 // The coupling's porosity and drag phases are ScopedPhases on the same
 // PhaseTimes, so they are events like the others. The gas solve, when it runs
 // concurrently with the DEM step (gas.concurrent), is an event on a second
-// track (tid 2, "gas solve (concurrent)") inside the same step.
+// track (tid 2, "gas solve (concurrent)") inside the same step, and so is the
+// next step's porosity when that task computes it ahead (engine/coupling/coupled.cpp).
 #include <chrono>
 #include <cstdint>
 #include <string>

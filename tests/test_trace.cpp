@@ -68,8 +68,8 @@ void run_traced(const Scene& scene, const std::filesystem::path& dir, std::int64
     EXPECT_GE(e.at("ts").get<double>(), 0.0);
     EXPECT_GE(e.at("dur").get<double>(), 0.0);
     const std::int64_t step = e.at("args").at("step");
-    if (tid == 2) {  // the concurrent task: the spreading of the forces (drag) and the gas solve
-      EXPECT_TRUE(name == "gas" || name == "drag") << name << " on the second track";
+    if (tid == 2) {  // the concurrent task: the spreading of the forces (drag), the gas solve, the next porosity
+      EXPECT_TRUE(name == "gas" || name == "drag" || name == "porosity") << name << " on the second track";
     }
     if (name == "step" || name == "end") {  // "end": the final output, as step = last + 1
       EXPECT_FALSE(p.steps.count(step)) << "two step events for step " << step;
@@ -155,6 +155,25 @@ Scene small_coupled_scene() {
   return load_scene("builtin:slug", o);
 }
 
+// Each step's porosity is computed once: in its own step on the time loop's
+// track, or ahead, on the gas task's track of the step before (after that
+// step's gas solve). Returns the number computed ahead.
+int expect_porosity_once_per_step(const Parsed& p, std::int64_t first, std::int64_t last) {
+  auto porosity_on = [&](std::int64_t s, int tid) {
+    int n = 0;
+    if (p.phases.count(s))
+      for (const json& e : p.phases.at(s)) n += e.at("name") == "porosity" && e.at("tid") == tid;
+    return n;
+  };
+  int ahead = 0;
+  for (std::int64_t s = first; s <= last; ++s) {
+    const int before = s > first ? porosity_on(s - 1, 2) : 0;
+    EXPECT_EQ(porosity_on(s, 1) + before, 1) << "step " << s;
+    ahead += before;
+  }
+  return ahead;
+}
+
 TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
   test::TempDir dir("slugflow_test_trace");
   const Scene scene = small_coupled_scene();
@@ -165,7 +184,6 @@ TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
   for (std::int64_t s = 1; s <= steps; ++s) {
     std::map<std::string, int> count;
     for (const json& e : p.phases.at(s)) ++count[e.at("name").get<std::string>()];
-    EXPECT_EQ(count["porosity"], 1) << "step " << s;
     EXPECT_EQ(count["drag"], 2) << "step " << s;  // the particle forces; the spreading, with the gas solve
     EXPECT_EQ(count["gas"], 1) << "step " << s;
     // 2 threads and gas.concurrent (the default): the solve is on its own track
@@ -174,8 +192,40 @@ TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
         EXPECT_EQ(e.at("tid"), 2) << "step " << s;
       }
   }
+  // the next step's porosity on the gas task: on every step here but those
+  // before a neighbour rebuild (none are due in these 20 steps)
+  EXPECT_EQ(expect_porosity_once_per_step(p, 1, steps), steps - 1);
   expect_sums_match_table(p, {"neighbor", "contacts", "walls", "integration", "porosity", "drag", "gas", "output",
                               "other"});
+}
+
+// A neighbour rebuild re-sorts the particle store while the gas task runs, so a
+// step that rebuilds computes no porosity ahead (it would read the positions
+// as they are permuted) and the step after it computes its own. A 2 µm skin
+// makes the small slug rebuild several times in 300 steps.
+TEST(Trace, NoPorosityIsComputedAheadOnARebuildStep) {
+  test::TempDir dir("slugflow_test_trace");
+  auto o = test::small_slug_overrides();
+  o.emplace_back("time.end=0.00075");
+  o.emplace_back("neighbor.skin=2e-6");
+  Parsed p;
+  ASSERT_NO_FATAL_FAILURE(run_traced(load_scene("builtin:slug", o), dir.path(), 1000, p));
+  const std::int64_t steps = p.summary.at("steps");
+  ASSERT_EQ(steps, 300);
+  int rebuilds = 0, ahead = 0;
+  for (std::int64_t s = 1; s <= steps; ++s) {
+    int rebuilt = 0, porosity_ahead = 0;
+    for (const json& e : p.phases.at(s)) {
+      rebuilt += e.at("name") == "neighbor";
+      porosity_ahead += e.at("name") == "porosity" && e.at("tid") == 2;
+    }
+    EXPECT_EQ(porosity_ahead, rebuilt ? 0 : 1) << "step " << s << (rebuilt ? " rebuilds" : "");
+    rebuilds += rebuilt > 0;
+    ahead += porosity_ahead;
+  }
+  EXPECT_GE(rebuilds, 3);
+  EXPECT_GE(ahead, 100);
+  EXPECT_EQ(expect_porosity_once_per_step(p, 1, steps), ahead - 1);  // (the last step's is for step 41)
 }
 
 // After --resume the phase totals come back from the checkpoint; the trace must
@@ -199,9 +249,10 @@ TEST(Trace, ResumedCoupledRunTracesOnlyItsOwnSteps) {
   for (std::int64_t s = 11; s <= 20; ++s) {
     std::map<std::string, int> count;
     for (const json& e : p.phases.at(s)) ++count[e.at("name").get<std::string>()];
-    EXPECT_EQ(count["porosity"], 1) << "step " << s;
     EXPECT_EQ(count["gas"], 1) << "step " << s;
   }
+  // the checkpoint holds no porosity computed ahead: step 11 computes its own
+  expect_porosity_once_per_step(p, 11, 20);
   // the resumed steps' gas time is part of the table's (which includes steps 1–10)
   EXPECT_LT(1e-9 * static_cast<double>(p.total_ns.at("gas").first), table_gas);
 }

@@ -110,6 +110,21 @@ void CoupledSystem::step() {
     return;
   }
   const double max_disp2 = porosity_and_forces(true);
+  // The next coupling step's porosity reads only the positions, and the rest
+  // of this DEM step does not move them (the second half-kick changes only
+  // the velocities) unless it rebuilds the neighbour list, whose Morton
+  // re-sort permutes the store. So when the next step couples too and no
+  // rebuild is due, the gas task computes it after the solve, into a second
+  // field that the next step takes in place of its porosity phase: the same
+  // function of the same positions, so the same bits. The porosity phase
+  // (91 us on two threads of a quiet minute, 140-150 us in a slow one) then
+  // leaves the critical path, for ~140 us on the gas task's core, which the
+  // DEM step's contacts had shared before: measured on the slug, 2 threads,
+  // in one process, alternate 50-step blocks with and without: 0.961 of the
+  // step time (median of 20 block pairs, 707 vs 737 us per step); in a slow
+  // minute, 911 vs 1003 us (PERFORMANCE.md).
+  const bool ahead = scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(max_disp2);
+  const std::int64_t next_step = k + 1, builds = dem_.neighbor_builds();
   // The DEM step reads the fluid forces just computed from the gas of the
   // previous coupling step (its kick-drift already ran with them); the gas
   // solve reads only ε and the spread forces
@@ -120,7 +135,11 @@ void CoupledSystem::step() {
   // task while the DEM step's parallel loops take the other threads, and each
   // computes exactly what it computes in turn.
   tbb::task_group solving;
-  solving.run([this] { solve_gas(); });
+  solving.run([this, ahead, next_step, builds] {
+    solve_gas();
+    ahead_ran_ = ahead;
+    if (ahead) porosity_ahead(next_step, builds);
+  });
   try {
     dem_.step_after_drift(max_disp2);
   } catch (...) {
@@ -236,10 +255,7 @@ void CoupledSystem::couple() {
 }
 
 double CoupledSystem::porosity_and_forces(bool with_kick_drift) {
-  {
-    ScopedPhase t(dem_.phase_times().porosity);
-    update_porosity();
-  }
+  update_porosity();
   double max_disp2;
   {
     ScopedPhase t(dem_.phase_times().drag);  // (with the kick-drift: the first integration is timed as drag)
@@ -270,11 +286,16 @@ void CoupledSystem::finish_gas(bool concurrent, bool after_dem_step) {
   double& gas = dem_.phase_times().gas;
   drag += std::chrono::duration<double>(gas_begin_ - spread_begin_).count();
   gas += std::chrono::duration<double>(gas_end_ - gas_begin_).count();
+  double& porosity = dem_.phase_times().porosity;
+  const bool ahead = concurrent && ahead_ran_;
+  if (ahead) porosity += std::chrono::duration<double>(ahead_end_ - gas_end_).count();
   if (PhaseTrace* trace = active_phase_trace) {
     auto record = concurrent ? record_concurrent_phase : record_phase;
     record(*trace, &drag, spread_begin_, gas_begin_);
     record(*trace, &gas, gas_begin_, gas_end_);
+    if (ahead) record(*trace, &porosity, gas_end_, ahead_end_);
   }
+  ahead_ran_ = false;
   // the coupling step's own step and time (checked after the DEM step, but for couple())
   const std::int64_t step = dem_.step_count() - (after_dem_step ? 1 : 0);
   if (!stats_.last.converged)
@@ -285,38 +306,44 @@ void CoupledSystem::finish_gas(bool concurrent, bool after_dem_step) {
                     stats_.last.momentum_residual, scene_.gas.tolerance));
 }
 
+void CoupledSystem::porosity_ahead(std::int64_t step, std::int64_t builds) {
+  // porosity_'s scratch (no part of its result) is lent for the computation,
+  // so that neither field allocates scratch of its own
+  struct Lend {
+    PorosityField &from, &to;
+    Lend(PorosityField& a, PorosityField& b) : from(a), to(b) { swap_scratch(from, to); }
+    ~Lend() { swap_scratch(from, to); }
+  } lent(porosity_, porosity_ahead_);
+  ahead_update_ = porosity_into(porosity_ahead_, eps_ahead_);
+  ahead_step_ = step;
+  ahead_builds_ = builds;
+  ahead_end_ = std::chrono::steady_clock::now();
+}
+
 // The porosity of the cells, the particle→cell weights and the gas volume
 // correction; at the first coupling also the initial gas.
 void CoupledSystem::update_porosity() {
-  compute_porosity(dem_.particles(), lattice_, porosity_options_, porosity_);
-  // The gas is incompressible and the periodic channel is closed, so its
-  // volume Σ ε_c V_c must not change. The particles' solid volume does not, but
-  // the spherical-cell estimate of it drifts a little as particles move (the
-  // measuring spheres overlap and leave gaps), which no pressure field could
-  // absorb. Hand the drift back to the cells in proportion to their solid
-  // fraction (empty cells stay at ε = 1), so that Σ ε V keeps its value from
-  // the first gas step exactly; stats().porosity_shift reports its size.
-  double total = 0, solid = 0;
-  for (std::size_t c = 0; c < eps_.size(); ++c) {
-    total += porosity_.porosity[c];
-    solid += 1.0 - porosity_.porosity[c];
+  PorosityUpdate u;
+  const ParticleStore& p = dem_.particles();
+  if (ahead_step_ == dem_.step_count() && ahead_builds_ == dem_.neighbor_builds() &&
+      porosity_ahead_.offsets.size() == p.size() + 1) {
+    std::swap(porosity_, porosity_ahead_);  // the result, then the scratch back
+    swap_scratch(porosity_, porosity_ahead_);
+    eps_.swap(eps_ahead_);
+    u = ahead_update_;
+  } else {
+    ScopedPhase t(dem_.phase_times().porosity);
+    u = porosity_into(porosity_, eps_);
   }
-  if (stats_.gas_steps == 0) reference_porosity_sum_ = total;
-  const double drift = reference_porosity_sum_ - total;
-  stats_.porosity_shift = drift / static_cast<double>(eps_.size());
-  double emin = 1.0;
-  for (std::size_t c = 0; c < eps_.size(); ++c) {
-    const double e = porosity_.porosity[c];
-    eps_[c] = solid > 0 ? e + drift * (1.0 - e) / solid : e;
-    emin = std::min(emin, eps_[c]);
-  }
-  stats_.min_porosity = emin;
-  if (!(emin >= scene_.gas.min_porosity))
+  ahead_step_ = -1;
+  stats_.porosity_shift = u.shift;
+  stats_.min_porosity = u.min_porosity;
+  if (!(u.min_porosity >= scene_.gas.min_porosity))
     throw StabilityError(
         fmt::format("porosity {:.4g} at step {} (t = {:.6g} s) is below gas.min_porosity = {:g}: the "
                     "gas cells are finer than the packing allows (coarsen gas.cells or enlarge "
                     "gas.measuring_diameter)",
-                    emin, dem_.step_count(), dem_.time(), scene_.gas.min_porosity));
+                    u.min_porosity, dem_.step_count(), dem_.time(), scene_.gas.min_porosity));
   if (stats_.gas_steps == 0) {
     // The gas starts from the particles' porosity (not from ε = 1, which would
     // ask the incompressible gas to vacate the solid volume in one step) and
@@ -331,6 +358,34 @@ void CoupledSystem::update_porosity() {
     gas_->reset_fluxes();
     gas_gradients_current_ = false;
   }
+}
+
+CoupledSystem::PorosityUpdate CoupledSystem::porosity_into(PorosityField& field, std::vector<double>& eps) {
+  compute_porosity(dem_.particles(), lattice_, porosity_options_, field);
+  // The gas is incompressible and the periodic channel is closed, so its
+  // volume Σ ε_c V_c must not change. The particles' solid volume does not, but
+  // the spherical-cell estimate of it drifts a little as particles move (the
+  // measuring spheres overlap and leave gaps), which no pressure field could
+  // absorb. Hand the drift back to the cells in proportion to their solid
+  // fraction (empty cells stay at ε = 1), so that Σ ε V keeps its value from
+  // the first gas step exactly; stats().porosity_shift reports its size.
+  const std::size_t nc = field.porosity.size();
+  double total = 0, solid = 0;
+  for (std::size_t c = 0; c < nc; ++c) {
+    total += field.porosity[c];
+    solid += 1.0 - field.porosity[c];
+  }
+  if (stats_.gas_steps == 0) reference_porosity_sum_ = total;
+  const double drift = reference_porosity_sum_ - total;
+  PorosityUpdate u;
+  u.shift = drift / static_cast<double>(nc);
+  eps.resize(nc);
+  for (std::size_t c = 0; c < nc; ++c) {
+    const double e = field.porosity[c];
+    eps[c] = solid > 0 ? e + drift * (1.0 - e) / solid : e;
+    u.min_porosity = std::min(u.min_porosity, eps[c]);
+  }
+  return u;
 }
 
 double CoupledSystem::pressure_drop() const { return gas_->state().mean_pressure_gradient * scene_.domain_length[0]; }

@@ -57,6 +57,8 @@ class CoupledSystem {
   const gas::GasSolver& gas() const { return *gas_; }
   gas::GasSolver& gas() { return *gas_; }
   const PorosityField& porosity() const { return porosity_; }
+  // The field the gas task fills for the next coupling step (see coupled.cpp; memory report).
+  const PorosityField& porosity_ahead() const { return porosity_ahead_; }
   const CellLattice& lattice() const { return lattice_; }
   const CouplingStats& stats() const { return stats_; }
   bool gas_on() const { return gas_on_; }
@@ -90,7 +92,10 @@ class CoupledSystem {
     ar(*gas_);
     // The gas gradients are a function of the gas state: recomputed after a
     // read (not after a write, which changes nothing).
-    if constexpr (std::is_same_v<Ar, CheckpointReader>) gas_gradients_current_ = false;
+    if constexpr (std::is_same_v<Ar, CheckpointReader>) {
+      gas_gradients_current_ = false;
+      ahead_step_ = -1;  // (a porosity computed ahead is not saved: the next coupling step computes it)
+    }
     dem_.enable_fluid_force(gas_on_);
   }
 
@@ -99,7 +104,20 @@ class CoupledSystem {
   // step (on the solve's task, alongside the DEM step) and before the drag of
   // a coupling step whose gas state changed otherwise (the initial gas, a resume).
   void gas_gradients();
+  // The porosity of the particles' current positions into `field` and `eps`
+  // (ε with the gas-volume correction); returns the correction's shift and
+  // the smallest ε. Sets the reference volume at the first gas step.
+  struct PorosityUpdate {
+    double shift = 0, min_porosity = 1;
+  };
+  PorosityUpdate porosity_into(PorosityField& field, std::vector<double>& eps);
+  // porosity_ and eps_ for this coupling step (taken from porosity_ahead_ when
+  // it holds these positions), the ε bound's check and, at the first
+  // coupling, the initial gas.
   void update_porosity();
+  // On the gas task, after the solve: the next coupling step's porosity into
+  // porosity_ahead_ (see step()).
+  void porosity_ahead(std::int64_t step, std::int64_t builds);
   // The fluid forces on the particles and their reactions. With
   // `with_kick_drift` each block of particles then takes the DEM step's first
   // half-kick and drift (DemSystem::kick_drift) while it is in cache; returns
@@ -114,7 +132,7 @@ class CoupledSystem {
   // the time loop's thread.
   void solve_gas();
   void finish_gas(bool concurrent, bool after_dem_step);
-  std::chrono::steady_clock::time_point spread_begin_, gas_begin_, gas_end_;
+  std::chrono::steady_clock::time_point spread_begin_, gas_begin_, gas_end_, ahead_end_;
 
   DemSystem& dem_;
   Scene scene_;
@@ -127,6 +145,13 @@ class CoupledSystem {
   std::unique_ptr<gas::GasSolver> gas_;
   PorosityField porosity_;
   std::vector<double> eps_, Fx_, Fy_, Fz_, reaction_x_, reaction_y_, reaction_z_;
+  // The porosity computed ahead on the gas task for DEM step ahead_step_ (-1:
+  // none), valid while the neighbour builds still number ahead_builds_.
+  PorosityField porosity_ahead_;
+  std::vector<double> eps_ahead_;
+  PorosityUpdate ahead_update_;
+  std::int64_t ahead_step_ = -1, ahead_builds_ = -1;
+  bool ahead_ran_ = false;           // this step's gas task computed it (for finish_gas's timing)
   std::vector<double> block_disp2_;  // particle_forces: per block, the kick-drift's largest squared displacement
   // Per cell: the gas fields' gradients of the last gas step and ∇ε of the
   // current coupling step (zero for what the interpolation model or the grid

@@ -90,6 +90,17 @@ struct PorosityField {
   int cached_n[3] = {};
 };
 
+// Exchanges the scratch of compute_porosity (the slot arrays and the partial
+// sums: nothing of a field's result) between two fields, so that a second
+// field can be computed with the first one's grown scratch and no allocation.
+inline void swap_scratch(PorosityField& a, PorosityField& b) {
+  a.slot_cell.swap(b.slot_cell);
+  a.slot_lens.swap(b.slot_lens);
+  a.slot_weight.swap(b.slot_weight);
+  a.solid_partial.swap(b.solid_partial);
+  a.block_entries.swap(b.block_entries);
+}
+
 struct PorosityOptions {
   PorosityModel model = PorosityModel::spherical_cell;
   double sphere_diameter = 0.012;  // 3 d
