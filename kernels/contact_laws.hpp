@@ -104,7 +104,14 @@ struct MindlinTangential {
     const T len2_old = norm2(h);
     h -= dot(h, n) * n;
     const T len2_proj = norm2(h);
-    const auto tilted = len2_proj > 0.0;  // else h is 0 (or along n̂): nothing to rescale
+    // Rescale only a projection that is more than rounding: for a history along
+    // n̂ the projection is the rounding of h − (h·n̂) n̂ (~1e-16 |h|, its direction
+    // set by how the compiler contracts the products), and stretching it back
+    // to |h| would turn that noise into a full-length history in an arbitrary
+    // direction (seen: the SIMD kernel and the scalar reference, built with
+    // -fsanitize=undefined, then differed by 0.3 % of a force). Below 1e-10 |h|
+    // the history keeps its (negligible) projection instead.
+    const auto tilted = len2_proj > 1e-20 * len2_old;  // else h is 0 or along n̂: nothing to rescale
     if (any(tilted)) h = select(tilted, sqrt(len2_old / len2_proj) * h, h);
     h += p.dt * v_t;
 

@@ -129,6 +129,41 @@ TEST(ContactLaws, MindlinElasticForceAndSlidingLimit) {
   EXPECT_EQ(tilted.z, 0.0);
 }
 
+// A history along n̂ has no tangential part: its projection onto the tangent
+// plane is rounding (~1e-16 of it, in a direction set by the rounding), which
+// the rotation must not stretch back to full length. Over 2000 random normals,
+// with and without sliding: the history comes out below 1e-10 of its length
+// (measured: at most ~1e-16) and the tangential force below 1e-10 of the
+// Coulomb limit. Before the rescale's threshold, the ~80 % whose projection
+// did not round to exactly 0 (1597 of 2000 in this build) came out at full
+// length, at the Coulomb limit.
+TEST(ContactLaws, MindlinHistoryAlongTheNormalIsNotStretchedFromRounding) {
+  ContactParams p = paper_params();
+  p.gamma_t = 0.0;  // no motion anyway: isolate the history's spring
+  const double overlap = 1e-5, r_eff = 1e-3;
+  const double f_cn = hertz_normal_force(p.e_star, std::sqrt(r_eff * overlap), overlap);
+  const double dt_max = p.slip_ratio * overlap;
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int rounded_to_zero = 0;
+  double worst_h = 0, worst_f = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    Vec3d n{u(rng), u(rng), u(rng)};
+    n = (1.0 / std::sqrt(norm2(n))) * n;
+    const double length = (trial % 2 ? 0.5 : 3.0) * dt_max;  // sticking, sliding
+    Vec3d h = length * n;
+    Vec3d projected = h;
+    projected -= dot(projected, n) * n;
+    rounded_to_zero += norm2(projected) == 0.0;
+    const Vec3d f = MindlinTangential::force(p, f_cn, 1e-5, overlap, n, {0, 0, 0}, h);
+    worst_h = std::max(worst_h, std::sqrt(norm2(h)) / length);
+    worst_f = std::max(worst_f, std::sqrt(norm2(f)) / (p.mu_s * f_cn));
+  }
+  EXPECT_LT(rounded_to_zero, 1900);  // the case arises: most projections are rounding, not 0
+  EXPECT_LT(worst_h, 1e-10);
+  EXPECT_LT(worst_f, 1e-10);
+}
+
 // A contact ends (δn → 0) without NaN even though δt,max → 0.
 TEST(ContactLaws, VanishingOverlapStaysFinite) {
   const ContactParams p = paper_params();
