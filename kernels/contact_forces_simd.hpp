@@ -18,7 +18,8 @@
 //      minimum image, test; zero the history of the entries that are apart
 //      (masked store); append the touching entries (entry k, partner j,
 //      owner i, d, |d|², R_i, R_j; compress/permute stores) to a small buffer
-//      (~30 kB for AVX-512);
+//      (~56 kB for AVX-512 with the rows below, on the stack, and 16 kB of
+//      RowSums);
 //   2. law pass, when the buffer is full and at the end: the laws over the
 //      buffer W contacts at a time, every lane a contact (only the last batch
 //      has a masked tail: its idle lanes repeat the last contact, whose values
@@ -32,6 +33,17 @@
 //      received from lower owners in the range, and the reaction is added to
 //      a partner in the range at once (else stored at the entry): an order
 //      fixed by the list and by `begin` (the engine's chunks are fixed).
+//      With AVX-512 and a range of at most 256 particles (the engine's chunk)
+//      the law pass writes each contact's results as two rows of 8 doubles,
+//      (f, τ_i, δn, 1) and (−f, τ_j, δn, 1), and the sums run on rows too
+//      (RowSums: one load, add, masked max and store per contact and side,
+//      where the per-component form does ten scalar read-modify-writes), in
+//      the same order, so the same bits; the rows go back to the particle
+//      arrays at the end. Measured in one process, 10 interleaved repetitions,
+//      rows vs per-component, medians, bench_dem's 11 000-particle pile:
+//      1 thread 952 vs 964 and 1280 vs 1341
+//      us, 2 threads 637 vs 671 and 669 vs 716 us; bench_kernels'
+//      1222-particle section (in L2) 106 vs 102 and 115 vs 112 us (slower).
 //
 // Measured (bench_kernels BM_PairHalfSimd, 1222-particle settled pile, half
 // list, 6.53 entries and 4.69 contacts per particle, Mindlin + rolling, 1
@@ -341,6 +353,31 @@ inline void pack_store(T* dst, unsigned bits, const xsimd::batch<T, Arch>& v) {
     if ((bits >> l) & 1u) *dst++ = lane[l];
 }
 
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+// r[a][b] → r[b][a] for an 8 × 8 block of doubles held as 8 rows: unpack the
+// row pairs, then exchange 128-bit and 256-bit halves (24 shuffles; the
+// all-lanes masked forms, which GCC 12 does not flag for _mm512_undefined_pd).
+inline void transpose_8x8(__m512d r[8]) {
+  __m512d t[8], u[8];
+  for (int q = 0; q < 4; ++q) {
+    t[2 * q] = _mm512_maskz_unpacklo_pd(0xFF, r[2 * q], r[2 * q + 1]);      // r0_0 r1_0 r0_2 r1_2 …
+    t[2 * q + 1] = _mm512_maskz_unpackhi_pd(0xFF, r[2 * q], r[2 * q + 1]);  // r0_1 r1_1 r0_3 r1_3 …
+  }
+  const __m512i even_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+  const __m512i odd_pairs = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  for (int q = 0; q < 2; ++q) {  // rows 4q..4q+3: u[4q + c] holds columns c and c + 4
+    u[4 * q + 0] = _mm512_permutex2var_pd(t[4 * q], even_pairs, t[4 * q + 2]);
+    u[4 * q + 1] = _mm512_permutex2var_pd(t[4 * q + 1], even_pairs, t[4 * q + 3]);
+    u[4 * q + 2] = _mm512_permutex2var_pd(t[4 * q], odd_pairs, t[4 * q + 2]);
+    u[4 * q + 3] = _mm512_permutex2var_pd(t[4 * q + 1], odd_pairs, t[4 * q + 3]);
+  }
+  for (int c = 0; c < 4; ++c) {
+    r[c] = _mm512_maskz_shuffle_f64x2(0xFF, u[c], u[4 + c], 0x44);      // low halves: column c
+    r[c + 4] = _mm512_maskz_shuffle_f64x2(0xFF, u[c], u[4 + c], 0xEE);  // high halves: column c + 4
+  }
+}
+#endif
+
 // Box::min_image on a batch: the same two compares, lane by lane.
 template <class Arch>
 inline Batch<Arch> min_image(const Box& box, Batch<Arch> d, int axis) {
@@ -423,12 +460,36 @@ struct TouchingContacts {
   // results of the law pass
   alignas(64) double fx[slots], fy[slots], fz[slots], tx[slots], ty[slots], tz[slots], overlap[slots];
   alignas(64) double tjx[slots], tjy[slots], tjz[slots];  // half list: the torque on j
+  // AVX-512 (RowSums): the same results as one row of 8 per contact and side,
+  // i: (f, τ_i, δn, 1), j: (−f, τ_j, δn, 1) — the layout of a PairReaction line
+  alignas(64) double row_i[slots * 8], row_j[slots * 8];
 };
 
+// The range's per-particle sums as rows of 8 doubles (f, τ, the largest δn,
+// the contact count), for ranges of at most `capacity` particles with AVX-512:
+// adding a contact to a particle is then one load, an add, a masked max and a
+// store, instead of ten scalar read-modify-writes (f, τ, δn, count) on the
+// particle arrays. The sums run in the same order as the scalar reduction
+// (list order, from 0), so the results are the same bits; the rows go back to
+// the particle arrays once, at the end of the range.
+struct RowSums {
+  static constexpr std::size_t capacity = 256;  // the engine's chunk (dem.cpp's grain)
+  alignas(64) double row[capacity * 8];
+};
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+template <class Arch>
+inline constexpr bool has_row_sums = std::is_base_of_v<xsimd::avx512f, Arch>;
+#else
+template <class Arch>
+inline constexpr bool has_row_sums = false;
+#endif
+
 // Law pass and reduction over the buffered contacts, then empties the buffer.
+// `sums`: the range's RowSums (AVX-512 and a range within its capacity), else
+// null: the per-component reduction on the particle arrays.
 template <class Arch, class Tangential, class Rolling, class List>
 void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp, ContactDiagnosticsView diag,
-                       TouchingContacts<Batch<Arch>::size>& c, std::size_t begin, std::size_t end) {
+                       TouchingContacts<Batch<Arch>::size>& c, std::size_t begin, std::size_t end, RowSums* sums) {
   using B = Batch<Arch>;
   using I = IndexBatch<Arch>;
   constexpr std::size_t W = B::size;
@@ -497,6 +558,23 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
       scatter<Arch>(h.y, nl.hist_y, k);
       scatter<Arch>(h.z, nl.hist_z, k);
     }
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+    if constexpr (has_row_sums<Arch>)
+      if (sums) {  // one row per contact and side (a transposition of the 8 result vectors)
+        const __m512d one = _mm512_set1_pd(1.0);
+        __m512d col[8] = {r.force_on_i.x,  r.force_on_i.y,  r.force_on_i.z, r.torque_on_i.x,
+                          r.torque_on_i.y, r.torque_on_i.z, overlap,        one};
+        transpose_8x8(col);
+        for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_i + 8 * (s + l), col[l]);
+        if constexpr (List::half) {  // −f exactly (the sign flipped): x + (−f) rounds as x − f
+          __m512d colj[8] = {-r.force_on_i.x, -r.force_on_i.y, -r.force_on_i.z, r.torque_on_j.x,
+                             r.torque_on_j.y, r.torque_on_j.z, overlap,         one};
+          transpose_8x8(colj);
+          for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_j + 8 * (s + l), colj[l]);
+        }
+        continue;
+      }
+#endif
     if constexpr (List::half) {  // the torque on j, for the reduction to store beside the entry
       r.torque_on_j.x.store_aligned(c.tjx + s);
       r.torque_on_j.y.store_aligned(c.tjy + s);
@@ -511,6 +589,37 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     overlap.store_aligned(c.overlap + s);
   }
 
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+  if constexpr (has_row_sums<Arch>)
+    if (sums) {
+      // The same reduction on rows: lanes 0–5 and 7 add, lane 6 takes the max.
+      double* row = sums->row;
+      auto add = [](__m512d sum, __m512d contact) {
+        return _mm512_mask_max_pd(_mm512_add_pd(sum, contact), 0x40, sum, contact);
+      };
+      for (std::size_t s = 0; s < count;) {
+        const std::int64_t i = c.owner[s];
+        double* own = row + 8 * (static_cast<std::size_t>(i) - begin);
+        __m512d sum = _mm512_load_pd(own);
+        for (; s < count && c.owner[s] == i; ++s) {
+          sum = add(sum, _mm512_load_pd(c.row_i + 8 * s));
+          if constexpr (List::half) {  // the reaction on j: added now if j is in the range, else stored
+            const std::size_t j = static_cast<std::size_t>(c.partner[s]);
+            const __m512d reaction = _mm512_load_pd(c.row_j + 8 * s);
+            if (j >= begin && j < end) {
+              double* other = row + 8 * (j - begin);
+              _mm512_store_pd(other, add(_mm512_load_pd(other), reaction));
+            } else {
+              _mm512_store_pd(&nl.reactions.pair[c.entry[s]].fx, reaction);
+            }
+          }
+        }
+        _mm512_store_pd(own, sum);
+      }
+      c.count = 0;
+      return;
+    }
+#endif
   // Reduction in list order. f and τ of the owner were zeroed when the kernel
   // began (half list: reactions may have come since), and its contacts may
   // span several buffers: continue its sums.
@@ -560,12 +669,20 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
 
   // Every sum starts at 0 before the range's first particle (a half list's
   // reactions from lower owners arrive before a particle's own turn).
-  for (std::size_t i = begin; i != end; ++i) {
-    p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
-    p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
-    diag.max_overlap[i] = 0.0;
-    diag.contacts[i] = 0;
-  }
+  simd_detail::RowSums row_sums;
+  simd_detail::RowSums* sums = nullptr;
+  if constexpr (simd_detail::has_row_sums<Arch>)
+    if (end - begin <= simd_detail::RowSums::capacity) {
+      sums = &row_sums;
+      std::fill_n(row_sums.row, 8 * (end - begin), 0.0);
+    }
+  if (!sums)
+    for (std::size_t i = begin; i != end; ++i) {
+      p.fx[i] = p.fy[i] = p.fz[i] = 0.0;
+      p.tx[i] = p.ty[i] = p.tz[i] = 0.0;
+      diag.max_overlap[i] = 0.0;
+      diag.contacts[i] = 0;
+    }
   // Distance pass over the range's entries as one flat run, W at a time
   // whoever owns them (the owners ascend with the entries): the batches are
   // full but for the range's last, and the loop has no per-particle control
@@ -580,7 +697,7 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   const std::size_t k_end = static_cast<std::size_t>(nl.offsets[end]);
   for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[begin]); k0 < k_end; k0 += W) {
     if (c.count + W > c.capacity)
-      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
+      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end, sums);
     const simd_detail::LaneRange<Arch> r = simd_detail::lanes_at<Arch>(k0, k_end);
     const unsigned valid = r.valid;
     const I j = r.indices(nl.neighbor);
@@ -621,7 +738,29 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
     simd_detail::pack_store<Arch>(c.r_j + at, bits, rj);
     c.count += static_cast<std::size_t>(std::popcount(bits));
   }
-  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end);
+  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end, sums);
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+  if constexpr (simd_detail::has_row_sums<Arch>)
+    if (sums) {  // the rows back to the particle arrays, 8 particles per transposition
+      const double* row = row_sums.row;
+      std::size_t i = begin;
+      for (; i + W <= end; i += W) {
+        __m512d col[8];
+        for (std::size_t l = 0; l < W; ++l) col[l] = _mm512_load_pd(row + 8 * (i - begin + l));
+        simd_detail::transpose_8x8(col);
+        double* out[7] = {p.fx + i, p.fy + i, p.fz + i, p.tx + i, p.ty + i, p.tz + i, diag.max_overlap + i};
+        for (int q = 0; q < 7; ++q) _mm512_storeu_pd(out[q], col[q]);
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(diag.contacts + i), _mm512_maskz_cvttpd_epi32(0xFF, col[7]));
+      }
+      for (; i < end; ++i) {
+        const double* r = row + 8 * (i - begin);
+        p.fx[i] = r[0], p.fy[i] = r[1], p.fz[i] = r[2];
+        p.tx[i] = r[3], p.ty[i] = r[4], p.tz[i] = r[5];
+        diag.max_overlap[i] = r[6];
+        diag.contacts[i] = static_cast<std::int32_t>(r[7]);
+      }
+    }
+#endif
 }
 
 }  // namespace slugflow

@@ -116,28 +116,7 @@ void measuring_lenses_batch(const MeasuringStencil& st, const double* x, const d
 namespace simd_detail {
 
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
-// r[a][b] → r[b][a] for an 8 × 8 block of doubles held as 8 rows: unpack the
-// row pairs, then exchange 128-bit and 256-bit halves (24 shuffles; the
-// all-lanes masked forms, which GCC 12 does not flag for _mm512_undefined_pd).
-inline void transpose_8x8(__m512d r[8]) {
-  __m512d t[8], u[8];
-  for (int q = 0; q < 4; ++q) {
-    t[2 * q] = _mm512_maskz_unpacklo_pd(0xFF, r[2 * q], r[2 * q + 1]);      // r0_0 r1_0 r0_2 r1_2 …
-    t[2 * q + 1] = _mm512_maskz_unpackhi_pd(0xFF, r[2 * q], r[2 * q + 1]);  // r0_1 r1_1 r0_3 r1_3 …
-  }
-  const __m512i even_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
-  const __m512i odd_pairs = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
-  for (int q = 0; q < 2; ++q) {  // rows 4q..4q+3: u[4q + c] holds columns c and c + 4
-    u[4 * q + 0] = _mm512_permutex2var_pd(t[4 * q], even_pairs, t[4 * q + 2]);
-    u[4 * q + 1] = _mm512_permutex2var_pd(t[4 * q + 1], even_pairs, t[4 * q + 3]);
-    u[4 * q + 2] = _mm512_permutex2var_pd(t[4 * q], odd_pairs, t[4 * q + 2]);
-    u[4 * q + 3] = _mm512_permutex2var_pd(t[4 * q + 1], odd_pairs, t[4 * q + 3]);
-  }
-  for (int c = 0; c < 4; ++c) {
-    r[c] = _mm512_maskz_shuffle_f64x2(0xFF, u[c], u[4 + c], 0x44);      // low halves: column c
-    r[c + 4] = _mm512_maskz_shuffle_f64x2(0xFF, u[c], u[4 + c], 0xEE);  // high halves: column c + 4
-  }
-}
+// (transpose_8x8: kernels/contact_forces_simd.hpp)
 
 // compact_lenses for stencils of at most 8 slots, 8 particles at a time: the
 // slot rows of a batch are loaded whole (Σ_s a_s and 1/Σ as batch operations,
