@@ -26,6 +26,7 @@ namespace slugflow {
 namespace {
 
 constexpr std::size_t grain = 256;  // particles per task: ~10 µs of contact work
+static_assert(grain <= simd_detail::RowSums::capacity, "the pair kernel's row sums take the engine's chunks whole");
 
 // ---- the registry: every combination of policies, generated -----------------
 template <class... Ts>

@@ -41,9 +41,9 @@
 //      the same order, so the same bits; the rows go back to the particle
 //      arrays at the end. Measured in one process, 10 interleaved repetitions,
 //      rows vs per-component, medians, bench_dem's 11 000-particle pile:
-//      1 thread 952 vs 964 and 1280 vs 1341
-//      us, 2 threads 637 vs 671 and 669 vs 716 us; bench_kernels'
-//      1222-particle section (in L2) 106 vs 102 and 115 vs 112 us (slower).
+//      1 thread 952 vs 964 and 1280 vs 1341 us, 2 threads 637 vs 671 and 669
+//      vs 716 us; bench_kernels' 1222-particle section (in L2) 106 vs 102 and
+//      115 vs 112 us (slower).
 //
 // Measured (bench_kernels BM_PairHalfSimd, 1222-particle settled pile, half
 // list, 6.53 entries and 4.69 contacts per particle, Mindlin + rolling, 1
@@ -462,7 +462,9 @@ struct TouchingContacts {
   alignas(64) double tjx[slots], tjy[slots], tjz[slots];  // half list: the torque on j
   // AVX-512 (RowSums): the same results as one row of 8 per contact and side,
   // i: (f, τ_i, δn, 1), j: (−f, τ_j, δn, 1) — the layout of a PairReaction line
-  alignas(64) double row_i[slots * 8], row_j[slots * 8];
+  // (one slot for the other widths, which do not use them)
+  static constexpr std::size_t row_slots = W == 8 ? slots * 8 : 1;
+  alignas(64) double row_i[row_slots], row_j[row_slots];
 };
 
 // The range's per-particle sums as rows of 8 doubles (f, τ, the largest δn,
@@ -473,7 +475,7 @@ struct TouchingContacts {
 // (list order, from 0), so the results are the same bits; the rows go back to
 // the particle arrays once, at the end of the range.
 struct RowSums {
-  static constexpr std::size_t capacity = 256;  // the engine's chunk (dem.cpp's grain)
+  static constexpr std::size_t capacity = 256;  // the engine's chunk (dem.cpp's grain asserts it fits)
   alignas(64) double row[capacity * 8];
 };
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)

@@ -255,11 +255,8 @@ TEST(CoupledThreads, BitwiseIdenticalForOneTwoAndThreeThreads) {
     return std::pair{std::move(dem), std::move(coupled)};
   };
   auto on_threads = [&](int threads) {
-    if (threads <= 2) {
-      tbb::global_control gc(tbb::global_control::max_allowed_parallelism, threads);
-      return run();
-    }
     tbb::global_control gc(tbb::global_control::max_allowed_parallelism, threads);
+    if (threads <= 2) return run();
     tbb::task_arena arena(threads);
     EXPECT_EQ(arena.max_concurrency(), threads);
     return arena.execute(run);

@@ -225,7 +225,7 @@ TEST(Trace, NoPorosityIsComputedAheadOnARebuildStep) {
   }
   EXPECT_GE(rebuilds, 3);
   EXPECT_GE(ahead, 100);
-  EXPECT_EQ(expect_porosity_once_per_step(p, 1, steps), ahead - 1);  // (the last step's is for step 41)
+  EXPECT_EQ(expect_porosity_once_per_step(p, 1, steps), ahead - 1);  // (the last step's is for step 301)
 }
 
 // After --resume the phase totals come back from the checkpoint; the trace must

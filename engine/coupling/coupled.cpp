@@ -137,7 +137,6 @@ void CoupledSystem::step() {
   tbb::task_group solving;
   solving.run([this, ahead, next_step, builds] {
     solve_gas();
-    ahead_ran_ = ahead;
     if (ahead) porosity_ahead(next_step, builds);
   });
   try {
@@ -286,8 +285,10 @@ void CoupledSystem::finish_gas(bool concurrent, bool after_dem_step) {
   double& gas = dem_.phase_times().gas;
   drag += std::chrono::duration<double>(gas_begin_ - spread_begin_).count();
   gas += std::chrono::duration<double>(gas_end_ - gas_begin_).count();
+  // this step's gas task computed the next step's porosity (update_porosity
+  // clears ahead_step_ at every coupling step)
+  const bool ahead = concurrent && ahead_step_ == dem_.step_count();
   double& porosity = dem_.phase_times().porosity;
-  const bool ahead = concurrent && ahead_ran_;
   if (ahead) porosity += std::chrono::duration<double>(ahead_end_ - gas_end_).count();
   if (PhaseTrace* trace = active_phase_trace) {
     auto record = concurrent ? record_concurrent_phase : record_phase;
@@ -295,7 +296,6 @@ void CoupledSystem::finish_gas(bool concurrent, bool after_dem_step) {
     record(*trace, &gas, gas_begin_, gas_end_);
     if (ahead) record(*trace, &porosity, gas_end_, ahead_end_);
   }
-  ahead_ran_ = false;
   // the coupling step's own step and time (checked after the DEM step, but for couple())
   const std::int64_t step = dem_.step_count() - (after_dem_step ? 1 : 0);
   if (!stats_.last.converged)

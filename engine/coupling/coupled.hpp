@@ -151,7 +151,6 @@ class CoupledSystem {
   std::vector<double> eps_ahead_;
   PorosityUpdate ahead_update_;
   std::int64_t ahead_step_ = -1, ahead_builds_ = -1;
-  bool ahead_ran_ = false;           // this step's gas task computed it (for finish_gas's timing)
   std::vector<double> block_disp2_;  // particle_forces: per block, the kick-drift's largest squared displacement
   // Per cell: the gas fields' gradients of the last gas step and ∇ε of the
   // current coupling step (zero for what the interpolation model or the grid
