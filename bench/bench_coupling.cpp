@@ -18,13 +18,16 @@
 // distances uniform over the reach (~10 % inside, the rest lenses).
 // Run: bench_coupling --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
+#include <fmt/format.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <random>
+#include <utility>
 #include <vector>
 
+#include "engine/aligned.hpp"
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
 #include "kernels/gas_sample_simd.hpp"
@@ -229,7 +232,8 @@ BENCHMARK(BM_CompactLenses)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMic
 // in blocks of 256 as the coupling calls it: the scalar reference sample_gas vs
 // sample_gas_batch. range(0): 0 scalar, 1 xsimd.
 void BM_GasSample(benchmark::State& state) {
-  const bool simd = state.range(0) != 0;
+  const int mode = static_cast<int>(state.range(0));  // 0 scalar, 1 gathers, 2 rows
+  const bool simd = mode != 0, sorted = state.range(1) != 0;
   const std::size_t n = 11000, block = 256, cells = 180 * 7;
   const int nc[3] = {180, 1, 7};
   const double len[3] = {1.8, 0.013, 0.05};
@@ -243,12 +247,28 @@ void BM_GasSample(benchmark::State& state) {
   GasCellFields f{field[0].data(), nullptr, field[1].data(), field[2].data(), grad[0].data(), nullptr,
                   grad[1].data(),  grad[2].data(), {}, 0.36};
   for (int a = 0; a < 3; ++a) f.axis[a] = lattice_axis(0.0, len[a] / nc[a], nc[a], a < 2);
+  aligned_vector<double> rows(16 * cells);
+  for (std::size_t c = 0; c < cells; ++c) pack_gas_row(f, c, rows.data() + 16 * c);
+  if (mode == 2) f.rows = rows.data();
   std::vector<double> pos[3], vel[3];
   for (int a = 0; a < 3; ++a)
     for (std::size_t q = 0; q < n; ++q) {
       pos[a].push_back(u(rng) * len[a]);
       vel[a].push_back(u(rng));
     }
+  if (sorted) {  // the engine's particles are Morton-sorted: neighbours in memory share cells
+    std::vector<std::size_t> order(n);
+    for (std::size_t q = 0; q < n; ++q) order[q] = q;
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+      return std::pair{static_cast<int>(pos[0][a] / 0.005), pos[2][a]} <
+             std::pair{static_cast<int>(pos[0][b] / 0.005), pos[2][b]};
+    });
+    for (int a = 0; a < 3; ++a) {
+      std::vector<double> p(n);
+      for (std::size_t q = 0; q < n; ++q) p[q] = pos[a][order[q]];
+      pos[a] = p;
+    }
+  }
   alignas(64) std::int32_t cell[block];
   alignas(64) double eps[block], sx[block], sy[block], sz[block];
   for (auto _ : state) {
@@ -270,9 +290,10 @@ void BM_GasSample(benchmark::State& state) {
   }
   state.counters["particles_per_s"] =
       benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
-  state.SetLabel(simd ? NativeArch::name() : "scalar");
+  state.SetLabel(fmt::format("{}{}{}", simd ? NativeArch::name() : "scalar", mode == 2 ? " rows" : "",
+                             sorted ? ", sorted" : ", random order"));
 }
-BENCHMARK(BM_GasSample)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_GasSample)->ArgsProduct({{0, 1, 2}, {0, 1}})->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

@@ -823,12 +823,12 @@ MemoryEstimate estimate_memory(const Scene& s) {
   // (twice: also those computed ahead), the solid volumes' four partial sums,
   // the spread force (3), the five gradients (15), and the least-squares
   // gradient stencil (its offset and up to 6 neighbours with a 3-vector
-  // coefficient each).
+  // coefficient each), and the AVX-512 drag phase's 16-double rows.
   if (s.gas.enabled) {
     const double cells = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2];
     e.gas_bytes = cells * 85 * sizeof(double);
     e.coupling_grid_bytes =
-        cells * (30 * sizeof(double) + sizeof(std::int32_t) + 6 * (sizeof(std::int32_t) + 3 * sizeof(double)));
+        cells * (46 * sizeof(double) + sizeof(std::int32_t) + 6 * (sizeof(std::int32_t) + 3 * sizeof(double)));
   }
   return e;
 }

@@ -28,7 +28,22 @@ struct GasCellFields {
   const double *grad_u, *grad_v, *grad_w, *grad_eps;
   LatticeAxis axis[3];
   double eps_min = 0.0;  // the porosity's lower clamp
+  // Optional: the same values as rows of 16 doubles per cell, 64-byte aligned
+  // (pack_gas_rows), for the AVX-512 kernel's row loads; null: gathers.
+  const double* rows = nullptr;
 };
+
+// Row c of GasCellFields::rows: (u, ∇u, w, ∇w) and (ε, ∇ε, v, ∇v), v and ∇v
+// zero without a y velocity. The kernel's row path reads what the reference
+// reads from the separate arrays, so it rounds the same.
+inline void pack_gas_row(const GasCellFields& f, std::size_t c, double* row) {
+  const double* value[4] = {f.u, f.w, f.eps, f.v};
+  const double* grad[4] = {f.grad_u, f.grad_w, f.grad_eps, f.grad_v};
+  for (int q = 0; q < 4; ++q) {
+    row[4 * q] = value[q] ? value[q][c] : 0.0;
+    for (int a = 0; a < 3; ++a) row[4 * q + 1 + a] = grad[q] ? grad[q][3 * c + a] : 0.0;
+  }
+}
 
 // What a particle sees.
 struct GasSample {

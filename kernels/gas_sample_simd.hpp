@@ -14,6 +14,11 @@
 // axis (a particle far outside the domain: never between neighbour builds)
 // sends its batch to the reference.
 //
+// With AVX-512 and GasCellFields::rows (the cells' values packed as two rows
+// of 8 doubles, pack_gas_row) the 12–16 gathers become 16 row loads and two
+// 8 x 8 transpositions per batch: the same values, the same expressions, so
+// the same bits (BM_GasSample: 35.7 vs 69.1 us per 11 000 sorted particles).
+//
 // Tail: the last count mod W lanes are loaded masked (idle lanes read 0; their
 // cells are clamped into the lattice, so their gathers stay inside the arrays)
 // and all W lanes are stored: the outputs must hold count rounded up to a
@@ -82,6 +87,16 @@ inline Batch<Arch> sample_along(const double* grad, const IndexBatch<Arch>& c3, 
 
 }  // namespace simd_detail
 
+// Whether sample_gas_batch<Arch> reads GasCellFields::rows (else it gathers
+// from the separate arrays and the rows need not exist).
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+template <class Arch>
+inline constexpr bool samples_gas_by_rows = std::is_base_of_v<xsimd::avx512f, Arch>;
+#else
+template <class Arch>
+inline constexpr bool samples_gas_by_rows = false;
+#endif
+
 // sample_gas for particles l < count: cell[l], eps[l] and the slip (sx, sy, sz)[l].
 template <class Arch>
 void sample_gas_batch(const GasCellFields& f, const double* x, const double* y, const double* z, const double* vx,
@@ -116,6 +131,28 @@ void sample_gas_batch(const GasCellFields& f, const double* x, const double* y, 
     const I c3 = c + c + c;
     const Vec3<B> dr{simd_detail::sample_offset<Arch>(ax[0], px, ci), simd_detail::sample_offset<Arch>(ax[1], py, cj),
                      simd_detail::sample_offset<Arch>(ax[2], pz, ck)};
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+    if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)
+      if (f.rows) {  // 16 row loads and two transpositions for the 12–16 gathers below
+        __m512d a[8], b[8];
+        for (std::size_t q = 0; q < W; ++q) {
+          const double* row = f.rows + 16 * static_cast<std::size_t>(cell[l + q]);
+          a[q] = _mm512_load_pd(row);
+          b[q] = _mm512_load_pd(row + 8);
+        }
+        simd_detail::transpose_8x8(a);  // u, ∇u, w, ∇w
+        simd_detail::transpose_8x8(b);  // ε, ∇ε, v, ∇v
+        const B ux = B(a[0]) + dot(Vec3<B>{a[1], a[2], a[3]}, dr);
+        const B uz = B(a[4]) + dot(Vec3<B>{a[5], a[6], a[7]}, dr);
+        const B e = B(b[0]) + dot(Vec3<B>{b[1], b[2], b[3]}, dr);
+        const B uy = f.v ? B(b[4]) + dot(Vec3<B>{b[5], b[6], b[7]}, dr) : B(0.0);
+        xsimd::min(xsimd::max(e, B(f.eps_min)), B(1.0)).store_unaligned(eps + l);
+        (ux - load(vx)).store_unaligned(sx + l);
+        (uy - load(vy)).store_unaligned(sy + l);
+        (uz - load(vz)).store_unaligned(sz + l);
+        continue;
+      }
+#endif
     using simd_detail::gather;
     using simd_detail::sample_along;
     const B ux = gather<Arch>(f.u, c) + sample_along<Arch>(f.grad_u, c3, dr);

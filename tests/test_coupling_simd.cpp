@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/aligned.hpp"
 #include "engine/coupling/coupled.hpp"
 #include "engine/insertion.hpp"
 #include "kernels/drag.hpp"
@@ -385,7 +386,8 @@ TYPED_TEST(CompactSimd, MatchesScalarBitwise) {
 // cell, z bounded) and on one with a y velocity (3 periodic y cells);
 // positions on faces, on centres, drifted up to a skin outside the period or
 // the bounded extent (clamped), and a few many periods away (the batch's
-// modulo fallback). Same expressions in the same order (mul_add and dot for the
+// modulo fallback). With AVX-512 also from the cells' rows (GasCellFields::rows,
+// pack_gas_row). Same expressions in the same order (mul_add and dot for the
 // centres and dot products): the cells and every value bitwise equal.
 template <class Arch>
 void check_sample_against_scalar() {
@@ -407,6 +409,8 @@ void check_sample_against_scalar() {
     // an x origin beyond one period (idle tail lanes, at 0, then sit far outside)
     const double lo[3] = {5.0, -0.001, 0.0};
     for (int a = 0; a < 3; ++a) f.axis[a] = lattice_axis(lo[a], len[a] / n[a], n[a], a < 2);
+    aligned_vector<double> rows(16 * cells);
+    for (std::size_t c = 0; c < cells; ++c) pack_gas_row(f, c, rows.data() + 16 * c);
     for (std::size_t count = 1; count <= 4 * W + W - 1; ++count) {
       std::vector<double> pos[3], vel[3];
       for (std::size_t l = 0; l < count; ++l)
@@ -417,18 +421,23 @@ void check_sample_against_scalar() {
       const std::size_t padded = (count + W - 1) / W * W;
       std::vector<std::int32_t> cell(padded, -1);
       std::vector<double> eps(padded), sx(padded), sy(padded), sz(padded);
-      sample_gas_batch<Arch>(f, pos[0].data(), pos[1].data(), pos[2].data(), vel[0].data(), vel[1].data(),
-                             vel[2].data(), count, cell.data(), eps.data(), sx.data(), sy.data(), sz.data());
-      for (std::size_t l = 0; l < count; ++l) {
-        const GasSample ref =
-            sample_gas(f, {pos[0][l], pos[1][l], pos[2][l]}, {vel[0][l], vel[1][l], vel[2][l]});
-        const std::string where = fmt::format("ny {}, lane {} of {}, at ({}, {}, {})", ny, l, count, pos[0][l],
-                                              pos[1][l], pos[2][l]);
-        ASSERT_EQ(cell[l], ref.cell) << where;
-        EXPECT_EQ(eps[l], ref.eps) << where;
-        EXPECT_EQ(sx[l], ref.slip.x) << where;
-        EXPECT_EQ(sy[l], ref.slip.y) << where;
-        EXPECT_EQ(sz[l], ref.slip.z) << where;
+      for (const bool by_rows : {false, true}) {  // gathers from the arrays; the rows (AVX-512 only)
+        if (by_rows && !samples_gas_by_rows<Arch>) continue;
+        GasCellFields g = f;
+        if (by_rows) g.rows = rows.data();
+        sample_gas_batch<Arch>(g, pos[0].data(), pos[1].data(), pos[2].data(), vel[0].data(), vel[1].data(),
+                               vel[2].data(), count, cell.data(), eps.data(), sx.data(), sy.data(), sz.data());
+        for (std::size_t l = 0; l < count; ++l) {
+          const GasSample ref = sample_gas(f, {pos[0][l], pos[1][l], pos[2][l]}, {vel[0][l], vel[1][l], vel[2][l]});
+          const std::string where =
+              fmt::format("ny {}, {}, lane {} of {}, at ({}, {}, {})", ny, by_rows ? "rows" : "gathers", l, count,
+                          pos[0][l], pos[1][l], pos[2][l]);
+          ASSERT_EQ(cell[l], ref.cell) << where;
+          EXPECT_EQ(eps[l], ref.eps) << where;
+          EXPECT_EQ(sx[l], ref.slip.x) << where;
+          EXPECT_EQ(sy[l], ref.slip.y) << where;
+          EXPECT_EQ(sz[l], ref.slip.z) << where;
+        }
       }
     }
   }

@@ -388,7 +388,7 @@ TEST(HostileInput, EstimateFollowsItsStatedParts) {
   EXPECT_DOUBLE_EQ(e.neighbor_grid_bytes, 300.0 * 2 * 8 * 136);
   const MemoryEstimate g = estimate_memory(load_scene("builtin:slug"));
   EXPECT_DOUBLE_EQ(g.gas_bytes, 180.0 * 1 * 7 * 85 * 8);
-  EXPECT_DOUBLE_EQ(g.coupling_grid_bytes, 180.0 * 1 * 7 * (30 * 8 + 4 + 6 * 28));
+  EXPECT_DOUBLE_EQ(g.coupling_grid_bytes, 180.0 * 1 * 7 * (46 * 8 + 4 + 6 * 28));
   EXPECT_EQ(e.coupling_grid_bytes, 0.0);  // no gas: no coupling cells
 }
 

@@ -73,6 +73,7 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   Fy_.assign(nc, 0.0);
   Fz_.assign(nc, 0.0);
   for (auto* g : {&grad_u_, &grad_v_, &grad_w_, &grad_eps_, &grad_p_}) g->assign(nc, Vec3d{0, 0, 0});
+  if (scene.simd && samples_gas_by_rows<DragArch>) gas_rows_.assign(16 * nc, 0.0);
 }
 
 void CoupledSystem::step() {
@@ -176,8 +177,6 @@ double CoupledSystem::particle_forces(bool with_kick_drift) {
   reaction_y_.resize(n);
   reaction_z_.resize(n);
   if (!gas_gradients_current_) gas_gradients();
-  if (interpolation_ == InterpolationModel::least_squares)
-    for_each_cell(lattice_.cells(), [&](std::size_t c) { grad_eps_[c] = gradient_.gradient(eps_, c); });
   const gas::GasState& s = gas_->state();
   FluidForceParams fluid;
   fluid.formulation = formulation_;
@@ -208,6 +207,20 @@ double CoupledSystem::particle_forces(bool with_kick_drift) {
   for (int a = 0; a < 3; ++a) fields.axis[a] = g.axis(a);
   static_assert(sizeof(Vec3d) == 3 * sizeof(double), "the gradients are read as 3 doubles per cell");
   const bool simd = scene_.simd;
+  // ∇ε of this step's porosity and, for the AVX-512 sampling, each cell's
+  // values as two rows of 8: per batch of 8 particles 16 row loads and two
+  // 8 x 8 transpositions instead of 12 gathers (16 with a y velocity).
+  // BM_GasSample, 11 000 particles on the paper's grid, medians of 5
+  // interleaved: 35.7 us by rows vs 69.1 us by gathers (sorted particles);
+  // the slug's drag phase, alternate 50-step blocks of one run, 0.897 of the
+  // time on 1 thread (219 vs 243 us), 0.865 on 2. Packing: 1260 cells x 16.
+  const bool lsq = interpolation_ == InterpolationModel::least_squares, by_rows = !gas_rows_.empty();
+  if (lsq || by_rows)
+    for_each_cell(lattice_.cells(), [&](std::size_t c) {
+      if (lsq) grad_eps_[c] = gradient_.gradient(eps_, c);
+      if (by_rows) pack_gas_row(fields, c, gas_rows_.data() + 16 * c);
+    });
+  if (by_rows) fields.rows = gas_rows_.data();
   const std::size_t blocks = (n + kBlock - 1) / kBlock;
   block_disp2_.resize(blocks);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& range) {

@@ -18,6 +18,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "engine/aligned.hpp"
 #include "engine/coupling/interpolation.hpp"
 #include "engine/coupling/porosity.hpp"
 #include "engine/dem.hpp"
@@ -59,6 +60,8 @@ class CoupledSystem {
   const PorosityField& porosity() const { return porosity_; }
   // The field the gas task fills for the next coupling step (see coupled.cpp; memory report).
   const PorosityField& porosity_ahead() const { return porosity_ahead_; }
+  // The gas fields as the drag phase reads them with AVX-512 (empty otherwise; memory report).
+  const aligned_vector<double>& gas_rows() const { return gas_rows_; }
   const CellLattice& lattice() const { return lattice_; }
   const CouplingStats& stats() const { return stats_; }
   bool gas_on() const { return gas_on_; }
@@ -156,6 +159,9 @@ class CoupledSystem {
   // current coupling step (zero for what the interpolation model or the grid
   // leaves out: the nearest cell, a one-cell y).
   std::vector<Vec3d> grad_u_, grad_v_, grad_w_, grad_eps_, grad_p_;
+  // The same values as 16 doubles per cell (pack_gas_row), repacked at every
+  // coupling step when the drag phase samples by rows (AVX-512), else empty.
+  aligned_vector<double> gas_rows_;
   bool gas_gradients_current_ = false;
   bool gas_on_ = false;
   double reference_porosity_sum_ = 0;
