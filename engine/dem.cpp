@@ -192,7 +192,8 @@ void DemSystem::compute_forces() {
   const std::size_t n = particles_.size();
   {
     ScopedPhase t(phases_.contacts);
-    const NeighborView nl = list_.view();
+    NeighborView nl = list_.view();
+    nl.reactions.stamp = static_cast<double>(++force_evaluations_);  // a stamp no reaction line holds yet
     const ContactDiagnosticsView diag{pair_contacts_.data(), pair_overlap_.data()};
     // Per fixed block: the pairs of its owners. With the half list they add
     // the reactions inside the block at once and store those that leave it;

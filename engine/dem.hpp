@@ -147,6 +147,7 @@ class DemSystem {
   ContactParams params_;
   Gravity gravity_;
   DemKernels kernels_;
+  std::int64_t force_evaluations_ = 0;  // compute_forces calls: the half list's reaction stamps
   NeighborBuilder builder_;
   NeighborList list_;
   std::vector<std::int32_t> pair_contacts_, wall_contacts_;

@@ -40,7 +40,7 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   m.particle_store_bytes += capacity_bytes(p.index_of_id);
   const NeighborList& nl = dem.neighbor_list();
   m.neighbor_list_bytes = capacity_bytes(nl.offsets, nl.neighbor, nl.owner, nl.crossing_offsets, nl.crossing_entry,
-                                         nl.crossing_partner, nl.reactions);
+                                         nl.crossing_partner, nl.crossing_slot, nl.reactions);
   m.history_bytes = capacity_bytes(nl.hist_x, nl.hist_y, nl.hist_z);
   if (coupled) {
     for (const PorosityField* f : {&coupled->porosity(), &coupled->porosity_ahead()})

@@ -296,18 +296,22 @@ void NeighborList::index_partners(std::size_t n) {
   reserve_with_slack(crossing_partner, crossing);
   crossing_entry.resize(crossing);
   crossing_partner.resize(crossing);
+  reserve_with_slack(crossing_slot, pairs);
+  crossing_slot.assign(pairs, -1);
   for (std::size_t k = 0; k < pairs; ++k) {
     if (!crosses(k)) continue;
     const std::int32_t j = neighbor[k];
     const std::size_t at = static_cast<std::size_t>(crossing_offsets[static_cast<std::size_t>(j)]++);
     crossing_entry[at] = static_cast<std::int32_t>(k);
     crossing_partner[at] = j;
+    crossing_slot[k] = static_cast<std::int32_t>(at);
   }
   // the cursors ran each partner's start to its end, i.e. to the next start
   for (std::size_t j = n; j > 0; --j) crossing_offsets[j] = crossing_offsets[j - 1];
   crossing_offsets[0] = 0;
-  reserve_with_slack(reactions, pairs);
-  reactions.resize(pairs);
+  // stale lines keep older stamps, new ones 0: no evaluation's (they count from 1)
+  reserve_with_slack(reactions, crossing);
+  reactions.resize(crossing);
 }
 
 }  // namespace slugflow

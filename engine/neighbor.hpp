@@ -78,10 +78,11 @@ struct NeighborList {
   aligned_vector<double> hist_x, hist_y, hist_z;
   // half list: the pair kernel's ranges (the engine's fixed chunks,
   // engine/dem.cpp), the crossing entries for them (PairReactionView: per
-  // partner, size n + 1; entry and partner per crossing entry) and each
-  // entry's reaction, rewritten at every force evaluation
+  // partner, size n + 1; entry and partner per crossing entry), each entry's
+  // crossing slot (−1: none) and each crossing entry's reaction line, written
+  // with the evaluation's stamp while the pair touches
   std::size_t chunk = 256;
-  std::vector<std::int32_t> crossing_offsets, crossing_entry, crossing_partner;
+  std::vector<std::int32_t> crossing_offsets, crossing_entry, crossing_partner, crossing_slot;
   aligned_vector<PairReaction> reactions;
 
   std::size_t pairs() const { return neighbor.size(); }  // list entries (a full list: 2 per pair)
@@ -114,7 +115,8 @@ struct NeighborList {
   NeighborView view() {
     NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
     if (half)
-      v.reactions = {reactions.data(), crossing_offsets.data(), crossing_entry.data(), crossing_partner.data(), chunk};
+      v.reactions = {reactions.data(),        crossing_offsets.data(), crossing_entry.data(),
+                     crossing_partner.data(), crossing_slot.data(),    chunk};
     return v;
   }
 };

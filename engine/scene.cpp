@@ -780,10 +780,11 @@ MemoryEstimate estimate_memory(const Scene& s) {
   // directions; the half list holds each pair once)
   e.neighbor_entries = 0.64 * std::pow(rc / (0.5 * d), 3) * (s.half_list ? 0.5 : 1.0);
   // entry: partner index, owner index + 3 history doubles; builder's copy:
-  // partner id + 3 doubles; half list: a 64-byte reaction line and, as a
-  // bound (every entry crossing a chunk), a crossing entry's entry and partner
+  // partner id + 3 doubles; half list: the entry's crossing slot and, as a
+  // bound (every entry crossing a chunk), a crossing entry's entry, partner
+  // and 64-byte reaction line
   const double entry = 2 * sizeof(std::int32_t) + 3 * sizeof(double) + sizeof(std::int64_t) + 3 * sizeof(double) +
-                       (s.half_list ? sizeof(PairReaction) + 2 * sizeof(std::int32_t) : 0.0);
+                       (s.half_list ? sizeof(PairReaction) + 3 * sizeof(std::int32_t) : 0.0);
   // offsets, rank, order, old index, cell lists (+ the crossing offsets)
   const double per_particle_scratch = (s.half_list ? 8 : 7) * sizeof(std::int32_t);
   double coupling = 0;

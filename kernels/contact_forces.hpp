@@ -13,6 +13,7 @@
 // Cost per listed pair (scalar reference): one minimum image and distance test;
 // for a touching pair ~150 flops (two sqrt for the normal, history rotation and
 // one sqrt + one division for the Mindlin law, one sqrt for rolling).
+#include <bit>
 #include <cassert>
 #include <cstddef>
 #include <cstdint>
@@ -24,27 +25,33 @@
 namespace slugflow {
 
 // What one half-list entry's contact puts on the partner j, stored when j lies
-// outside the pair kernel's range, one cache line per entry:
-// add_external_reactions reads the entries naming j, which lie scattered over
-// the owners' lists, so one line per entry instead of one per field (7).
+// outside the pair kernel's range (a crossing entry), one cache line per
+// crossing entry, in the crossing entries' order: add_external_reactions reads
+// those naming j, which lie scattered over the owners' lists, as one run.
 struct alignas(64) PairReaction {
   double fx, fy, fz;  // −(force on i)
   double tx, ty, tz;  // torque on j
-  double overlap;     // δn (0 while apart: the whole line is 0 then)
-  double touching;    // 1 for a contact (δn can round to 0 at first touch), else 0
+  double overlap;     // δn
+  double stamp;       // PairReactionView::stamp of the evaluation that wrote it
 };
 
-// The half list's reactions, per entry k of owner i (partner j), written by the
-// pair kernel; and the crossing entries, those whose owner lies in another of
-// the pair kernel's fixed chunks than their partner, sorted by partner and
-// within a partner by entry (the order of the owners): add_external_reactions
-// walks them flat.
+// The half list's crossing entries, those whose owner lies in another of the
+// pair kernel's fixed chunks than their partner, sorted by partner and within
+// a partner by entry (the order of the owners), with their reactions: the pair
+// kernel writes the line of each touching one, stamped; add_external_reactions
+// walks them flat and adds the lines that carry the current stamp. An entry
+// that is apart writes nothing: its line keeps an older stamp (zeroing it was
+// ~6 % of a pile's 1-thread DEM step: one 64-byte line per apart entry).
 struct PairReactionView {
-  PairReaction* pair = nullptr;           // one per entry
+  PairReaction* pair = nullptr;           // one per crossing entry
   const std::int32_t* offsets = nullptr;  // size n + 1: partner j's crossing entries are [offsets[j], offsets[j + 1])
   const std::int32_t* entry = nullptr;    // per crossing entry: k
   const std::int32_t* partner = nullptr;  // per crossing entry: j
+  const std::int32_t* slot = nullptr;     // per list entry k: its crossing entry (−1: not crossing)
   std::size_t chunk = 0;                  // the pair kernel's ranges: [c chunk, (c + 1) chunk)
+  // This evaluation's stamp: the caller makes it differ from every stamp the
+  // lines already hold (the engine counts evaluations from 1; new lines are 0).
+  double stamp = 1.0;
 };
 
 // CSR neighbour list with the tangential history of each entry beside it.
@@ -68,8 +75,8 @@ inline void fill_owners(const std::int32_t* offsets, std::size_t n, std::int32_t
 // HalfList: every pair once (the build lists j > i only). The kernel over
 //   [begin, end) evaluates each contact once, adds it to i and, when j is in
 //   the range too, the reaction to j; a reaction leaving the range is stored
-//   beside the entry, and add_external_reactions over the same range adds
-//   those afterwards. Half the distance tests and half the laws, exact
+//   in the entry's crossing line (PairReactionView), and
+//   add_external_reactions over the same range adds those afterwards. Half the distance tests and half the laws, exact
 //   Newton's third law (f_j = −f_i). The ranges must be the chunks of
 //   PairReactionView::chunk particles (a smaller range would drop reactions,
 //   a larger one add some twice). Every sum runs in an order fixed by the
@@ -98,7 +105,8 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
                          std::size_t end, ContactDiagnosticsView diag) {
   // Half list: a partner inside [begin, end) receives its reaction here (so
   // every sum starts at 0 before the range's first particle); one outside it
-  // gets the reaction stored at the entry for add_external_reactions.
+  // gets the reaction stored in the entry's crossing line, with this
+  // evaluation's stamp, for add_external_reactions.
   auto inside = [&](std::int32_t j) {
     return static_cast<std::size_t>(j) >= begin && static_cast<std::size_t>(j) < end;
   };
@@ -121,9 +129,7 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
       const double dist2 = norm2(d);
       if (dist2 >= rsum * rsum) {  // apart: the contact, and its history, end
         if constexpr (Tangential::uses_history) nl.hist_x[k] = nl.hist_y[k] = nl.hist_z[k] = 0.0;
-        if constexpr (List::half)
-          if (!inside(j)) nl.reactions.pair[k] = {};  // no reaction
-        continue;
+        continue;  // (half list: a crossing entry's line keeps its old stamp: no reaction)
       }
       const double dist = std::sqrt(dist2);
       const double overlap = rsum - dist;
@@ -154,8 +160,9 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
           ++diag.contacts[j];
           diag.max_overlap[j] = std::max(diag.max_overlap[j], overlap);
         } else {
-          nl.reactions.pair[k] = {-res.force_on_i.x, -res.force_on_i.y, -res.force_on_i.z, res.torque_on_j.x,
-                                  res.torque_on_j.y, res.torque_on_j.z, overlap,           1.0};
+          nl.reactions.pair[nl.reactions.slot[k]] = {-res.force_on_i.x, -res.force_on_i.y, -res.force_on_i.z,
+                                                     res.torque_on_j.x, res.torque_on_j.y, res.torque_on_j.z,
+                                                     overlap,           nl.reactions.stamp};
         }
       }
       force += res.force_on_i;
@@ -176,24 +183,28 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
 // owner lies in another chunk (the pair kernel over [begin, end) added the
 // others itself), in list order. [begin, end) must be one of the chunks the
 // crossing entries were sorted for (NeighborList::chunk; the engine calls both
-// kernels over those fixed chunks, engine/dem.cpp). One cache line per entry,
-// zero for an apart pair, mostly cache misses. The loop is flat over the
-// range's crossing entries (~20 % of a settled pile's entries with chunks of
-// 256): walking every particle's entries as a partner and skipping the ones
-// inside mispredicted its loop exits at every particle. It is branch-free: a
-// branch on a loaded value (`overlap > 0 ? f : 0` compiled to one) waits for
-// each miss in turn instead of overlapping them.
+// kernels over those fixed chunks, engine/dem.cpp). One cache line per
+// crossing entry, read in order; a line without the current stamp (the pair
+// is apart) adds +0 (as the zero line it used to be). The loop is flat over
+// the range's crossing entries (~20 % of a settled pile's entries with chunks
+// of 256): walking every particle's entries as a partner and skipping the
+// ones inside mispredicted its loop exits at every particle. It is
+// branch-free: a branch on a loaded value (`overlap > 0 ? f : 0` compiled to
+// one) waits for each miss in turn instead of overlapping them; the stamp
+// selects by a bit mask.
 inline void add_external_reactions(ParticleView p, NeighborView nl, std::size_t begin, std::size_t end,
                                    ContactDiagnosticsView diag) {
   const PairReactionView& r = nl.reactions;
   assert(r.chunk > 0 && begin % r.chunk == 0 && (end == begin + r.chunk || (end == p.n && end - begin < r.chunk)));
   for (std::int32_t c = r.offsets[begin], c_end = r.offsets[end]; c != c_end; ++c) {
     const std::size_t j = static_cast<std::size_t>(r.partner[c]);
-    const PairReaction& q = r.pair[r.entry[c]];
-    p.fx[j] += q.fx, p.fy[j] += q.fy, p.fz[j] += q.fz;
-    p.tx[j] += q.tx, p.ty[j] += q.ty, p.tz[j] += q.tz;
-    diag.contacts[j] += static_cast<std::int32_t>(q.touching);
-    diag.max_overlap[j] = std::max(q.overlap, diag.max_overlap[j]);
+    const PairReaction& q = r.pair[c];
+    const std::uint64_t keep = 0 - static_cast<std::uint64_t>(q.stamp == r.stamp);  // all bits, or none
+    auto kept = [keep](double v) { return std::bit_cast<double>(std::bit_cast<std::uint64_t>(v) & keep); };
+    p.fx[j] += kept(q.fx), p.fy[j] += kept(q.fy), p.fz[j] += kept(q.fz);
+    p.tx[j] += kept(q.tx), p.ty[j] += kept(q.ty), p.tz[j] += kept(q.tz);
+    diag.contacts[j] += static_cast<std::int32_t>(keep & 1u);
+    diag.max_overlap[j] = std::max(kept(q.overlap), diag.max_overlap[j]);
   }
 }
 

@@ -31,8 +31,9 @@
 //      neither on the lane a contact lands in nor on how [begin, end) is split.
 //      Half list: the owner's sum continues from the reactions it has already
 //      received from lower owners in the range, and the reaction is added to
-//      a partner in the range at once (else stored at the entry): an order
-//      fixed by the list and by `begin` (the engine's chunks are fixed).
+//      a partner in the range at once (else stored, stamped, in the entry's
+//      crossing line): an order fixed by the list and by `begin` (the
+//      engine's chunks are fixed).
 //      With AVX-512 and a range of at most 256 particles (the engine's chunk)
 //      the law pass writes each contact's results as two rows of 8 doubles,
 //      (f, τ_i, δn, 1) and (−f, τ_j, δn, 1), and the sums run on rows too
@@ -124,24 +125,6 @@ inline unsigned lane_bits(const Mask<Arch>& m) {
   if constexpr (std::is_base_of_v<xsimd::avx, Arch>) return static_cast<unsigned>(_mm256_movemask_pd(m));
 #endif
   constexpr std::size_t W = Batch<Arch>::size;
-  alignas(64) bool b[W];
-  m.store_aligned(b);
-  unsigned bits = 0;
-  for (std::size_t l = 0; l < W; ++l) bits |= static_cast<unsigned>(b[l]) << l;
-  return bits;
-}
-
-// Lane l of an int64 comparison as bit l.
-template <class Arch>
-inline unsigned lane_bits_i64(const xsimd::batch_bool<std::int64_t, Arch>& m) {
-#if XSIMD_WITH_AVX512F
-  if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) return static_cast<unsigned>(static_cast<__mmask8>(m));
-#endif
-#if XSIMD_WITH_AVX
-  if constexpr (std::is_base_of_v<xsimd::avx, Arch>)
-    return static_cast<unsigned>(_mm256_movemask_pd(_mm256_castsi256_pd(m)));
-#endif
-  constexpr std::size_t W = xsimd::batch<std::int64_t, Arch>::size;
   alignas(64) bool b[W];
   m.store_aligned(b);
   unsigned bits = 0;
@@ -596,6 +579,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     if (sums) {
       // The same reduction on rows: lanes 0–5 and 7 add, lane 6 takes the max.
       double* row = sums->row;
+      const __m512d stamp = _mm512_set1_pd(nl.reactions.stamp);
       auto add = [](__m512d sum, __m512d contact) {
         return _mm512_mask_max_pd(_mm512_add_pd(sum, contact), 0x40, sum, contact);
       };
@@ -611,8 +595,9 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
             if (j >= begin && j < end) {
               double* other = row + 8 * (j - begin);
               _mm512_store_pd(other, add(_mm512_load_pd(other), reaction));
-            } else {
-              _mm512_store_pd(&nl.reactions.pair[c.entry[s]].fx, reaction);
+            } else {  // lane 7: this evaluation's stamp instead of the count
+              _mm512_store_pd(&nl.reactions.pair[nl.reactions.slot[c.entry[s]]].fx,
+                              _mm512_mask_mov_pd(reaction, 0x80, stamp));
             }
           }
         }
@@ -643,8 +628,8 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
           ++diag.contacts[j];
           diag.max_overlap[j] = std::max(diag.max_overlap[j], c.overlap[s]);
         } else {
-          nl.reactions.pair[c.entry[s]] = {-c.fx[s], -c.fy[s], -c.fz[s],     c.tjx[s],
-                                           c.tjy[s], c.tjz[s], c.overlap[s], 1.0};
+          nl.reactions.pair[nl.reactions.slot[c.entry[s]]] = {-c.fx[s], -c.fy[s], -c.fz[s],     c.tjx[s],
+                                                              c.tjy[s], c.tjz[s], c.overlap[s], nl.reactions.stamp};
         }
       }
     }
@@ -695,7 +680,6 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   // flops; with history a masked store of zeros to the entries that are
   // apart; 9 packed (compress/permute) stores of the touching lanes into the
   // buffer. Branch-free but for the buffer flush and the range's tail.
-  const I range_begin(static_cast<std::int64_t>(begin)), range_end(static_cast<std::int64_t>(end));
   const std::size_t k_end = static_cast<std::size_t>(nl.offsets[end]);
   for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[begin]); k0 < k_end; k0 += W) {
     if (c.count + W > c.capacity)
@@ -720,12 +704,8 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
       simd_detail::zero_lanes<Arch>(nl.hist_y + k0, apart);
       simd_detail::zero_lanes<Arch>(nl.hist_z + k0, apart);
     }
-    // apart, partner beyond the range: no reaction, a zero line for
-    // add_external_reactions (inside the range nothing is stored)
-    if constexpr (List::half) {
-      const unsigned outside = valid & ~bits & simd_detail::lane_bits_i64<Arch>((j >= range_end) | (j < range_begin));
-      for (unsigned a = outside; a != 0; a &= a - 1) nl.reactions.pair[k0 + std::countr_zero(a)] = {};
-    }
+    // (half list: an apart crossing entry writes nothing; its reaction line
+    // keeps an older stamp, which add_external_reactions skips)
     // the touching lanes, in list order (a batch without any stores junk
     // into the slack and adds nothing)
     const std::size_t at = c.count;

@@ -47,7 +47,7 @@ struct KernelData {
   // half list: the crossing entries for chunks of kChunk and the reactions
   // (they start as garbage)
   bool half = false;
-  std::vector<std::int32_t> crossing_offsets, crossing_entry, crossing_partner;
+  std::vector<std::int32_t> crossing_offsets, crossing_entry, crossing_partner, crossing_slot;
   aligned_vector<PairReaction> react;
 
   // The entries' owners, from offsets (the SIMD kernel walks the entries flat).
@@ -63,8 +63,9 @@ struct KernelData {
     l.chunk = kChunk;
     l.index_partners(n);
     crossing_offsets = l.crossing_offsets, crossing_entry = l.crossing_entry, crossing_partner = l.crossing_partner;
-    const double junk = 12345.0;
-    react.assign(neighbor.size(), PairReaction{junk, junk, junk, junk, junk, junk, junk, junk});
+    crossing_slot = l.crossing_slot;
+    const double junk = 12345.0;  // stamp included: a stale line of another evaluation
+    react.assign(crossing_entry.size(), PairReaction{junk, junk, junk, junk, junk, junk, junk, junk});
   }
 
   void resize(std::size_t count) {
@@ -84,9 +85,16 @@ struct KernelData {
   NeighborView list() {
     NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
     if (half)
-      v.reactions = {react.data(), crossing_offsets.data(), crossing_entry.data(), crossing_partner.data(), kChunk};
+      v.reactions = {react.data(),
+                     crossing_offsets.data(),
+                     crossing_entry.data(),
+                     crossing_partner.data(),
+                     crossing_slot.data(),
+                     kChunk,
+                     stamp};
     return v;
   }
+  double stamp = 1.0;  // the evaluation's reaction stamp (PairReactionView)
   ContactDiagnosticsView diag() { return {contacts.data(), max_overlap.data()}; }
 
   Vec3d separation(std::size_t i, std::size_t j) const {
@@ -216,19 +224,20 @@ void expect_matches_reference(const KernelData& in, const ContactParams& cp, con
       for (std::int32_t k = in.offsets[i]; k < in.offsets[i + 1]; ++k) {
         const double ov = in.overlap(i, static_cast<std::size_t>(k));
         const std::size_t j = static_cast<std::size_t>(in.neighbor[k]);
-        const PairReaction &s = simd.react[k], &r = ref.react[k];
-        if (j / kChunk == i / kChunk) {  // inside: nothing stored (the junk of `in` left by both)
-          EXPECT_EQ(r.overlap, 12345.0) << "entry " << k;
+        const std::int32_t slot = in.crossing_slot[k];
+        if (j / kChunk == i / kChunk) {  // inside: no line
+          EXPECT_EQ(slot, -1) << "entry " << k;
+          continue;
+        }
+        ASSERT_GE(slot, 0) << "entry " << k;
+        const PairReaction &s = simd.react[slot], &r = ref.react[slot];
+        if (ov <= 0) {  // apart: the line untouched by both (the junk of `in`, whose stamp is not this one)
+          EXPECT_EQ(r.stamp, 12345.0) << "entry " << k;
           EXPECT_EQ(std::memcmp(&s, &r, sizeof s), 0) << "entry " << k;
           continue;
         }
-        if (ov <= 0) {  // a zero line from both
-          EXPECT_EQ(r.overlap, 0.0) << "entry " << k;
-          EXPECT_EQ(std::memcmp(&s, &r, sizeof s), 0) << "entry " << k;
-          EXPECT_EQ(r.fx, 0.0);
-          EXPECT_EQ(r.tz, 0.0);
-          continue;
-        }
+        EXPECT_EQ(r.stamp, 1.0) << "entry " << k;  // the evaluation's stamp (PairReactionView's default)
+        EXPECT_EQ(s.stamp, 1.0) << "entry " << k;
         const double tol_tj = 1e-13 * scale[i] * in.radius[static_cast<std::size_t>(in.neighbor[k])];
         EXPECT_NEAR(s.overlap, r.overlap, 1e-13 * r.overlap) << "entry " << k;
         EXPECT_NEAR(s.fx, r.fx, tol_f) << "entry " << k;
@@ -551,6 +560,63 @@ TEST(ContactHalfList, EqualsFullList) {
     expect_half_equals_full<MindlinTangential, ConstantTorqueRolling>(*d, "Mindlin + rolling");
     expect_half_equals_full<MindlinTangential, NoRolling>(*d, "Mindlin, no rolling");
     expect_half_equals_full<NoHistoryTangential, ConstantTorqueRolling>(*d, "no history + rolling");
+  }
+}
+
+// A crossing pair that separates leaves its reaction line, with the stamp of
+// the evaluation that wrote it; the next evaluation (the next stamp) must add
+// nothing for it. The random half list is evaluated (stamp 1), every radius
+// shrinks by a quarter of the median crossing overlap (so that about half of
+// the touching crossing pairs separate), and the next evaluation (stamp 2) on
+// those stale lines must give the bits of an evaluation on fresh lines; for
+// the scalar reference and the SIMD kernel.
+TYPED_TEST(ContactSimd, HalfListSkipsTheReactionLinesOfEarlierEvaluations) {
+  if (!test::cpu_runs<TypeParam>()) GTEST_SKIP() << "this CPU lacks the instruction set";
+  std::mt19937_64 rng(41);
+  const ContactParams cp = paper_params();
+  KernelData first = random_configuration(xsimd::batch<double, TypeParam>::size, cp, rng);
+  first.make_half();
+  std::vector<double> crossing_overlaps;
+  for (std::size_t i = 0; i < first.n; ++i)
+    for (std::int32_t k = first.offsets[i]; k < first.offsets[i + 1]; ++k)
+      if (first.crossing_slot[k] >= 0 && first.overlap(i, static_cast<std::size_t>(k)) > 0)
+        crossing_overlaps.push_back(first.overlap(i, static_cast<std::size_t>(k)));
+  ASSERT_GT(crossing_overlaps.size(), 20u);
+  std::nth_element(crossing_overlaps.begin(), crossing_overlaps.begin() + crossing_overlaps.size() / 2,
+                   crossing_overlaps.end());
+  const double shrink = 0.25 * crossing_overlaps[crossing_overlaps.size() / 2];
+  for (const bool simd : {false, true}) {
+    SCOPED_TRACE(simd ? "SIMD" : "scalar");
+    auto evaluate = [&](KernelData& d) {
+      if (simd)
+        simd_forces<TypeParam, MindlinTangential, ConstantTorqueRolling>(d, cp, 0, d.n);
+      else
+        scalar_forces<MindlinTangential, ConstantTorqueRolling>(d, cp);
+    };
+    KernelData reused = first;
+    evaluate(reused);  // stamp 1: lines for the touching crossing pairs
+    for (double& r : reused.radius) r -= shrink;
+    KernelData fresh = reused;  // the same state, with the junk lines of make_half
+    fresh.react = first.react;
+    std::size_t separated = 0;
+    for (std::size_t i = 0; i < first.n; ++i)
+      for (std::int32_t k = first.offsets[i]; k < first.offsets[i + 1]; ++k)
+        separated += first.crossing_slot[k] >= 0 && first.overlap(i, static_cast<std::size_t>(k)) > 0 &&
+                     reused.overlap(i, static_cast<std::size_t>(k)) <= 0;
+    ASSERT_GT(separated, 5u) << "no stale line to skip";
+    reused.stamp = fresh.stamp = 2.0;
+    evaluate(reused);
+    evaluate(fresh);
+    for (std::size_t i = 0; i < first.n; ++i) {
+      ASSERT_EQ(reused.contacts[i], fresh.contacts[i]) << "particle " << i;
+      EXPECT_EQ(reused.max_overlap[i], fresh.max_overlap[i]) << "particle " << i;
+      EXPECT_EQ(reused.fx[i], fresh.fx[i]) << "particle " << i;
+      EXPECT_EQ(reused.fy[i], fresh.fy[i]) << "particle " << i;
+      EXPECT_EQ(reused.fz[i], fresh.fz[i]) << "particle " << i;
+      EXPECT_EQ(reused.tx[i], fresh.tx[i]) << "particle " << i;
+      EXPECT_EQ(reused.ty[i], fresh.ty[i]) << "particle " << i;
+      EXPECT_EQ(reused.tz[i], fresh.tz[i]) << "particle " << i;
+    }
   }
 }
 

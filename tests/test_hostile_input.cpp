@@ -363,11 +363,11 @@ double expected_per_particle(const Scene& s) {
   const double fields = 25 * 8 + 4 * 4 + 8;  // SLUGFLOW_PARTICLE_FIELDS: 25 doubles, 4 int32, 1 int64
   const double d = s.material.diameter, rc = d + s.skin;
   // list entries: 64 B each (partner, owner, history, the builder's copy); a
-  // half list holds half of them and adds a 64-byte reaction line and at most
-  // a crossing entry (its entry and partner, 8 B) per entry and the crossing
-  // offsets per particle
+  // half list holds half of them and adds a crossing slot (4 B) per entry, at
+  // most a crossing entry (its entry and partner, 8 B, and a 64-byte reaction
+  // line) per entry and the crossing offsets per particle
   const double full_entries = 0.64 * std::pow(rc / (0.5 * d), 3);
-  const double list = s.half_list ? 0.5 * full_entries * (64 + 64 + 8) + 32 : full_entries * 64 + 28;
+  const double list = s.half_list ? 0.5 * full_entries * (64 + 64 + 12) + 32 : full_entries * 64 + 28;
   return fields + 24.0 * static_cast<double>(s.walls.size()) + 4 + 20 + list;
 }
 

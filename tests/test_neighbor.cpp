@@ -100,9 +100,15 @@ TEST(VerletList, EqualsBruteForceSearch) {
           const auto b = list.crossing_offsets[j], e = list.crossing_offsets[j + 1];
           const std::vector<std::int32_t> got(list.crossing_entry.begin() + b, list.crossing_entry.begin() + e);
           EXPECT_EQ(got, expect[j]) << "particle " << j;
-          for (auto c = b; c < e; ++c) EXPECT_EQ(list.crossing_partner[c], static_cast<std::int32_t>(j));
+          for (auto c = b; c < e; ++c) {
+            EXPECT_EQ(list.crossing_partner[c], static_cast<std::int32_t>(j));
+            EXPECT_EQ(list.crossing_slot[static_cast<std::size_t>(list.crossing_entry[c])], c);  // slot and entry agree
+          }
         }
-        EXPECT_EQ(list.reactions.size(), list.neighbor.size());
+        ASSERT_EQ(list.crossing_slot.size(), list.neighbor.size());
+        EXPECT_EQ(std::count(list.crossing_slot.begin(), list.crossing_slot.end(), -1),
+                  static_cast<std::ptrdiff_t>(list.neighbor.size() - crossing));  // the others have none
+        EXPECT_EQ(list.reactions.size(), crossing);                               // one line per crossing entry
       } else {
         EXPECT_TRUE(list.crossing_entry.empty());
       }
