@@ -76,8 +76,9 @@ inline void fill_owners(const std::int32_t* offsets, std::size_t n, std::int32_t
 //   [begin, end) evaluates each contact once, adds it to i and, when j is in
 //   the range too, the reaction to j; a reaction leaving the range is stored
 //   in the entry's crossing line (PairReactionView), and
-//   add_external_reactions over the same range adds those afterwards. Half the distance tests and half the laws, exact
-//   Newton's third law (f_j = −f_i). The ranges must be the chunks of
+//   add_external_reactions over the same range adds those afterwards. Half
+//   the distance tests and half the laws, exact Newton's third law
+//   (f_j = −f_i). The ranges must be the chunks of
 //   PairReactionView::chunk particles (a smaller range would drop reactions,
 //   a larger one add some twice). Every sum runs in an order fixed by the
 //   list and the chunks, so the result is bitwise independent of the thread
@@ -160,6 +161,7 @@ void pair_contact_forces(ParticleView p, NeighborView nl, const Box& box, const 
           ++diag.contacts[j];
           diag.max_overlap[j] = std::max(diag.max_overlap[j], overlap);
         } else {
+          assert(nl.reactions.slot[k] >= 0);  // outside a chunk-sized range: a crossing entry
           nl.reactions.pair[nl.reactions.slot[k]] = {-res.force_on_i.x, -res.force_on_i.y, -res.force_on_i.z,
                                                      res.torque_on_j.x, res.torque_on_j.y, res.torque_on_j.z,
                                                      overlap,           nl.reactions.stamp};

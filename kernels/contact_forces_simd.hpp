@@ -79,6 +79,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cassert>
 #include <cstddef>
 #include <cstdint>
 #include <type_traits>
@@ -596,6 +597,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
               double* other = row + 8 * (j - begin);
               _mm512_store_pd(other, add(_mm512_load_pd(other), reaction));
             } else {  // lane 7: this evaluation's stamp instead of the count
+              assert(nl.reactions.slot[c.entry[s]] >= 0);  // outside a chunk-sized range: a crossing entry
               _mm512_store_pd(&nl.reactions.pair[nl.reactions.slot[c.entry[s]]].fx,
                               _mm512_mask_mov_pd(reaction, 0x80, stamp));
             }
@@ -628,6 +630,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
           ++diag.contacts[j];
           diag.max_overlap[j] = std::max(diag.max_overlap[j], c.overlap[s]);
         } else {
+          assert(nl.reactions.slot[c.entry[s]] >= 0);
           nl.reactions.pair[nl.reactions.slot[c.entry[s]]] = {-c.fx[s], -c.fy[s], -c.fz[s],     c.tjx[s],
                                                               c.tjy[s], c.tjz[s], c.overlap[s], nl.reactions.stamp};
         }
