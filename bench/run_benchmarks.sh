@@ -95,8 +95,12 @@ for n in ("1000", "10000", "100000", "1000000"):
                   f"pair kernel scalar / SIMD {arch}, {n} {p} (target ≥ 3)")
 # (the lens reference /2 with GCC's vectoriser off: /0 is the reference as GCC auto-vectorises it)
 for bench, scalar, what in (("BM_DragBeta", "0", "drag β"), ("BM_SphereLens", "2", "lens volumes"),
-                            ("BM_MeasuringStencil", "0", "porosity stencil"), ("BM_GasSample", "0", "gas at the particles")):
+                            ("BM_MeasuringStencil", "0", "porosity stencil")):
     ratio(f"{bench}/{scalar}/real_time", f"{bench}/1/real_time", f"{what} scalar / SIMD (target ≥ 3)")
+# the gas at Morton-sorted particles, as the engine samples it: by rows with AVX-512 (/2), else by gathers (/1)
+for simd, how in (("2", "rows"), ("1", "gathers")):
+    ratio("BM_GasSample/0/1/real_time", f"BM_GasSample/{simd}/1/real_time",
+          f"gas at the particles scalar / SIMD by {how} (target ≥ 3)")
 table = "\n".join(lines) + "\n"
 base = out[:-5] if out.endswith(".json") else out
 with open(base + ".md", "w") as f:
