@@ -242,6 +242,40 @@ TEST(PeriodicChannel, Eq8HoldsWithNonUniformPorosity) {
 // storage term is active. Tolerance 1e-12 of the throughflow ṁ (round-off: the
 // pressure correction is solved to 1e-10 of an imbalance that SIMPLE has already
 // reduced to ~1e-10). The flowrate through x = 0 equals ṁ to 1e-12.
+// finish_momentum forms 1/(a_P − a0) and 1/a_P from one division of their
+// product, and takes the two plain divisions where the product leaves
+// [1e-290, 1e290]. A nearly inviscid gas (μ = 1e-300 Pa s: allowed, μ > 0) in
+// the periodic channel with symmetry planes and a steady step (dt = 1e12 s)
+// leaves a_P − a0 the face diffusion alone, ~1e-302, and the product
+// underflows in every cell: there the one-division form gives infinite
+// weights and NaN pressures. Exact: plug flow, u = U in every cell, w = 0 and
+// no pressure drop (nothing resists the flow). Tolerances: 1e-12 of U, and
+// 1e-10 ρU² for the drop (measured 3.6e-12 ρU²: the flowrate predictor divides
+// by the response to a unit gradient, ~V/a0, huge at this dt).
+TEST(PeriodicChannel, NearlyInviscidPlugFlowTakesThePlainDivisions) {
+  const Grid g = paper_grid(20, 6);
+  Boundaries b = Boundaries::periodic_channel();
+  for (int side = 0; side < 2; ++side) b.faces[2][side].type = BcType::Symmetry;
+  GasParams prm;
+  prm.rho = kRho;
+  prm.mu = 1e-300;
+  prm.gravity = {0, 0, 0};
+  const double U = 0.5;
+  prm.mass_flow = kRho * U * kLth * kH;
+  prm.velocity_scale = U;
+  prm.tolerance = 1e-10;
+  prm.max_iterations = 200;
+  GasSolver s(g, b, prm);
+  const std::vector<double> e(g.cells(), 1.0);
+  const SimpleStats st = s.step(1e12, e, {});
+  ASSERT_TRUE(st.converged) << st.iterations << " iterations, mass residual " << st.mass_residual;
+  for (std::size_t c = 0; c < g.cells(); ++c) {
+    ASSERT_NEAR(s.state().u[c], U, 1e-12 * U) << "cell " << c;
+    ASSERT_NEAR(s.state().w[c], 0.0, 1e-12 * U) << "cell " << c;
+  }
+  EXPECT_NEAR(st.pressure_drop, 0.0, 1e-10 * kRho * U * U);
+}
+
 TEST(PeriodicChannel, MassConservedInEveryCell) {
   const Grid g = paper_grid();
   const GasParams prm = slug_params();
