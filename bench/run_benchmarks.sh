@@ -90,9 +90,10 @@ for s in ("0", "1"):
           f"pile step 1 / 2 threads, {'SIMD' if s == '1' else 'scalar'} (target ≥ 1.8)")
 for n in ("1000", "10000", "100000", "1000000"):
     for p in ("dilute", "dense"):
-        for arch in ("Avx512", "Avx2"):
-            ratio(f"BM_Sweep_PairScalar/{n}/{p}", f"BM_Sweep_PairSimd{arch}/{n}/{p}",
-                  f"pair kernel scalar / SIMD {arch}, {n} {p} (target ≥ 3)")
+        for arch in ("Avx512", "Avx2"):  # (a build registers the sweep of its own instruction set only)
+            if f"BM_Sweep_PairSimd{arch}/{n}/{p}" in med or not any(k.startswith("BM_Sweep_PairSimd") for k in med):
+                ratio(f"BM_Sweep_PairScalar/{n}/{p}", f"BM_Sweep_PairSimd{arch}/{n}/{p}",
+                      f"pair kernel scalar / SIMD {arch}, {n} {p} (target ≥ 3)")
 # (the lens reference /2 with GCC's vectoriser off: /0 is the reference as GCC auto-vectorises it)
 for bench, scalar, what in (("BM_DragBeta", "0", "drag β"), ("BM_SphereLens", "2", "lens volumes"),
                             ("BM_MeasuringStencil", "0", "porosity stencil")):
