@@ -230,7 +230,10 @@ BENCHMARK(BM_CompactLenses)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMic
 // The gas at the particles (cell, ε and slip from the cell values and
 // gradients) on the paper's grid, 11 000 particles at random in the channel,
 // in blocks of 256 as the coupling calls it: the scalar reference sample_gas vs
-// sample_gas_batch. range(0): 0 scalar, 1 xsimd.
+// sample_gas_batch. range(0): 0 scalar, 1 xsimd by gathers, 2 xsimd by the
+// cells' rows (GasCellFields::rows; AVX-512, else gathers too); range(1): 0 the
+// particles in random order, 1 sorted by x slab and z (as the engine's Morton
+// order keeps neighbours in memory in nearby cells).
 void BM_GasSample(benchmark::State& state) {
   const int mode = static_cast<int>(state.range(0));  // 0 scalar, 1 gathers, 2 rows
   const bool simd = mode != 0, sorted = state.range(1) != 0;

@@ -361,6 +361,15 @@ inline void transpose_8x8(__m512d r[8]) {
   }
 }
 #endif
+// Whether transpose_8x8 exists for Arch (AVX-512 with VL in this build): the
+// condition of the kernels' row paths (RowSums here, the gas sampling's rows).
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+template <class Arch>
+inline constexpr bool has_transpose_8x8 = std::is_base_of_v<xsimd::avx512f, Arch>;
+#else
+template <class Arch>
+inline constexpr bool has_transpose_8x8 = false;
+#endif
 
 // Box::min_image on a batch: the same two compares, lane by lane.
 template <class Arch>
@@ -462,13 +471,8 @@ struct RowSums {
   static constexpr std::size_t capacity = 256;  // the engine's chunk (dem.cpp's grain asserts it fits)
   alignas(64) double row[capacity * 8];
 };
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
 template <class Arch>
-inline constexpr bool has_row_sums = std::is_base_of_v<xsimd::avx512f, Arch>;
-#else
-template <class Arch>
-inline constexpr bool has_row_sums = false;
-#endif
+inline constexpr bool has_row_sums = has_transpose_8x8<Arch>;
 
 // Law pass and reduction over the buffered contacts, then empties the buffer.
 // `sums`: the range's RowSums (AVX-512 and a range within its capacity), else

@@ -29,7 +29,7 @@ struct GasCellFields {
   LatticeAxis axis[3];
   double eps_min = 0.0;  // the porosity's lower clamp
   // Optional: the same values as rows of 16 doubles per cell, 64-byte aligned
-  // (pack_gas_rows), for the AVX-512 kernel's row loads; null: gathers.
+  // (pack_gas_row), for the AVX-512 kernel's row loads; null: gathers.
   const double* rows = nullptr;
 };
 

@@ -89,13 +89,8 @@ inline Batch<Arch> sample_along(const double* grad, const IndexBatch<Arch>& c3, 
 
 // Whether sample_gas_batch<Arch> reads GasCellFields::rows (else it gathers
 // from the separate arrays and the rows need not exist).
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
 template <class Arch>
-inline constexpr bool samples_gas_by_rows = std::is_base_of_v<xsimd::avx512f, Arch>;
-#else
-template <class Arch>
-inline constexpr bool samples_gas_by_rows = false;
-#endif
+inline constexpr bool samples_gas_by_rows = simd_detail::has_transpose_8x8<Arch>;
 
 // sample_gas for particles l < count: cell[l], eps[l] and the slip (sx, sy, sz)[l].
 template <class Arch>
@@ -132,7 +127,7 @@ void sample_gas_batch(const GasCellFields& f, const double* x, const double* y, 
     const Vec3<B> dr{simd_detail::sample_offset<Arch>(ax[0], px, ci), simd_detail::sample_offset<Arch>(ax[1], py, cj),
                      simd_detail::sample_offset<Arch>(ax[2], pz, ck)};
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
-    if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>)
+    if constexpr (samples_gas_by_rows<Arch>)
       if (f.rows) {  // 16 row loads and two transpositions for the 12–16 gathers below
         __m512d a[8], b[8];
         for (std::size_t q = 0; q < W; ++q) {

@@ -134,9 +134,9 @@ TEST(ContactLaws, MindlinElasticForceAndSlidingLimit) {
 // the rotation must not stretch back to full length. Over 2000 random normals,
 // with and without sliding: the history comes out below 1e-10 of its length
 // (measured: at most 5.4e-16) and the tangential force below 1e-10 of the
-// Coulomb limit (measured: 2.7e-15). Before the rescale's threshold, every one whose projection
-// did not round to exactly 0 (here all 2000, counted with the same flags) came
-// out at full length, at the Coulomb limit.
+// Coulomb limit (measured: 2.7e-15). Before the rescale's threshold, every
+// one whose projection did not round to exactly 0 (here all 2000, counted
+// with the same flags) came out at full length, at the Coulomb limit.
 TEST(ContactLaws, MindlinHistoryAlongTheNormalIsNotStretchedFromRounding) {
   ContactParams p = paper_params();
   p.gamma_t = 0.0;  // no motion anyway: isolate the history's spring

@@ -15,6 +15,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <random>
@@ -419,10 +420,13 @@ void check_sample_against_scalar() {
           vel[a].push_back(value(rng));
         }
       const std::size_t padded = (count + W - 1) / W * W;
-      std::vector<std::int32_t> cell(padded, -1);
+      std::vector<std::int32_t> cell(padded);
       std::vector<double> eps(padded), sx(padded), sy(padded), sz(padded);
       for (const bool by_rows : {false, true}) {  // gathers from the arrays; the rows (AVX-512 only)
         if (by_rows && !samples_gas_by_rows<Arch>) continue;
+        // outputs start as garbage for each path: the rows must not pass on the gathers' results
+        std::fill(cell.begin(), cell.end(), -1);
+        for (auto* v : {&eps, &sx, &sy, &sz}) std::fill(v->begin(), v->end(), std::nan(""));
         GasCellFields g = f;
         if (by_rows) g.rows = rows.data();
         sample_gas_batch<Arch>(g, pos[0].data(), pos[1].data(), pos[2].data(), vel[0].data(), vel[1].data(),

@@ -237,11 +237,6 @@ TEST(PeriodicChannel, Eq8HoldsWithNonUniformPorosity) {
   RecordProperty("nonlinear_dev_rel", sci(dev / dp1));
 }
 
-// Mass conservation: (ρε − ρε⁰)V/dt + Σ F_out = 0 in every cell after each step,
-// with a porosity field that moves (the slug advances one cell per step) so the
-// storage term is active. Tolerance 1e-12 of the throughflow ṁ (round-off: the
-// pressure correction is solved to 1e-10 of an imbalance that SIMPLE has already
-// reduced to ~1e-10). The flowrate through x = 0 equals ṁ to 1e-12.
 // finish_momentum forms 1/(a_P − a0) and 1/a_P from one division of their
 // product, and takes the two plain divisions where the product leaves
 // [1e-290, 1e290]. A nearly inviscid gas (μ = 1e-300 Pa s: allowed, μ > 0) in
@@ -276,6 +271,11 @@ TEST(PeriodicChannel, NearlyInviscidPlugFlowTakesThePlainDivisions) {
   EXPECT_NEAR(st.pressure_drop, 0.0, 1e-10 * kRho * U * U);
 }
 
+// Mass conservation: (ρε − ρε⁰)V/dt + Σ F_out = 0 in every cell after each step,
+// with a porosity field that moves (the slug advances one cell per step) so the
+// storage term is active. Tolerance 1e-12 of the throughflow ṁ (round-off: the
+// pressure correction is solved to 1e-10 of an imbalance that SIMPLE has already
+// reduced to ~1e-10). The flowrate through x = 0 equals ṁ to 1e-12.
 TEST(PeriodicChannel, MassConservedInEveryCell) {
   const Grid g = paper_grid();
   const GasParams prm = slug_params();
