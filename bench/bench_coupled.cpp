@@ -25,18 +25,25 @@
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
+#include "kernels/simd_arch.hpp"
 
 namespace {
 
 using namespace slugflow;
 
 // The slug scene with the gas from t = 0, its solve alongside the DEM step or
-// in turn, with the half (default) or the full neighbour list.
-const Scene& slug_scene(bool concurrent = true, bool half_list = true) {
+// in turn, with the half (default) or the full neighbour list, or with the
+// pair kernel's float laws (kernels.pair_precision = "float"; AVX-512 builds).
+const Scene& slug_scene(bool concurrent = true, bool half_list = true, bool float_laws = false) {
   static const Scene with = load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true"});
   static const Scene without = load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=false"});
   static const Scene full =
       load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true", "neighbor.list=\"full\""});
+  if (float_laws) {
+    static const Scene with_float =
+        load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true", "kernels.pair_precision=\"float\""});
+    return with_float;
+  }
   return !half_list ? full : concurrent ? with : without;
 }
 
@@ -46,12 +53,12 @@ struct Coupled {
   std::unique_ptr<DemSystem> dem;
   std::unique_ptr<CoupledSystem> coupled;
 };
-Coupled& warmed_up(bool concurrent = true, bool half_list = true) {
-  static Coupled systems[3];
-  Coupled& c = systems[!half_list ? 2 : concurrent ? 1 : 0];
+Coupled& warmed_up(bool concurrent = true, bool half_list = true, bool float_laws = false) {
+  static Coupled systems[4];
+  Coupled& c = systems[float_laws ? 3 : !half_list ? 2 : concurrent ? 1 : 0];
   if (!c.dem) {
-    c.dem = std::make_unique<DemSystem>(slug_scene(concurrent, half_list));
-    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene(concurrent, half_list));
+    c.dem = std::make_unique<DemSystem>(slug_scene(concurrent, half_list, float_laws));
+    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene(concurrent, half_list, float_laws));
     c.coupled->run_steps(50);
   }
   return c;
@@ -64,9 +71,9 @@ void set_counters(benchmark::State& state, std::size_t particles) {
       benchmark::Counter(ps * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
-void run_coupled_step(benchmark::State& state, bool concurrent, bool half_list) {
+void run_coupled_step(benchmark::State& state, bool concurrent, bool half_list, bool float_laws = false) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
-  Coupled& c = warmed_up(concurrent, half_list);
+  Coupled& c = warmed_up(concurrent, half_list, float_laws);
   const CouplingStats s0 = c.coupled->stats();
   const PhaseTimes t0 = c.dem->phase_times();
   std::int64_t simple_iterations = 0, momentum_sweeps = 0, pressure_sweeps = 0;
@@ -99,6 +106,11 @@ BENCHMARK(BM_CoupledStep_Slug)->ArgsProduct({{1, 2}, {1, 0}})->Unit(benchmark::k
 // The same with the full neighbour list (the solve alongside). Arg: threads.
 void BM_CoupledStep_SlugFullList(benchmark::State& state) { run_coupled_step(state, true, false); }
 BENCHMARK(BM_CoupledStep_SlugFullList)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+// The same with the pair kernel's float laws (the solve alongside). Arg: threads.
+void BM_CoupledStep_SlugFloatLaws(benchmark::State& state) { run_coupled_step(state, true, true, true); }
+BENCHMARK(BM_CoupledStep_SlugFloatLaws)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+#endif
 
 void run_dem_step(benchmark::State& state, bool half_list) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));

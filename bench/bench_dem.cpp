@@ -17,18 +17,22 @@
 
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
+#include "kernels/simd_arch.hpp"
 
 namespace {
 
 using namespace slugflow;
 
-Scene pile_scene(int particles, double dt, int sort_interval = 1, bool simd = true, bool half_list = true) {
+Scene pile_scene(int particles, double dt, int sort_interval = 1, bool simd = true, bool half_list = true,
+                 bool float_laws = false) {
   const double length = 1.8 * particles / 11000.0;
-  return load_scene("builtin:pile", {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
-                                     "insert[0].count=" + std::to_string(particles), "time.dt=" + std::to_string(dt),
-                                     "neighbor.sort_interval=" + std::to_string(sort_interval),
-                                     std::string("kernels.simd=") + (simd ? "true" : "false"),
-                                     std::string("neighbor.list=") + (half_list ? "\"half\"" : "\"full\"")});
+  return load_scene(
+      "builtin:pile",
+      {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]", "insert[0].count=" + std::to_string(particles),
+       "time.dt=" + std::to_string(dt), "neighbor.sort_interval=" + std::to_string(sort_interval),
+       std::string("kernels.simd=") + (simd ? "true" : "false"),
+       std::string("neighbor.list=") + (half_list ? "\"half\"" : "\"full\""),
+       std::string("kernels.pair_precision=") + (float_laws ? "\"float\"" : "\"double\"")});
 }
 
 // The largest speed a settled pile may show after the timed steps [m/s].
@@ -70,6 +74,21 @@ void BM_DemStep_SettledPile(benchmark::State& state) {
   if (dem.snapshot().max_speed > kAtRest) state.SkipWithError("the pile is not at rest");
 }
 BENCHMARK(BM_DemStep_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+// The same step (SIMD kernels) with the pair kernel's laws in single precision
+// (kernels.pair_precision = "float"). Arg 0: threads.
+void BM_DemStep_SettledPileFloatLaws(benchmark::State& state) {
+  const int n = 11000;
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
+  DemSystem dem(pile_scene(n, 2.5e-6, 1, true, true, true), settled_pile(n));
+  dem.run_steps(100);
+  for (auto _ : state) dem.step();
+  set_counters(state, dem.particles().size(), dem);
+  if (dem.snapshot().max_speed > kAtRest) state.SkipWithError("the pile is not at rest");
+}
+BENCHMARK(BM_DemStep_SettledPileFloatLaws)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+#endif
 
 // The same step with the full neighbour list (neighbor.list = "full": each pair
 // evaluated from both sides) instead of the default half list; the ratio to

@@ -69,14 +69,17 @@ struct PileData {
   Box box;
   ContactParams cp;
   std::int64_t touching = 0;
+  // float copies of v, ω, 1/m, 1/I (ParticleView::f32), for the float laws
+  std::vector<float> f32;
   // half list: the crossing entries and the reactions
   bool half = false;
   NeighborList partners;
 
   ParticleView view() {
-    return {n,         x.data(),  y.data(),  z.data(),  vx.data(),     vy.data(),   vz.data(),
-            wx.data(), wy.data(), wz.data(), fx.data(), fy.data(),     fz.data(),   tx.data(),
-            ty.data(), tz.data(), radius.data(), mass.data(), inv_mass.data(), inv_inertia.data()};
+    return {n,         x.data(),  y.data(),      z.data(),    vx.data(),       vy.data(),          vz.data(),
+            wx.data(), wy.data(), wz.data(),     fx.data(),   fy.data(),       fz.data(),          tx.data(),
+            ty.data(), tz.data(), radius.data(), mass.data(), inv_mass.data(), inv_inertia.data(), f32.data(),
+            n};
   }
   NeighborView list() {
     NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
@@ -108,6 +111,13 @@ PileData& settled_pile(int particles) {
   copy(d->radius, p.radius), copy(d->mass, p.mass), copy(d->inv_mass, p.inv_mass), copy(d->inv_inertia, p.inv_inertia);
   for (auto* v : {&d->fx, &d->fy, &d->fz, &d->tx, &d->ty, &d->tz, &d->max_overlap}) v->assign(d->n, 0.0);
   d->contacts.assign(d->n, 0);
+  d->f32.resize(8 * d->n);
+  {
+    const std::vector<double>* from[8] = {&d->vx, &d->vy, &d->vz,       &d->wx,
+                                          &d->wy, &d->wz, &d->inv_mass, &d->inv_inertia};
+    for (int f = 0; f < 8; ++f)
+      for (std::size_t i = 0; i < d->n; ++i) d->f32[f * d->n + i] = static_cast<float>((*from[f])[i]);
+  }
   const NeighborList& nl = dem.neighbor_list();
   d->offsets = nl.offsets, d->neighbor = nl.neighbor, d->owner = nl.owner;
   copy(d->hist0_x, nl.hist_x), copy(d->hist0_y, nl.hist_y), copy(d->hist0_z, nl.hist_z);
@@ -173,7 +183,8 @@ void evaluate_pairs(PileData& d, PairKernel kernel) {
     add_external_reactions(d.view(), d.list(), b, std::min(d.n, b + chunk), d.diag());
 }
 
-void run_pair_kernel(benchmark::State& state, PairKernel kernel, bool check, bool half = false) {
+void run_pair_kernel(benchmark::State& state, PairKernel kernel, bool check, bool half = false,
+                     double tolerance = 1e-12) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
   PileData& d = half ? half_pile() : settled_pile(1222);
   d.reset_history();
@@ -205,14 +216,17 @@ void run_pair_kernel(benchmark::State& state, PairKernel kernel, bool check, boo
   // the result, on the initial history, against the scalar reference
   d.reset_history();
   evaluate_pairs(d, kernel);
-  if (check) {
+  {
     double worst = 0, scale = 0;
     for (std::size_t i = 0; i < d.n; ++i) {
       scale = std::max(scale, std::hypot(d.ref_fx[i], d.ref_fy[i], d.ref_fz[i]));
       worst = std::max({worst, std::abs(d.fx[i] - d.ref_fx[i]), std::abs(d.fy[i] - d.ref_fy[i]),
                         std::abs(d.fz[i] - d.ref_fz[i])});
     }
-    if (!(worst <= 1e-12 * scale)) state.SkipWithError("the kernel disagrees with the scalar reference");
+    // the largest force difference to the scalar reference (Mindlin + rolling
+    // only), relative to the largest net force
+    if (check) state.counters["max_force_error"] = worst / scale;
+    if (check && !(worst <= tolerance * scale)) state.SkipWithError("the kernel disagrees with the scalar reference");
   }
   d.reset_history();
 }
@@ -242,6 +256,13 @@ void BM_PairHalfSimd(benchmark::State& state) {
                   std::is_same_v<Tangential, MindlinTangential> && std::is_same_v<Rolling, ConstantTorqueRolling>,
                   true);
 }
+// The same with the laws in single precision (kernels.pair_precision = "float").
+template <class Arch, class Tangential, class Rolling>
+void BM_PairHalfSimdFloat(benchmark::State& state) {
+  run_pair_kernel(state, &pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList, float>,
+                  std::is_same_v<Tangential, MindlinTangential> && std::is_same_v<Rolling, ConstantTorqueRolling>, true,
+                  1e-5);
+}
 
 #define SLUGFLOW_PAIR_BENCH(T, R)                                                            \
   BENCHMARK_TEMPLATE(BM_PairScalar, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();     \
@@ -257,9 +278,10 @@ void BM_PairHalfSimd(benchmark::State& state) {
 #define SLUGFLOW_PAIR_BENCH_AVX2(T, R)
 #endif
 #if XSIMD_WITH_AVX512F
-#define SLUGFLOW_PAIR_BENCH_AVX512(T, R)                                                               \
-  BENCHMARK_TEMPLATE(BM_PairSimd, xsimd::avx512f, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime(); \
-  BENCHMARK_TEMPLATE(BM_PairHalfSimd, xsimd::avx512f, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();
+#define SLUGFLOW_PAIR_BENCH_AVX512(T, R)                                                                   \
+  BENCHMARK_TEMPLATE(BM_PairSimd, xsimd::avx512f, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();     \
+  BENCHMARK_TEMPLATE(BM_PairHalfSimd, xsimd::avx512f, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime(); \
+  BENCHMARK_TEMPLATE(BM_PairHalfSimdFloat, xsimd::avx512f, T, R)->Unit(benchmark::kMicrosecond)->UseRealTime();
 #else
 #define SLUGFLOW_PAIR_BENCH_AVX512(T, R)
 #endif

@@ -69,6 +69,20 @@ constexpr auto simd_pair_table(Policies<T...>) {
 }
 constexpr std::array simd_pair_kernels = {simd_pair_table<HalfList>(TangentialPolicies{}),
                                           simd_pair_table<FullList>(TangentialPolicies{})};
+// The same with the laws in single precision (kernels.pair_precision =
+// "float"; AVX-512 builds only, the scene loader refuses it elsewhere).
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+template <class T, class L, class... R>
+constexpr auto float_pair_row(Policies<R...>) {
+  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces_simd<PairArch, T, R, L, float>...};
+}
+template <class L, class... T>
+constexpr auto float_pair_table(Policies<T...>) {
+  return std::array{float_pair_row<T, L>(RollingPolicies{})...};
+}
+constexpr std::array float_pair_kernels = {float_pair_table<HalfList>(TangentialPolicies{}),
+                                           float_pair_table<FullList>(TangentialPolicies{})};
+#endif
 constexpr auto wall_kernels = wall_table(TangentialPolicies{});
 // The wall kernel and the integrator over batches of particles, same
 // instruction set (kernels/walls_simd.hpp, kernels/integrate_simd.hpp; tested
@@ -130,8 +144,15 @@ Box box_of(const Scene& s) {
 DemKernels select_kernels(const KernelChoice& k) {
   const std::size_t t = k.tangential_history ? 0 : 1, r = k.rolling_friction ? 0 : 1;
   const std::size_t g = k.gravity ? 0 : 1, f = k.fluid_force ? 0 : 1, l = k.half_list ? 0 : 1;
-  if (k.simd)
-    return {simd_pair_kernels[l][t][r], simd_wall_kernels[t][r], kick_table<true>[g][f], &drift_simd<PairArch>};
+  if (k.simd) {
+    PairKernelFn pairs = simd_pair_kernels[l][t][r];
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+    if (k.float_laws) pairs = float_pair_kernels[l][t][r];
+#else
+    if (k.float_laws) throw std::invalid_argument("select_kernels: this build has no float pair laws");
+#endif
+    return {pairs, simd_wall_kernels[t][r], kick_table<true>[g][f], &drift_simd<PairArch>};
+  }
   return {pair_kernels[l][t][r], wall_kernels[t][r], kick_table<false>[g][f], &drift};
 }
 
@@ -139,7 +160,7 @@ const char* simd_architecture() { return PairArch::name(); }
 
 KernelChoice DemSystem::kernel_choice(bool fluid_force) const {
   return {scene_.tangential_history, scene_.rolling_friction, scene_.gravity, fluid_force, scene_.simd,
-          scene_.half_list};
+          scene_.half_list,          scene_.float_laws};
 }
 
 void DemSystem::enable_fluid_force(bool on) { kernels_ = select_kernels(kernel_choice(on)); }
@@ -192,6 +213,17 @@ void DemSystem::compute_forces() {
   const std::size_t n = particles_.size();
   {
     ScopedPhase t(phases_.contacts);
+    if (scene_.float_laws) {  // the float laws' copies of the kinematics, this evaluation's
+      if (kinematics_f32_.size() != 8 * n) kinematics_f32_.assign(8 * n, 0.0f);  // (only when n changes)
+      float* f32 = kinematics_f32_.data();
+      const double* from[8] = {v.vx, v.vy, v.vz, v.wx, v.wy, v.wz, v.inv_mass, v.inv_inertia};
+      for_blocks(n, [&](std::size_t b, std::size_t e) {
+        for (int f = 0; f < 8; ++f)
+          for (std::size_t i = b; i < e; ++i) f32[f * n + i] = static_cast<float>(from[f][i]);
+      });
+      v.f32 = f32;
+      v.f32_stride = n;
+    }
     NeighborView nl = list_.view();
     nl.reactions.stamp = static_cast<double>(++force_evaluations_);  // a stamp no reaction line holds yet
     const ContactDiagnosticsView diag{pair_contacts_.data(), pair_overlap_.data()};

@@ -7,6 +7,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "engine/aligned.hpp"
 #include "engine/neighbor.hpp"
 #include "engine/particles.hpp"
 #include "engine/phase_timer.hpp"
@@ -43,6 +44,7 @@ struct KernelChoice {
   bool fluid_force = false;
   bool simd = true;  // vectorised pair, wall, integration kernels (false: the scalar references)
   bool half_list = true;  // each pair once, with its reaction (false: from both sides)
+  bool float_laws = false;  // the SIMD pair kernel's laws in single precision (kernels.pair_precision)
 };
 DemKernels select_kernels(const KernelChoice& choice);
 // Instruction set of the vectorised pair kernel in this build ("avx512f", "avx2", ...).
@@ -99,6 +101,8 @@ class DemSystem {
   // x component of each particle's wall-contact force of the last evaluation [N]
   // (the store's fx holds walls + particles; the difference is the particle part).
   const std::vector<double>& wall_force_x() const { return wall_force_x_; }
+  // The float laws' copies of the kinematics (empty unless kernels.pair_precision = "float").
+  const aligned_vector<float>& kinematics_f32() const { return kinematics_f32_; }
   std::int64_t step_count() const { return steps_; }
   const PhaseTimes& phase_times() const { return phases_; }
   PhaseTimes& phase_times() { return phases_; }
@@ -153,6 +157,9 @@ class DemSystem {
   std::vector<std::int32_t> pair_contacts_, wall_contacts_;
   std::vector<double> pair_overlap_, wall_overlap_, wall_force_x_;
   std::vector<double*> wall_history_ptrs_;
+  // float laws: v, ω, 1/m, 1/I in single precision, 8 rows of n (ParticleView::f32),
+  // refreshed before each force evaluation; empty otherwise
+  aligned_vector<float> kinematics_f32_;
   double time_ = 0;
   std::int64_t steps_ = 0;
   PhaseTimes phases_;

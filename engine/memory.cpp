@@ -38,6 +38,7 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   m.particles = p.size();
   p.for_each_field([&](const auto& field) { m.particle_store_bytes += capacity_bytes(field); });
   m.particle_store_bytes += capacity_bytes(p.index_of_id);
+  m.particle_store_bytes += capacity_bytes(dem.kinematics_f32());  // the float laws' copies (kernels.pair_precision)
   const NeighborList& nl = dem.neighbor_list();
   m.neighbor_list_bytes = capacity_bytes(nl.offsets, nl.neighbor, nl.owner, nl.crossing_offsets, nl.crossing_entry,
                                          nl.crossing_partner, nl.crossing_slot, nl.reactions);

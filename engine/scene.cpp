@@ -14,6 +14,7 @@
 #include "engine/coupling/porosity.hpp"
 #include "engine/particles.hpp"
 #include "kernels/contact_forces.hpp"
+#include "kernels/simd_arch.hpp"
 
 namespace slugflow {
 
@@ -508,6 +509,16 @@ Scene read_scene(toml::table& root, const std::string& source) {
 
   s.check_impact_speed = r.number("check.impact_speed", 1.0, positive, " m/s");
   s.simd = r.boolean("kernels.simd", true);
+  s.float_laws = r.choice("kernels.pair_precision", "double", {"double", "float"}) == "float";
+  if (s.float_laws && !s.simd)
+    r.fail(
+        "kernels.pair_precision = \"float\" needs kernels.simd = true (the float laws are a SIMD kernel; the "
+        "scalar references are double)");
+  if (s.float_laws && !kFloatPairLaws)
+    r.fail(
+        fmt::format("kernels.pair_precision = \"float\" needs an AVX-512 build (VL and DQ); this build's kernels "
+                    "are {}: use \"double\"",
+                    NativeArch::name()));
   s.memory_limit = r.number("memory.limit", 0.0, non_negative, " bytes (0: the physical memory)");
 
   GasSpec& g = s.gas;
@@ -776,6 +787,7 @@ MemoryEstimate estimate_memory(const Scene& s) {
   store += 3.0 * sizeof(double) * static_cast<double>(s.walls.size());  // wall history
   store += sizeof(std::int32_t);                                          // index_of_id
   store += sizeof(double) + sizeof(std::int32_t) + sizeof(std::int64_t);  // permute scratch, one per type
+  if (s.float_laws) store += 8 * sizeof(float);                           // float copies of v, ω, 1/m, 1/I
   // centres within rc of a centre at φ = 0.64: φ (rc / r)^3 (full list: both
   // directions; the half list holds each pair once)
   e.neighbor_entries = 0.64 * std::pow(rc / (0.5 * d), 3) * (s.half_list ? 0.5 : 1.0);

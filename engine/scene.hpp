@@ -125,6 +125,10 @@ struct Scene {
   double check_impact_speed = 1.0;
 
   bool simd = true;  // kernels.simd: the vectorised kernels (false: every scalar reference)
+  // kernels.pair_precision = "float": the pair kernel's contact laws in single
+  // precision (the geometry, the history and the sums stay double); "double",
+  // the default, is bitwise the reference.
+  bool float_laws = false;
 
   GasSpec gas;
   // memory.limit [bytes]: the most the scene may need by estimate_memory();

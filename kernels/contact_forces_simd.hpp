@@ -91,17 +91,29 @@
 
 namespace slugflow {
 
-// A true fused multiply-add on a batch, so dot() rounds as it does for double
-// (kernels/vec3.hpp).
-template <class Arch>
-struct FusedMultiplyAdd<xsimd::batch<double, Arch>> {
-  using B = xsimd::batch<double, Arch>;
+// A true fused multiply-add on a batch of doubles or floats (the float laws),
+// so dot() rounds as it does for the scalar (kernels/vec3.hpp).
+template <class T, class Arch>
+requires std::is_floating_point_v<T>
+struct FusedMultiplyAdd<xsimd::batch<T, Arch>> {
+  using B = xsimd::batch<T, Arch>;
   static B apply(const B& a, const B& b, const B& c) {
+    constexpr bool is_double = std::is_same_v<T, double>;
 #if XSIMD_WITH_AVX512F
-    if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) return _mm512_fmadd_pd(a, b, c);
+    if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
+      if constexpr (is_double)
+        return _mm512_fmadd_pd(a, b, c);
+      else
+        return _mm512_fmadd_ps(a, b, c);
+    }
 #endif
 #if XSIMD_WITH_AVX && defined(__FMA__)
-    if constexpr (std::is_base_of_v<xsimd::avx, Arch>) return _mm256_fmadd_pd(a, b, c);
+    if constexpr (std::is_base_of_v<xsimd::avx, Arch>) {
+      if constexpr (is_double)
+        return _mm256_fmadd_pd(a, b, c);
+      else
+        return _mm256_fmadd_ps(a, b, c);
+    }
 #endif
     return xsimd::fma(a, b, c);
   }
@@ -474,10 +486,161 @@ struct RowSums {
 template <class Arch>
 inline constexpr bool has_row_sums = has_transpose_8x8<Arch>;
 
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+// Whether the float laws exist for Arch (AVX-512 with VL and DQ in this build).
+template <class Arch>
+inline constexpr bool has_float_laws = std::is_base_of_v<xsimd::avx512f, Arch>;
+
+// 16 int64 indices as 16 int32 lanes (the float gathers' index).
+inline __m512i narrow_16(const std::int64_t* src) {
+  const __m256i lo = _mm512_maskz_cvtepi64_epi32(0xFF, _mm512_load_si512(src));
+  const __m256i hi = _mm512_maskz_cvtepi64_epi32(0xFF, _mm512_load_si512(src + 8));
+  return _mm512_maskz_inserti64x4(0xFF, _mm512_castsi256_si512(lo), hi, 1);
+}
+// Two batches of 8 doubles as one of 16 floats (rounded to nearest), and back.
+// (The all-lanes masked forms: GCC 12 flags the plain ones' _mm512_undefined_*,
+// see the top of this file.)
+inline __m512 to_f32(__m512d lo, __m512d hi) {
+  return _mm512_maskz_insertf32x8(0xFFFF, _mm512_castps256_ps512(_mm512_maskz_cvtpd_ps(0xFF, lo)),
+                                  _mm512_maskz_cvtpd_ps(0xFF, hi), 1);
+}
+inline __m512d low_f64(__m512 v) { return _mm512_maskz_cvtps_pd(0xFF, _mm512_maskz_extractf32x8_ps(0xFF, v, 0)); }
+inline __m512d high_f64(__m512 v) { return _mm512_maskz_cvtps_pd(0xFF, _mm512_maskz_extractf32x8_ps(0xFF, v, 1)); }
+
+// OwnerRows for 16 float lanes: a row load and a permutation when the owners
+// lie within 16 of the first, else the gather.
+struct OwnerRowsF32 {
+  __m512i index;
+  std::int64_t first;
+  __m512i rel;
+  __mmask16 span = 0;
+  bool near = false;
+  OwnerRowsF32(__m512i particles, std::int64_t first_particle, std::int64_t last_particle)
+      : index(particles),
+        first(first_particle),
+        rel(_mm512_sub_epi32(particles, _mm512_set1_epi32(static_cast<int>(first_particle)))) {
+    const std::int64_t reach = last_particle - first_particle;
+    near = reach < 16;
+    span = near ? static_cast<__mmask16>((2u << reach) - 1u) : 0;
+  }
+  __m512 load(const float* field) const {
+    return near ? _mm512_maskz_permutexvar_ps(0xFFFF, rel, _mm512_maskz_loadu_ps(span, field + first))
+                : _mm512_mask_i32gather_ps(_mm512_setzero_ps(), 0xFFFF, index, field, sizeof(float));
+  }
+};
+inline __m512 gather_f32(const float* field, __m512i index) {
+  return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), 0xFFFF, index, field, sizeof(float));
+}
+
+// The law pass in single precision, 16 contacts per batch (the buffer padded
+// to a multiple of 16). The geometry that cancels stays in double: |d| and
+// δn = R_i + R_j − |d| (3 digits cancel in a settled pile), then rounded to
+// float; so do the history (read and written as doubles) and the sums. The
+// laws run on float batches; v, ω, 1/m, 1/I come from the particles' float
+// copies (ParticleView::f32). The results go back to double per half and take
+// the double pass's rows (or per-component stores).
+template <class Arch, class Tangential, class Rolling, class List>
+void float_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp, TouchingContacts<8>& c, RowSums* sums) {
+  using B = Batch<Arch>;
+  using I = IndexBatch<Arch>;
+  using F = xsimd::batch<float, Arch>;
+  constexpr std::size_t W = B::size;
+  static_assert(F::size == 2 * W);
+  const std::size_t st = p.f32_stride;
+  const float* f_vx = p.f32;
+  const float *f_vy = f_vx + st, *f_vz = f_vy + st, *f_wx = f_vz + st, *f_wy = f_wx + st, *f_wz = f_wy + st;
+  const float *f_inv_mass = f_wz + st, *f_inv_inertia = f_inv_mass + st;
+  auto pair = [](const double* src) { return F(to_f32(B::load_aligned(src), B::load_aligned(src + W))); };
+  // One half's results into the buffer: the double pass's stores.
+  auto store = [&](std::size_t s, const Vec3<B>& f, const Vec3<B>& t_i, const Vec3<B>& t_j, const B& overlap) {
+    if (sums) {
+      const __m512d one = _mm512_set1_pd(1.0);
+      __m512d col[8] = {f.x, f.y, f.z, t_i.x, t_i.y, t_i.z, overlap, one};
+      transpose_8x8(col);
+      for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_i + 8 * (s + l), col[l]);
+      if constexpr (List::half) {
+        __m512d colj[8] = {-f.x, -f.y, -f.z, t_j.x, t_j.y, t_j.z, overlap, one};
+        transpose_8x8(colj);
+        for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_j + 8 * (s + l), colj[l]);
+      }
+      return;
+    }
+    if constexpr (List::half) {
+      t_j.x.store_aligned(c.tjx + s), t_j.y.store_aligned(c.tjy + s), t_j.z.store_aligned(c.tjz + s);
+    }
+    f.x.store_aligned(c.fx + s), f.y.store_aligned(c.fy + s), f.z.store_aligned(c.fz + s);
+    t_i.x.store_aligned(c.tx + s), t_i.y.store_aligned(c.ty + s), t_i.z.store_aligned(c.tz + s);
+    overlap.store_aligned(c.overlap + s);
+  };
+  auto lo = [](const Vec3<F>& v) { return Vec3<B>{low_f64(v.x), low_f64(v.y), low_f64(v.z)}; };
+  auto hi = [](const Vec3<F>& v) { return Vec3<B>{high_f64(v.x), high_f64(v.y), high_f64(v.z)}; };
+  for (std::size_t s = 0; s < c.count; s += 2 * W) {
+    // double: |d| and δn, per half
+    const B dist_lo = xsimd::sqrt(B::load_aligned(c.dist2 + s));
+    const B dist_hi = xsimd::sqrt(B::load_aligned(c.dist2 + s + W));
+    const B overlap_lo = (B::load_aligned(c.r_i + s) + B::load_aligned(c.r_j + s)) - dist_lo;
+    const B overlap_hi = (B::load_aligned(c.r_i + s + W) + B::load_aligned(c.r_j + s + W)) - dist_hi;
+    const F overlap = to_f32(overlap_lo, overlap_hi);
+    const F dist = to_f32(dist_lo, dist_hi);
+    const F r_i = pair(c.r_i + s), r_j = pair(c.r_j + s);
+    const Vec3<F> d{pair(c.dx + s), pair(c.dy + s), pair(c.dz + s)};
+    ContactGeometryT<F> g;
+    g.n = (1.0f / dist) * d;
+    g.overlap = overlap;
+    g.r_eff = r_i * r_j / (r_i + r_j);
+    const __m512i j = narrow_16(c.partner + s);
+    const OwnerRowsF32 own(narrow_16(c.owner + s), c.owner[s], c.owner[s + 2 * W - 1]);
+    const F inv_mass_sum = F(own.load(f_inv_mass)) + F(gather_f32(f_inv_mass, j));
+    const auto both_fixed = !(inv_mass_sum > 0.0f);  // then 1/m_i, as the double pass
+    F inv_m = inv_mass_sum;
+    if (xsimd::any(both_fixed)) {
+      const OwnerRows<Arch> own_lo(I::load_aligned(c.owner + s), c.owner[s], c.owner[s + W - 1]);
+      const OwnerRows<Arch> own_hi(I::load_aligned(c.owner + s + W), c.owner[s + W], c.owner[s + 2 * W - 1]);
+      inv_m = xsimd::select(both_fixed, F(to_f32(1.0 / own_lo.load(p.mass), 1.0 / own_hi.load(p.mass))), inv_m);
+    }
+    g.m_eff = 1.0f / inv_m;
+    g.arm_i = r_i - 0.5f * overlap;
+    g.arm_j = r_j - 0.5f * overlap;
+    if constexpr (Rolling::needs_spin) {
+      g.diameter_i = 2.0f * r_i;
+      g.diameter_j = 2.0f * r_j;
+      g.inv_inertia_sum = F(own.load(f_inv_inertia)) + F(gather_f32(f_inv_inertia, j));
+    } else {
+      g.diameter_i = g.diameter_j = g.inv_inertia_sum = F(0.0f);
+    }
+    const ContactKinematicsT<F> kin{{F(own.load(f_vx)), F(own.load(f_vy)), F(own.load(f_vz))},
+                                    {F(gather_f32(f_vx, j)), F(gather_f32(f_vy, j)), F(gather_f32(f_vz, j))},
+                                    {F(own.load(f_wx)), F(own.load(f_wy)), F(own.load(f_wz))},
+                                    {F(gather_f32(f_wx, j)), F(gather_f32(f_wy, j)), F(gather_f32(f_wz, j))}};
+    Vec3<F> h{F(0.0f), F(0.0f), F(0.0f)};
+    I k_lo, k_hi;
+    if constexpr (Tangential::uses_history) {
+      k_lo = I::load_aligned(c.entry + s);
+      k_hi = I::load_aligned(c.entry + s + W);
+      h = {to_f32(gather<Arch>(nl.hist_x, k_lo), gather<Arch>(nl.hist_x, k_hi)),
+           to_f32(gather<Arch>(nl.hist_y, k_lo), gather<Arch>(nl.hist_y, k_hi)),
+           to_f32(gather<Arch>(nl.hist_z, k_lo), gather<Arch>(nl.hist_z, k_hi))};
+    }
+    const ContactResultT<F> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
+    if constexpr (Tangential::uses_history) {
+      const Vec3<B> h_lo = lo(h), h_hi = hi(h);
+      scatter<Arch>(h_lo.x, nl.hist_x, k_lo), scatter<Arch>(h_hi.x, nl.hist_x, k_hi);
+      scatter<Arch>(h_lo.y, nl.hist_y, k_lo), scatter<Arch>(h_hi.y, nl.hist_y, k_hi);
+      scatter<Arch>(h_lo.z, nl.hist_z, k_lo), scatter<Arch>(h_hi.z, nl.hist_z, k_hi);
+    }
+    store(s, lo(r.force_on_i), lo(r.torque_on_i), lo(r.torque_on_j), overlap_lo);
+    store(s + W, hi(r.force_on_i), hi(r.torque_on_i), hi(r.torque_on_j), overlap_hi);
+  }
+}
+#else
+template <class Arch>
+inline constexpr bool has_float_laws = false;
+#endif
+
 // Law pass and reduction over the buffered contacts, then empties the buffer.
 // `sums`: the range's RowSums (AVX-512 and a range within its capacity), else
 // null: the per-component reduction on the particle arrays.
-template <class Arch, class Tangential, class Rolling, class List>
+template <class Arch, class Tangential, class Rolling, class List, class Laws = double>
 void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp, ContactDiagnosticsView diag,
                        TouchingContacts<Batch<Arch>::size>& c, std::size_t begin, std::size_t end, RowSums* sums) {
   using B = Batch<Arch>;
@@ -485,8 +648,9 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
   constexpr std::size_t W = B::size;
   const std::size_t count = c.count;
   if (count == 0) return;
-  // Pad the last batch with copies of the last contact (see the header comment).
-  for (std::size_t s = count; s % W != 0; ++s) {
+  // Pad the last batch (float laws: the last 2W) with copies of the last contact (see the header comment).
+  constexpr std::size_t lanes = std::is_same_v<Laws, float> ? 2 * W : W;
+  for (std::size_t s = count; s % lanes != 0; ++s) {
     const std::size_t l = count - 1;
     c.entry[s] = c.entry[l];
     c.partner[s] = c.partner[l];
@@ -505,49 +669,55 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
   // rescale, |δt|, √(1 − δt/δt,max), c_t, |ω_ij|) and 9 divisions (n̂, R*, m_ij,
   // the rescale, δt/δt,max, c_t, the spring, the rolling cap and direction),
   // +1 division when a lane slides.
-  for (std::size_t s = 0; s < count; s += W) {
-    const I j = I::load_aligned(c.partner + s);
-    const OwnerRows<Arch> own(I::load_aligned(c.owner + s), c.owner[s], c.owner[s + W - 1]);
-    const Vec3<B> d{B::load_aligned(c.dx + s), B::load_aligned(c.dy + s), B::load_aligned(c.dz + s)};
-    const B r_i = B::load_aligned(c.r_i + s);
-    const B r_j = B::load_aligned(c.r_j + s);
-    // Geometry: the same expressions, in the same order, as the scalar loop.
-    const B rsum = r_i + r_j;
-    const B dist = xsimd::sqrt(B::load_aligned(c.dist2 + s));
-    const B overlap = rsum - dist;
-    ContactGeometryT<B> g;
-    g.n = (1.0 / dist) * d;
-    g.overlap = overlap;
-    g.r_eff = r_i * r_j / rsum;
-    const B inv_mass_sum = own.load(p.inv_mass) + gather<Arch>(p.inv_mass, j);
-    const auto both_fixed = !(inv_mass_sum > 0.0);  // then the scalar loop's 1/m_i
-    g.m_eff =
-        1.0 / (xsimd::any(both_fixed) ? xsimd::select(both_fixed, 1.0 / own.load(p.mass), inv_mass_sum) : inv_mass_sum);
-    g.arm_i = r_i - 0.5 * overlap;
-    g.arm_j = r_j - 0.5 * overlap;
-    if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i, d_j and the inertias
-      g.diameter_i = 2.0 * r_i;
-      g.diameter_j = 2.0 * r_j;
-      g.inv_inertia_sum = own.load(p.inv_inertia) + gather<Arch>(p.inv_inertia, j);
-    } else {
-      g.diameter_i = g.diameter_j = g.inv_inertia_sum = B(0.0);
-    }
-    const ContactKinematicsT<B> kin{{own.load(p.vx), own.load(p.vy), own.load(p.vz)},
-                                    {gather<Arch>(p.vx, j), gather<Arch>(p.vy, j), gather<Arch>(p.vz, j)},
-                                    {own.load(p.wx), own.load(p.wy), own.load(p.wz)},
-                                    {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
-    Vec3<B> h{B(0.0), B(0.0), B(0.0)};
-    I k;
-    if constexpr (Tangential::uses_history) {
-      k = I::load_aligned(c.entry + s);
-      h = {gather<Arch>(nl.hist_x, k), gather<Arch>(nl.hist_y, k), gather<Arch>(nl.hist_z, k)};
-    }
-    const ContactResultT<B> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
-    if constexpr (Tangential::uses_history) {
-      scatter<Arch>(h.x, nl.hist_x, k);
-      scatter<Arch>(h.y, nl.hist_y, k);
-      scatter<Arch>(h.z, nl.hist_z, k);
-    }
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+  if constexpr (std::is_same_v<Laws, float>) {
+    static_assert(has_float_laws<Arch>);
+    float_law_pass<Arch, Tangential, Rolling, List>(p, nl, cp, c, sums);
+  } else
+#endif
+    for (std::size_t s = 0; s < count; s += W) {
+      const I j = I::load_aligned(c.partner + s);
+      const OwnerRows<Arch> own(I::load_aligned(c.owner + s), c.owner[s], c.owner[s + W - 1]);
+      const Vec3<B> d{B::load_aligned(c.dx + s), B::load_aligned(c.dy + s), B::load_aligned(c.dz + s)};
+      const B r_i = B::load_aligned(c.r_i + s);
+      const B r_j = B::load_aligned(c.r_j + s);
+      // Geometry: the same expressions, in the same order, as the scalar loop.
+      const B rsum = r_i + r_j;
+      const B dist = xsimd::sqrt(B::load_aligned(c.dist2 + s));
+      const B overlap = rsum - dist;
+      ContactGeometryT<B> g;
+      g.n = (1.0 / dist) * d;
+      g.overlap = overlap;
+      g.r_eff = r_i * r_j / rsum;
+      const B inv_mass_sum = own.load(p.inv_mass) + gather<Arch>(p.inv_mass, j);
+      const auto both_fixed = !(inv_mass_sum > 0.0);  // then the scalar loop's 1/m_i
+      g.m_eff = 1.0 / (xsimd::any(both_fixed) ? xsimd::select(both_fixed, 1.0 / own.load(p.mass), inv_mass_sum)
+                                              : inv_mass_sum);
+      g.arm_i = r_i - 0.5 * overlap;
+      g.arm_j = r_j - 0.5 * overlap;
+      if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i, d_j and the inertias
+        g.diameter_i = 2.0 * r_i;
+        g.diameter_j = 2.0 * r_j;
+        g.inv_inertia_sum = own.load(p.inv_inertia) + gather<Arch>(p.inv_inertia, j);
+      } else {
+        g.diameter_i = g.diameter_j = g.inv_inertia_sum = B(0.0);
+      }
+      const ContactKinematicsT<B> kin{{own.load(p.vx), own.load(p.vy), own.load(p.vz)},
+                                      {gather<Arch>(p.vx, j), gather<Arch>(p.vy, j), gather<Arch>(p.vz, j)},
+                                      {own.load(p.wx), own.load(p.wy), own.load(p.wz)},
+                                      {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
+      Vec3<B> h{B(0.0), B(0.0), B(0.0)};
+      I k;
+      if constexpr (Tangential::uses_history) {
+        k = I::load_aligned(c.entry + s);
+        h = {gather<Arch>(nl.hist_x, k), gather<Arch>(nl.hist_y, k), gather<Arch>(nl.hist_z, k)};
+      }
+      const ContactResultT<B> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
+      if constexpr (Tangential::uses_history) {
+        scatter<Arch>(h.x, nl.hist_x, k);
+        scatter<Arch>(h.y, nl.hist_y, k);
+        scatter<Arch>(h.z, nl.hist_z, k);
+      }
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
     if constexpr (has_row_sums<Arch>)
       if (sums) {  // one row per contact and side (a transposition of the 8 result vectors)
@@ -577,7 +747,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     r.torque_on_i.y.store_aligned(c.ty + s);
     r.torque_on_i.z.store_aligned(c.tz + s);
     overlap.store_aligned(c.overlap + s);
-  }
+    }
 
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (has_row_sums<Arch>)
@@ -650,7 +820,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
 
 }  // namespace simd_detail
 
-template <class Arch, class Tangential, class Rolling, class List = FullList>
+template <class Arch, class Tangential, class Rolling, class List = FullList, class Laws = double>
 void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, const ContactParams& cp,
                               std::size_t begin, std::size_t end, ContactDiagnosticsView diag) {
   using B = simd_detail::Batch<Arch>;
@@ -690,7 +860,7 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   const std::size_t k_end = static_cast<std::size_t>(nl.offsets[end]);
   for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[begin]); k0 < k_end; k0 += W) {
     if (c.count + W > c.capacity)
-      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end, sums);
+      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws>(p, nl, cp, diag, c, begin, end, sums);
     const simd_detail::LaneRange<Arch> r = simd_detail::lanes_at<Arch>(k0, k_end);
     const unsigned valid = r.valid;
     const I j = r.indices(nl.neighbor);
@@ -727,7 +897,7 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
     simd_detail::pack_store<Arch>(c.r_j + at, bits, rj);
     c.count += static_cast<std::size_t>(std::popcount(bits));
   }
-  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List>(p, nl, cp, diag, c, begin, end, sums);
+  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws>(p, nl, cp, diag, c, begin, end, sums);
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (simd_detail::has_row_sums<Arch>)
     if (sums) {  // the rows back to the particle arrays, 8 particles per transposition

@@ -26,6 +26,7 @@
 // branch may be inf or NaN (0/0 at a zero length) and are discarded by select.
 #include <algorithm>  // engine files reach std::clamp/std::min through this header
 #include <cmath>
+#include <type_traits>
 
 #include "kernels/vec3.hpp"
 
@@ -89,6 +90,21 @@ inline T normal_damping_coefficient(double gamma_n, T m_eff, double e_star, T sq
   return gamma_n * sqrt(6.0 * m_eff * e_star * sqrt_r_delta);
 }
 
+// The squared length ratio below which a projected history counts as the
+// rounding of one along n̂ (MindlinTangential): far above the rounding of
+// h − (h·n̂) n̂, ~1e-16 |h| in double and ~1e-7 |h| in single precision.
+template <class T>
+struct ScalarOf {
+  using type = T;
+};
+template <class T>
+requires requires { typename T::value_type; }
+struct ScalarOf<T> {
+  using type = typename T::value_type;
+};
+template <class T>
+inline constexpr double tilt_floor2 = std::is_same_v<typename ScalarOf<T>::type, float> ? 1e-10 : 1e-20;
+
 // ---- tangential policies ---------------------------------------------------
 // Mindlin–Deresiewicz with δt,max (the paper's law). The history is rotated into
 // the current tangent plane keeping its length (as LAMMPS/LIGGGHTS do), then
@@ -111,7 +127,8 @@ struct MindlinTangential {
     // direction (seen: the SIMD kernel and the scalar reference, built with
     // -fsanitize=undefined, then differed by 0.3 % of a force). Below 1e-10 |h|
     // the history keeps its (negligible) projection instead.
-    const auto tilted = len2_proj > 1e-20 * len2_old;  // else h is 0 or along n̂: nothing to rescale
+    // (in single precision the rounding is ~1e-7 |h|: the floor is 1e-5 |h|)
+    const auto tilted = len2_proj > tilt_floor2<T> * len2_old;  // else h is 0 or along n̂: nothing to rescale
     if (any(tilted)) h = select(tilted, sqrt(len2_old / len2_proj) * h, h);
     h += p.dt * v_t;
 

@@ -13,6 +13,12 @@ struct ParticleView {
   double *fx, *fy, *fz;
   double *tx, *ty, *tz;
   const double *radius, *mass, *inv_mass, *inv_inertia;
+  // Single-precision copies of vx, vy, vz, wx, wy, wz, 1/m, 1/I, in that order,
+  // `f32_stride` floats apart: read only by the pair kernel's float laws
+  // (kernels.pair_precision = "float"), which the engine refreshes before each
+  // force evaluation. Null otherwise.
+  const float *f32 = nullptr;
+  std::size_t f32_stride = 0;
 };
 
 // Per-particle contact diagnostics written by the contact kernels.

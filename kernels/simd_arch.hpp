@@ -19,4 +19,13 @@ using NativeArch = xsimd::avx2;
 using NativeArch = xsimd::default_arch;
 #endif
 
+// Whether this build has the pair kernel's single-precision laws
+// (kernels.pair_precision = "float"): AVX-512 with VL and DQ, as
+// simd_detail::has_float_laws in kernels/contact_forces_simd.hpp.
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+inline constexpr bool kFloatPairLaws = true;
+#else
+inline constexpr bool kFloatPairLaws = false;
+#endif
+
 }  // namespace slugflow

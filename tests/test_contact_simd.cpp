@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <map>
 #include <numeric>
@@ -49,6 +50,14 @@ struct KernelData {
   bool half = false;
   std::vector<std::int32_t> crossing_offsets, crossing_entry, crossing_partner, crossing_slot;
   aligned_vector<PairReaction> react;
+  // the float laws' copies of v, ω, 1/m, 1/I (ParticleView::f32), made by fill_f32
+  std::vector<float> f32;
+  void fill_f32() {
+    f32.resize(8 * n);
+    const std::vector<double>* from[8] = {&vx, &vy, &vz, &wx, &wy, &wz, &inv_mass, &inv_inertia};
+    for (std::size_t f = 0; f < 8; ++f)
+      for (std::size_t i = 0; i < n; ++i) f32[f * n + i] = static_cast<float>((*from[f])[i]);
+  }
 
   // The entries' owners, from offsets (the SIMD kernel walks the entries flat).
   void index_owners() {
@@ -78,9 +87,28 @@ struct KernelData {
     for (auto* v : {&fx, &fy, &fz, &tx, &ty, &tz, &max_overlap}) std::fill(v->begin(), v->end(), 12345.0);
   }
   ParticleView view() {
-    return {n,          x.data(),  y.data(),  z.data(),  vx.data(),     vy.data(),   vz.data(),
-            wx.data(),  wy.data(), wz.data(), fx.data(), fy.data(),     fz.data(),   tx.data(),
-            ty.data(),  tz.data(), radius.data(), mass.data(), inv_mass.data(), inv_inertia.data()};
+    return {n,
+            x.data(),
+            y.data(),
+            z.data(),
+            vx.data(),
+            vy.data(),
+            vz.data(),
+            wx.data(),
+            wy.data(),
+            wz.data(),
+            fx.data(),
+            fy.data(),
+            fz.data(),
+            tx.data(),
+            ty.data(),
+            tz.data(),
+            radius.data(),
+            mass.data(),
+            inv_mass.data(),
+            inv_inertia.data(),
+            f32.empty() ? nullptr : f32.data(),
+            n};
   }
   NeighborView list() {
     NeighborView v{offsets.data(), neighbor.data(), owner.data(), hist_x.data(), hist_y.data(), hist_z.data()};
@@ -159,17 +187,21 @@ void scalar_forces(KernelData& d, const ContactParams& cp) {
     pair_contact_forces<Tangential, Rolling, FullList>(d.view(), d.list(), d.box, cp, 0, d.n, d.diag());
 }
 // A full list over [begin, end) in one call; a half list over all chunks.
-template <class Arch, class Tangential, class Rolling>
+// Laws: the scalar of the law pass (float: kernels.pair_precision = "float").
+template <class Arch, class Tangential, class Rolling, class Laws = double>
 void simd_forces(KernelData& d, const ContactParams& cp, std::size_t begin, std::size_t end, bool reverse = false) {
+  if constexpr (std::is_same_v<Laws, float>) d.fill_f32();
   if (d.half)
     half_list_forces(
         d,
         [&](std::size_t b, std::size_t e) {
-          pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList>(d.view(), d.list(), d.box, cp, b, e, d.diag());
+          pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList, Laws>(d.view(), d.list(), d.box, cp, b, e,
+                                                                              d.diag());
         },
         reverse);
   else
-    pair_contact_forces_simd<Arch, Tangential, Rolling, FullList>(d.view(), d.list(), d.box, cp, begin, end, d.diag());
+    pair_contact_forces_simd<Arch, Tangential, Rolling, FullList, Laws>(d.view(), d.list(), d.box, cp, begin, end,
+                                                                        d.diag());
 }
 
 // One particle's contact count, largest overlap (1e-13 relative), force and
@@ -187,19 +219,29 @@ void expect_particle_matches(const KernelData& got, const KernelData& want, std:
 }
 
 // Scalar reference vs the SIMD kernel on copies of `in`, particle by particle
-// (and for a half list the stored reactions entry by entry).
-template <class Arch, class Tangential, class Rolling>
-void expect_matches_reference(const KernelData& in, const ContactParams& cp, const char* what) {
+// (and for a half list the stored reactions entry by entry); f and τ within
+// `rel` of their scales (above), the history within `rel_history` (default:
+// rel) of δt,max, the overlaps within 1e-13 (computed in double by both).
+template <class Arch, class Tangential, class Rolling, class Laws = double>
+void expect_matches_reference(const KernelData& in, const ContactParams& cp, const char* what, double rel = 1e-13,
+                              double rel_history = 0) {
+  if (rel_history == 0) rel_history = rel;
   SCOPED_TRACE(what);
   SCOPED_TRACE(in.half ? "half list" : "full list");
   KernelData ref = in, simd = in;
   scalar_forces<Tangential, Rolling>(ref, cp);
-  simd_forces<Arch, Tangential, Rolling>(simd, cp, 0, simd.n);
+  simd_forces<Arch, Tangential, Rolling, Laws>(simd, cp, 0, simd.n);
   const std::vector<double> scale = largest_contact_force<Tangential, Rolling>(in, cp);
   std::int64_t touching = 0;
   int failures = 0;
+  double worst_force = 0, worst_history = 0;  // float laws: the largest errors, relative to their tolerances' scales
   for (std::size_t i = 0; i < in.n && failures < 20; ++i) {
-    const double tol_f = 1e-13 * scale[i], tol_t = 1e-13 * scale[i] * in.radius[i];
+    // float laws: each of the particle's contacts rounds on its own, so the sum's bound grows with their count
+    const double sum_of = std::is_same_v<Laws, float> ? std::max(1, static_cast<int>(ref.contacts[i])) : 1.0;
+    const double tol_f = rel * sum_of * scale[i], tol_t = rel * sum_of * scale[i] * in.radius[i];
+    if constexpr (std::is_same_v<Laws, float>)
+      for (const auto& [a, b] : {std::pair{simd.fx[i], ref.fx[i]}, {simd.fy[i], ref.fy[i]}, {simd.fz[i], ref.fz[i]}})
+        worst_force = std::max(worst_force, std::abs(a - b) / (sum_of * scale[i]));
     const int before = ::testing::Test::HasFailure() ? 1 : 0;
     ASSERT_EQ(simd.contacts[i], ref.contacts[i]) << "particle " << i;
     touching += ref.contacts[i];
@@ -215,7 +257,11 @@ void expect_matches_reference(const KernelData& in, const ContactParams& cp, con
         }
         continue;
       }
-      const double tol_h = 1e-13 * cp.slip_ratio * ov;
+      const double tol_h = rel_history * cp.slip_ratio * ov;
+      if constexpr (std::is_same_v<Laws, float>)
+        worst_history = std::max({worst_history, std::abs(simd.hist_x[k] - ref.hist_x[k]) / (cp.slip_ratio * ov),
+                                  std::abs(simd.hist_y[k] - ref.hist_y[k]) / (cp.slip_ratio * ov),
+                                  std::abs(simd.hist_z[k] - ref.hist_z[k]) / (cp.slip_ratio * ov)});
       EXPECT_NEAR(simd.hist_x[k], ref.hist_x[k], tol_h) << "entry " << k;
       EXPECT_NEAR(simd.hist_y[k], ref.hist_y[k], tol_h) << "entry " << k;
       EXPECT_NEAR(simd.hist_z[k], ref.hist_z[k], tol_h) << "entry " << k;
@@ -238,7 +284,7 @@ void expect_matches_reference(const KernelData& in, const ContactParams& cp, con
         }
         EXPECT_EQ(r.stamp, 1.0) << "entry " << k;  // the evaluation's stamp (PairReactionView's default)
         EXPECT_EQ(s.stamp, 1.0) << "entry " << k;
-        const double tol_tj = 1e-13 * scale[i] * in.radius[static_cast<std::size_t>(in.neighbor[k])];
+        const double tol_tj = rel * scale[i] * in.radius[static_cast<std::size_t>(in.neighbor[k])];
         EXPECT_NEAR(s.overlap, r.overlap, 1e-13 * r.overlap) << "entry " << k;
         EXPECT_NEAR(s.fx, r.fx, tol_f) << "entry " << k;
         EXPECT_NEAR(s.fy, r.fy, tol_f) << "entry " << k;
@@ -250,24 +296,27 @@ void expect_matches_reference(const KernelData& in, const ContactParams& cp, con
     if (::testing::Test::HasFailure() && !before) ++failures;
   }
   EXPECT_GT(touching, 0);
+  if constexpr (std::is_same_v<Laws, float>)
+    std::printf("float laws, %s: largest force error %.3g, history error %.3g (relative)\n",
+                in.half ? "half list" : "full list", worst_force, worst_history);
 }
 
 // Full list: the SIMD kernel over [0, n) in one call and split at random
 // points. Half list: the chunks (whose bounds set the order of the sums, as
 // in the engine) run forwards and backwards. Bitwise equal either way.
-template <class Arch, class Tangential, class Rolling>
+template <class Arch, class Tangential, class Rolling, class Laws = double>
 void expect_split_invariant(const KernelData& in, const ContactParams& cp, std::mt19937_64& rng) {
   KernelData whole = in, split = in;
-  simd_forces<Arch, Tangential, Rolling>(whole, cp, 0, whole.n);
+  simd_forces<Arch, Tangential, Rolling, Laws>(whole, cp, 0, whole.n);
   if (in.half) {
-    simd_forces<Arch, Tangential, Rolling>(split, cp, 0, split.n, true);
+    simd_forces<Arch, Tangential, Rolling, Laws>(split, cp, 0, split.n, true);
   } else {
     std::vector<std::size_t> cuts{0, in.n};
     std::uniform_int_distribution<std::size_t> u(0, in.n);
     for (int c = 0; c < 7; ++c) cuts.push_back(u(rng));
     std::sort(cuts.begin(), cuts.end());
     for (std::size_t c = 0; c + 1 < cuts.size(); ++c)  // any order of the pieces
-      simd_forces<Arch, Tangential, Rolling>(split, cp, cuts[cuts.size() - 2 - c], cuts[cuts.size() - 1 - c]);
+      simd_forces<Arch, Tangential, Rolling, Laws>(split, cp, cuts[cuts.size() - 2 - c], cuts[cuts.size() - 1 - c]);
   }
   auto same = [](const std::vector<double>& a, const std::vector<double>& b) {
     return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
@@ -421,17 +470,17 @@ class ContactSimd : public ::testing::Test {};
 using Archs = test::BuiltArchs;
 TYPED_TEST_SUITE(ContactSimd, Archs);
 
-template <class Arch, class Tangential, class Rolling>
-void check_random(std::uint64_t seed, const char* what) {
+template <class Arch, class Tangential, class Rolling, class Laws = double>
+void check_random(std::uint64_t seed, const char* what, double rel = 1e-13) {
   std::mt19937_64 rng(seed);
   const ContactParams cp = paper_params();
   for (int trial = 0; trial < 4; ++trial) {
     KernelData d = random_configuration(xsimd::batch<double, Arch>::size, cp, rng);
-    expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
-    expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+    expect_matches_reference<Arch, Tangential, Rolling, Laws>(d, cp, what, rel, 10 * rel);
+    expect_split_invariant<Arch, Tangential, Rolling, Laws>(d, cp, rng);
     d.make_half();  // the same entries as pairs evaluated once, reactions to the partner
-    expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
-    expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+    expect_matches_reference<Arch, Tangential, Rolling, Laws>(d, cp, what, rel, 10 * rel);
+    expect_split_invariant<Arch, Tangential, Rolling, Laws>(d, cp, rng);
   }
 }
 
@@ -452,8 +501,8 @@ TYPED_TEST(ContactSimd, RandomNoHistoryNoRolling) {
 // particle: W consecutive entries, and the contacts among them, belong to
 // owners more than W apart, so the kernel reads the owners' fields by gather
 // (OwnerRows' fallback) instead of one row of W particles.
-template <class Arch, class Tangential, class Rolling>
-void check_sparse(std::uint64_t seed, const char* what) {
+template <class Arch, class Tangential, class Rolling, class Laws = double>
+void check_sparse(std::uint64_t seed, const char* what, double rel = 1e-13) {
   constexpr std::size_t W = xsimd::batch<double, Arch>::size;
   std::mt19937_64 rng(seed);
   const ContactParams cp = paper_params();
@@ -471,27 +520,27 @@ void check_sparse(std::uint64_t seed, const char* what) {
   }
   d.index_owners();
   ASSERT_GT(d.neighbor.size(), 3 * W);
-  expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
-  expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+  expect_matches_reference<Arch, Tangential, Rolling, Laws>(d, cp, what, rel, 10 * rel);
+  expect_split_invariant<Arch, Tangential, Rolling, Laws>(d, cp, rng);
   d.make_half();
-  expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
-  expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+  expect_matches_reference<Arch, Tangential, Rolling, Laws>(d, cp, what, rel, 10 * rel);
+  expect_split_invariant<Arch, Tangential, Rolling, Laws>(d, cp, rng);
 }
 
 TYPED_TEST(ContactSimd, SparseListMindlinRolling) {
   check_sparse<TypeParam, MindlinTangential, ConstantTorqueRolling>(15, "sparse, Mindlin + rolling");
 }
 
-template <class Arch, class Tangential, class Rolling>
-void check_heap(const char* what) {
+template <class Arch, class Tangential, class Rolling, class Laws = double>
+void check_heap(const char* what, double rel = 1e-13) {
   const ContactParams cp = paper_params();
   const KernelData& d = settled_heap();
-  expect_matches_reference<Arch, Tangential, Rolling>(d, cp, what);
+  expect_matches_reference<Arch, Tangential, Rolling, Laws>(d, cp, what, rel, 10 * rel);
   std::mt19937_64 rng(5);
-  expect_split_invariant<Arch, Tangential, Rolling>(d, cp, rng);
+  expect_split_invariant<Arch, Tangential, Rolling, Laws>(d, cp, rng);
   const KernelData h = half_of(d);
-  expect_matches_reference<Arch, Tangential, Rolling>(h, cp, what);
-  expect_split_invariant<Arch, Tangential, Rolling>(h, cp, rng);
+  expect_matches_reference<Arch, Tangential, Rolling, Laws>(h, cp, what, rel, 10 * rel);
+  expect_split_invariant<Arch, Tangential, Rolling, Laws>(h, cp, rng);
 }
 
 // The half list against the full list on the settled heap, scalar kernels: the
@@ -632,6 +681,49 @@ TYPED_TEST(ContactSimd, SettledHeapNoHistoryRolling) {
 TYPED_TEST(ContactSimd, SettledHeapNoHistoryNoRolling) {
   check_heap<TypeParam, NoHistoryTangential, NoRolling>("no history, no rolling");
 }
+
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+// The pair kernel with its laws in single precision (kernels.pair_precision =
+// "float", AVX-512 builds) against the same double scalar reference, on the
+// same configurations. Exact as for double (the geometry stays double):
+// contact counts, zeroed histories, overlaps and split invariance. Within
+// kFloatLaws: f and τ, of the particle's largest single contact force times
+// its number of contacts (each rounds on its own; τ: times the radius), and,
+// within 10 kFloatLaws, the history, of δt,max. Float rounds to 2^-24 = 6e-8;
+// a law has ~50 roundings, and the random configurations' histories stand far
+// from the tangent plane, whose projection and rescale amplify them. Largest
+// measured here (printed by each check): forces 4.5e-7, histories 2.9e-6.
+constexpr double kFloatLaws = 2e-6;
+class ContactSimdFloatLaws : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!test::cpu_runs<xsimd::avx512f>()) GTEST_SKIP() << "this CPU lacks AVX-512";
+  }
+};
+TEST_F(ContactSimdFloatLaws, RandomMindlinRolling) {
+  check_random<xsimd::avx512f, MindlinTangential, ConstantTorqueRolling, float>(11, "Mindlin + rolling", kFloatLaws);
+}
+TEST_F(ContactSimdFloatLaws, RandomMindlinNoRolling) {
+  check_random<xsimd::avx512f, MindlinTangential, NoRolling, float>(12, "Mindlin, no rolling", kFloatLaws);
+}
+TEST_F(ContactSimdFloatLaws, RandomNoHistoryRolling) {
+  check_random<xsimd::avx512f, NoHistoryTangential, ConstantTorqueRolling, float>(13, "no history + rolling",
+                                                                                  kFloatLaws);
+}
+TEST_F(ContactSimdFloatLaws, RandomNoHistoryNoRolling) {
+  check_random<xsimd::avx512f, NoHistoryTangential, NoRolling, float>(14, "no history, no rolling", kFloatLaws);
+}
+TEST_F(ContactSimdFloatLaws, SparseListMindlinRolling) {  // the owners by gather (OwnerRowsF32's fallback)
+  check_sparse<xsimd::avx512f, MindlinTangential, ConstantTorqueRolling, float>(15, "sparse, Mindlin + rolling",
+                                                                                kFloatLaws);
+}
+TEST_F(ContactSimdFloatLaws, SettledHeapMindlinRolling) {
+  check_heap<xsimd::avx512f, MindlinTangential, ConstantTorqueRolling, float>("Mindlin + rolling", kFloatLaws);
+}
+TEST_F(ContactSimdFloatLaws, SettledHeapNoHistoryNoRolling) {
+  check_heap<xsimd::avx512f, NoHistoryTangential, NoRolling, float>("no history, no rolling", kFloatLaws);
+}
+#endif
 
 }  // namespace
 }  // namespace slugflow

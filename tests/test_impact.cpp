@@ -8,6 +8,7 @@
 #include <cstdio>
 
 #include "engine/contact_model.hpp"
+#include "kernels/simd_arch.hpp"
 #include "test_support.hpp"
 
 namespace slugflow {
@@ -191,6 +192,36 @@ TEST(Impact, RestitutionOfPaperDampingIsSpeedIndependentAndMatchesReference) {
   // the wall sees the same law with m* = m, R* = R: same dimensionless ODE
   const Scene ws = test_scene({"domain.periodic=[true, true, false]"}, test::z_walls);
   EXPECT_NEAR(measure_impact(ws, 1.0, true).restitution, mapped, 1e-3);
+}
+
+// The same impacts with the pair kernel's laws in single precision
+// (kernels.pair_precision = "float", AVX-512 builds): the restitution against
+// the same reference ODE (0.1 %, as for double) and against the double
+// kernel's (1e-6: float rounds the force to ~1e-7 of itself at each of the
+// ~2000 steps of a contact, errors that the impact averages; measured ≤ 3.6e-8
+// absolute, ~4e-8 relative), the undamped contact time and largest overlap
+// within 1 % of Hertz. Measured: printed.
+TEST(Impact, FloatLawsRestitutionAndHertzMatch) {
+  if (!kFloatPairLaws || !xsimd::available_architectures().avx512f) GTEST_SKIP() << "no float pair laws here";
+  const Scene damped = test_scene({"kernels.pair_precision=\"float\""});
+  const Scene damped_double = test_scene();
+  const Scene elastic = test_scene({"material.damping=0.0", "kernels.pair_precision=\"float\""});
+  const ContactParams cp = derive_contact_params(damped.material, damped.dt);
+  const double r = 0.002, m = particle_mass(damped.material);
+  for (double v : speeds) {
+    const double e_float = measure_impact(damped, v, false).restitution;
+    const double e_double = measure_impact(damped_double, v, false).restitution;
+    const double e_ref = reference_restitution(cp.e_star, 0.5 * r, 0.5 * m, 0.1, v);
+    EXPECT_NEAR(e_float, e_ref, 1e-3 * e_ref) << v << " m/s";
+    EXPECT_NEAR(e_float, e_double, 1e-6 * e_double) << v << " m/s";
+    const ImpactResult res = measure_impact(elastic, v, false);
+    const HertzImpact hz = hertz_impact(cp.e_star, 0.5 * r, 0.5 * m, v);
+    EXPECT_NEAR(res.contact_time, hz.contact_time, 0.01 * hz.contact_time) << v << " m/s";
+    EXPECT_NEAR(res.max_overlap, hz.max_overlap, 0.01 * hz.max_overlap) << v << " m/s";
+    EXPECT_NEAR(res.restitution, 1.0, 1e-3) << v << " m/s";
+    std::printf("  v = %.1f m/s: e(float) - e(double) = %+.2e, e(float) / e(ODE) - 1 = %+.2e, undamped e - 1 = %+.2e\n",
+                v, e_float - e_double, e_float / e_ref - 1, res.restitution - 1);
+  }
 }
 
 // A scene may give the restitution instead of γ; the engine derives γ and the

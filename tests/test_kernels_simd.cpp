@@ -34,6 +34,7 @@
 #include "kernels/integrate.hpp"
 #include "kernels/integrate_simd.hpp"
 #include "kernels/neighbor_simd.hpp"
+#include "kernels/simd_arch.hpp"
 #include "kernels/walls_simd.hpp"
 #include "simd_test_archs.hpp"
 #include "test_support.hpp"
@@ -403,33 +404,44 @@ TEST(NeighborBuildSimd, IdenticalToScalarAndBruteForce) {
 // flow is). Tolerances over 2000 steps: positions within 1e-12 of the domain
 // height, velocities within 1e-10 of the largest speed. Measured: 1.1e-16 m
 // (2e-15 of the height) and 4.2e-12 of v_max.
-TEST(DemStepSimd, StateMatchesScalarAfterSteps) {
-  auto scene_with = [](bool simd) {
-    return test::test_scene({"domain.length=[0.04, 0.013, 0.06]", "domain.periodic=[true, true, false]",
-                             "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5",
-                             std::string("kernels.simd=") + (simd ? "true" : "false")},
-                            test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 250\n");
-  };
-  DemSystem pour(scene_with(true));
-  pour.run_steps(15000);  // 0.15 s: the heap has landed (~560 pair, ~28 wall contacts)
-  const int steps = 2000;
-  DemSystem scalar(scene_with(false), pour.particles()), simd(scene_with(true), pour.particles());
-  scalar.run_steps(steps);
-  simd.run_steps(steps);
-  const ParticleStore &a = scalar.particles(), &b = simd.particles();
-  // by id: a position that rounds differently may fall into another cell at a re-sort
+// The heap of the whole-step tests, with one more setting.
+Scene heap_scene(const std::string& setting) {
+  return test::test_scene({"domain.length=[0.04, 0.013, 0.06]", "domain.periodic=[true, true, false]",
+                           "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5", setting},
+                          test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 250\n");
+}
+// The largest position and velocity differences between two systems' particles, by id
+// (a position that rounds differently may fall into another cell at a re-sort).
+struct StateDifference {
+  double dx = 0, dv = 0, vmax = 0;  // vmax: the largest speed of `a`
+  std::int64_t same = 0;            // positions bitwise equal
+};
+StateDifference state_difference(const DemSystem& first, const DemSystem& second) {
+  const ParticleStore &a = first.particles(), &b = second.particles();
   std::vector<std::size_t> at(a.size());
   for (std::size_t j = 0; j < b.size(); ++j) at[static_cast<std::size_t>(b.id[j])] = j;
-  double vmax = 0, dx = 0, dv = 0;
-  std::int64_t same = 0;
+  StateDifference r;
   for (std::size_t i = 0; i < a.size(); ++i) {
     const std::size_t j = at[static_cast<std::size_t>(a.id[i])];
-    vmax = std::max(vmax, std::hypot(a.vx[i], a.vy[i], a.vz[i]));
-    const Vec3d d = scalar.box().min_image(Vec3d{a.x[i] - b.x[j], a.y[i] - b.y[j], a.z[i] - b.z[j]});
-    dx = std::max({dx, std::abs(d.x), std::abs(d.y), std::abs(d.z)});
-    dv = std::max({dv, std::abs(a.vx[i] - b.vx[j]), std::abs(a.vy[i] - b.vy[j]), std::abs(a.vz[i] - b.vz[j])});
-    same += a.x[i] == b.x[j] && a.y[i] == b.y[j] && a.z[i] == b.z[j];
+    r.vmax = std::max(r.vmax, std::hypot(a.vx[i], a.vy[i], a.vz[i]));
+    const Vec3d d = first.box().min_image(Vec3d{a.x[i] - b.x[j], a.y[i] - b.y[j], a.z[i] - b.z[j]});
+    r.dx = std::max({r.dx, std::abs(d.x), std::abs(d.y), std::abs(d.z)});
+    r.dv = std::max({r.dv, std::abs(a.vx[i] - b.vx[j]), std::abs(a.vy[i] - b.vy[j]), std::abs(a.vz[i] - b.vz[j])});
+    r.same += a.x[i] == b.x[j] && a.y[i] == b.y[j] && a.z[i] == b.z[j];
   }
+  return r;
+}
+
+TEST(DemStepSimd, StateMatchesScalarAfterSteps) {
+  DemSystem pour(heap_scene("kernels.simd=true"));
+  pour.run_steps(15000);  // 0.15 s: the heap has landed (~560 pair, ~28 wall contacts)
+  const int steps = 2000;
+  DemSystem scalar(heap_scene("kernels.simd=false"), pour.particles()),
+      simd(heap_scene("kernels.simd=true"), pour.particles());
+  scalar.run_steps(steps);
+  simd.run_steps(steps);
+  const auto [dx, dv, vmax, same] = state_difference(scalar, simd);
+  const ParticleStore& a = scalar.particles();
   const DemSnapshot snap = scalar.snapshot();
   EXPECT_GT(snap.wall_contacts, 0);
   EXPECT_GT(snap.pair_contacts, 0);
@@ -445,6 +457,33 @@ TEST(DemStepSimd, StateMatchesScalarAfterSteps) {
               static_cast<long long>(simd.neighbor_builds()));
   std::printf("after %d steps: |dx| <= %.3g m, |dv| <= %.3g of vmax = %.3g m/s, %lld of %zu positions bitwise\n", steps, dx,
               dv / vmax, vmax, static_cast<long long>(same), a.size());
+}
+
+// The same heap and 2000 steps with the pair kernel's laws in single precision
+// (kernels.pair_precision = "float") against double: the accuracy cost of the
+// knob on a DEM state. Float rounds each contact force to ~1e-7 of itself,
+// and the contacts amplify the differences as above (~4e4 over 2000 steps
+// for 1e-16). Tolerances: positions within 1e-8 of the domain height,
+// velocities within 1e-5 of the largest speed; measured 8.7e-10 of the height
+// (5.2e-11 m) and 5.7e-7 of v_max (printed and recorded).
+TEST(DemStepSimd, FloatLawsStateNearDoubleAfterSteps) {
+  if (!kFloatPairLaws || !xsimd::available_architectures().avx512f) GTEST_SKIP() << "no float pair laws here";
+  DemSystem pour(heap_scene("kernels.pair_precision=\"double\""));
+  pour.run_steps(15000);
+  const int steps = 2000;
+  DemSystem dbl(heap_scene("kernels.pair_precision=\"double\""), pour.particles()),
+      flt(heap_scene("kernels.pair_precision=\"float\""), pour.particles());
+  dbl.run_steps(steps);
+  flt.run_steps(steps);
+  const auto [dx, dv, vmax, same] = state_difference(dbl, flt);
+  EXPECT_GT(dbl.snapshot().pair_contacts, 0);
+  EXPECT_GT(dv, 0.0) << "the float laws must differ from double (else they did not run)";
+  EXPECT_LE(dx, 1e-8 * 0.06);
+  EXPECT_LE(dv, 1e-5 * vmax);
+  RecordProperty("max_position_difference", std::to_string(dx));
+  RecordProperty("max_velocity_difference_over_vmax", std::to_string(dv / vmax));
+  std::printf("float laws after %d steps: |dx| <= %.3g m (%.3g of the height), |dv| <= %.3g of vmax = %.3g m/s\n",
+              steps, dx, dx / 0.06, dv / vmax, vmax);
 }
 
 }  // namespace

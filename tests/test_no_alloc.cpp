@@ -12,21 +12,23 @@
 // / string in slugflow (AlignedAllocator uses the aligned operator new), on every
 // thread. What is not: malloc called directly by oneTBB for its own task
 // storage (it pools it) — the engine has no direct malloc.
+#include <execinfo.h>
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
-#include <execinfo.h>
-#include <unistd.h>
-
 #include <new>
+#include <string>
+#include <vector>
 
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
+#include "kernels/simd_arch.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -101,29 +103,36 @@ TEST(NoAlloc, CountingOperatorNewSeesVectorAllocations) {
 // build; two threads, so the parallel paths (tbb::parallel_for/reduce) run too.
 TEST(NoAlloc, DemStepAllocatesNothingAfterWarmUp) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
-  auto scene_at = [](double dt) {
-    return load_scene("builtin:pile", {"domain.length=[0.2, 0.013, 0.05]", "insert[0].count=1222",
-                                       "time.dt=" + std::to_string(dt)});
-  };
-  DemSystem settle(scene_at(1e-5));
-  settle.run_steps(10000);
-  DemSystem dem(scene_at(2.5e-6), settle.particles());
-  // warm-up: steps and forced rebuilds (each rebuild re-sorts: sort_interval = 1)
-  for (int b = 0; b < 4; ++b) {
-    dem.run_steps(100);
-    dem.rebuild_neighbors();
-  }
-  const std::int64_t builds0 = dem.neighbor_builds();
-  const std::int64_t n = allocations_in([&] {
+  // and with the pair kernel's float laws (their float copies of the kinematics), where built
+  std::vector<std::string> precisions{"double"};
+  if (kFloatPairLaws && xsimd::available_architectures().avx512f) precisions.push_back("float");
+  for (const std::string& precision : precisions) {
+    SCOPED_TRACE("kernels.pair_precision = " + precision);
+    auto scene_at = [&](double dt) {
+      return load_scene("builtin:pile",
+                        {"domain.length=[0.2, 0.013, 0.05]", "insert[0].count=1222", "time.dt=" + std::to_string(dt),
+                         "kernels.pair_precision=\"" + precision + "\""});
+    };
+    DemSystem settle(scene_at(1e-5));
+    settle.run_steps(10000);
+    DemSystem dem(scene_at(2.5e-6), settle.particles());
+    // warm-up: steps and forced rebuilds (each rebuild re-sorts: sort_interval = 1)
     for (int b = 0; b < 4; ++b) {
       dem.run_steps(100);
-      dem.rebuild_neighbors();  // the rebuild path (bin, sort, permute, CSR fill, history carry-over)
+      dem.rebuild_neighbors();
     }
-  });
-  std::printf("  DEM: %lld allocations over 400 steps and %lld neighbour builds\n", static_cast<long long>(n),
-              static_cast<long long>(dem.neighbor_builds() - builds0));
-  EXPECT_GE(dem.neighbor_builds() - builds0, 4);
-  EXPECT_EQ(n, 0);
+    const std::int64_t builds0 = dem.neighbor_builds();
+    const std::int64_t n = allocations_in([&] {
+      for (int b = 0; b < 4; ++b) {
+        dem.run_steps(100);
+        dem.rebuild_neighbors();  // the rebuild path (bin, sort, permute, CSR fill, history carry-over)
+      }
+    });
+    std::printf("  DEM (%s laws): %lld allocations over 400 steps and %lld neighbour builds\n", precision.c_str(),
+                static_cast<long long>(n), static_cast<long long>(dem.neighbor_builds() - builds0));
+    EXPECT_GE(dem.neighbor_builds() - builds0, 4);
+    EXPECT_EQ(n, 0);
+  }
 }
 
 // The paper's slug scene shortened to a 0.2 m period (the same 0.01 m gas cells,

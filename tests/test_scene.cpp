@@ -301,6 +301,11 @@ TEST(Scene, WrongTypesAreRefused) {
   expect_refused({"walls[0].normal=0.5"}, {"walls[0].normal = 0.5", "+1 or -1"});
   expect_refused({"insert[0].region=\"sphere\""}, {"insert[0].region = \"sphere\"", "\"layer\", \"block\""});
   expect_refused(edit(kMini, "[[walls]]", "[walls]"), {}, {"walls", "array of tables"});
+  expect_refused({"kernels.pair_precision=\"single\""},
+                 {"kernels.pair_precision = \"single\"", "\"double\", \"float\""});
+  // the float laws are a SIMD kernel
+  expect_refused({"kernels.simd=false", "kernels.pair_precision=\"float\""},
+                 {"kernels.pair_precision = \"float\"", "needs kernels.simd = true"});
 }
 
 TEST(Scene, MissingRequiredKeysAreNamed) {
