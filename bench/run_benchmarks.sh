@@ -28,7 +28,7 @@ run() {  # run NAME FILTER
     --benchmark_report_aggregates_only=true --benchmark_min_time="$min_time" \
     --benchmark_out="$tmp/$name.json" --benchmark_out_format=json >&2
 }
-run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/'
+run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/|BM_DemStep_SettledPileFloatLaws/'
 run bench_kernels '.'
 run bench_coupled '.'
 run bench_coupling '.'
@@ -85,6 +85,11 @@ for t in ("1", "2"):
               f"pile step half / full list, {t} thread(s), {'SIMD' if s == '1' else 'scalar'}")
     ratio(f"BM_CoupledStep_Slug/{t}/1/real_time", f"BM_CoupledStep_SlugFullList/{t}/real_time",
           f"coupled slug step half / full list, {t} thread(s)")
+    # kernels.pair_precision = "float" (AVX-512 builds only: elsewhere these rows say missing)
+    ratio(f"BM_DemStep_SettledPileFloatLaws/{t}/real_time", f"BM_DemStep_SettledPile/11000/{t}/1/real_time",
+          f"pile step float / double pair laws, {t} thread(s)")
+    ratio(f"BM_CoupledStep_SlugFloatLaws/{t}/real_time", f"BM_CoupledStep_Slug/{t}/1/real_time",
+          f"coupled slug step float / double pair laws, {t} thread(s)")
 for s in ("0", "1"):
     ratio(f"BM_DemStep_SettledPile/11000/1/{s}/real_time", f"BM_DemStep_SettledPile/11000/2/{s}/real_time",
           f"pile step 1 / 2 threads, {'SIMD' if s == '1' else 'scalar'} (target ≥ 1.8)")

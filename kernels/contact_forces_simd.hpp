@@ -26,6 +26,8 @@
 //      they recompute bit for bit, so the history scatter writes each entry
 //      once with one value); the owners' velocities, spins and inverse masses
 //      and inertias by row loads, the partners' by gathers;
+//      With kernels.pair_precision = "float" (AVX-512) the law pass runs
+//      on float batches of 2W contacts instead (float_law_pass, below);
 //   3. reduction: each particle sums its contacts in list order, starting from
 //      0 (full list), exactly as the scalar loop does, so the result depends
 //      neither on the lane a contact lands in nor on how [begin, end) is split.
