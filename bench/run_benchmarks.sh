@@ -38,7 +38,11 @@ import json, os, sys
 tmp, out = sys.argv[1], sys.argv[2]
 merged = {"context": None, "benchmarks": []}
 for name in ("bench_dem", "bench_kernels", "bench_coupled", "bench_coupling"):
-    with open(os.path.join(tmp, name + ".json")) as f:
+    path = os.path.join(tmp, name + ".json")
+    if os.path.getsize(path) == 0:  # a BENCH_FILTER that matches none of this binary's benchmarks
+        print(f"(no {name} benchmark matches the filter)", file=sys.stderr)
+        continue
+    with open(path) as f:
         d = json.load(f)
     merged["context"] = merged["context"] or d["context"]
     for b in d["benchmarks"]:
