@@ -106,7 +106,7 @@ BENCHMARK(BM_CoupledStep_Slug)->ArgsProduct({{1, 2}, {1, 0}})->Unit(benchmark::k
 // The same with the full neighbour list (the solve alongside). Arg: threads.
 void BM_CoupledStep_SlugFullList(benchmark::State& state) { run_coupled_step(state, true, false); }
 BENCHMARK(BM_CoupledStep_SlugFullList)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+#if SLUGFLOW_FLOAT_PAIR_LAWS
 // The same with the pair kernel's float laws (the solve alongside). Arg: threads.
 void BM_CoupledStep_SlugFloatLaws(benchmark::State& state) { run_coupled_step(state, true, true, true); }
 BENCHMARK(BM_CoupledStep_SlugFloatLaws)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();

@@ -75,7 +75,7 @@ void BM_DemStep_SettledPile(benchmark::State& state) {
 }
 BENCHMARK(BM_DemStep_SettledPile)->ArgsProduct({{1222, 11000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+#if SLUGFLOW_FLOAT_PAIR_LAWS
 // The same step (SIMD kernels) with the pair kernel's laws in single precision
 // (kernels.pair_precision = "float"). Arg 0: threads.
 void BM_DemStep_SettledPileFloatLaws(benchmark::State& state) {

@@ -216,17 +216,16 @@ void run_pair_kernel(benchmark::State& state, PairKernel kernel, bool check, boo
   // the result, on the initial history, against the scalar reference
   d.reset_history();
   evaluate_pairs(d, kernel);
-  {
+  if (check) {
     double worst = 0, scale = 0;
     for (std::size_t i = 0; i < d.n; ++i) {
       scale = std::max(scale, std::hypot(d.ref_fx[i], d.ref_fy[i], d.ref_fz[i]));
       worst = std::max({worst, std::abs(d.fx[i] - d.ref_fx[i]), std::abs(d.fy[i] - d.ref_fy[i]),
                         std::abs(d.fz[i] - d.ref_fz[i])});
     }
-    // the largest force difference to the scalar reference (Mindlin + rolling
-    // only), relative to the largest net force
-    if (check) state.counters["max_force_error"] = worst / scale;
-    if (check && !(worst <= tolerance * scale)) state.SkipWithError("the kernel disagrees with the scalar reference");
+    // the largest force difference to the scalar reference, relative to the largest net force
+    state.counters["max_force_error"] = worst / scale;
+    if (!(worst <= tolerance * scale)) state.SkipWithError("the kernel disagrees with the scalar reference");
   }
   d.reset_history();
 }

@@ -71,7 +71,7 @@ constexpr std::array simd_pair_kernels = {simd_pair_table<HalfList>(TangentialPo
                                           simd_pair_table<FullList>(TangentialPolicies{})};
 // The same with the laws in single precision (kernels.pair_precision =
 // "float"; AVX-512 builds only, the scene loader refuses it elsewhere).
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+#if SLUGFLOW_FLOAT_PAIR_LAWS
 template <class T, class L, class... R>
 constexpr auto float_pair_row(Policies<R...>) {
   return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces_simd<PairArch, T, R, L, float>...};
@@ -146,7 +146,7 @@ DemKernels select_kernels(const KernelChoice& k) {
   const std::size_t g = k.gravity ? 0 : 1, f = k.fluid_force ? 0 : 1, l = k.half_list ? 0 : 1;
   if (k.simd) {
     PairKernelFn pairs = simd_pair_kernels[l][t][r];
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+#if SLUGFLOW_FLOAT_PAIR_LAWS
     if (k.float_laws) pairs = float_pair_kernels[l][t][r];
 #else
     if (k.float_laws) throw std::invalid_argument("select_kernels: this build has no float pair laws");

@@ -90,6 +90,7 @@
 #include "kernels/contact_forces.hpp"
 #include "kernels/contact_laws.hpp"
 #include "kernels/particle_view.hpp"
+#include "kernels/simd_arch.hpp"
 
 namespace slugflow {
 
@@ -488,7 +489,47 @@ struct RowSums {
 template <class Arch>
 inline constexpr bool has_row_sums = has_transpose_8x8<Arch>;
 
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+// One batch's results into the buffer for the reduction. With RowSums
+// (AVX-512): one row per contact and side, a transposition of the 8 result
+// vectors; else per component (the torque on j too for the half list, for the
+// reduction to store beside the entry).
+template <class Arch, class List>
+[[gnu::always_inline]] inline void store_law_results(TouchingContacts<Batch<Arch>::size>& c, std::size_t s,
+                                                     const ContactResultT<Batch<Arch>>& r, const Batch<Arch>& overlap,
+                                                     const RowSums* sums) {
+  constexpr std::size_t W = Batch<Arch>::size;
+#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
+  if constexpr (has_row_sums<Arch>)
+    if (sums) {
+      const __m512d one = _mm512_set1_pd(1.0);
+      __m512d col[8] = {r.force_on_i.x,  r.force_on_i.y,  r.force_on_i.z, r.torque_on_i.x,
+                        r.torque_on_i.y, r.torque_on_i.z, overlap,        one};
+      transpose_8x8(col);
+      for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_i + 8 * (s + l), col[l]);
+      if constexpr (List::half) {  // −f exactly (the sign flipped): x + (−f) rounds as x − f
+        __m512d colj[8] = {-r.force_on_i.x, -r.force_on_i.y, -r.force_on_i.z, r.torque_on_j.x,
+                           r.torque_on_j.y, r.torque_on_j.z, overlap,         one};
+        transpose_8x8(colj);
+        for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_j + 8 * (s + l), colj[l]);
+      }
+      return;
+    }
+#endif
+  if constexpr (List::half) {
+    r.torque_on_j.x.store_aligned(c.tjx + s);
+    r.torque_on_j.y.store_aligned(c.tjy + s);
+    r.torque_on_j.z.store_aligned(c.tjz + s);
+  }
+  r.force_on_i.x.store_aligned(c.fx + s);
+  r.force_on_i.y.store_aligned(c.fy + s);
+  r.force_on_i.z.store_aligned(c.fz + s);
+  r.torque_on_i.x.store_aligned(c.tx + s);
+  r.torque_on_i.y.store_aligned(c.ty + s);
+  r.torque_on_i.z.store_aligned(c.tz + s);
+  overlap.store_aligned(c.overlap + s);
+}
+
+#if SLUGFLOW_FLOAT_PAIR_LAWS
 // Whether the float laws exist for Arch (AVX-512 with VL and DQ in this build).
 template <class Arch>
 inline constexpr bool has_float_laws = std::is_base_of_v<xsimd::avx512f, Arch>;
@@ -539,8 +580,8 @@ inline __m512 gather_f32(const float* field, __m512i index) {
 // δn = R_i + R_j − |d| (3 digits cancel in a settled pile), then rounded to
 // float; so do the history (read and written as doubles) and the sums. The
 // laws run on float batches; v, ω, 1/m, 1/I come from the particles' float
-// copies (ParticleView::f32). The results go back to double per half and take
-// the double pass's rows (or per-component stores).
+// copies (ParticleView::f32). The results go back to double per half and into
+// the buffer as the double pass's (store_law_results).
 template <class Arch, class Tangential, class Rolling, class List>
 void float_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp, TouchingContacts<8>& c, RowSums* sums) {
   using B = Batch<Arch>;
@@ -553,27 +594,6 @@ void float_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp, To
   const float *f_vy = f_vx + st, *f_vz = f_vy + st, *f_wx = f_vz + st, *f_wy = f_wx + st, *f_wz = f_wy + st;
   const float *f_inv_mass = f_wz + st, *f_inv_inertia = f_inv_mass + st;
   auto pair = [](const double* src) { return F(to_f32(B::load_aligned(src), B::load_aligned(src + W))); };
-  // One half's results into the buffer: the double pass's stores.
-  auto store = [&](std::size_t s, const Vec3<B>& f, const Vec3<B>& t_i, const Vec3<B>& t_j, const B& overlap) {
-    if (sums) {
-      const __m512d one = _mm512_set1_pd(1.0);
-      __m512d col[8] = {f.x, f.y, f.z, t_i.x, t_i.y, t_i.z, overlap, one};
-      transpose_8x8(col);
-      for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_i + 8 * (s + l), col[l]);
-      if constexpr (List::half) {
-        __m512d colj[8] = {-f.x, -f.y, -f.z, t_j.x, t_j.y, t_j.z, overlap, one};
-        transpose_8x8(colj);
-        for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_j + 8 * (s + l), colj[l]);
-      }
-      return;
-    }
-    if constexpr (List::half) {
-      t_j.x.store_aligned(c.tjx + s), t_j.y.store_aligned(c.tjy + s), t_j.z.store_aligned(c.tjz + s);
-    }
-    f.x.store_aligned(c.fx + s), f.y.store_aligned(c.fy + s), f.z.store_aligned(c.fz + s);
-    t_i.x.store_aligned(c.tx + s), t_i.y.store_aligned(c.ty + s), t_i.z.store_aligned(c.tz + s);
-    overlap.store_aligned(c.overlap + s);
-  };
   auto lo = [](const Vec3<F>& v) { return Vec3<B>{low_f64(v.x), low_f64(v.y), low_f64(v.z)}; };
   auto hi = [](const Vec3<F>& v) { return Vec3<B>{high_f64(v.x), high_f64(v.y), high_f64(v.z)}; };
   for (std::size_t s = 0; s < c.count; s += 2 * W) {
@@ -630,8 +650,8 @@ void float_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp, To
       scatter<Arch>(h_lo.y, nl.hist_y, k_lo), scatter<Arch>(h_hi.y, nl.hist_y, k_hi);
       scatter<Arch>(h_lo.z, nl.hist_z, k_lo), scatter<Arch>(h_hi.z, nl.hist_z, k_hi);
     }
-    store(s, lo(r.force_on_i), lo(r.torque_on_i), lo(r.torque_on_j), overlap_lo);
-    store(s + W, hi(r.force_on_i), hi(r.torque_on_i), hi(r.torque_on_j), overlap_hi);
+    store_law_results<Arch, List>(c, s, {lo(r.force_on_i), lo(r.torque_on_i), lo(r.torque_on_j)}, overlap_lo, sums);
+    store_law_results<Arch, List>(c, s + W, {hi(r.force_on_i), hi(r.torque_on_i), hi(r.torque_on_j)}, overlap_hi, sums);
   }
 }
 #else
@@ -639,15 +659,78 @@ template <class Arch>
 inline constexpr bool has_float_laws = false;
 #endif
 
+// The law pass in double precision, W contacts per batch.
+// Per contact (all lanes busy), Mindlin + rolling: streams 8 doubles from
+// the buffer (d, |d|², R_i, R_j, k, j, i: 64 B, L1), reads i's 8 fields
+// (v, ω, 1/m, 1/I: a row load and a permutation per field and batch, the
+// contacts of a batch belonging to ~3 consecutive owners), gathers 11
+// (j's v, ω, 1/m, 1/I and the 3 history components: 88 B from up to 11
+// cache lines, L1/L2 for a sorted pile), scatters 3 and stores 7 (80 B).
+// Arithmetic ~180 flops, of which 8 sqrt (|d|, √(R*δ), c_n, the history
+// rescale, |δt|, √(1 − δt/δt,max), c_t, |ω_ij|) and 9 divisions (n̂, R*, m_ij,
+// the rescale, δt/δt,max, c_t, the spring, the rolling cap and direction),
+// +1 division when a lane slides.
+template <class Arch, class Tangential, class Rolling, class List>
+[[gnu::always_inline]] inline void double_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp,
+                                                   TouchingContacts<Batch<Arch>::size>& c, RowSums* sums) {
+  using B = Batch<Arch>;
+  using I = IndexBatch<Arch>;
+  constexpr std::size_t W = B::size;
+  const std::size_t count = c.count;
+  for (std::size_t s = 0; s < count; s += W) {
+    const I j = I::load_aligned(c.partner + s);
+    const OwnerRows<Arch> own(I::load_aligned(c.owner + s), c.owner[s], c.owner[s + W - 1]);
+    const Vec3<B> d{B::load_aligned(c.dx + s), B::load_aligned(c.dy + s), B::load_aligned(c.dz + s)};
+    const B r_i = B::load_aligned(c.r_i + s);
+    const B r_j = B::load_aligned(c.r_j + s);
+    // Geometry: the same expressions, in the same order, as the scalar loop.
+    const B rsum = r_i + r_j;
+    const B dist = xsimd::sqrt(B::load_aligned(c.dist2 + s));
+    const B overlap = rsum - dist;
+    ContactGeometryT<B> g;
+    g.n = (1.0 / dist) * d;
+    g.overlap = overlap;
+    g.r_eff = r_i * r_j / rsum;
+    const B inv_mass_sum = own.load(p.inv_mass) + gather<Arch>(p.inv_mass, j);
+    const auto both_fixed = !(inv_mass_sum > 0.0);  // then the scalar loop's 1/m_i
+    g.m_eff =
+        1.0 / (xsimd::any(both_fixed) ? xsimd::select(both_fixed, 1.0 / own.load(p.mass), inv_mass_sum) : inv_mass_sum);
+    g.arm_i = r_i - 0.5 * overlap;
+    g.arm_j = r_j - 0.5 * overlap;
+    if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i, d_j and the inertias
+      g.diameter_i = 2.0 * r_i;
+      g.diameter_j = 2.0 * r_j;
+      g.inv_inertia_sum = own.load(p.inv_inertia) + gather<Arch>(p.inv_inertia, j);
+    } else {
+      g.diameter_i = g.diameter_j = g.inv_inertia_sum = B(0.0);
+    }
+    const ContactKinematicsT<B> kin{{own.load(p.vx), own.load(p.vy), own.load(p.vz)},
+                                    {gather<Arch>(p.vx, j), gather<Arch>(p.vy, j), gather<Arch>(p.vz, j)},
+                                    {own.load(p.wx), own.load(p.wy), own.load(p.wz)},
+                                    {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
+    Vec3<B> h{B(0.0), B(0.0), B(0.0)};
+    I k;
+    if constexpr (Tangential::uses_history) {
+      k = I::load_aligned(c.entry + s);
+      h = {gather<Arch>(nl.hist_x, k), gather<Arch>(nl.hist_y, k), gather<Arch>(nl.hist_z, k)};
+    }
+    const ContactResultT<B> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
+    if constexpr (Tangential::uses_history) {
+      scatter<Arch>(h.x, nl.hist_x, k);
+      scatter<Arch>(h.y, nl.hist_y, k);
+      scatter<Arch>(h.z, nl.hist_z, k);
+    }
+    store_law_results<Arch, List>(c, s, r, overlap, sums);
+  }
+}
+
 // Law pass and reduction over the buffered contacts, then empties the buffer.
 // `sums`: the range's RowSums (AVX-512 and a range within its capacity), else
 // null: the per-component reduction on the particle arrays.
 template <class Arch, class Tangential, class Rolling, class List, class Laws = double>
 void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp, ContactDiagnosticsView diag,
                        TouchingContacts<Batch<Arch>::size>& c, std::size_t begin, std::size_t end, RowSums* sums) {
-  using B = Batch<Arch>;
-  using I = IndexBatch<Arch>;
-  constexpr std::size_t W = B::size;
+  constexpr std::size_t W = Batch<Arch>::size;
   const std::size_t count = c.count;
   if (count == 0) return;
   // Pad the last batch (float laws: the last 2W) with copies of the last contact (see the header comment).
@@ -661,95 +744,12 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     c.r_i[s] = c.r_i[l], c.r_j[s] = c.r_j[l];
   }
 
-  // Per contact (all lanes busy), Mindlin + rolling: streams 8 doubles from
-  // the buffer (d, |d|², R_i, R_j, k, j, i: 64 B, L1), reads i's 8 fields
-  // (v, ω, 1/m, 1/I: a row load and a permutation per field and batch, the
-  // contacts of a batch belonging to ~3 consecutive owners), gathers 11
-  // (j's v, ω, 1/m, 1/I and the 3 history components: 88 B from up to 11
-  // cache lines, L1/L2 for a sorted pile), scatters 3 and stores 7 (80 B).
-  // Arithmetic ~180 flops, of which 8 sqrt (|d|, √(R*δ), c_n, the history
-  // rescale, |δt|, √(1 − δt/δt,max), c_t, |ω_ij|) and 9 divisions (n̂, R*, m_ij,
-  // the rescale, δt/δt,max, c_t, the spring, the rolling cap and direction),
-  // +1 division when a lane slides.
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
-  if constexpr (std::is_same_v<Laws, float>) {
-    static_assert(has_float_laws<Arch>);
+#if SLUGFLOW_FLOAT_PAIR_LAWS
+  if constexpr (std::is_same_v<Laws, float>)
     float_law_pass<Arch, Tangential, Rolling, List>(p, nl, cp, c, sums);
-  } else
+  else
 #endif
-    for (std::size_t s = 0; s < count; s += W) {
-      const I j = I::load_aligned(c.partner + s);
-      const OwnerRows<Arch> own(I::load_aligned(c.owner + s), c.owner[s], c.owner[s + W - 1]);
-      const Vec3<B> d{B::load_aligned(c.dx + s), B::load_aligned(c.dy + s), B::load_aligned(c.dz + s)};
-      const B r_i = B::load_aligned(c.r_i + s);
-      const B r_j = B::load_aligned(c.r_j + s);
-      // Geometry: the same expressions, in the same order, as the scalar loop.
-      const B rsum = r_i + r_j;
-      const B dist = xsimd::sqrt(B::load_aligned(c.dist2 + s));
-      const B overlap = rsum - dist;
-      ContactGeometryT<B> g;
-      g.n = (1.0 / dist) * d;
-      g.overlap = overlap;
-      g.r_eff = r_i * r_j / rsum;
-      const B inv_mass_sum = own.load(p.inv_mass) + gather<Arch>(p.inv_mass, j);
-      const auto both_fixed = !(inv_mass_sum > 0.0);  // then the scalar loop's 1/m_i
-      g.m_eff = 1.0 / (xsimd::any(both_fixed) ? xsimd::select(both_fixed, 1.0 / own.load(p.mass), inv_mass_sum)
-                                              : inv_mass_sum);
-      g.arm_i = r_i - 0.5 * overlap;
-      g.arm_j = r_j - 0.5 * overlap;
-      if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i, d_j and the inertias
-        g.diameter_i = 2.0 * r_i;
-        g.diameter_j = 2.0 * r_j;
-        g.inv_inertia_sum = own.load(p.inv_inertia) + gather<Arch>(p.inv_inertia, j);
-      } else {
-        g.diameter_i = g.diameter_j = g.inv_inertia_sum = B(0.0);
-      }
-      const ContactKinematicsT<B> kin{{own.load(p.vx), own.load(p.vy), own.load(p.vz)},
-                                      {gather<Arch>(p.vx, j), gather<Arch>(p.vy, j), gather<Arch>(p.vz, j)},
-                                      {own.load(p.wx), own.load(p.wy), own.load(p.wz)},
-                                      {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
-      Vec3<B> h{B(0.0), B(0.0), B(0.0)};
-      I k;
-      if constexpr (Tangential::uses_history) {
-        k = I::load_aligned(c.entry + s);
-        h = {gather<Arch>(nl.hist_x, k), gather<Arch>(nl.hist_y, k), gather<Arch>(nl.hist_z, k)};
-      }
-      const ContactResultT<B> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
-      if constexpr (Tangential::uses_history) {
-        scatter<Arch>(h.x, nl.hist_x, k);
-        scatter<Arch>(h.y, nl.hist_y, k);
-        scatter<Arch>(h.z, nl.hist_z, k);
-      }
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
-    if constexpr (has_row_sums<Arch>)
-      if (sums) {  // one row per contact and side (a transposition of the 8 result vectors)
-        const __m512d one = _mm512_set1_pd(1.0);
-        __m512d col[8] = {r.force_on_i.x,  r.force_on_i.y,  r.force_on_i.z, r.torque_on_i.x,
-                          r.torque_on_i.y, r.torque_on_i.z, overlap,        one};
-        transpose_8x8(col);
-        for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_i + 8 * (s + l), col[l]);
-        if constexpr (List::half) {  // −f exactly (the sign flipped): x + (−f) rounds as x − f
-          __m512d colj[8] = {-r.force_on_i.x, -r.force_on_i.y, -r.force_on_i.z, r.torque_on_j.x,
-                             r.torque_on_j.y, r.torque_on_j.z, overlap,         one};
-          transpose_8x8(colj);
-          for (std::size_t l = 0; l < W; ++l) _mm512_store_pd(c.row_j + 8 * (s + l), colj[l]);
-        }
-        continue;
-      }
-#endif
-    if constexpr (List::half) {  // the torque on j, for the reduction to store beside the entry
-      r.torque_on_j.x.store_aligned(c.tjx + s);
-      r.torque_on_j.y.store_aligned(c.tjy + s);
-      r.torque_on_j.z.store_aligned(c.tjz + s);
-    }
-    r.force_on_i.x.store_aligned(c.fx + s);
-    r.force_on_i.y.store_aligned(c.fy + s);
-    r.force_on_i.z.store_aligned(c.fz + s);
-    r.torque_on_i.x.store_aligned(c.tx + s);
-    r.torque_on_i.y.store_aligned(c.ty + s);
-    r.torque_on_i.z.store_aligned(c.tz + s);
-    overlap.store_aligned(c.overlap + s);
-    }
+    double_law_pass<Arch, Tangential, Rolling, List>(p, nl, cp, c, sums);
 
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (has_row_sums<Arch>)

@@ -20,12 +20,13 @@ using NativeArch = xsimd::default_arch;
 #endif
 
 // Whether this build has the pair kernel's single-precision laws
-// (kernels.pair_precision = "float"): AVX-512 with VL and DQ, as
-// simd_detail::has_float_laws in kernels/contact_forces_simd.hpp.
+// (kernels.pair_precision = "float"): AVX-512 with VL and DQ. The macro for
+// the code that exists only then, the constant for everything else.
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
-inline constexpr bool kFloatPairLaws = true;
+#define SLUGFLOW_FLOAT_PAIR_LAWS 1
 #else
-inline constexpr bool kFloatPairLaws = false;
+#define SLUGFLOW_FLOAT_PAIR_LAWS 0
 #endif
+inline constexpr bool kFloatPairLaws = SLUGFLOW_FLOAT_PAIR_LAWS;
 
 }  // namespace slugflow

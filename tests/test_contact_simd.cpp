@@ -682,7 +682,7 @@ TYPED_TEST(ContactSimd, SettledHeapNoHistoryNoRolling) {
   check_heap<TypeParam, NoHistoryTangential, NoRolling>("no history, no rolling");
 }
 
-#if XSIMD_WITH_AVX512F && defined(__AVX512VL__) && defined(__AVX512DQ__)
+#if SLUGFLOW_FLOAT_PAIR_LAWS
 // The pair kernel with its laws in single precision (kernels.pair_precision =
 // "float", AVX-512 builds) against the same double scalar reference, on the
 // same configurations. Exact as for double (the geometry stays double):
@@ -697,7 +697,7 @@ constexpr double kFloatLaws = 2e-6;
 class ContactSimdFloatLaws : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!test::cpu_runs<xsimd::avx512f>()) GTEST_SKIP() << "this CPU lacks AVX-512";
+    if (!test::float_pair_laws_run()) GTEST_SKIP() << "this CPU lacks AVX-512";
   }
 };
 TEST_F(ContactSimdFloatLaws, RandomMindlinRolling) {

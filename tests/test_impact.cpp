@@ -8,7 +8,6 @@
 #include <cstdio>
 
 #include "engine/contact_model.hpp"
-#include "kernels/simd_arch.hpp"
 #include "test_support.hpp"
 
 namespace slugflow {
@@ -202,7 +201,7 @@ TEST(Impact, RestitutionOfPaperDampingIsSpeedIndependentAndMatchesReference) {
 // absolute, ~4e-8 relative), the undamped contact time and largest overlap
 // within 1 % of Hertz. Measured: printed.
 TEST(Impact, FloatLawsRestitutionAndHertzMatch) {
-  if (!kFloatPairLaws || !xsimd::available_architectures().avx512f) GTEST_SKIP() << "no float pair laws here";
+  if (!test::float_pair_laws_run()) GTEST_SKIP() << "no float pair laws here";
   const Scene damped = test_scene({"kernels.pair_precision=\"float\""});
   const Scene damped_double = test_scene();
   const Scene elastic = test_scene({"material.damping=0.0", "kernels.pair_precision=\"float\""});

@@ -34,7 +34,6 @@
 #include "kernels/integrate.hpp"
 #include "kernels/integrate_simd.hpp"
 #include "kernels/neighbor_simd.hpp"
-#include "kernels/simd_arch.hpp"
 #include "kernels/walls_simd.hpp"
 #include "simd_test_archs.hpp"
 #include "test_support.hpp"
@@ -467,7 +466,7 @@ TEST(DemStepSimd, StateMatchesScalarAfterSteps) {
 // velocities within 1e-5 of the largest speed; measured 8.7e-10 of the height
 // (5.2e-11 m) and 5.7e-7 of v_max (printed and recorded).
 TEST(DemStepSimd, FloatLawsStateNearDoubleAfterSteps) {
-  if (!kFloatPairLaws || !xsimd::available_architectures().avx512f) GTEST_SKIP() << "no float pair laws here";
+  if (!test::float_pair_laws_run()) GTEST_SKIP() << "no float pair laws here";
   DemSystem pour(heap_scene("kernels.pair_precision=\"double\""));
   pour.run_steps(15000);
   const int steps = 2000;

@@ -12,23 +12,21 @@
 // / string in slugflow (AlignedAllocator uses the aligned operator new), on every
 // thread. What is not: malloc called directly by oneTBB for its own task
 // storage (it pools it) — the engine has no direct malloc.
-#include <execinfo.h>
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
-#include <unistd.h>
 
 #include <atomic>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <execinfo.h>
+#include <unistd.h>
+
 #include <new>
-#include <string>
-#include <vector>
 
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
-#include "kernels/simd_arch.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -105,7 +103,7 @@ TEST(NoAlloc, DemStepAllocatesNothingAfterWarmUp) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
   // and with the pair kernel's float laws (their float copies of the kinematics), where built
   std::vector<std::string> precisions{"double"};
-  if (kFloatPairLaws && xsimd::available_architectures().avx512f) precisions.push_back("float");
+  if (test::float_pair_laws_run()) precisions.push_back("float");
   for (const std::string& precision : precisions) {
     SCOPED_TRACE("kernels.pair_precision = " + precision);
     auto scene_at = [&](double dt) {

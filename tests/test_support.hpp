@@ -9,8 +9,13 @@
 #include "engine/dem.hpp"
 #include "engine/scene.hpp"
 #include "kernels/box.hpp"
+#include "kernels/simd_arch.hpp"
 
 namespace slugflow::test {
+
+// Whether this build has the pair kernel's float laws (kernels.pair_precision
+// = "float") and this CPU runs them.
+inline bool float_pair_laws_run() { return kFloatPairLaws && xsimd::available_architectures().avx512f; }
 
 inline Scene test_scene(const std::vector<std::string>& overrides = {}, const std::string& extra_toml = "") {
   const std::string text = R"(
