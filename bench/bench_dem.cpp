@@ -13,6 +13,7 @@
 #include <memory>
 #include <numeric>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "engine/dem.hpp"
@@ -23,16 +24,19 @@ namespace {
 
 using namespace slugflow;
 
+// near_skin < 0: the scene's default near list (neighbor.near_skin).
 Scene pile_scene(int particles, double dt, int sort_interval = 1, bool simd = true, bool half_list = true,
-                 bool float_laws = false) {
+                 bool float_laws = false, double near_skin = -1) {
   const double length = 1.8 * particles / 11000.0;
-  return load_scene(
-      "builtin:pile",
-      {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]", "insert[0].count=" + std::to_string(particles),
-       "time.dt=" + std::to_string(dt), "neighbor.sort_interval=" + std::to_string(sort_interval),
-       std::string("kernels.simd=") + (simd ? "true" : "false"),
-       std::string("neighbor.list=") + (half_list ? "\"half\"" : "\"full\""),
-       std::string("kernels.pair_precision=") + (float_laws ? "\"float\"" : "\"double\"")});
+  std::vector<std::string> o = {"domain.length=[" + std::to_string(length) + ", 0.013, 0.05]",
+                                "insert[0].count=" + std::to_string(particles),
+                                "time.dt=" + std::to_string(dt),
+                                "neighbor.sort_interval=" + std::to_string(sort_interval),
+                                std::string("kernels.simd=") + (simd ? "true" : "false"),
+                                std::string("neighbor.list=") + (half_list ? "\"half\"" : "\"full\""),
+                                std::string("kernels.pair_precision=") + (float_laws ? "\"float\"" : "\"double\"")};
+  if (near_skin >= 0) o.push_back("neighbor.near_skin=" + std::to_string(near_skin));
+  return load_scene("builtin:pile", o);
 }
 
 // The largest speed a settled pile may show after the timed steps [m/s].
@@ -89,6 +93,27 @@ void BM_DemStep_SettledPileFloatLaws(benchmark::State& state) {
 }
 BENCHMARK(BM_DemStep_SettledPileFloatLaws)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 #endif
+
+// The same step (SIMD kernels) with the near list's reach set, in µm (0: no
+// near list, the pair kernel walks the whole Verlet list; the default is 200 =
+// 0.05 d; engine/near_list.hpp). The pile is at rest, so this is the near
+// list's gain without its rebuilds. Arg 0: near skin [µm], Arg 1: threads.
+void BM_DemStep_SettledPileNearSkin(benchmark::State& state) {
+  const int n = 11000;
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(1)));
+  DemSystem dem(pile_scene(n, 2.5e-6, 1, true, true, false, 1e-6 * static_cast<double>(state.range(0))),
+                settled_pile(n));
+  dem.run_steps(100);
+  for (auto _ : state) dem.step();
+  set_counters(state, dem.particles().size(), dem);
+  state.counters["near_entries_per_particle"] =
+      static_cast<double>(dem.near_list().entries()) / static_cast<double>(dem.particles().size());
+  if (dem.snapshot().max_speed > kAtRest) state.SkipWithError("the pile is not at rest");
+}
+BENCHMARK(BM_DemStep_SettledPileNearSkin)
+    ->ArgsProduct({{0, 80, 200, 400}, {1, 2}})
+    ->Unit(benchmark::kMicrosecond)
+    ->UseRealTime();
 
 // The same step with the full neighbour list (neighbor.list = "full": each pair
 // evaluated from both sides) instead of the default half list; the ratio to

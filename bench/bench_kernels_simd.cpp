@@ -189,8 +189,7 @@ void BM_WallsSimd(benchmark::State& state) {
 // ---- integrator ------------------------------------------------------------------------
 // The pile's kick: gravity, no fluid force (the coupled scene adds it).
 using KickKernel = void (*)(ParticleView, double, const Gravity&, std::size_t, std::size_t, const NoFluidForce&);
-using DriftKernel = double (*)(ParticleView, const double*, const double*, const double*, double, std::size_t,
-                               std::size_t);
+using DriftKernel = Displacement2 (*)(ParticleView, const DriftReference&, double, std::size_t, std::size_t);
 
 void run_kick(benchmark::State& state, KickKernel kernel) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
@@ -217,14 +216,15 @@ void run_drift(benchmark::State& state, DriftKernel kernel) {
   Fields d = initial;
   double sink = 0;
   for (auto _ : state) {
-    sink += kernel(d.view(), d.x_build.data(), d.y_build.data(), d.z_build.data(), 2.5e-6, 0, d.n);
+    sink += kernel(d.view(), {d.x_build.data(), d.y_build.data(), d.z_build.data()}, 2.5e-6, 0, d.n).since_build;
     benchmark::ClobberMemory();
   }
   benchmark::DoNotOptimize(sink);
   rate_counters(state, d.n);
   Fields a = initial, b = initial;
-  const double ma = drift(a.view(), a.x_build.data(), a.y_build.data(), a.z_build.data(), 2.5e-6, 0, a.n);
-  const double mb = kernel(b.view(), b.x_build.data(), b.y_build.data(), b.z_build.data(), 2.5e-6, 0, b.n);
+  const double ma = drift(a.view(), {a.x_build.data(), a.y_build.data(), a.z_build.data()}, 2.5e-6, 0, a.n).since_build;
+  const double mb =
+      kernel(b.view(), {b.x_build.data(), b.y_build.data(), b.z_build.data()}, 2.5e-6, 0, b.n).since_build;
   if (a.f != b.f || std::memcmp(&ma, &mb, sizeof ma) != 0)
     state.SkipWithError("the drift is not bitwise equal to the scalar reference");
 }

@@ -11,6 +11,7 @@ add_library(slugflow_engine STATIC
   dem.cpp
   insertion.cpp
   memory.cpp
+  near_list.cpp
   neighbor.cpp
   output.cpp
   particles.cpp

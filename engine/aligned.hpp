@@ -31,4 +31,13 @@ std::size_t capacity_bytes(const V&... v) {
   return (std::size_t{0} + ... + (v.capacity() * sizeof(typename V::value_type)));
 }
 
+// Capacity for `count` elements with 1/8 slack when it must grow: a settling or
+// settled packing's pair count creeps up by a few pairs per build, and growing
+// to exactly the new size would reallocate at every new high, inside the time
+// loop (tests/test_no_alloc.cpp).
+template <class V>
+void reserve_with_slack(V& v, std::size_t count) {
+  if (count > v.capacity()) v.reserve(count + count / 8);
+}
+
 }  // namespace slugflow

@@ -199,18 +199,37 @@ FluidForce DemSystem::fluid_view() const {
   return {particles_.fluid_fx.data(), particles_.fluid_fy.data(), particles_.fluid_fz.data()};
 }
 
+void DemSystem::release_near_list() {
+  if (near_.valid) near_.store_history(list_);
+  near_.valid = false;
+}
+
+NeighborList& DemSystem::neighbor_list() {
+  release_near_list();
+  return list_;
+}
+
 void DemSystem::rebuild_neighbors() {
   ScopedPhase t(phases_.neighbor);
+  release_near_list();  // the build carries the Verlet list's histories over
   builder_.build(particles_, list_);
   wall_history_ptrs_.clear();
   for (auto& h : particles_.wall_history) wall_history_ptrs_.push_back(h.data());
 }
 
-void DemSystem::refresh_forces() { compute_forces(); }
+void DemSystem::refresh_forces() {
+  release_near_list();  // the particles may have been moved
+  compute_forces();
+}
 
 void DemSystem::compute_forces() {
   ParticleView v = particles_.view();
   const std::size_t n = particles_.size();
+  const bool near = scene_.near_skin > 0;
+  if (near && !near_.valid) {
+    ScopedPhase t(phases_.neighbor);
+    near_.build(particles_, box_, scene_.near_skin, list_);
+  }
   {
     ScopedPhase t(phases_.contacts);
     if (scene_.float_laws) {  // the float laws' copies of the kinematics, this evaluation's
@@ -224,7 +243,7 @@ void DemSystem::compute_forces() {
       v.f32 = f32;
       v.f32_stride = n;
     }
-    NeighborView nl = list_.view();
+    NeighborView nl = near ? near_.view(list_) : list_.view();
     nl.reactions.stamp = static_cast<double>(++force_evaluations_);  // a stamp no reaction line holds yet
     const ContactDiagnosticsView diag{pair_contacts_.data(), pair_overlap_.data()};
     // Per fixed block: the pairs of its owners. With the half list they add
@@ -244,35 +263,39 @@ void DemSystem::compute_forces() {
   }
 }
 
-double DemSystem::kick_drift(std::size_t begin, std::size_t end) {
+Displacement2 DemSystem::kick_drift(std::size_t begin, std::size_t end) {
   ParticleView v = particles_.view();
   const double dt = scene_.dt;
   kernels_.kick(v, 0.5 * dt, gravity_, fluid_view(), begin, end);
-  return kernels_.drift(v, particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data(), dt, begin,
-                        end);
+  DriftReference ref{particles_.x_build.data(), particles_.y_build.data(), particles_.z_build.data()};
+  if (near_.valid) ref.x_near = near_.x_ref.data(), ref.y_near = near_.y_ref.data(), ref.z_near = near_.z_ref.data();
+  return kernels_.drift(v, ref, dt, begin, end);
 }
 
 void DemSystem::step() {
   const std::size_t n = particles_.size();
-  double max_disp2;
+  Displacement2 moved;
   {
     ScopedPhase t(phases_.integration);
     // max is exact and associative: the reduction is thread-count independent
-    max_disp2 = n <= grain ? kick_drift(0, n)
-                           : tbb::parallel_reduce(
-                                 tbb::blocked_range<std::size_t>(0, n, grain), 0.0,
-                                 [&](const tbb::blocked_range<std::size_t>& r, double acc) {
-                                   return std::max(acc, kick_drift(r.begin(), r.end()));
-                                 },
-                                 [](double a, double b) { return std::max(a, b); });
+    moved = n <= grain ? kick_drift(0, n)
+                       : tbb::parallel_reduce(
+                             tbb::blocked_range<std::size_t>(0, n, grain), Displacement2{},
+                             [&](const tbb::blocked_range<std::size_t>& r, const Displacement2& acc) {
+                               return max(acc, kick_drift(r.begin(), r.end()));
+                             },
+                             [](const Displacement2& a, const Displacement2& b) { return max(a, b); });
   }
-  step_after_drift(max_disp2);
+  step_after_drift(moved);
 }
 
-void DemSystem::step_after_drift(double max_disp2) {
+void DemSystem::step_after_drift(const Displacement2& moved) {
   const std::size_t n = particles_.size();
   const double dt = scene_.dt, half = 0.5 * dt;
-  if (rebuild_due(max_disp2)) rebuild_neighbors();
+  if (rebuild_due(moved))
+    rebuild_neighbors();  // (the near list too, at the evaluation)
+  else if (near_.valid && NearList::stale(moved.since_near, scene_.near_skin))
+    release_near_list();
   compute_forces();
   {
     ScopedPhase t(phases_.integration);

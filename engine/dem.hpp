@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "engine/aligned.hpp"
+#include "engine/near_list.hpp"
 #include "engine/neighbor.hpp"
 #include "engine/particles.hpp"
 #include "engine/phase_timer.hpp"
@@ -27,8 +28,7 @@ using PairKernelFn = void (*)(ParticleView, NeighborView, const Box&, const Cont
 using WallKernelFn = void (*)(ParticleView, const Wall*, std::size_t, double* const*, const ContactParams&,
                               std::size_t, std::size_t, ContactDiagnosticsView);
 using KickFn = void (*)(ParticleView, double, const Gravity&, const FluidForce&, std::size_t, std::size_t);
-using DriftFn = double (*)(ParticleView, const double*, const double*, const double*, double, std::size_t,
-                           std::size_t);
+using DriftFn = Displacement2 (*)(ParticleView, const DriftReference&, double, std::size_t, std::size_t);
 
 // The kernels one scene runs, chosen once at load from the physics switches.
 struct DemKernels {
@@ -73,11 +73,11 @@ class DemSystem {
   // own particle loop (the coupling's drag phase, while the particles are in
   // cache): kick_drift over [begin, end), every particle once (the half-kick
   // with the current forces, the drift; returns the largest squared
-  // displacement since the last neighbour build), then step_after_drift with
-  // the largest of those. step() is exactly these two; only the first is not
-  // timed here (the caller's phase holds it).
-  double kick_drift(std::size_t begin, std::size_t end);
-  void step_after_drift(double max_disp2);
+  // displacements since the neighbour list's and the near list's builds),
+  // then step_after_drift with the largest of those (max()). step() is exactly
+  // these two; only the first is not timed here (the caller's phase holds it).
+  Displacement2 kick_drift(std::size_t begin, std::size_t end);
+  void step_after_drift(const Displacement2& moved);
   void run_steps(std::int64_t n) {
     for (std::int64_t i = 0; i < n; ++i) step();
   }
@@ -88,12 +88,20 @@ class DemSystem {
 
   ParticleStore& particles() { return particles_; }
   const ParticleStore& particles() const { return particles_; }
-  NeighborList& neighbor_list() { return list_; }
+  // The Verlet list, with every history current (the near list's written
+  // back). The caller may edit it: the near list is rebuilt before the next
+  // force evaluation.
+  NeighborList& neighbor_list();
+  // The near list the pair kernel walks (engine/near_list.hpp; empty when
+  // neighbor.near_skin = 0) and how many times it was built.
+  const NearList& near_list() const { return near_; }
   const NeighborBuilder& neighbor_builder() const { return builder_; }
   std::int64_t neighbor_builds() const { return builder_.stats().builds; }
   // Whether step_after_drift(max_disp2) rebuilds the neighbour list (and so
   // re-sorts, permuting the particle store) before its forces.
-  bool rebuild_due(double max_disp2) const { return builder_.displacement_exceeds_half_skin(max_disp2); }
+  bool rebuild_due(const Displacement2& moved) const {
+    return builder_.displacement_exceeds_half_skin(moved.since_build);
+  }
   const ContactParams& contact_params() const { return params_; }
   const Box& box() const { return box_; }
   const std::vector<Wall>& walls() const { return walls_; }
@@ -117,8 +125,11 @@ class DemSystem {
   // Checkpoints: the state between two steps, the last force evaluation's
   // diagnostics included (recomputing forces would advance the contact history).
   // The kernels follow the scene and enable_fluid_force (CoupledSystem restores it).
+  // The near list is not stored: rebuilt at the first evaluation (which
+  // changes no bit of the result, engine/near_list.hpp).
   template <class Ar>
   void serialize(Ar& ar) {
+    release_near_list();  // the writer stores the current histories; the reader replaces them
     ar(particles_);
     ar(list_);  // its kind follows the scene, whose text the checkpoint must match
     if constexpr (std::is_same_v<Ar, CheckpointReader>)
@@ -141,6 +152,9 @@ class DemSystem {
  private:
   void init();
   void compute_forces();
+  // Writes the near list's histories back to the Verlet list and marks it for
+  // a rebuild before the next evaluation.
+  void release_near_list();
   FluidForce fluid_view() const;
   KernelChoice kernel_choice(bool fluid_force) const;
 
@@ -154,6 +168,7 @@ class DemSystem {
   std::int64_t force_evaluations_ = 0;  // compute_forces calls: the half list's reaction stamps
   NeighborBuilder builder_;
   NeighborList list_;
+  NearList near_;  // used when scene_.near_skin > 0
   std::vector<std::int32_t> pair_contacts_, wall_contacts_;
   std::vector<double> pair_overlap_, wall_overlap_, wall_force_x_;
   std::vector<double*> wall_history_ptrs_;

@@ -43,6 +43,10 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   m.neighbor_list_bytes = capacity_bytes(nl.offsets, nl.neighbor, nl.owner, nl.crossing_offsets, nl.crossing_entry,
                                          nl.crossing_partner, nl.crossing_slot, nl.reactions);
   m.history_bytes = capacity_bytes(nl.hist_x, nl.hist_y, nl.hist_z);
+  const NearList& near = dem.near_list();  // (neighbor.near_skin; empty when off)
+  m.neighbor_list_bytes += capacity_bytes(near.offsets, near.neighbor, near.owner, near.entry, near.slot, near.x_ref,
+                                          near.y_ref, near.z_ref);
+  m.history_bytes += capacity_bytes(near.hist_x, near.hist_y, near.hist_z);
   if (coupled) {
     for (const PorosityField* f : {&coupled->porosity(), &coupled->porosity_ahead()})
       m.coupling_bytes +=

@@ -19,15 +19,6 @@ constexpr std::size_t grain = 512;
 
 using BuildArch = NativeArch;  // the SIMD distance test's instruction set (kernels/simd_arch.hpp)
 
-// Capacity for `count` elements with 1/8 slack when it must grow: a settling or
-// settled packing's pair count creeps up by a few pairs per build, and growing
-// to exactly the new size would reallocate at every new high, inside the time
-// loop (tests/test_no_alloc.cpp).
-template <class V>
-void reserve_with_slack(V& v, std::size_t count) {
-  if (count > v.capacity()) v.reserve(count + count / 8);
-}
-
 std::uint32_t spread_bits(std::uint32_t v) {  // 10 bits -> every third bit of 30
   v &= 0x3ffu;
   v = (v | (v << 16)) & 0x030000ffu;

@@ -262,6 +262,9 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
       j["neighbor_list"] = l.half ? "half" : "full";
       j["list_entries"] = l.pairs();
       j["pairs_in_list"] = l.half ? l.pairs() : l.pairs() / 2;
+      const NearList& near = dem.near_list();  // (neighbor.near_skin; 0 builds when off)
+      j["near_list_builds"] = near.builds;
+      j["near_list_entries"] = near.entries();
     }
     j["memory"] = memory_json(report.memory);
     if (report.status == "failed") {  // the state in memory failed its checks: do not report it

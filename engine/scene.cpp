@@ -496,6 +496,8 @@ Scene read_scene(toml::table& root, const std::string& source) {
   s.allow_unsafe_dt = r.boolean("time.allow_unsafe_dt", false);
 
   s.skin = r.number("neighbor.skin", 0.5 * m.diameter, positive, " m");
+  s.near_skin =
+      r.number("neighbor.near_skin", 0.1 * s.skin, Range{0, s.skin, false, true}, " m (0: off; below neighbor.skin)");
   s.sort_interval = static_cast<int>(r.integer("neighbor.sort_interval", 1, 0, 1'000'000));
   s.half_list = r.choice("neighbor.list", "half", {"half", "full"}) == "half";
 
@@ -811,7 +813,16 @@ MemoryEstimate estimate_memory(const Scene& s) {
     coupling = 3 * sizeof(double) + 2 * (8 * (sizeof(std::int32_t) + 2 * sizeof(double)) + sizeof(std::int32_t)) +
                slots * (sizeof(std::int32_t) + 2 * sizeof(double));
   }
-  e.per_particle = store + e.neighbor_entries * entry + per_particle_scratch + coupling;
+  // near list (neighbor.near_skin): the entries within d + near_skin, each
+  // with its partner, owner, Verlet entry, crossing slot and 3 history
+  // doubles; per particle an offset and the 3 reference positions; the build's
+  // flag per Verlet entry
+  double near = 0;
+  if (s.near_skin > 0)
+    near = 0.64 * std::pow((d + s.near_skin) / (0.5 * d), 3) * (s.half_list ? 0.5 : 1.0) *
+               (4 * sizeof(std::int32_t) + 3 * sizeof(double)) +
+           sizeof(std::int32_t) + 3 * sizeof(double) + e.neighbor_entries * sizeof(std::uint8_t);
+  e.per_particle = store + e.neighbor_entries * entry + per_particle_scratch + near + coupling;
   e.particle_bytes = static_cast<double>(s.particle_count()) * e.per_particle;
   double hash_cells = 1, list_cells = 1;
   for (int a = 0; a < 3; ++a) {

@@ -111,6 +111,9 @@ struct Scene {
   bool allow_unsafe_dt = false;
 
   double skin = 0.002;
+  // neighbor.near_skin [m]: the near list's reach beyond contact
+  // (engine/near_list.hpp); 0: the pair kernel walks the whole Verlet list.
+  double near_skin = 0.0002;
   int sort_interval = 1;
   bool half_list = true;  // neighbor.list: each pair once (half) or from both sides (full)
 

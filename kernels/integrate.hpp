@@ -51,19 +51,46 @@ void half_kick(ParticleView p, double half_dt, const G& g, std::size_t begin, st
   }
 }
 
-// Drift; returns the largest squared displacement since the last neighbour build.
-inline double drift(ParticleView p, const double* x_build, const double* y_build, const double* z_build, double dt,
-                    std::size_t begin, std::size_t end) {
-  double max_disp2 = 0.0;
+// The largest squared displacements of a drift's particles: since the
+// neighbour list's build (its rebuild test, skin/2) and since the near list's
+// (engine/near_list.hpp; 0 when the scene has none). Max is exact, so combining
+// blocks in any order gives the same value.
+struct Displacement2 {
+  double since_build = 0.0;
+  double since_near = 0.0;
+};
+inline Displacement2 max(const Displacement2& a, const Displacement2& b) {
+  return {a.since_build > b.since_build ? a.since_build : b.since_build,
+          a.since_near > b.since_near ? a.since_near : b.since_near};
+}
+
+// Where a drift measures displacements from: the positions at the neighbour
+// list's build and, when the scene has a near list, at its build (else null).
+struct DriftReference {
+  const double *x_build, *y_build, *z_build;
+  const double *x_near = nullptr, *y_near = nullptr, *z_near = nullptr;
+};
+
+namespace detail {
+inline double max_of(double a, double b) { return a > b ? a : b; }
+}  // namespace detail
+
+// Drift; the largest squared displacements since the builds (Displacement2).
+inline Displacement2 drift(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
+  Displacement2 m;
+  const bool near = ref.x_near != nullptr;
   for (std::size_t i = begin; i != end; ++i) {
     p.x[i] += dt * p.vx[i];
     p.y[i] += dt * p.vy[i];
     p.z[i] += dt * p.vz[i];
-    const double dx = p.x[i] - x_build[i], dy = p.y[i] - y_build[i], dz = p.z[i] - z_build[i];
-    const double d2 = dx * dx + dy * dy + dz * dz;
-    max_disp2 = d2 > max_disp2 ? d2 : max_disp2;
+    const double dx = p.x[i] - ref.x_build[i], dy = p.y[i] - ref.y_build[i], dz = p.z[i] - ref.z_build[i];
+    m.since_build = detail::max_of(dx * dx + dy * dy + dz * dz, m.since_build);
+    if (near) {
+      const double nx = p.x[i] - ref.x_near[i], ny = p.y[i] - ref.y_near[i], nz = p.z[i] - ref.z_near[i];
+      m.since_near = detail::max_of(nx * nx + ny * ny + nz * nz, m.since_near);
+    }
   }
-  return max_disp2;
+  return m;
 }
 
 }  // namespace slugflow

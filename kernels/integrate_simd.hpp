@@ -77,37 +77,60 @@ void half_kick_simd(ParticleView p, double half_dt, const G& g, std::size_t begi
   }
 }
 
-// x ← x + Δt v; returns the largest squared displacement since the last build.
-template <class Arch>
-double drift_simd(ParticleView p, const double* x_build, const double* y_build, const double* z_build, double dt,
-                  std::size_t begin, std::size_t end) {
-  using B = simd_detail::Batch<Arch>;
+namespace simd_detail {
+// |a − b|² over a batch. GCC contracts the scalar dx·dx + dy·dy + dz·dz as
+// fma(dz, dz, fma(dx, dx, dy·dy)) but the batch expression otherwise: spelled
+// out, so both round alike.
+template <class B>
+inline B squared_distance(const B& x, const B& y, const B& z, const B& rx, const B& ry, const B& rz) {
+  const B dx = x - rx, dy = y - ry, dz = z - rz;
+#ifdef FP_FAST_FMA
+  return FusedMultiplyAdd<B>::apply(dz, dz, FusedMultiplyAdd<B>::apply(dx, dx, dy * dy));
+#else
+  return dx * dx + dy * dy + dz * dz;
+#endif
+}
+// The largest lane (max is exact: the lane order does not matter).
+template <class B>
+inline double max_lane(const B& v) {
+  alignas(64) double lane[B::size];
+  v.store_aligned(lane);
+  double m = 0.0;
+  for (std::size_t l = 0; l < B::size; ++l) m = lane[l] > m ? lane[l] : m;
+  return m;
+}
+
+// The drift, measuring from the near list's build too when Near.
+template <class Arch, bool Near>
+Displacement2 drift_batches(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
+  using B = Batch<Arch>;
   constexpr std::size_t W = B::size;
-  B max_disp2(0.0);  // the tail's idle lanes load 0: their d2 is 0 and cannot win
+  B since_build(0.0), since_near(0.0);  // the tail's idle lanes load 0: their d2 is 0 and cannot win
   for (std::size_t i = begin; i < end; i += W) {
-    const simd_detail::LaneRange<Arch> r = simd_detail::lanes_at<Arch>(i, end);
+    const LaneRange<Arch> r = lanes_at<Arch>(i, end);
     const B x = r.load(p.x) + dt * r.load(p.vx);
     const B y = r.load(p.y) + dt * r.load(p.vy);
     const B z = r.load(p.z) + dt * r.load(p.vz);
     r.store(p.x, x);
     r.store(p.y, y);
     r.store(p.z, z);
-    const B dx = x - r.load(x_build), dy = y - r.load(y_build), dz = z - r.load(z_build);
-    // GCC contracts the scalar dx·dx + dy·dy + dz·dz as fma(dz, dz, fma(dx, dx,
-    // dy·dy)) but the batch expression otherwise: spelled out, so both round alike.
-#ifdef FP_FAST_FMA
-    const B d2 = FusedMultiplyAdd<B>::apply(dz, dz, FusedMultiplyAdd<B>::apply(dx, dx, dy * dy));
-#else
-    const B d2 = dx * dx + dy * dy + dz * dz;
-#endif
-    max_disp2 = xsimd::select(d2 > max_disp2, d2, max_disp2);
+    const B d2 = squared_distance(x, y, z, r.load(ref.x_build), r.load(ref.y_build), r.load(ref.z_build));
+    since_build = xsimd::select(d2 > since_build, d2, since_build);
+    if constexpr (Near) {
+      const B n2 = squared_distance(x, y, z, r.load(ref.x_near), r.load(ref.y_near), r.load(ref.z_near));
+      since_near = xsimd::select(n2 > since_near, n2, since_near);
+    }
   }
-  // max is exact: the lane order of the final reduction does not matter
-  alignas(64) double lane[W];
-  max_disp2.store_aligned(lane);
-  double m = 0.0;
-  for (std::size_t l = 0; l < W; ++l) m = lane[l] > m ? lane[l] : m;
-  return m;
+  return {max_lane(since_build), Near ? max_lane(since_near) : 0.0};
+}
+}  // namespace simd_detail
+
+// x ← x + Δt v; the largest squared displacements since the builds
+// (Displacement2; the near list's only when ref has it: else no extra loads).
+template <class Arch>
+Displacement2 drift_simd(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
+  return ref.x_near ? simd_detail::drift_batches<Arch, true>(p, ref, dt, begin, end)
+                    : simd_detail::drift_batches<Arch, false>(p, ref, dt, begin, end);
 }
 
 }  // namespace slugflow

@@ -18,7 +18,7 @@ function(slugflow_test name)
   gtest_discover_tests(${name} PROPERTIES LABELS ${arg_LABEL} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-foreach(t IN ITEMS test_contact_laws test_impact test_sliding_rolling test_neighbor test_dem_invariants test_coupling_kernels test_coupled test_slug_diagnostics test_slug_run test_contact_simd test_kernels_simd test_coupling_simd test_insertion)
+foreach(t IN ITEMS test_contact_laws test_impact test_sliding_rolling test_neighbor test_dem_invariants test_coupling_kernels test_coupled test_slug_diagnostics test_slug_run test_contact_simd test_kernels_simd test_coupling_simd test_insertion test_near_list)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}.cpp)
     slugflow_test(${t})
   endif()

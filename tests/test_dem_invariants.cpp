@@ -96,20 +96,6 @@ TEST(DemInvariants, MomentumIsConservedWithFullContactModel) {
   for (int a = 0; a < 3; ++a) EXPECT_NEAR(s1.momentum[a], s0.momentum[a], 1e-12 * scale) << "axis " << a;
 }
 
-std::vector<std::vector<char>> state_bytes(DemSystem& dem) {
-  std::vector<std::vector<char>> out;
-  dem.particles().for_each_field([&](const auto& f) {
-    const char* b = reinterpret_cast<const char*>(f.data());
-    out.emplace_back(b, b + f.size() * sizeof(f[0]));
-  });
-  const NeighborList& l = dem.neighbor_list();
-  for (const auto* h : {&l.hist_x, &l.hist_y, &l.hist_z}) {
-    const char* b = reinterpret_cast<const char*>(h->data());
-    out.emplace_back(b, b + h->size() * sizeof(double));
-  }
-  return out;
-}
-
 // The same settling heap on 1 and on 2 threads: every field of every particle
 // and every history entry bitwise equal (every force sum runs in an order fixed
 // by the half list and the engine's fixed chunks; the only reduction is an
@@ -125,7 +111,7 @@ TEST(DemInvariants, BitwiseIdenticalForOneAndTwoThreads) {
     dem.run_steps(10000);  // 0.1 s: the heap lands, many contacts, rebuilds and re-sorts
     EXPECT_GT(dem.snapshot().pair_contacts, 1000);
     EXPECT_GT(dem.neighbor_builds(), 5);
-    result[threads - 1] = state_bytes(dem);
+    result[threads - 1] = test::state_bytes(dem);
   }
   ASSERT_EQ(result[0].size(), result[1].size());
   for (std::size_t f = 0; f < result[0].size(); ++f) EXPECT_TRUE(result[0][f] == result[1][f]) << "field " << f;

@@ -358,7 +358,8 @@ TEST(HostileInput, LatticeBoundMatchesInsertion) {
 
 // The estimate, recomputed here from its stated parts (engine/scene.hpp):
 // ParticleStore fields + wall history + id map + permute scratch, φ (rc/r)^3
-// list entries of 4 + 4 + 24 + 8 + 24 bytes, 28 bytes of builder scratch.
+// list entries of 4 + 4 + 24 + 8 + 24 bytes, 28 bytes of builder scratch, the
+// near list.
 double expected_per_particle(const Scene& s) {
   const double fields = 25 * 8 + 4 * 4 + 8;  // SLUGFLOW_PARTICLE_FIELDS: 25 doubles, 4 int32, 1 int64
   const double d = s.material.diameter, rc = d + s.skin;
@@ -368,7 +369,13 @@ double expected_per_particle(const Scene& s) {
   // line) per entry and the crossing offsets per particle
   const double full_entries = 0.64 * std::pow(rc / (0.5 * d), 3);
   const double list = s.half_list ? 0.5 * full_entries * (64 + 64 + 12) + 32 : full_entries * 64 + 28;
-  return fields + 24.0 * static_cast<double>(s.walls.size()) + 4 + 20 + list;
+  // the near list (neighbor.near_skin): its entries within d + near_skin, 40 B
+  // each (partner, owner, Verlet entry, crossing slot, history), an offset and
+  // 3 reference positions per particle, a build flag per Verlet entry
+  const double half = s.half_list ? 0.5 : 1.0;
+  const double near =
+      s.near_skin > 0 ? half * 0.64 * std::pow((d + s.near_skin) / (0.5 * d), 3) * 40 + 28 + half * full_entries : 0.0;
+  return fields + 24.0 * static_cast<double>(s.walls.size()) + 4 + 20 + list + near;
 }
 
 TEST(HostileInput, EstimateFollowsItsStatedParts) {
@@ -382,6 +389,9 @@ TEST(HostileInput, EstimateFollowsItsStatedParts) {
   EXPECT_NEAR(e.per_particle, expected_per_particle(s), 1e-9 * e.per_particle);
   const Scene full = load_scene_from_string(kBase, "full.toml", {"neighbor.list=\"full\""});
   EXPECT_NEAR(estimate_memory(full).per_particle, expected_per_particle(full), 1e-9 * e.per_particle);
+  const Scene no_near = load_scene_from_string(kBase, "no_near.toml", {"neighbor.near_skin=0"});
+  EXPECT_NEAR(estimate_memory(no_near).per_particle, expected_per_particle(no_near), 1e-9 * e.per_particle);
+  EXPECT_GT(e.per_particle, estimate_memory(no_near).per_particle + 100);  // (the near list: ~155 B)
   EXPECT_NEAR(e.particle_bytes, 11000 * e.per_particle, 1e-9 * e.particle_bytes);
   // the paper's channel: 450 x 3 x 12 insertion cells of 24 bytes, 300 x 2 x 8 neighbour cells of 136
   EXPECT_DOUBLE_EQ(e.insertion_grid_bytes, 450.0 * 3 * 12 * 24);

@@ -98,6 +98,18 @@ struct Fields {
   ContactDiagnosticsView diag() { return {contacts.data(), max_overlap.data(), force_x.data()}; }
 };
 
+// A drift reference with a near list's positions: the build's, moved by
+// 0.1–0.5 mm (kept in static storage per Fields copy: the reference outlives the call).
+DriftReference near_ref(Fields& f) {
+  static std::vector<double> xn, yn, zn;
+  xn = f.x_build, yn = f.y_build, zn = f.z_build;
+  for (std::size_t i = 0; i < f.n; ++i) {
+    xn[i] += 1e-4 * static_cast<double>(1 + i % 5);
+    zn[i] -= 2e-4 * static_cast<double>(i % 3);
+  }
+  return {f.x_build.data(), f.y_build.data(), f.z_build.data(), xn.data(), yn.data(), zn.data()};
+}
+
 // Paper particles (radius ± 10 %) in the unit-ish box [0, 0.02]³, random motion;
 // every 5th at rest, two held fixed (1/m = 1/I = 0).
 Fields random_fields(std::size_t n, std::size_t walls, std::mt19937_64& rng) {
@@ -147,12 +159,25 @@ void check_integrator(std::uint64_t seed) {
     }
     half_kick(ref.view(), 1.25e-6, g, b, e, fr);
     half_kick_simd<Arch>(simd.view(), 1.25e-6, g, b, e, fs);
-    const double d_ref =
-        drift(ref.view(), ref.x_build.data(), ref.y_build.data(), ref.z_build.data(), 2.5e-6, b, e);
-    const double d_simd =
-        drift_simd<Arch>(simd.view(), simd.x_build.data(), simd.y_build.data(), simd.z_build.data(), 2.5e-6, b, e);
-    EXPECT_EQ(std::memcmp(&d_ref, &d_simd, sizeof(double)), 0) << d_ref << " vs " << d_simd;
-    EXPECT_GT(d_ref, 0.0);
+    // Both displacements, from the build and from the near list's build (the
+    // build's positions moved by 0.1–0.5 mm), then once more without the
+    // near reference, which must leave since_near at 0 and since_build alike.
+    const Displacement2 d_ref = drift(ref.view(), near_ref(ref), 2.5e-6, b, e);
+    const Displacement2 d_simd = drift_simd<Arch>(simd.view(), near_ref(simd), 2.5e-6, b, e);
+    EXPECT_EQ(std::memcmp(&d_ref.since_build, &d_simd.since_build, sizeof(double)), 0)
+        << d_ref.since_build << " vs " << d_simd.since_build;
+    EXPECT_EQ(std::memcmp(&d_ref.since_near, &d_simd.since_near, sizeof(double)), 0)
+        << d_ref.since_near << " vs " << d_simd.since_near;
+    EXPECT_GT(d_ref.since_build, 0.0);
+    EXPECT_NE(d_ref.since_near, d_ref.since_build);  // (the near reference lies 0.1–0.5 mm off)
+    EXPECT_GT(d_ref.since_near, 0.0);
+    {
+      Fields once = ref;
+      const Displacement2 build_only =
+          drift_simd<Arch>(once.view(), {once.x_build.data(), once.y_build.data(), once.z_build.data()}, 0.0, b, e);
+      EXPECT_EQ(build_only.since_near, 0.0);
+      EXPECT_EQ(std::memcmp(&build_only.since_build, &d_ref.since_build, sizeof(double)), 0);  // Δt = 0: same x
+    }
     const auto a = ref.doubles(), s = simd.doubles();
     for (std::size_t k = 0; k < a.size(); ++k) EXPECT_TRUE(same_bits(*a[k], *s[k])) << "field " << k;
     // the range was really integrated (the canaries outside it were compared above)

@@ -75,6 +75,22 @@ inline std::string z_walls_to(const std::string& top) {
   return "\n[[walls]]\naxis = \"z\"\nposition = 0.0\nnormal = 1\n[[walls]]\naxis = \"z\"\nposition = " + top +
          "\nnormal = -1\n";
 }
+// Every particle field and every history entry of the Verlet list (with the
+// near list's written back) as bytes: for bitwise comparisons of two runs.
+inline std::vector<std::vector<char>> state_bytes(DemSystem& dem) {
+  std::vector<std::vector<char>> out;
+  dem.particles().for_each_field([&](const auto& f) {
+    const char* b = reinterpret_cast<const char*>(f.data());
+    out.emplace_back(b, b + f.size() * sizeof(f[0]));
+  });
+  const NeighborList& l = dem.neighbor_list();
+  for (const auto* h : {&l.hist_x, &l.hist_y, &l.hist_z}) {
+    const char* b = reinterpret_cast<const char*>(h->data());
+    out.emplace_back(b, b + h->size() * sizeof(double));
+  }
+  return out;
+}
+
 // For a box made bounded in z, and for the paper's channel (SPEC §1).
 inline const std::string z_walls = z_walls_to("0.1");
 inline const std::string channel_walls = z_walls_to("0.05");

@@ -202,12 +202,15 @@ TEST(Trace, CoupledRunTracesPorosityDragAndGasInEveryStep) {
 // A neighbour rebuild re-sorts the particle store while the gas task runs, so a
 // step that rebuilds computes no porosity ahead (it would read the positions
 // as they are permuted) and the step after it computes its own. A 2 µm skin
-// makes the small slug rebuild several times in 300 steps.
+// makes the small slug rebuild several times in 300 steps. (The near list's
+// builds are timed as "neighbor" too: it is off here, so that every
+// "neighbor" event is a Verlet build; its builds permute nothing.)
 TEST(Trace, NoPorosityIsComputedAheadOnARebuildStep) {
   test::TempDir dir("slugflow_test_trace");
   auto o = test::small_slug_overrides();
   o.emplace_back("time.end=0.00075");
   o.emplace_back("neighbor.skin=2e-6");
+  o.emplace_back("neighbor.near_skin=0");
   Parsed p;
   ASSERT_NO_FATAL_FAILURE(run_traced(load_scene("builtin:slug", o), dir.path(), 1000, p));
   const std::int64_t steps = p.summary.at("steps");

@@ -98,19 +98,19 @@ void CoupledSystem::step() {
   // A gas error surfaces after the DEM step either way, so the particles are
   // never left between the kick-drift and the rest of their step.
   if (!overlap) {
-    const double max_disp2 = porosity_and_forces(true);
+    const Displacement2 moved = porosity_and_forces(true);
     std::exception_ptr gas_error;
     if (solves_gas()) try {
         solve_gas();
       } catch (...) {
         gas_error = std::current_exception();
       }
-    dem_.step_after_drift(max_disp2);
+    dem_.step_after_drift(moved);
     if (gas_error) std::rethrow_exception(gas_error);
     if (solves_gas()) finish_gas(false, true);
     return;
   }
-  const double max_disp2 = porosity_and_forces(true);
+  const Displacement2 moved = porosity_and_forces(true);
   // The next coupling step's porosity reads only the positions, and the rest
   // of this DEM step does not move them (the second half-kick changes only
   // the velocities) unless it rebuilds the neighbour list, whose Morton
@@ -124,7 +124,7 @@ void CoupledSystem::step() {
   // in one process, alternate 50-step blocks with and without: 0.961 of the
   // step time (median of 20 block pairs, 707 vs 737 us per step); in a slow
   // minute, 911 vs 1003 us (PERFORMANCE.md).
-  const bool ahead = scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(max_disp2);
+  const bool ahead = scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(moved);
   const std::int64_t next_step = k + 1, builds = dem_.neighbor_builds();
   // The DEM step reads the fluid forces just computed from the gas of the
   // previous coupling step (its kick-drift already ran with them); the gas
@@ -141,7 +141,7 @@ void CoupledSystem::step() {
     if (ahead) porosity_ahead(next_step, builds);
   });
   try {
-    dem_.step_after_drift(max_disp2);
+    dem_.step_after_drift(moved);
   } catch (...) {
     try {
       solving.wait();  // the task uses this object: finish it before unwinding
@@ -170,7 +170,7 @@ void CoupledSystem::gas_gradients() {
   gas_gradients_current_ = true;
 }
 
-double CoupledSystem::particle_forces(bool with_kick_drift) {
+Displacement2 CoupledSystem::particle_forces(bool with_kick_drift) {
   ParticleStore& p = dem_.particles();
   const std::size_t n = p.size();
   reaction_x_.resize(n);
@@ -253,8 +253,10 @@ double CoupledSystem::particle_forces(bool with_kick_drift) {
       if (with_kick_drift) block_disp2_[b] = dem_.kick_drift(b0, b0 + m);
     }
   });
-  if (!with_kick_drift) return 0.0;
-  return blocks == 0 ? 0.0 : *std::max_element(block_disp2_.begin(), block_disp2_.end());  // exact: any order
+  Displacement2 moved;
+  if (with_kick_drift)
+    for (const Displacement2& d : block_disp2_) moved = max(moved, d);  // exact: any order
+  return moved;
 }
 
 // Each phase is timed into the DEM system's PhaseTimes (so the phase table, the
@@ -266,15 +268,15 @@ void CoupledSystem::couple() {
   finish_gas(false, false);
 }
 
-double CoupledSystem::porosity_and_forces(bool with_kick_drift) {
+Displacement2 CoupledSystem::porosity_and_forces(bool with_kick_drift) {
   update_porosity();
-  double max_disp2;
+  Displacement2 moved;
   {
     ScopedPhase t(dem_.phase_times().drag);  // (with the kick-drift: the first integration is timed as drag)
-    max_disp2 = particle_forces(with_kick_drift);
+    moved = particle_forces(with_kick_drift);
   }
   if (!solves_gas()) ++stats_.gas_steps;  // one-way: the particles feel the held gas, the gas feels nothing
-  return max_disp2;
+  return moved;
 }
 
 // The reaction forces spread onto the cells (serial, ~23 000 weights on the

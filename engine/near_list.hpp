@@ -1,0 +1,77 @@
+#pragma once
+// The near list: the entries of the neighbour (Verlet) list whose surfaces are
+// within `near_skin` of touching, which the pair kernel walks between builds
+// instead of the whole list (neighbor.near_skin; 0: off).
+//
+// Why: the Verlet list's skin (0.5 d) must cover the particles' motion for
+// hundreds of steps, so in a settled pile it lists ~6.5 partners per particle
+// (half list) of which ~2.3 touch, and the pair kernel's distance pass tests
+// all of them at every step (~30 % of the DEM step). An entry whose gap is at
+// least s = near_skin cannot touch while no particle has moved s/2 since (the
+// two surfaces approach by at most the sum of two displacements), so between
+// those moves the kernel needs only the entries with gap < s: ~3.1 per
+// particle at s = 0.05 d. The engine rebuilds this list from the Verlet list
+// (no cell search: one distance test per entry) when the drift reports a
+// displacement above `rebuild_fraction` s since its build, and after every
+// Verlet build.
+//
+// Exactness: the near list is a subsequence of the Verlet list in its order,
+// and the entries it leaves out are apart at every step it is used, so the
+// pair kernel finds the same contacts in the same order and gives the same
+// bits as over the whole list (the apart entries' histories are zero either
+// way: the Verlet list's kernel zeroes them as it passes them, this list at its
+// build). Tested bitwise (tests/test_near_list.cpp).
+//
+// History: the entries' tangential histories live here while the list is valid
+// (contiguous, as the kernel reads them); store_history writes them back to the
+// Verlet list, which the engine does before a Verlet build, a checkpoint or any
+// reader of the Verlet list's history. The half list's reaction lines stay the
+// Verlet list's; `slot` maps each near entry to its crossing line.
+#include <cstdint>
+#include <vector>
+
+#include "engine/aligned.hpp"
+#include "engine/neighbor.hpp"
+#include "engine/particles.hpp"
+#include "kernels/box.hpp"
+#include "kernels/contact_forces.hpp"
+
+namespace slugflow {
+
+struct NearList {
+  // A rebuild is due when a particle has moved more than this fraction of the
+  // near skin since the build: 0.5 is the exact bound, the rest a margin for
+  // the rounding of the distance tests (~1e-16 m against ~1e-4 m).
+  static constexpr double rebuild_fraction = 0.49;
+
+  std::vector<std::int32_t> offsets;  // size n + 1, as NeighborList::offsets
+  std::vector<std::int32_t> neighbor, owner;
+  std::vector<std::int32_t> entry;  // per near entry: its Verlet list entry
+  std::vector<std::int32_t> slot;   // per near entry: its crossing line (half list; −1: none)
+  aligned_vector<double> hist_x, hist_y, hist_z;
+  aligned_vector<double> x_ref, y_ref, z_ref;  // positions at the build (the drift's near reference)
+  bool valid = false;
+  std::int64_t builds = 0;
+
+  std::size_t entries() const { return neighbor.size(); }
+  // The entries of `verlet` with gap |d| − R_i − R_j < near_skin at the
+  // current positions, in list order, with their histories; the histories of
+  // the others are set to zero in `verlet` (they are apart). Writes this
+  // list's histories back first if it is valid. Parallel over particles.
+  void build(const ParticleStore& p, const Box& box, double near_skin, NeighborList& verlet);
+  // This list's histories into their Verlet entries.
+  void store_history(NeighborList& verlet) const;
+  // The pair kernel's view: this list's entries and histories, the Verlet
+  // list's reaction lines and crossing entries.
+  NeighborView view(NeighborList& verlet);
+  // Whether a drift's squared displacement since the build makes it stale.
+  static bool stale(double since_near2, double near_skin) {
+    const double limit = rebuild_fraction * near_skin;
+    return since_near2 > limit * limit;
+  }
+
+ private:
+  std::vector<std::uint8_t> keep_;  // per Verlet entry, scratch of build
+};
+
+}  // namespace slugflow

@@ -1,0 +1,158 @@
+// The near list (engine/near_list.hpp): which entries it holds, and that the
+// pair kernel walking it gives the same bits as walking the whole Verlet list.
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "engine/dem.hpp"
+#include "engine/near_list.hpp"
+#include "tests/test_support.hpp"
+
+namespace slugflow {
+namespace {
+
+// A heap of 1200 particles landing on a floor in a 0.2 m periodic channel
+// (gravity, Δt = 1e-5 s): fast relative motion in flight, then many lasting
+// contacts, Verlet rebuilds and re-sorts (the scene of
+// DemInvariants.BitwiseIdenticalForOneAndTwoThreads).
+Scene heap_scene(const std::vector<std::string>& extra) {
+  std::vector<std::string> o = {"domain.length=[0.2, 0.013, 0.06]", "domain.periodic=[true, true, false]",
+                                "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5"};
+  o.insert(o.end(), extra.begin(), extra.end());
+  return test::test_scene(o, test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 1200\n");
+}
+
+// The near list against its definition, entry by entry, on the heap after
+// 10 000 steps (landed, still settling: entries at every gap): it holds exactly
+// the Verlet entries with |d| < R_i + R_j + s, in list order, each with its
+// partner, owner, crossing line and history, and the Verlet list's entries it
+// leaves out have zero history.
+TEST(NearList, HoldsExactlyTheEntriesWithinTheNearSkin) {
+  for (const char* list : {"\"half\"", "\"full\""}) {
+    SCOPED_TRACE(list);
+    const Scene scene = heap_scene({std::string("neighbor.list=") + list});
+    DemSystem dem(scene);
+    dem.run_steps(10000);
+    NeighborList& verlet = dem.neighbor_list();  // (the engine's near list written back)
+    const ParticleStore& p = dem.particles();
+    const Box& box = dem.box();
+    const double s = scene.near_skin;
+    ASSERT_GT(s, 0.0);
+    const NeighborList before = verlet;
+    NearList near;
+    near.build(p, box, s, verlet);
+    std::size_t at = 0, near_apart = 0, far_with_history = 0;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      ASSERT_EQ(near.offsets[i], static_cast<std::int32_t>(at)) << "particle " << i;
+      for (std::int32_t k = before.offsets[i]; k < before.offsets[i + 1]; ++k) {
+        const auto j = static_cast<std::size_t>(before.neighbor[k]);
+        const Vec3d d = box.min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
+        const double gap = std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z) - p.radius[i] - p.radius[j];
+        if (gap < s) {
+          ASSERT_LT(at, near.entries());
+          EXPECT_EQ(near.entry[at], k);
+          EXPECT_EQ(near.neighbor[at], before.neighbor[k]);
+          EXPECT_EQ(near.owner[at], static_cast<std::int32_t>(i));
+          EXPECT_EQ(near.slot[at], before.half ? before.crossing_slot[k] : -1);
+          EXPECT_EQ(near.hist_x[at], before.hist_x[k]);
+          EXPECT_EQ(near.hist_z[at], before.hist_z[k]);
+          near_apart += gap > 0;
+          ++at;
+        } else {
+          far_with_history += before.hist_x[k] != 0.0;
+          EXPECT_EQ(verlet.hist_x[k], 0.0);
+          EXPECT_EQ(verlet.hist_y[k], 0.0);
+          EXPECT_EQ(verlet.hist_z[k], 0.0);
+        }
+      }
+    }
+    EXPECT_EQ(at, near.entries());
+    EXPECT_EQ(near.offsets[p.size()], static_cast<std::int32_t>(at));
+    // the test saw both kinds of entries, and entries near but apart
+    EXPECT_GT(near.entries(), p.size());
+    EXPECT_LT(near.entries(), before.pairs() / 2);
+    EXPECT_GT(near_apart, 50u);
+    (void)far_with_history;  // (0 here: such an entry was zeroed by the engine's own near build)
+  }
+}
+
+// The heap on the near list (the default neighbor.near_skin) and on the whole
+// Verlet list (near_skin = 0): every field of every particle and every history
+// entry bitwise equal after 10 000 steps (0.1 s: the heap falls, lands and
+// settles), for both lists, the scalar kernels, a smaller near skin and the
+// float laws; the near list was rebuilt often meanwhile (the particles fall
+// up to ~0.01 mm per step).
+TEST(NearList, StepsBitwiseEqualToTheWholeVerletList) {
+  std::vector<std::vector<std::string>> variants = {
+      {}, {"neighbor.list=\"full\""}, {"kernels.simd=false"}, {"neighbor.near_skin=0.00005"}};
+  if (test::float_pair_laws_run()) variants.push_back({"kernels.pair_precision=\"float\""});
+  for (const auto& v : variants) {
+    SCOPED_TRACE(v.empty() ? std::string("defaults") : v[0]);
+    tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
+    std::vector<std::string> off = v;
+    off.push_back("neighbor.near_skin=0");
+    DemSystem near(heap_scene(v)), whole(heap_scene(off));
+    near.run_steps(10000);
+    whole.run_steps(10000);
+    EXPECT_GT(near.near_list().builds, 10 * near.neighbor_builds());  // far more often than the Verlet list
+    EXPECT_GT(near.neighbor_builds(), 5);
+    EXPECT_EQ(near.neighbor_builds(), whole.neighbor_builds());
+    EXPECT_EQ(whole.near_list().builds, 0);
+    EXPECT_GT(near.snapshot().pair_contacts, 1000);
+    const auto a = test::state_bytes(near), b = test::state_bytes(whole);
+    ASSERT_EQ(a.size(), b.size());
+    for (std::size_t f = 0; f < a.size(); ++f) EXPECT_TRUE(a[f] == b[f]) << "field " << f;
+  }
+}
+
+// A granular gas: 600 particles inserted in a 4 cm periodic box (solid
+// fraction 0.31, no gravity) and given random velocities of up to 2 m/s in
+// each component, Δt = 1e-5 s: head-on approaches of up to ~0.07 mm per step,
+// so an entry's gap closes within a few steps of the near list's rebuild test.
+DemSystem granular_gas(const std::vector<std::string>& extra) {
+  std::vector<std::string> o = {"domain.length=[0.04, 0.04, 0.04]", "time.dt=1e-5"};
+  o.insert(o.end(), extra.begin(), extra.end());
+  DemSystem dem(test::test_scene(o, "[[insert]]\nregion = \"layer\"\nheight = 0.04\ncount = 600\n"));
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-2.0, 2.0);
+  ParticleStore& p = dem.particles();
+  for (std::size_t i = 0; i < p.size(); ++i) p.vx[i] = u(rng), p.vy[i] = u(rng), p.vz[i] = u(rng);
+  dem.refresh_forces();
+  return dem;
+}
+
+// The granular gas on the near list and on the whole list: bitwise equal after
+// 2000 steps (each particle crosses the box about once), with many collisions
+// and the near list rebuilt every few steps. (A rebuild test 10x too lax fails
+// here; the heap above, whose particles move together, does not show it.)
+TEST(NearList, GranularGasBitwiseEqualToTheWholeVerletList) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
+  DemSystem near = granular_gas({}), whole = granular_gas({"neighbor.near_skin=0"});
+  const double e0 = near.snapshot().kinetic_energy;
+  near.run_steps(2000);
+  whole.run_steps(2000);
+  EXPECT_GT(near.near_list().builds, 300);
+  EXPECT_LT(near.snapshot().kinetic_energy, 0.9 * e0);  // collisions dissipated energy
+  const auto a = test::state_bytes(near), b = test::state_bytes(whole);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t f = 0; f < a.size(); ++f) EXPECT_TRUE(a[f] == b[f]) << "field " << f;
+}
+
+// A rebuild is due past rebuild_fraction (0.49) of the near skin, and not at
+// it: the exact bound is half the skin (two surfaces approach by at most the
+// sum of their displacements).
+TEST(NearList, StaleJustPastTheRebuildFraction) {
+  const double s = 2e-4, limit = NearList::rebuild_fraction * s;
+  EXPECT_LT(NearList::rebuild_fraction, 0.5);
+  EXPECT_FALSE(NearList::stale(limit * limit, s));
+  EXPECT_TRUE(NearList::stale(std::nextafter(limit * limit, 1.0), s));
+  EXPECT_FALSE(NearList::stale(0.0, s));
+}
+
+}  // namespace
+}  // namespace slugflow
