@@ -21,6 +21,8 @@
 #include <tbb/global_control.h>
 
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
@@ -32,33 +34,37 @@ namespace {
 using namespace slugflow;
 
 // The slug scene with the gas from t = 0, its solve alongside the DEM step or
-// in turn, with the half (default) or the full neighbour list, or with the
-// pair kernel's float laws (kernels.pair_precision = "float"; AVX-512 builds).
-const Scene& slug_scene(bool concurrent = true, bool half_list = true, bool float_laws = false) {
-  static const Scene with = load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true"});
-  static const Scene without = load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=false"});
-  static const Scene full =
-      load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true", "neighbor.list=\"full\""});
-  if (float_laws) {
-    static const Scene with_float =
-        load_scene("builtin:slug", {"gas.start_time=0.0", "gas.concurrent=true", "kernels.pair_precision=\"float\""});
-    return with_float;
+// in turn, with the half (default) or the full neighbour list, with the pair
+// kernel's float laws (kernels.pair_precision = "float"; AVX-512 builds), or
+// without the near list (neighbor.near_skin = 0).
+enum class Slug { concurrent, in_turn, full_list, float_laws, no_near_list };
+constexpr int kSlugVariants = 5;
+const Scene& slug_scene(Slug v = Slug::concurrent) {
+  static std::unique_ptr<Scene> scenes[kSlugVariants];
+  std::unique_ptr<Scene>& scene = scenes[static_cast<int>(v)];
+  if (!scene) {
+    std::vector<std::string> o = {"gas.start_time=0.0",
+                                  v == Slug::in_turn ? "gas.concurrent=false" : "gas.concurrent=true"};
+    if (v == Slug::full_list) o.push_back("neighbor.list=\"full\"");
+    if (v == Slug::float_laws) o.push_back("kernels.pair_precision=\"float\"");
+    if (v == Slug::no_near_list) o.push_back("neighbor.near_skin=0");
+    scene = std::make_unique<Scene>(load_scene("builtin:slug", o));
   }
-  return !half_list ? full : concurrent ? with : without;
+  return *scene;
 }
 
-// The warmed-up coupled state, made once per process (the DEM-only benchmark
-// starts from its particles).
+// The warmed-up coupled state, made once per process and variant (the
+// DEM-only benchmark starts from its particles).
 struct Coupled {
   std::unique_ptr<DemSystem> dem;
   std::unique_ptr<CoupledSystem> coupled;
 };
-Coupled& warmed_up(bool concurrent = true, bool half_list = true, bool float_laws = false) {
-  static Coupled systems[4];
-  Coupled& c = systems[float_laws ? 3 : !half_list ? 2 : concurrent ? 1 : 0];
+Coupled& warmed_up(Slug v = Slug::concurrent) {
+  static Coupled systems[kSlugVariants];
+  Coupled& c = systems[static_cast<int>(v)];
   if (!c.dem) {
-    c.dem = std::make_unique<DemSystem>(slug_scene(concurrent, half_list, float_laws));
-    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene(concurrent, half_list, float_laws));
+    c.dem = std::make_unique<DemSystem>(slug_scene(v));
+    c.coupled = std::make_unique<CoupledSystem>(*c.dem, slug_scene(v));
     c.coupled->run_steps(50);
   }
   return c;
@@ -71,9 +77,9 @@ void set_counters(benchmark::State& state, std::size_t particles) {
       benchmark::Counter(ps * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
-void run_coupled_step(benchmark::State& state, bool concurrent, bool half_list, bool float_laws = false) {
+void run_coupled_step(benchmark::State& state, Slug variant) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
-  Coupled& c = warmed_up(concurrent, half_list, float_laws);
+  Coupled& c = warmed_up(variant);
   const CouplingStats s0 = c.coupled->stats();
   const PhaseTimes t0 = c.dem->phase_times();
   std::int64_t simple_iterations = 0, momentum_sweeps = 0, pressure_sweeps = 0;
@@ -101,16 +107,22 @@ void run_coupled_step(benchmark::State& state, bool concurrent, bool half_list, 
   if (!s1.last.converged) state.SkipWithError("the gas solve did not converge");
 }
 // Arg 0: threads; Arg 1: 1 = the gas solve alongside the DEM step, 0 = in turn.
-void BM_CoupledStep_Slug(benchmark::State& state) { run_coupled_step(state, state.range(1) != 0, true); }
+void BM_CoupledStep_Slug(benchmark::State& state) {
+  run_coupled_step(state, state.range(1) != 0 ? Slug::concurrent : Slug::in_turn);
+}
 BENCHMARK(BM_CoupledStep_Slug)->ArgsProduct({{1, 2}, {1, 0}})->Unit(benchmark::kMicrosecond)->UseRealTime();
 // The same with the full neighbour list (the solve alongside). Arg: threads.
-void BM_CoupledStep_SlugFullList(benchmark::State& state) { run_coupled_step(state, true, false); }
+void BM_CoupledStep_SlugFullList(benchmark::State& state) { run_coupled_step(state, Slug::full_list); }
 BENCHMARK(BM_CoupledStep_SlugFullList)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 #if SLUGFLOW_FLOAT_PAIR_LAWS
 // The same with the pair kernel's float laws (the solve alongside). Arg: threads.
-void BM_CoupledStep_SlugFloatLaws(benchmark::State& state) { run_coupled_step(state, true, true, true); }
+void BM_CoupledStep_SlugFloatLaws(benchmark::State& state) { run_coupled_step(state, Slug::float_laws); }
 BENCHMARK(BM_CoupledStep_SlugFloatLaws)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 #endif
+// The same without the near list (neighbor.near_skin = 0: the pair kernel
+// walks the whole Verlet list; the solve alongside). Arg: threads.
+void BM_CoupledStep_SlugNoNearList(benchmark::State& state) { run_coupled_step(state, Slug::no_near_list); }
+BENCHMARK(BM_CoupledStep_SlugNoNearList)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 void run_dem_step(benchmark::State& state, bool half_list) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
