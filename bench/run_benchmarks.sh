@@ -4,7 +4,7 @@
 #   OUT.md    a Markdown table of the medians, plus the ratios the issue-5 targets ask for
 # and prints the table. The set:
 #   bench_dem      the DEM step on the paper's settled pile (11 000; 1 and 2 threads; scalar, SIMD;
-#                  half and full neighbour list)
+#                  half and full neighbour list; with and without the near list)
 #   bench_kernels  the pair kernel on the pile section, and the kernel sweep (1k-1M, dilute/dense)
 #   bench_coupled  the coupled slug step and the DEM-only step on the same particles (1 and 2 threads)
 #   bench_coupling the coupling's kernels, scalar reference against SIMD (drag β, lenses, the
@@ -28,7 +28,7 @@ run() {  # run NAME FILTER
     --benchmark_report_aggregates_only=true --benchmark_min_time="$min_time" \
     --benchmark_out="$tmp/$name.json" --benchmark_out_format=json >&2
 }
-run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/|BM_DemStep_SettledPileFloatLaws/'
+run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/|BM_DemStep_SettledPileFloatLaws/|BM_DemStep_SettledPileNearSkin/(0|200)/'
 run bench_kernels '.'
 run bench_coupled '.'
 run bench_coupling '.'
@@ -94,6 +94,11 @@ for t in ("1", "2"):
           f"pile step float / double pair laws, {t} thread(s)")
     ratio(f"BM_CoupledStep_SlugFloatLaws/{t}/real_time", f"BM_CoupledStep_Slug/{t}/1/real_time",
           f"coupled slug step float / double pair laws, {t} thread(s)")
+    # neighbor.near_skin: the default (200 µm) against none (the pair kernel walks the whole Verlet list)
+    ratio(f"BM_DemStep_SettledPileNearSkin/200/{t}/real_time", f"BM_DemStep_SettledPileNearSkin/0/{t}/real_time",
+          f"pile step with / without the near list, {t} thread(s)")
+    ratio(f"BM_CoupledStep_Slug/{t}/1/real_time", f"BM_CoupledStep_SlugNoNearList/{t}/real_time",
+          f"coupled slug step with / without the near list, {t} thread(s)")
 for s in ("0", "1"):
     ratio(f"BM_DemStep_SettledPile/11000/1/{s}/real_time", f"BM_DemStep_SettledPile/11000/2/{s}/real_time",
           f"pile step 1 / 2 threads, {'SIMD' if s == '1' else 'scalar'} (target ≥ 1.8)")
