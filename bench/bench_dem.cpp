@@ -108,6 +108,10 @@ void BM_DemStep_SettledPileNearSkin(benchmark::State& state) {
   set_counters(state, dem.particles().size(), dem);
   state.counters["near_entries_per_particle"] =
       static_cast<double>(dem.near_list().entries()) / static_cast<double>(dem.particles().size());
+  state.counters["wall_run_fraction"] =  // the particles the wall kernel runs over
+      state.range(0) == 0
+          ? 1.0
+          : static_cast<double>(dem.near_list().wall_run_particles()) / static_cast<double>(dem.particles().size());
   if (dem.snapshot().max_speed > kAtRest) state.SkipWithError("the pile is not at rest");
 }
 BENCHMARK(BM_DemStep_SettledPileNearSkin)

@@ -229,6 +229,8 @@ void DemSystem::compute_forces() {
   if (near && !near_.valid) {
     ScopedPhase t(phases_.neighbor);
     near_.build(particles_, box_, scene_.near_skin, list_);
+    near_.build_wall_runs(particles_, walls_.data(), walls_.size(), scene_.near_skin, grain, wall_history_ptrs_.data(),
+                          {wall_contacts_.data(), wall_overlap_.data(), wall_force_x_.data()});
   }
   {
     ScopedPhase t(phases_.contacts);
@@ -257,8 +259,15 @@ void DemSystem::compute_forces() {
   if (!walls_.empty()) {
     ScopedPhase t(phases_.walls);
     const ContactDiagnosticsView diag{wall_contacts_.data(), wall_overlap_.data(), wall_force_x_.data()};
-    for_blocks(n, [&](std::size_t b, std::size_t e) {
+    auto walls = [&](std::size_t b, std::size_t e) {
       kernels_.walls(v, walls_.data(), walls_.size(), wall_history_ptrs_.data(), params_, b, e, diag);
+    };
+    // with the near list, only the groups of particles near a wall (NearList::build_wall_runs)
+    for_blocks(n, [&](std::size_t b, std::size_t e) {
+      if (near)
+        near_.for_wall_runs(b, walls);
+      else
+        walls(b, e);
     });
   }
 }

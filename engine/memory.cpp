@@ -45,7 +45,7 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
   m.history_bytes = capacity_bytes(nl.hist_x, nl.hist_y, nl.hist_z);
   const NearList& near = dem.near_list();  // (neighbor.near_skin; empty when off)
   m.neighbor_list_bytes += capacity_bytes(near.offsets, near.neighbor, near.owner, near.entry, near.slot, near.x_ref,
-                                          near.y_ref, near.z_ref);
+                                          near.y_ref, near.z_ref, near.wall_run_count, near.wall_runs);
   m.history_bytes += capacity_bytes(near.hist_x, near.hist_y, near.hist_z);
   if (coupled) {
     for (const PorosityField* f : {&coupled->porosity(), &coupled->porosity_ahead()})

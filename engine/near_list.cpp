@@ -90,6 +90,47 @@ void NearList::build(const ParticleStore& p, const Box& box, double near_skin, N
   ++builds;
 }
 
+void NearList::build_wall_runs(const ParticleStore& p, const Wall* walls, std::size_t wall_count, double near_skin,
+                               std::size_t block, double* const* wall_history, ContactDiagnosticsView wall_diag) {
+  assert(block % kWallGroup == 0);
+  const std::size_t n = p.size(), blocks = (n + block - 1) / block, slots = block / kWallGroup;
+  wall_block = block;
+  wall_run_count.assign(blocks, 0);
+  reserve_with_slack(wall_runs, 2 * slots * blocks);
+  wall_runs.resize(2 * slots * blocks);
+  const double* pos[3] = {p.x.data(), p.y.data(), p.z.data()};
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t b = r.begin(); b != r.end(); ++b) {
+      const std::size_t b0 = b * block, b1 = std::min(n, b0 + block);
+      std::int32_t* run = wall_runs.data() + 2 * slots * b;
+      std::int32_t runs = 0;
+      bool open = false;
+      for (std::size_t g0 = b0; g0 < b1; g0 += kWallGroup) {
+        const std::size_t g1 = std::min(b1, g0 + kWallGroup);
+        bool near = false;  // a member within the near skin of a wall: δn = R − gap > −s
+        for (std::size_t i = g0; i != g1 && !near; ++i)
+          for (std::size_t k = 0; k != wall_count && !near; ++k) {
+            const Wall& w = walls[k];
+            near = p.radius[i] - (pos[w.axis][i] - w.position) * w.normal > -near_skin;
+          }
+        if (near) {
+          if (!open) run[2 * runs] = static_cast<std::int32_t>(g0), ++runs, open = true;
+          run[2 * runs - 1] = static_cast<std::int32_t>(g1);
+          continue;
+        }
+        open = false;
+        for (std::size_t i = g0; i != g1; ++i) {  // apart from every wall: what the kernel would leave
+          for (std::size_t c = 0; c < 3 * wall_count; ++c) wall_history[c][i] = 0.0;
+          wall_diag.contacts[i] = 0;
+          wall_diag.max_overlap[i] = 0.0;
+          if (wall_diag.force_x) wall_diag.force_x[i] = 0.0;
+        }
+      }
+      wall_run_count[b] = runs;
+    }
+  });
+}
+
 NeighborView NearList::view(NeighborList& verlet) {
   NeighborView v = verlet.view();
   v.offsets = offsets.data();

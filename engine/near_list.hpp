@@ -27,6 +27,11 @@
 // Verlet list, which the engine does before a Verlet build, a checkpoint or any
 // reader of the Verlet list's history. The half list's reaction lines stay the
 // Verlet list's; `slot` maps each near entry to its crossing line.
+//
+// Walls: the same argument for a particle and a plane. The build also lists
+// the groups of 8 particles with a member within near_skin of a wall
+// (build_wall_runs), and the engine runs the wall kernel over those only (in
+// the settled pile, the groups of the bottom layer).
 #include <cstdint>
 #include <vector>
 
@@ -52,6 +57,34 @@ struct NearList {
   aligned_vector<double> x_ref, y_ref, z_ref;  // positions at the build (the drift's near reference)
   bool valid = false;
   std::int64_t builds = 0;
+
+  // The walls' share, built with the list (build_wall_runs): the particles in
+  // groups of kWallGroup, from each block's start, that have a member within
+  // the near skin of a wall, as runs [begin, end) per block of `block`
+  // particles. The wall kernel needs to run over these only: a group left out
+  // touches no wall before the next build, and its histories and diagnostics
+  // were zeroed at this one, as the kernel would leave them.
+  static constexpr std::size_t kWallGroup = 8;  // one AVX-512 batch (two AVX2 ones)
+  std::size_t wall_block = 0;                   // the block size the runs were built for
+  std::vector<std::int32_t> wall_run_count;     // per block
+  std::vector<std::int32_t> wall_runs;          // per block, wall_block / kWallGroup slots of (begin, end)
+  void build_wall_runs(const ParticleStore& p, const Wall* walls, std::size_t wall_count, double near_skin,
+                       std::size_t block, double* const* wall_history, ContactDiagnosticsView wall_diag);
+  // How many particles the wall runs hold (for the benchmarks' counters).
+  std::size_t wall_run_particles() const {
+    std::size_t total = 0;
+    for (std::size_t b = 0; b < wall_run_count.size(); ++b)
+      for_wall_runs(b * wall_block, [&](std::size_t begin, std::size_t end) { total += end - begin; });
+    return total;
+  }
+  // Runs the wall kernel `f(begin, end)` over the runs of the block [begin, ...).
+  template <class F>
+  void for_wall_runs(std::size_t block_begin, F&& f) const {
+    const std::size_t b = block_begin / wall_block, slots = wall_block / kWallGroup;
+    const std::int32_t* run = wall_runs.data() + 2 * slots * b;
+    for (std::int32_t r = 0; r < wall_run_count[b]; ++r)
+      f(static_cast<std::size_t>(run[2 * r]), static_cast<std::size_t>(run[2 * r + 1]));
+  }
 
   std::size_t entries() const { return neighbor.size(); }
   // The entries of `verlet` with gap |d| − R_i − R_j < near_skin at the

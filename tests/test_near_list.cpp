@@ -81,12 +81,27 @@ TEST(NearList, HoldsExactlyTheEntriesWithinTheNearSkin) {
   }
 }
 
+// Two runs' states, bitwise: every particle field and history entry, the wall
+// forces, and the snapshot's diagnostics (contact counts, the largest overlap:
+// the wall kernel's per-particle diagnostics, which the near list's wall runs
+// leave to its build for the particles away from the walls).
+void expect_same_state(DemSystem& a, DemSystem& b) {
+  const auto sa = test::state_bytes(a), sb = test::state_bytes(b);
+  ASSERT_EQ(sa.size(), sb.size());
+  for (std::size_t f = 0; f < sa.size(); ++f) EXPECT_TRUE(sa[f] == sb[f]) << "field " << f;
+  EXPECT_TRUE(a.wall_force_x() == b.wall_force_x()) << "wall forces";
+  const DemSnapshot na = a.snapshot(), nb = b.snapshot();
+  EXPECT_EQ(na.pair_contacts, nb.pair_contacts);
+  EXPECT_EQ(na.wall_contacts, nb.wall_contacts);
+  EXPECT_EQ(na.max_overlap_over_d, nb.max_overlap_over_d);
+  EXPECT_EQ(na.kinetic_energy, nb.kinetic_energy);
+}
+
 // The heap on the near list (the default neighbor.near_skin) and on the whole
 // Verlet list (near_skin = 0): every field of every particle and every history
-// entry bitwise equal after 10 000 steps (0.1 s: the heap falls, lands and
-// settles), for both lists, the scalar kernels, a smaller near skin and the
-// float laws; the near list was rebuilt often meanwhile (the particles fall
-// up to ~0.01 mm per step).
+// entry, the wall forces and diagnostics bitwise equal after 10 000 steps
+// (0.1 s: the heap falls, lands and settles on its floor wall), for both lists, the scalar kernels, a smaller near skin
+// and the float laws; the near list was rebuilt often meanwhile (the particles fall up to ~0.01 mm per step).
 TEST(NearList, StepsBitwiseEqualToTheWholeVerletList) {
   std::vector<std::vector<std::string>> variants = {
       {}, {"neighbor.list=\"full\""}, {"kernels.simd=false"}, {"neighbor.near_skin=0.00005"}};
@@ -104,9 +119,8 @@ TEST(NearList, StepsBitwiseEqualToTheWholeVerletList) {
     EXPECT_EQ(near.neighbor_builds(), whole.neighbor_builds());
     EXPECT_EQ(whole.near_list().builds, 0);
     EXPECT_GT(near.snapshot().pair_contacts, 1000);
-    const auto a = test::state_bytes(near), b = test::state_bytes(whole);
-    ASSERT_EQ(a.size(), b.size());
-    for (std::size_t f = 0; f < a.size(); ++f) EXPECT_TRUE(a[f] == b[f]) << "field " << f;
+    EXPECT_GT(near.snapshot().wall_contacts, 50);  // the heap rests on its floor
+    expect_same_state(near, whole);
   }
 }
 
@@ -138,9 +152,7 @@ TEST(NearList, GranularGasBitwiseEqualToTheWholeVerletList) {
   whole.run_steps(2000);
   EXPECT_GT(near.near_list().builds, 300);
   EXPECT_LT(near.snapshot().kinetic_energy, 0.9 * e0);  // collisions dissipated energy
-  const auto a = test::state_bytes(near), b = test::state_bytes(whole);
-  ASSERT_EQ(a.size(), b.size());
-  for (std::size_t f = 0; f < a.size(); ++f) EXPECT_TRUE(a[f] == b[f]) << "field " << f;
+  expect_same_state(near, whole);
 }
 
 // A rebuild is due past rebuild_fraction (0.49) of the near skin, and not at
