@@ -69,7 +69,7 @@ void NearList::build(const ParticleStore& p, const Box& box, double near_skin, N
     h->resize(m);
   }
   for (auto* r : {&x_ref, &y_ref, &z_ref}) r->resize(n);
-  const bool crossing = verlet.half && verlet.crossing_slot.size() == verlet_entries;
+  assert(!verlet.half || verlet.crossing_slot.size() == verlet_entries);  // (NeighborList::index_partners)
   for_particles(n, [&](std::size_t b, std::size_t e) {
     for (std::size_t i = b; i != e; ++i) {
       std::int32_t at = offsets[i];
@@ -78,7 +78,7 @@ void NearList::build(const ParticleStore& p, const Box& box, double near_skin, N
         neighbor[at] = verlet.neighbor[k];
         owner[at] = static_cast<std::int32_t>(i);
         entry[at] = k;
-        slot[at] = crossing ? verlet.crossing_slot[k] : -1;
+        slot[at] = verlet.half ? verlet.crossing_slot[k] : -1;
         hist_x[at] = verlet.hist_x[k], hist_y[at] = verlet.hist_y[k], hist_z[at] = verlet.hist_z[k];
         ++at;
       }

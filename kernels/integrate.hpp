@@ -59,10 +59,6 @@ struct Displacement2 {
   double since_build = 0.0;
   double since_near = 0.0;
 };
-inline Displacement2 max(const Displacement2& a, const Displacement2& b) {
-  return {a.since_build > b.since_build ? a.since_build : b.since_build,
-          a.since_near > b.since_near ? a.since_near : b.since_near};
-}
 
 // Where a drift measures displacements from: the positions at the neighbour
 // list's build and, when the scene has a near list, at its build (else null).
@@ -74,6 +70,9 @@ struct DriftReference {
 namespace detail {
 inline double max_of(double a, double b) { return a > b ? a : b; }
 }  // namespace detail
+inline Displacement2 max(const Displacement2& a, const Displacement2& b) {
+  return {detail::max_of(a.since_build, b.since_build), detail::max_of(a.since_near, b.since_near)};
+}
 
 // Drift; the largest squared displacements since the builds (Displacement2).
 inline Displacement2 drift(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {

@@ -98,17 +98,20 @@ struct Fields {
   ContactDiagnosticsView diag() { return {contacts.data(), max_overlap.data(), force_x.data()}; }
 };
 
-// A drift reference with a near list's positions: the build's, moved by
-// 0.1–0.5 mm (kept in static storage per Fields copy: the reference outlives the call).
-DriftReference near_ref(Fields& f) {
-  static std::vector<double> xn, yn, zn;
-  xn = f.x_build, yn = f.y_build, zn = f.z_build;
-  for (std::size_t i = 0; i < f.n; ++i) {
-    xn[i] += 1e-4 * static_cast<double>(1 + i % 5);
-    zn[i] -= 2e-4 * static_cast<double>(i % 3);
+// A near list's reference positions for a drift test: the build's, moved by
+// 0.1–0.5 mm; owned here, so that the reference outlives the call.
+struct NearReference {
+  std::vector<double> x, y, z;
+  explicit NearReference(const Fields& f) : x(f.x_build), y(f.y_build), z(f.z_build) {
+    for (std::size_t i = 0; i < f.n; ++i) {
+      x[i] += 1e-4 * static_cast<double>(1 + i % 5);
+      z[i] -= 2e-4 * static_cast<double>(i % 3);
+    }
   }
-  return {f.x_build.data(), f.y_build.data(), f.z_build.data(), xn.data(), yn.data(), zn.data()};
-}
+  DriftReference of(Fields& f) const {
+    return {f.x_build.data(), f.y_build.data(), f.z_build.data(), x.data(), y.data(), z.data()};
+  }
+};
 
 // Paper particles (radius ± 10 %) in the unit-ish box [0, 0.02]³, random motion;
 // every 5th at rest, two held fixed (1/m = 1/I = 0).
@@ -162,8 +165,9 @@ void check_integrator(std::uint64_t seed) {
     // Both displacements, from the build and from the near list's build (the
     // build's positions moved by 0.1–0.5 mm), then once more without the
     // near reference, which must leave since_near at 0 and since_build alike.
-    const Displacement2 d_ref = drift(ref.view(), near_ref(ref), 2.5e-6, b, e);
-    const Displacement2 d_simd = drift_simd<Arch>(simd.view(), near_ref(simd), 2.5e-6, b, e);
+    const NearReference near(in);
+    const Displacement2 d_ref = drift(ref.view(), near.of(ref), 2.5e-6, b, e);
+    const Displacement2 d_simd = drift_simd<Arch>(simd.view(), near.of(simd), 2.5e-6, b, e);
     EXPECT_EQ(std::memcmp(&d_ref.since_build, &d_simd.since_build, sizeof(double)), 0)
         << d_ref.since_build << " vs " << d_simd.since_build;
     EXPECT_EQ(std::memcmp(&d_ref.since_near, &d_simd.since_near, sizeof(double)), 0)

@@ -31,7 +31,8 @@ Scene heap_scene(const std::vector<std::string>& extra) {
 // 10 000 steps (landed, still settling: entries at every gap): it holds exactly
 // the Verlet entries with |d| < R_i + R_j + s, in list order, each with its
 // partner, owner, crossing line and history, and the Verlet list's entries it
-// leaves out have zero history.
+// leaves out have their histories zeroed (each entry is given a distinct
+// non-zero history first).
 TEST(NearList, HoldsExactlyTheEntriesWithinTheNearSkin) {
   for (const char* list : {"\"half\"", "\"full\""}) {
     SCOPED_TRACE(list);
@@ -39,6 +40,13 @@ TEST(NearList, HoldsExactlyTheEntriesWithinTheNearSkin) {
     DemSystem dem(scene);
     dem.run_steps(10000);
     NeighborList& verlet = dem.neighbor_list();  // (the engine's near list written back)
+    // A distinct history in every entry, near or far, so that the build's
+    // zeroing of the far ones and its copy of the near ones both show.
+    for (std::size_t k = 0; k < verlet.pairs(); ++k) {
+      verlet.hist_x[k] = 1e-9 * static_cast<double>(k + 1);
+      verlet.hist_y[k] = -2e-9 * static_cast<double>(k + 1);
+      verlet.hist_z[k] = 3e-9 * static_cast<double>(k + 1);
+    }
     const ParticleStore& p = dem.particles();
     const Box& box = dem.box();
     const double s = scene.near_skin;
@@ -46,7 +54,7 @@ TEST(NearList, HoldsExactlyTheEntriesWithinTheNearSkin) {
     const NeighborList before = verlet;
     NearList near;
     near.build(p, box, s, verlet);
-    std::size_t at = 0, near_apart = 0, far_with_history = 0;
+    std::size_t at = 0, near_apart = 0, far = 0;
     for (std::size_t i = 0; i < p.size(); ++i) {
       ASSERT_EQ(near.offsets[i], static_cast<std::int32_t>(at)) << "particle " << i;
       for (std::int32_t k = before.offsets[i]; k < before.offsets[i + 1]; ++k) {
@@ -60,11 +68,13 @@ TEST(NearList, HoldsExactlyTheEntriesWithinTheNearSkin) {
           EXPECT_EQ(near.owner[at], static_cast<std::int32_t>(i));
           EXPECT_EQ(near.slot[at], before.half ? before.crossing_slot[k] : -1);
           EXPECT_EQ(near.hist_x[at], before.hist_x[k]);
+          EXPECT_EQ(near.hist_y[at], before.hist_y[k]);
           EXPECT_EQ(near.hist_z[at], before.hist_z[k]);
+          EXPECT_EQ(verlet.hist_x[k], before.hist_x[k]);  // a near entry's Verlet history is left as it was
           near_apart += gap > 0;
           ++at;
         } else {
-          far_with_history += before.hist_x[k] != 0.0;
+          ++far;
           EXPECT_EQ(verlet.hist_x[k], 0.0);
           EXPECT_EQ(verlet.hist_y[k], 0.0);
           EXPECT_EQ(verlet.hist_z[k], 0.0);
@@ -77,7 +87,7 @@ TEST(NearList, HoldsExactlyTheEntriesWithinTheNearSkin) {
     EXPECT_GT(near.entries(), p.size());
     EXPECT_LT(near.entries(), before.pairs() / 2);
     EXPECT_GT(near_apart, 50u);
-    (void)far_with_history;  // (0 here: such an entry was zeroed by the engine's own near build)
+    EXPECT_EQ(far + near.entries(), before.pairs());
   }
 }
 
