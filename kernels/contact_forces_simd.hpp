@@ -21,11 +21,14 @@
 //      (~56 kB for AVX-512 with the rows below, on the stack, and 16 kB of
 //      RowSums);
 //   2. law pass, when the buffer is full and at the end: the laws over the
-//      buffer W contacts at a time, every lane a contact (only the last batch
-//      has a masked tail: its idle lanes repeat the last contact, whose values
-//      they recompute bit for bit, so the history scatter writes each entry
-//      once with one value); the owners' velocities, spins and inverse masses
-//      and inertias by row loads, the partners' by gathers;
+//      buffer 2W contacts at a time, as two batches interleaved (Twin,
+//      kernels/twin_batch.hpp: the same bits as one batch at a time, and the
+//      two chains of square roots and divisions overlap), every lane a
+//      contact (only the last 2W have a tail: its idle lanes repeat the last
+//      contact, whose values they recompute bit for bit, so the history
+//      scatter writes each entry once with one value); the owners'
+//      velocities, spins and inverse masses and inertias by row loads, the
+//      partners' by gathers;
 //      With kernels.pair_precision = "float" (AVX-512) the law pass runs
 //      on float batches of 2W contacts instead (float_law_pass, below);
 //   3. reduction: each particle sums its contacts in list order, starting from
@@ -91,6 +94,7 @@
 #include "kernels/contact_laws.hpp"
 #include "kernels/particle_view.hpp"
 #include "kernels/simd_arch.hpp"
+#include "kernels/twin_batch.hpp"
 
 namespace slugflow {
 
@@ -439,6 +443,7 @@ struct OwnerRows {
   I rel;               // index − first
   unsigned span = 0;   // lanes [0, last − first] of the row at `first` (when near)
   bool near = false;
+  OwnerRows() = default;
   // `last`: the largest index among the lanes that are used.
   OwnerRows(const I& particles, std::int64_t first_particle, std::int64_t last_particle)
       : index(particles), first(first_particle), rel(particles - I(first_particle)) {
@@ -659,7 +664,36 @@ template <class Arch>
 inline constexpr bool has_float_laws = false;
 #endif
 
-// The law pass in double precision, W contacts per batch.
+// Batches of W contacts per step of the double law pass: 2, interleaved
+// (kernels/twin_batch.hpp; the same bits as 1). PERFORMANCE.md, "Twin batches".
+inline constexpr std::size_t kLawBatches = 2;
+
+// G batches of W contacts as the laws' scalar type: one batch, or two
+// interleaved (kernels/twin_batch.hpp). make(f) builds one from f(h) for the
+// batches h = 0..G−1, half(v, h) is batch h of v.
+template <class Arch, std::size_t G>
+struct LawLanes;
+template <class Arch>
+struct LawLanes<Arch, 1> {
+  using T = Batch<Arch>;
+  template <class F>
+  static T make(F f) {
+    return f(std::size_t{0});
+  }
+  static const Batch<Arch>& half(const T& v, std::size_t) { return v; }
+};
+template <class Arch>
+struct LawLanes<Arch, 2> {
+  using T = Twin<Batch<Arch>>;
+  template <class F>
+  static T make(F f) {
+    return {f(std::size_t{0}), f(std::size_t{1})};
+  }
+  static const Batch<Arch>& half(const T& v, std::size_t h) { return h == 0 ? v.lo : v.hi; }
+};
+
+// The law pass in double precision, G batches of W contacts per step (G = 2:
+// Twin, kernels/twin_batch.hpp; the buffer is padded to G W).
 // Per contact (all lanes busy), Mindlin + rolling: streams 8 doubles from
 // the buffer (d, |d|², R_i, R_j, k, j, i: 64 B, L1), reads i's 8 fields
 // (v, ω, 1/m, 1/I: a row load and a permutation per field and batch, the
@@ -670,71 +704,91 @@ inline constexpr bool has_float_laws = false;
 // rescale, |δt|, √(1 − δt/δt,max), c_t, |ω_ij|) and 9 divisions (n̂, R*, m_ij,
 // the rescale, δt/δt,max, c_t, the spring, the rolling cap and direction),
 // +1 division when a lane slides.
-template <class Arch, class Tangential, class Rolling, class List>
+template <class Arch, class Tangential, class Rolling, class List, std::size_t G>
 [[gnu::always_inline]] inline void double_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp,
                                                    TouchingContacts<Batch<Arch>::size>& c, RowSums* sums) {
   using B = Batch<Arch>;
   using I = IndexBatch<Arch>;
+  using L = LawLanes<Arch, G>;
+  using T = typename L::T;
   constexpr std::size_t W = B::size;
   const std::size_t count = c.count;
-  for (std::size_t s = 0; s < count; s += W) {
-    const I j = I::load_aligned(c.partner + s);
-    const OwnerRows<Arch> own(I::load_aligned(c.owner + s), c.owner[s], c.owner[s + W - 1]);
-    const Vec3<B> d{B::load_aligned(c.dx + s), B::load_aligned(c.dy + s), B::load_aligned(c.dz + s)};
-    const B r_i = B::load_aligned(c.r_i + s);
-    const B r_j = B::load_aligned(c.r_j + s);
+  for (std::size_t s = 0; s < count; s += G * W) {
+    I j[G], k[G];
+    OwnerRows<Arch> own[G];
+    for (std::size_t h = 0; h < G; ++h) {
+      const std::size_t at = s + h * W;
+      j[h] = I::load_aligned(c.partner + at);
+      own[h] = OwnerRows<Arch>(I::load_aligned(c.owner + at), c.owner[at], c.owner[at + W - 1]);
+      if constexpr (Tangential::uses_history) k[h] = I::load_aligned(c.entry + at);
+    }
+    auto buffered = [&](const double* src) {
+      return L::make([&](std::size_t h) { return B::load_aligned(src + s + h * W); });
+    };
+    auto of_owner = [&](const double* field) { return L::make([&](std::size_t h) { return own[h].load(field); }); };
+    auto of_partner = [&](const double* field) {
+      return L::make([&](std::size_t h) { return gather<Arch>(field, j[h]); });
+    };
+    const Vec3<T> d{buffered(c.dx), buffered(c.dy), buffered(c.dz)};
+    const T r_i = buffered(c.r_i);
+    const T r_j = buffered(c.r_j);
     // Geometry: the same expressions, in the same order, as the scalar loop.
-    const B rsum = r_i + r_j;
-    const B dist = xsimd::sqrt(B::load_aligned(c.dist2 + s));
-    const B overlap = rsum - dist;
-    ContactGeometryT<B> g;
+    const T rsum = r_i + r_j;
+    const T dist = sqrt(buffered(c.dist2));
+    const T overlap = rsum - dist;
+    ContactGeometryT<T> g;
     g.n = (1.0 / dist) * d;
     g.overlap = overlap;
     g.r_eff = r_i * r_j / rsum;
-    const B inv_mass_sum = own.load(p.inv_mass) + gather<Arch>(p.inv_mass, j);
+    const T inv_mass_sum = of_owner(p.inv_mass) + of_partner(p.inv_mass);
     const auto both_fixed = !(inv_mass_sum > 0.0);  // then the scalar loop's 1/m_i
-    g.m_eff =
-        1.0 / (xsimd::any(both_fixed) ? xsimd::select(both_fixed, 1.0 / own.load(p.mass), inv_mass_sum) : inv_mass_sum);
+    g.m_eff = 1.0 / (any(both_fixed) ? select(both_fixed, 1.0 / of_owner(p.mass), inv_mass_sum) : inv_mass_sum);
     g.arm_i = r_i - 0.5 * overlap;
     g.arm_j = r_j - 0.5 * overlap;
     if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i, d_j and the inertias
       g.diameter_i = 2.0 * r_i;
       g.diameter_j = 2.0 * r_j;
-      g.inv_inertia_sum = own.load(p.inv_inertia) + gather<Arch>(p.inv_inertia, j);
+      g.inv_inertia_sum = of_owner(p.inv_inertia) + of_partner(p.inv_inertia);
     } else {
-      g.diameter_i = g.diameter_j = g.inv_inertia_sum = B(0.0);
+      g.diameter_i = g.diameter_j = g.inv_inertia_sum = T(0.0);
     }
-    const ContactKinematicsT<B> kin{{own.load(p.vx), own.load(p.vy), own.load(p.vz)},
-                                    {gather<Arch>(p.vx, j), gather<Arch>(p.vy, j), gather<Arch>(p.vz, j)},
-                                    {own.load(p.wx), own.load(p.wy), own.load(p.wz)},
-                                    {gather<Arch>(p.wx, j), gather<Arch>(p.wy, j), gather<Arch>(p.wz, j)}};
-    Vec3<B> h{B(0.0), B(0.0), B(0.0)};
-    I k;
+    const ContactKinematicsT<T> kin{{of_owner(p.vx), of_owner(p.vy), of_owner(p.vz)},
+                                    {of_partner(p.vx), of_partner(p.vy), of_partner(p.vz)},
+                                    {of_owner(p.wx), of_owner(p.wy), of_owner(p.wz)},
+                                    {of_partner(p.wx), of_partner(p.wy), of_partner(p.wz)}};
+    Vec3<T> hist{T(0.0), T(0.0), T(0.0)};
     if constexpr (Tangential::uses_history) {
-      k = I::load_aligned(c.entry + s);
-      h = {gather<Arch>(nl.hist_x, k), gather<Arch>(nl.hist_y, k), gather<Arch>(nl.hist_z, k)};
+      auto of_entry = [&](const double* field) {
+        return L::make([&](std::size_t h) { return gather<Arch>(field, k[h]); });
+      };
+      hist = {of_entry(nl.hist_x), of_entry(nl.hist_y), of_entry(nl.hist_z)};
     }
-    const ContactResultT<B> r = contact_on_i<Tangential, Rolling>(cp, g, kin, h);
-    if constexpr (Tangential::uses_history) {
-      scatter<Arch>(h.x, nl.hist_x, k);
-      scatter<Arch>(h.y, nl.hist_y, k);
-      scatter<Arch>(h.z, nl.hist_z, k);
+    const ContactResultT<T> r = contact_on_i<Tangential, Rolling>(cp, g, kin, hist);
+    for (std::size_t h = 0; h < G; ++h) {
+      if constexpr (Tangential::uses_history) {
+        scatter<Arch>(L::half(hist.x, h), nl.hist_x, k[h]);
+        scatter<Arch>(L::half(hist.y, h), nl.hist_y, k[h]);
+        scatter<Arch>(L::half(hist.z, h), nl.hist_z, k[h]);
+      }
+      auto part = [&](const Vec3<T>& v) { return Vec3<B>{L::half(v.x, h), L::half(v.y, h), L::half(v.z, h)}; };
+      store_law_results<Arch, List>(c, s + h * W, {part(r.force_on_i), part(r.torque_on_i), part(r.torque_on_j)},
+                                    L::half(overlap, h), sums);
     }
-    store_law_results<Arch, List>(c, s, r, overlap, sums);
   }
 }
 
 // Law pass and reduction over the buffered contacts, then empties the buffer.
 // `sums`: the range's RowSums (AVX-512 and a range within its capacity), else
 // null: the per-component reduction on the particle arrays.
-template <class Arch, class Tangential, class Rolling, class List, class Laws = double>
+template <class Arch, class Tangential, class Rolling, class List, class Laws = double,
+          std::size_t LawBatches = kLawBatches>
 void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp, ContactDiagnosticsView diag,
                        TouchingContacts<Batch<Arch>::size>& c, std::size_t begin, std::size_t end, RowSums* sums) {
   constexpr std::size_t W = Batch<Arch>::size;
   const std::size_t count = c.count;
   if (count == 0) return;
   // Pad the last batch (float laws: the last 2W) with copies of the last contact (see the header comment).
-  constexpr std::size_t lanes = std::is_same_v<Laws, float> ? 2 * W : W;
+  constexpr std::size_t lanes = std::is_same_v<Laws, float> ? 2 * W : LawBatches * W;
   for (std::size_t s = count; s % lanes != 0; ++s) {
     const std::size_t l = count - 1;
     c.entry[s] = c.entry[l];
@@ -749,7 +803,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     float_law_pass<Arch, Tangential, Rolling, List>(p, nl, cp, c, sums);
   else
 #endif
-    double_law_pass<Arch, Tangential, Rolling, List>(p, nl, cp, c, sums);
+    double_law_pass<Arch, Tangential, Rolling, List, LawBatches>(p, nl, cp, c, sums);
 
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (has_row_sums<Arch>)
@@ -822,7 +876,10 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
 
 }  // namespace simd_detail
 
-template <class Arch, class Tangential, class Rolling, class List = FullList, class Laws = double>
+// LawBatches: the double law pass's batches per step (1 or 2, the same bits;
+// kLawBatches is the faster, the tests compare the two).
+template <class Arch, class Tangential, class Rolling, class List = FullList, class Laws = double,
+          std::size_t LawBatches = simd_detail::kLawBatches>
 void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, const ContactParams& cp,
                               std::size_t begin, std::size_t end, ContactDiagnosticsView diag) {
   using B = simd_detail::Batch<Arch>;
@@ -862,7 +919,8 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   const std::size_t k_end = static_cast<std::size_t>(nl.offsets[end]);
   for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[begin]); k0 < k_end; k0 += W) {
     if (c.count + W > c.capacity)
-      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws>(p, nl, cp, diag, c, begin, end, sums);
+      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws, LawBatches>(p, nl, cp, diag, c, begin, end,
+                                                                                        sums);
     const simd_detail::LaneRange<Arch> r = simd_detail::lanes_at<Arch>(k0, k_end);
     const unsigned valid = r.valid;
     const I j = r.indices(nl.neighbor);
@@ -899,7 +957,8 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
     simd_detail::pack_store<Arch>(c.r_j + at, bits, rj);
     c.count += static_cast<std::size_t>(std::popcount(bits));
   }
-  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws>(p, nl, cp, diag, c, begin, end, sums);
+  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws, LawBatches>(p, nl, cp, diag, c, begin, end,
+                                                                                    sums);
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (simd_detail::has_row_sums<Arch>)
     if (sums) {  // the rows back to the particle arrays, 8 particles per transposition

@@ -113,8 +113,8 @@ inline constexpr double tilt_floor2 = std::is_same_v<typename ScalarOf<T>::type,
 struct MindlinTangential {
   static constexpr bool uses_history = true;
   template <class T>
-  static Vec3<T> force(const ContactParams& p, T f_cn, T m_eff, T overlap, Vec3<T> n, Vec3<T> v_t,
-                       Vec3<T>& history) {
+  [[gnu::always_inline]] static Vec3<T> force(const ContactParams& p, T f_cn, T m_eff, T overlap, Vec3<T> n,
+                                              Vec3<T> v_t, Vec3<T>& history) {
     using std::sqrt;
     Vec3<T> h = history;
     const T len2_old = norm2(h);
@@ -192,7 +192,8 @@ struct ConstantTorqueRolling {
   // On j the law is µr d_j |f_n| against ω_ji = −ω_ij, under the same cap (the
   // cap is symmetric in i and j): for equal diameters exactly −(torque on i).
   template <class T>
-  static RollingTorques<T> torques(const ContactParams& p, T f_n_abs, const ContactGeometryT<T>& g, Vec3<T> w_rel) {
+  [[gnu::always_inline]] static RollingTorques<T> torques(const ContactParams& p, T f_n_abs,
+                                                          const ContactGeometryT<T>& g, Vec3<T> w_rel) {
     using std::sqrt;
     const T w = sqrt(norm2(w_rel));
     const T cap = w / (p.dt * g.inv_inertia_sum);
@@ -216,6 +217,10 @@ struct NoRolling {
 // always_inline: GCC 12 kept the batch instantiation out of line, passing its
 // ~30 batch arguments and results through memory (bench_kernels
 // BM_PairHalfSimd, minima of 7 in alternating runs: 72.3 -> 71.1, 73.1 -> 71.3 ns).
+// The policies' force and torques are always_inline for the same reason: with
+// two batches per step (kernels/twin_batch.hpp) GCC 12 kept
+// MindlinTangential::force out of line (perf: 18 % of the kernel's samples in
+// it, its Twin arguments through memory).
 template <class Tangential, class Rolling, class T>
 [[gnu::always_inline]] inline ContactResultT<T> contact_on_i(const ContactParams& p, const ContactGeometryT<T>& g,
                                                              const ContactKinematicsT<T>& k, Vec3<T>& history) {

@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -188,20 +189,22 @@ void scalar_forces(KernelData& d, const ContactParams& cp) {
 }
 // A full list over [begin, end) in one call; a half list over all chunks.
 // Laws: the scalar of the law pass (float: kernels.pair_precision = "float").
-template <class Arch, class Tangential, class Rolling, class Laws = double>
+// LawBatches: the double law pass's batches per step (kernels/twin_batch.hpp).
+template <class Arch, class Tangential, class Rolling, class Laws = double,
+          std::size_t LawBatches = simd_detail::kLawBatches>
 void simd_forces(KernelData& d, const ContactParams& cp, std::size_t begin, std::size_t end, bool reverse = false) {
   if constexpr (std::is_same_v<Laws, float>) d.fill_f32();
   if (d.half)
     half_list_forces(
         d,
         [&](std::size_t b, std::size_t e) {
-          pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList, Laws>(d.view(), d.list(), d.box, cp, b, e,
-                                                                              d.diag());
+          pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList, Laws, LawBatches>(d.view(), d.list(), d.box, cp,
+                                                                                          b, e, d.diag());
         },
         reverse);
   else
-    pair_contact_forces_simd<Arch, Tangential, Rolling, FullList, Laws>(d.view(), d.list(), d.box, cp, begin, end,
-                                                                        d.diag());
+    pair_contact_forces_simd<Arch, Tangential, Rolling, FullList, Laws, LawBatches>(d.view(), d.list(), d.box, cp,
+                                                                                    begin, end, d.diag());
 }
 
 // One particle's contact count, largest overlap (1e-13 relative), force and
@@ -680,6 +683,52 @@ TYPED_TEST(ContactSimd, SettledHeapNoHistoryRolling) {
 }
 TYPED_TEST(ContactSimd, SettledHeapNoHistoryNoRolling) {
   check_heap<TypeParam, NoHistoryTangential, NoRolling>("no history, no rolling");
+}
+
+// The law pass over two interleaved batches per step (Twin, the default)
+// against one batch per step: the same operations lane by lane, so the same
+// bits in every output (forces, torques, counts, overlaps, histories; a half
+// list's reactions are in the forces) on the random configurations (odd
+// contact counts: the padded tail of 2W) and the settled heap (full buffers),
+// full and half lists.
+template <class Arch, class Tangential, class Rolling>
+void expect_law_batches_agree(const KernelData& in, const char* what) {
+  SCOPED_TRACE(what);
+  SCOPED_TRACE(in.half ? "half list" : "full list");
+  const ContactParams cp = paper_params();
+  KernelData one = in, twin = in;
+  simd_forces<Arch, Tangential, Rolling, double, 1>(one, cp, 0, one.n);
+  simd_forces<Arch, Tangential, Rolling, double, 2>(twin, cp, 0, twin.n);
+  auto fields = [](const KernelData& d) {
+    return std::array{&d.fx, &d.fy, &d.fz, &d.tx, &d.ty, &d.tz, &d.hist_x, &d.hist_y, &d.hist_z, &d.max_overlap};
+  };
+  constexpr const char* names[] = {"fx", "fy", "fz", "tx", "ty", "tz", "hist_x", "hist_y", "hist_z", "max_overlap"};
+  for (std::size_t q = 0; q < std::size(names); ++q) {
+    const std::vector<double>& a = *fields(one)[q];
+    const std::vector<double>& b = *fields(twin)[q];
+    ASSERT_EQ(a.size(), b.size()) << names[q];
+    EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(double))) << names[q];
+  }
+  EXPECT_EQ(one.contacts, twin.contacts);
+}
+template <class Arch, class Tangential, class Rolling>
+void check_law_batches(std::uint64_t seed, const char* what) {
+  std::mt19937_64 rng(seed);
+  const ContactParams cp = paper_params();
+  for (int trial = 0; trial < 4; ++trial) {
+    KernelData d = random_configuration(xsimd::batch<double, Arch>::size, cp, rng);
+    expect_law_batches_agree<Arch, Tangential, Rolling>(d, what);
+    d.make_half();
+    expect_law_batches_agree<Arch, Tangential, Rolling>(d, what);
+  }
+  expect_law_batches_agree<Arch, Tangential, Rolling>(settled_heap(), what);
+  expect_law_batches_agree<Arch, Tangential, Rolling>(half_of(settled_heap()), what);
+}
+TYPED_TEST(ContactSimd, TwinLawBatchesBitwiseEqualToOne) {
+  check_law_batches<TypeParam, MindlinTangential, ConstantTorqueRolling>(21, "Mindlin + rolling");
+  check_law_batches<TypeParam, MindlinTangential, NoRolling>(22, "Mindlin, no rolling");
+  check_law_batches<TypeParam, NoHistoryTangential, ConstantTorqueRolling>(23, "no history + rolling");
+  check_law_batches<TypeParam, NoHistoryTangential, NoRolling>(24, "no history, no rolling");
 }
 
 #if SLUGFLOW_FLOAT_PAIR_LAWS
