@@ -501,8 +501,8 @@ inline constexpr bool has_row_sums = has_transpose_8x8<Arch>;
 template <class Arch, class List>
 [[gnu::always_inline]] inline void store_law_results(TouchingContacts<Batch<Arch>::size>& c, std::size_t s,
                                                      const ContactResultT<Batch<Arch>>& r, const Batch<Arch>& overlap,
-                                                     const RowSums* sums) {
-  constexpr std::size_t W = Batch<Arch>::size;
+                                                     [[maybe_unused]] const RowSums* sums) {
+  [[maybe_unused]] constexpr std::size_t W = Batch<Arch>::size;  // (the row path's; not in a build without AVX-512)
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (has_row_sums<Arch>)
     if (sums) {

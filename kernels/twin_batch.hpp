@@ -7,11 +7,11 @@
 //
 // Why: one batch of the pair laws is a chain of ~5 square roots and ~4
 // divisions in sequence (|d| → n̂ → the history rescale → |δt| → √(1 − δt/δt,max)
-// → c_t), ~200 cycles of latency, and one batch's ~350 instructions fill most of
-// the core's reorder window, so the next batch's independent chain cannot start
-// until this one has nearly retired. With two batches interleaved in program
-// order the two chains overlap inside the window (PERFORMANCE.md, "Twin
-// batches").
+// → c_t), and one batch's several hundred instructions fill much of the core's
+// reorder window, so the next batch's independent chain starts late. With two
+// batches interleaved in program order the two chains overlap inside the
+// window. (That is the reading; what is measured is the result: the kernel
+// 0.945x, PERFORMANCE.md, "Twin batches".)
 //
 // A branch of a law (`if (any(m)) x = select(m, value, x)`) runs when a lane of
 // either half takes it; the other lanes discard its values, as they do in one
