@@ -229,8 +229,10 @@ void DemSystem::compute_forces() {
   if (near && !near_.valid) {
     ScopedPhase t(phases_.neighbor);
     near_.build(particles_, box_, scene_.near_skin, list_);
-    near_.build_wall_runs(particles_, walls_.data(), walls_.size(), scene_.near_skin, grain, wall_history_ptrs_.data(),
-                          {wall_contacts_.data(), wall_overlap_.data(), wall_force_x_.data()});
+    if (!walls_.empty())
+      near_.build_wall_runs(particles_, walls_.data(), walls_.size(), scene_.near_skin, grain,
+                            wall_history_ptrs_.data(),
+                            {wall_contacts_.data(), wall_overlap_.data(), wall_force_x_.data()});
   }
   {
     ScopedPhase t(phases_.contacts);

@@ -815,14 +815,14 @@ MemoryEstimate estimate_memory(const Scene& s) {
   }
   // near list (neighbor.near_skin): the entries within d + near_skin, each
   // with its partner, owner, Verlet entry, crossing slot and 3 history
-  // doubles; per particle an offset and the 3 reference positions, and a
-  // (begin, end) slot of the wall runs per group of 8; the build's flag per
-  // Verlet entry
+  // doubles; per particle an offset and the 3 reference positions, and (with
+  // walls) a (begin, end) slot of the wall runs per group of 8; the build's
+  // flag per Verlet entry
   double near = 0;
   if (s.near_skin > 0)
     near = 0.64 * std::pow((d + s.near_skin) / (0.5 * d), 3) * (s.half_list ? 0.5 : 1.0) *
                (4 * sizeof(std::int32_t) + 3 * sizeof(double)) +
-           sizeof(std::int32_t) + 3 * sizeof(double) + 2.0 * sizeof(std::int32_t) / 8 +
+           sizeof(std::int32_t) + 3 * sizeof(double) + (s.walls.empty() ? 0.0 : 2.0 * sizeof(std::int32_t) / 8) +
            e.neighbor_entries * sizeof(std::uint8_t);
   e.per_particle = store + e.neighbor_entries * entry + per_particle_scratch + near + coupling;
   e.particle_bytes = static_cast<double>(s.particle_count()) * e.per_particle;

@@ -787,7 +787,8 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
   constexpr std::size_t W = Batch<Arch>::size;
   const std::size_t count = c.count;
   if (count == 0) return;
-  // Pad the last batch (float laws: the last 2W) with copies of the last contact (see the header comment).
+  // Pad the last step of the law pass (LawBatches double batches of W, or one float batch of 2W) with copies of
+  // the last contact (see the header comment).
   constexpr std::size_t lanes = std::is_same_v<Laws, float> ? 2 * W : LawBatches * W;
   for (std::size_t s = count; s % lanes != 0; ++s) {
     const std::size_t l = count - 1;

@@ -162,8 +162,8 @@ struct MindlinTangential {
 struct NoHistoryTangential {
   static constexpr bool uses_history = false;
   template <class T>
-  static Vec3<T> force(const ContactParams& p, T f_cn, T m_eff, T overlap, Vec3<T> /*n*/, Vec3<T> v_t,
-                       Vec3<T>& /*history*/) {
+  [[gnu::always_inline]] static Vec3<T> force(const ContactParams& p, T f_cn, T m_eff, T overlap, Vec3<T> /*n*/,
+                                              Vec3<T> v_t, Vec3<T>& /*history*/) {
     using std::sqrt;
     const T dt_max = p.slip_ratio * overlap;
     const auto frictionless = !(dt_max > 0.0);  // µs = 0 (or δn = 0): no tangential force

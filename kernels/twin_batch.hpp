@@ -54,7 +54,6 @@ struct Twin {
 
   friend mask_type operator<(const Twin& a, const Twin& b) { return {a.lo < b.lo, a.hi < b.hi}; }
   friend mask_type operator>(const Twin& a, const Twin& b) { return {a.lo > b.lo, a.hi > b.hi}; }
-  friend mask_type operator<=(const Twin& a, const Twin& b) { return {a.lo <= b.lo, a.hi <= b.hi}; }
   friend mask_type operator>=(const Twin& a, const Twin& b) { return {a.lo >= b.lo, a.hi >= b.hi}; }
   friend mask_type operator==(const Twin& a, const Twin& b) { return {a.lo == b.lo, a.hi == b.hi}; }
 

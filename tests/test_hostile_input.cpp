@@ -371,11 +371,12 @@ double expected_per_particle(const Scene& s) {
   const double list = s.half_list ? 0.5 * full_entries * (64 + 64 + 12) + 32 : full_entries * 64 + 28;
   // the near list (neighbor.near_skin): its entries within d + near_skin, 40 B
   // each (partner, owner, Verlet entry, crossing slot, history), an offset, 3
-  // reference positions and 1 B of wall runs per particle, a build flag per
-  // Verlet entry
+  // reference positions and (with walls) 1 B of wall runs per particle, a
+  // build flag per Verlet entry
   const double half = s.half_list ? 0.5 : 1.0;
-  const double near =
-      s.near_skin > 0 ? half * 0.64 * std::pow((d + s.near_skin) / (0.5 * d), 3) * 40 + 29 + half * full_entries : 0.0;
+  const double near = s.near_skin > 0 ? half * 0.64 * std::pow((d + s.near_skin) / (0.5 * d), 3) * 40 + 28 +
+                                            (s.walls.empty() ? 0 : 1) + half * full_entries
+                                      : 0.0;
   return fields + 24.0 * static_cast<double>(s.walls.size()) + 4 + 20 + list + near;
 }
 

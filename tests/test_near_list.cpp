@@ -110,8 +110,9 @@ void expect_same_state(DemSystem& a, DemSystem& b) {
 // The heap on the near list (the default neighbor.near_skin) and on the whole
 // Verlet list (near_skin = 0): every field of every particle and every history
 // entry, the wall forces and diagnostics bitwise equal after 10 000 steps
-// (0.1 s: the heap falls, lands and settles on its floor wall), for both lists, the scalar kernels, a smaller near skin
-// and the float laws; the near list was rebuilt often meanwhile (the particles fall up to ~0.01 mm per step).
+// (0.1 s: the heap falls, lands and settles on its floor wall), for both
+// lists, the scalar kernels, a smaller near skin and the float laws; the near
+// list was rebuilt often meanwhile (the particles fall up to ~0.01 mm per step).
 TEST(NearList, StepsBitwiseEqualToTheWholeVerletList) {
   std::vector<std::vector<std::string>> variants = {
       {}, {"neighbor.list=\"full\""}, {"kernels.simd=false"}, {"neighbor.near_skin=0.00005"}};
