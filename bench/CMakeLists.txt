@@ -8,6 +8,8 @@ add_executable(bench_coupled bench_coupled.cpp)
 target_link_libraries(bench_coupled PRIVATE slugflow_engine benchmark::benchmark)
 add_executable(bench_coupling bench_coupling.cpp)
 target_link_libraries(bench_coupling PRIVATE slugflow_engine benchmark::benchmark)
+add_executable(bench_machine bench_machine.cpp)  # the machine's FMA, divider, gather and bandwidth limits
+target_link_libraries(bench_machine PRIVATE slugflow_engine benchmark::benchmark)
 add_subdirectory(gas)
 
 # A short smoke run of the benchmarks in the test suite (CI): small pile, few
@@ -25,4 +27,6 @@ if(SLUGFLOW_BUILD_TESTS)
   set_tests_properties(bench_coupled_smoke PROPERTIES LABELS "bench;smoke" TIMEOUT 300)
   add_test(NAME bench_coupling_smoke COMMAND bench_coupling "--benchmark_filter=BM_DragBeta|BM_SphereLens" --benchmark_min_time=0.05)
   set_tests_properties(bench_coupling_smoke PROPERTIES LABELS "bench;smoke" TIMEOUT 300)
+  add_test(NAME bench_machine_smoke COMMAND bench_machine --benchmark_min_time=0.01)
+  set_tests_properties(bench_machine_smoke PROPERTIES LABELS "bench;smoke" TIMEOUT 300)
 endif()

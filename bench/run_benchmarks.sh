@@ -9,8 +9,10 @@
 #   bench_coupled  the coupled slug step and the DEM-only step on the same particles (1 and 2 threads)
 #   bench_coupling the coupling's kernels, scalar reference against SIMD (drag β, lenses, the
 #                  porosity stencil, the gas sampled at the particles)
+#   bench_machine  the machine's own limits: FMA and add peaks, square root and division
+#                  throughput, gathers and scatters, read bandwidth from L1 to memory
 # Usage: bash bench/run_benchmarks.sh [BUILD_DIR=build] [OUT=bench-results.json]
-# Env:   BENCH_FILTER (a --benchmark_filter for all four; default: the set above),
+# Env:   BENCH_FILTER (a --benchmark_filter for all five; default: the set above),
 #        BENCH_REPETITIONS (default 5), BENCH_MIN_TIME (seconds per repetition, default 0.5)
 # Takes ~20-25 minutes on the 2-core reference machine (the 1M sweep and the pile's settling).
 set -euo pipefail
@@ -32,12 +34,13 @@ run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/|BM_DemStep_Settl
 run bench_kernels '.'
 run bench_coupled '.'
 run bench_coupling '.'
+run bench_machine '.'
 
 python3 - "$tmp" "$out" <<'PY'
 import json, os, sys
 tmp, out = sys.argv[1], sys.argv[2]
 merged = {"context": None, "benchmarks": []}
-for name in ("bench_dem", "bench_kernels", "bench_coupled", "bench_coupling"):
+for name in ("bench_dem", "bench_kernels", "bench_coupled", "bench_coupling", "bench_machine"):
     path = os.path.join(tmp, name + ".json")
     if os.path.getsize(path) == 0:  # a BENCH_FILTER that matches none of this binary's benchmarks
         print(f"(no {name} benchmark matches the filter)", file=sys.stderr)
@@ -72,6 +75,13 @@ for run, b in med.items():
             break
     if "cells_per_s" in b:
         rate += f", {b['cells_per_s']:.3g} cells/s"
+    # bench_machine: a peak in GFLOP/s, the time per instruction, or a bandwidth
+    if b.get("gflops"):
+        rate = f"{b['gflops']:.3g} GFLOP/s"
+    if "ns_per_op" in b:
+        rate += (", " if rate else "") + f"{b['ns_per_op']:.3g} ns per instruction"
+    if "bytes_per_second" in b:
+        rate = f"{b['bytes_per_second'] / 1e9:.3g} GB/s"
     key = time_key(run)
     c = cv.get(run, {}).get(key)
     lines.append(f"| {run} | {b[key]:.1f} | {fmt(c and 100 * c, '.1f')}{'%' if c else ''} | {fmt(ns, '.1f')} | {rate} |")
