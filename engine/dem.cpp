@@ -26,6 +26,11 @@ namespace slugflow {
 namespace {
 
 constexpr std::size_t grain = 256;  // particles per task: ~10 µs of contact work
+// neighbor.near_policy = "adaptive": the fewest steps between near-list builds for which the near list
+// pays. A build took ~1.2 ms on the developed slug (11 000 particles, 2 threads), about what it saves over
+// 10 steps; with builds every 13 steps the slug's coupled step was 2-5 % slower than on the whole list,
+// every 47 steps even, every ~90 steps (the slug's first 0.03 s) 10 % faster (PERFORMANCE.md).
+constexpr double kNearBuildBreakEven = 50;
 static_assert(grain <= simd_detail::RowSums::capacity, "the pair kernel's row sums take the engine's chunks whole");
 
 // ---- the registry: every combination of policies, generated -----------------
@@ -212,6 +217,7 @@ NeighborList& DemSystem::neighbor_list() {
 void DemSystem::rebuild_neighbors() {
   ScopedPhase t(phases_.neighbor);
   release_near_list();  // the build carries the Verlet list's histories over
+  steps_at_build_ = steps_;
   builder_.build(particles_, list_);
   wall_history_ptrs_.clear();
   for (auto& h : particles_.wall_history) wall_history_ptrs_.push_back(h.data());
@@ -225,7 +231,7 @@ void DemSystem::refresh_forces() {
 void DemSystem::compute_forces() {
   ParticleView v = particles_.view();
   const std::size_t n = particles_.size();
-  const bool near = scene_.near_skin > 0;
+  const bool near = near_list_active();
   if (near && !near_.valid) {
     ScopedPhase t(phases_.neighbor);
     near_.build(particles_, box_, scene_.near_skin, list_);
@@ -303,9 +309,19 @@ void DemSystem::step() {
 void DemSystem::step_after_drift(const Displacement2& moved) {
   const std::size_t n = particles_.size();
   const double dt = scene_.dt, half = 0.5 * dt;
-  if (rebuild_due(moved))
+  if (rebuild_due(moved)) {
+    if (scene_.near_skin > 0 && scene_.near_adaptive) {
+      // The fastest particle drifted half the skin in `interval` steps; at that pace the near list,
+      // rebuilt when one has drifted half the near skin, would be rebuilt every interval · near_skin / skin
+      // steps. Below kNearBuildBreakEven steps between its builds it does not pay (measured on the
+      // developed slug: PERFORMANCE.md, "The near list in the developed slug"), so the next interval
+      // walks the whole Verlet list: the same contacts in the same order, so the same bits.
+      const double interval = static_cast<double>(steps_ - steps_at_build_);
+      near_pays_ = interval * scene_.near_skin >= kNearBuildBreakEven * scene_.skin;
+      near_skipped_intervals_ += near_pays_ ? 0 : 1;
+    }
     rebuild_neighbors();  // (the near list too, at the evaluation)
-  else if (near_.valid && NearList::stale(moved.since_near, scene_.near_skin))
+  } else if (near_.valid && NearList::stale(moved.since_near, scene_.near_skin))
     release_near_list();
   compute_forces();
   {

@@ -95,6 +95,11 @@ class DemSystem {
   // The near list the pair kernel walks (engine/near_list.hpp; empty when
   // neighbor.near_skin = 0) and how many times it was built.
   const NearList& near_list() const { return near_; }
+  // Whether the pair kernel walks the near list in this Verlet interval
+  // (neighbor.near_skin > 0, and with near_policy = "adaptive" while it pays).
+  bool near_list_active() const { return scene_.near_skin > 0 && near_pays_; }
+  // Verlet intervals that ran on the whole list because the near list would not have paid.
+  std::int64_t near_list_skipped_intervals() const { return near_skipped_intervals_; }
   const NeighborBuilder& neighbor_builder() const { return builder_; }
   std::int64_t neighbor_builds() const { return builder_.stats().builds; }
   // Whether step_after_drift(max_disp2) rebuilds the neighbour list (and so
@@ -168,7 +173,10 @@ class DemSystem {
   std::int64_t force_evaluations_ = 0;  // compute_forces calls: the half list's reaction stamps
   NeighborBuilder builder_;
   NeighborList list_;
-  NearList near_;  // used when scene_.near_skin > 0
+  NearList near_;                    // used when scene_.near_skin > 0 and near_pays_
+  bool near_pays_ = true;            // (near_policy = "adaptive": decided at each Verlet build)
+  std::int64_t steps_at_build_ = 0;  // steps_ at the last Verlet build
+  std::int64_t near_skipped_intervals_ = 0;
   std::vector<std::int32_t> pair_contacts_, wall_contacts_;
   std::vector<double> pair_overlap_, wall_overlap_, wall_force_x_;
   std::vector<double*> wall_history_ptrs_;

@@ -265,6 +265,7 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
       const NearList& near = dem.near_list();  // (neighbor.near_skin; 0 builds when off)
       j["near_list_builds"] = near.builds;
       j["near_list_entries"] = near.entries();
+      j["near_list_skipped_intervals"] = dem.near_list_skipped_intervals();  // (near_policy = "adaptive")
     }
     j["memory"] = memory_json(report.memory);
     if (report.status == "failed") {  // the state in memory failed its checks: do not report it

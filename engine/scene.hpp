@@ -114,6 +114,10 @@ struct Scene {
   // neighbor.near_skin [m]: the near list's reach beyond contact
   // (engine/near_list.hpp); 0: the pair kernel walks the whole Verlet list.
   double near_skin = 0.0002;
+  // neighbor.near_policy: "adaptive" uses the near list only through Verlet
+  // intervals long enough for it to pay (DemSystem::step_after_drift);
+  // "always" through every one. The forces are the same bits either way.
+  bool near_adaptive = true;
   int sort_interval = 1;
   bool half_list = true;  // neighbor.list: each pair once (half) or from both sides (full)
 

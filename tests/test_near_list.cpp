@@ -19,10 +19,16 @@ namespace {
 // A heap of 1200 particles landing on a floor in a 0.2 m periodic channel
 // (gravity, Δt = 1e-5 s): fast relative motion in flight, then many lasting
 // contacts, Verlet rebuilds and re-sorts (the scene of
-// DemInvariants.BitwiseIdenticalForOneAndTwoThreads).
+// DemInvariants.BitwiseIdenticalForOneAndTwoThreads). The near list in every
+// Verlet interval (near_policy = "always"): the tests below compare it with the
+// whole list, which the adaptive policy would walk instead in the fast ones.
 Scene heap_scene(const std::vector<std::string>& extra) {
-  std::vector<std::string> o = {"domain.length=[0.2, 0.013, 0.06]", "domain.periodic=[true, true, false]",
-                                "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5"};
+  std::vector<std::string> o = {"domain.length=[0.2, 0.013, 0.06]",
+                                "domain.periodic=[true, true, false]",
+                                "walls[1].position=0.06",
+                                "physics.gravity=true",
+                                "time.dt=1e-5",
+                                "neighbor.near_policy=\"always\""};
   o.insert(o.end(), extra.begin(), extra.end());
   return test::test_scene(o, test::z_walls + "[[insert]]\nregion = \"layer\"\nheight = 0.06\ncount = 1200\n");
 }
@@ -139,12 +145,14 @@ TEST(NearList, StepsBitwiseEqualToTheWholeVerletList) {
 // fraction 0.31, no gravity) and given random velocities of up to 2 m/s in
 // each component, Δt = 1e-5 s: head-on approaches of up to ~0.07 mm per step,
 // so an entry's gap closes within a few steps of the near list's rebuild test.
-DemSystem granular_gas(const std::vector<std::string>& extra) {
-  std::vector<std::string> o = {"domain.length=[0.04, 0.04, 0.04]", "time.dt=1e-5"};
+// `policy`: neighbor.near_policy; `speed`: the velocity components' bound [m/s].
+DemSystem granular_gas(const std::vector<std::string>& extra, const char* policy = "always", double speed = 2.0) {
+  std::vector<std::string> o = {"domain.length=[0.04, 0.04, 0.04]", "time.dt=1e-5",
+                                std::string("neighbor.near_policy=\"") + policy + "\""};
   o.insert(o.end(), extra.begin(), extra.end());
   DemSystem dem(test::test_scene(o, "[[insert]]\nregion = \"layer\"\nheight = 0.04\ncount = 600\n"));
   std::mt19937_64 rng(7);
-  std::uniform_real_distribution<double> u(-2.0, 2.0);
+  std::uniform_real_distribution<double> u(-speed, speed);
   ParticleStore& p = dem.particles();
   for (std::size_t i = 0; i < p.size(); ++i) p.vx[i] = u(rng), p.vy[i] = u(rng), p.vz[i] = u(rng);
   dem.refresh_forces();
@@ -164,6 +172,35 @@ TEST(NearList, GranularGasBitwiseEqualToTheWholeVerletList) {
   EXPECT_GT(near.near_list().builds, 300);
   EXPECT_LT(near.snapshot().kinetic_energy, 0.9 * e0);  // collisions dissipated energy
   expect_same_state(near, whole);
+}
+
+// neighbor.near_policy = "adaptive" (the default): at each Verlet build the near
+// list is kept for the next interval iff, at the pace of the last one, its own
+// builds would come at least kNearBuildBreakEven = 50 steps apart (interval ·
+// near_skin / skin, engine/dem.cpp). The granular gas at up to 2 m/s per
+// component drifts half the 2 mm skin in ~200 steps, so its near list would be
+// rebuilt every ~20: after the first interval the whole Verlet list is walked,
+// and the state is the same bits as on the near list throughout. At 0.05 m/s
+// the intervals are ~1000 steps, the near builds ~100 apart: it stays on.
+TEST(NearList, AdaptivePolicyWalksTheWholeListWhereTheNearListWouldNotPay) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
+  DemSystem adaptive = granular_gas({}, "adaptive"), always = granular_gas({}, "always");
+  adaptive.run_steps(2000);
+  always.run_steps(2000);
+  EXPECT_GE(adaptive.neighbor_builds(), 5);
+  EXPECT_EQ(adaptive.neighbor_builds(), always.neighbor_builds());
+  EXPECT_GE(adaptive.near_list_skipped_intervals(), adaptive.neighbor_builds() - 2);
+  EXPECT_FALSE(adaptive.near_list_active());
+  EXPECT_EQ(always.near_list_skipped_intervals(), 0);
+  EXPECT_LT(5 * adaptive.near_list().builds, always.near_list().builds);  // (only the first interval's)
+  expect_same_state(adaptive, always);
+
+  DemSystem slow = granular_gas({}, "adaptive", 0.05);
+  slow.run_steps(4000);
+  EXPECT_GE(slow.neighbor_builds(), 3);
+  EXPECT_EQ(slow.near_list_skipped_intervals(), 0);
+  EXPECT_TRUE(slow.near_list_active());
+  EXPECT_GT(slow.near_list().builds, 2 * slow.neighbor_builds());
 }
 
 // A rebuild is due past rebuild_fraction (0.49) of the near skin, and not at
