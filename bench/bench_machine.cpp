@@ -53,11 +53,13 @@ void keep(const B<Arch> (&acc)[kChains]) {
   benchmark::DoNotOptimize(out);
 }
 
+// flops_per_lane_op = 0 (gathers, scatters): the time per instruction only.
 template <class Arch>
 void set_rate(benchmark::State& state, double flops_per_lane_op) {
   constexpr double W = B<Arch>::size;
   const double ops = static_cast<double>(state.iterations()) * kInner * kChains;
-  state.counters["gflops"] = benchmark::Counter(ops * W * flops_per_lane_op * 1e-9, benchmark::Counter::kIsRate);
+  if (flops_per_lane_op > 0)
+    state.counters["gflops"] = benchmark::Counter(ops * W * flops_per_lane_op * 1e-9, benchmark::Counter::kIsRate);
   state.counters["ns_per_op"] =
       benchmark::Counter(ops * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }

@@ -28,8 +28,8 @@ namespace {
 constexpr std::size_t grain = 256;  // particles per task: ~10 µs of contact work
 // neighbor.near_policy = "adaptive": the fewest steps between near-list builds for which the near list
 // pays. A build took ~1.2 ms on the developed slug (11 000 particles, 2 threads), about what it saves over
-// 10 steps; with builds every 13 steps the slug's coupled step was 2-5 % slower than on the whole list,
-// every 47 steps even, every ~90 steps (the slug's first 0.03 s) 10 % faster (PERFORMANCE.md).
+// 10 steps; with builds every 13 steps the slug's coupled step was 3-5 % slower than on the whole list,
+// every 47 steps even, every ~90 steps (the slug's first 0.03 s) 10-15 % faster (PERFORMANCE.md).
 constexpr double kNearBuildBreakEven = 50;
 static_assert(grain <= simd_detail::RowSums::capacity, "the pair kernel's row sums take the engine's chunks whole");
 

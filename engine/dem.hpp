@@ -93,7 +93,8 @@ class DemSystem {
   // force evaluation.
   NeighborList& neighbor_list();
   // The near list the pair kernel walks (engine/near_list.hpp; empty when
-  // neighbor.near_skin = 0) and how many times it was built.
+  // neighbor.near_skin = 0, not valid while the adaptive policy skips it) and
+  // how many times it was built.
   const NearList& near_list() const { return near_; }
   // Whether the pair kernel walks the near list in this Verlet interval
   // (neighbor.near_skin > 0, and with near_policy = "adaptive" while it pays).

@@ -178,10 +178,11 @@ TEST(NearList, GranularGasBitwiseEqualToTheWholeVerletList) {
 // list is kept for the next interval iff, at the pace of the last one, its own
 // builds would come at least kNearBuildBreakEven = 50 steps apart (interval ·
 // near_skin / skin, engine/dem.cpp). The granular gas at up to 2 m/s per
-// component drifts half the 2 mm skin in ~200 steps, so its near list would be
-// rebuilt every ~20: after the first interval the whole Verlet list is walked,
-// and the state is the same bits as on the near list throughout. At 0.05 m/s
-// the intervals are ~1000 steps, the near builds ~100 apart: it stays on.
+// component rebuilds its Verlet list every ~65 steps (31 builds in 2000) and,
+// with "always", its near list every ~6.5 (307 builds): after the first
+// interval the whole Verlet list is walked, and the state is the same bits as
+// on the near list throughout. At 0.05 m/s the Verlet intervals are ~1300
+// steps and the near builds ~110 apart (4 and 35 in 4000 steps): it stays on.
 TEST(NearList, AdaptivePolicyWalksTheWholeListWhereTheNearListWouldNotPay) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
   DemSystem adaptive = granular_gas({}, "adaptive"), always = granular_gas({}, "always");
