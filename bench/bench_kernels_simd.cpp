@@ -189,7 +189,7 @@ void BM_WallsSimd(benchmark::State& state) {
 // ---- integrator ------------------------------------------------------------------------
 // The pile's kick: gravity, no fluid force (the coupled scene adds it).
 using KickKernel = void (*)(ParticleView, double, const Gravity&, std::size_t, std::size_t, const NoFluidForce&);
-using DriftKernel = Displacement2 (*)(ParticleView, const DriftReference&, double, std::size_t, std::size_t);
+using DriftKernel = Displacements (*)(ParticleView, const DriftReference&, double, std::size_t, std::size_t);
 
 void run_kick(benchmark::State& state, KickKernel kernel) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
@@ -209,6 +209,9 @@ void run_kick(benchmark::State& state, KickKernel kernel) {
   if (a.f != b.f) state.SkipWithError("the kick is not bitwise equal to the scalar reference");
 }
 
+// The drift of the default spread test (the displacements' box, BM_Drift*)
+// and of the displacement test (the largest |Δ|², BM_DriftLargest*).
+template <DriftMeasure M>
 void run_drift(benchmark::State& state, DriftKernel kernel) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
   DemSystem& dem = pile(copies_for(state.range(0)));
@@ -216,14 +219,16 @@ void run_drift(benchmark::State& state, DriftKernel kernel) {
   Fields d = initial;
   double sink = 0;
   for (auto _ : state) {
-    sink += kernel(d.view(), {d.x_build.data(), d.y_build.data(), d.z_build.data()}, 2.5e-6, 0, d.n).since_build;
+    sink +=
+        kernel(d.view(), {d.x_build.data(), d.y_build.data(), d.z_build.data()}, 2.5e-6, 0, d.n).since_build.spread2();
     benchmark::ClobberMemory();
   }
   benchmark::DoNotOptimize(sink);
   rate_counters(state, d.n);
   Fields a = initial, b = initial;
-  const double ma = drift(a.view(), {a.x_build.data(), a.y_build.data(), a.z_build.data()}, 2.5e-6, 0, a.n).since_build;
-  const double mb =
+  const DisplacementBox ma =
+      drift<M>(a.view(), {a.x_build.data(), a.y_build.data(), a.z_build.data()}, 2.5e-6, 0, a.n).since_build;
+  const DisplacementBox mb =
       kernel(b.view(), {b.x_build.data(), b.y_build.data(), b.z_build.data()}, 2.5e-6, 0, b.n).since_build;
   if (a.f != b.f || std::memcmp(&ma, &mb, sizeof ma) != 0)
     state.SkipWithError("the drift is not bitwise equal to the scalar reference");
@@ -234,10 +239,17 @@ template <class Arch>
 void BM_KickSimd(benchmark::State& state) {
   run_kick(state, &half_kick_simd<Arch, Gravity, NoFluidForce>);
 }
-void BM_DriftScalar(benchmark::State& state) { run_drift(state, &drift); }
+void BM_DriftScalar(benchmark::State& state) { run_drift<DriftMeasure::box>(state, &drift<DriftMeasure::box>); }
 template <class Arch>
 void BM_DriftSimd(benchmark::State& state) {
-  run_drift(state, &drift_simd<Arch>);
+  run_drift<DriftMeasure::box>(state, &drift_simd<Arch, DriftMeasure::box>);
+}
+void BM_DriftLargestScalar(benchmark::State& state) {
+  run_drift<DriftMeasure::largest>(state, &drift<DriftMeasure::largest>);
+}
+template <class Arch>
+void BM_DriftLargestSimd(benchmark::State& state) {
+  run_drift<DriftMeasure::largest>(state, &drift_simd<Arch, DriftMeasure::largest>);
 }
 
 // ---- neighbour-build distance test ------------------------------------------------------
@@ -387,6 +399,7 @@ void sizes_indexed(benchmark::internal::Benchmark* b) {
 SLUGFLOW_SIMD_BENCH(Walls, sizes)
 SLUGFLOW_SIMD_BENCH(Kick, sizes)
 SLUGFLOW_SIMD_BENCH(Drift, sizes)
+SLUGFLOW_SIMD_BENCH(DriftLargest, sizes)
 SLUGFLOW_SIMD_BENCH(NeighborTest, sizes_indexed)
 BENCHMARK(BM_NeighborBuild)->Apply(sizes_indexed)->ArgNames({"n", "simd"});
 

@@ -156,16 +156,21 @@ DemKernels select_kernels(const KernelChoice& k) {
 #else
     if (k.float_laws) throw std::invalid_argument("select_kernels: this build has no float pair laws");
 #endif
-    return {pairs, simd_wall_kernels[t][r], kick_table<true>[g][f], &drift_simd<PairArch>};
+    const DriftFn drift =
+        k.spread_rebuild_test ? &drift_simd<PairArch, DriftMeasure::box> : &drift_simd<PairArch, DriftMeasure::largest>;
+    return {pairs, simd_wall_kernels[t][r], kick_table<true>[g][f], drift};
   }
-  return {pair_kernels[l][t][r], wall_kernels[t][r], kick_table<false>[g][f], &drift};
+  const DriftFn drift =
+      k.spread_rebuild_test ? &slugflow::drift<DriftMeasure::box> : &slugflow::drift<DriftMeasure::largest>;
+  return {pair_kernels[l][t][r], wall_kernels[t][r], kick_table<false>[g][f], drift};
 }
 
 const char* simd_architecture() { return PairArch::name(); }
 
 KernelChoice DemSystem::kernel_choice(bool fluid_force) const {
-  return {scene_.tangential_history, scene_.rolling_friction, scene_.gravity, fluid_force, scene_.simd,
-          scene_.half_list,          scene_.float_laws};
+  return {
+      scene_.tangential_history, scene_.rolling_friction,   scene_.gravity, fluid_force, scene_.simd, scene_.half_list,
+      scene_.float_laws,         scene_.spread_rebuild_test};
 }
 
 void DemSystem::enable_fluid_force(bool on) { kernels_ = select_kernels(kernel_choice(on)); }
@@ -186,7 +191,8 @@ void DemSystem::init() {
   double rmax = 0;
   for (double r : particles_.radius) rmax = std::max(rmax, r);
   if (rmax == 0) rmax = 0.5 * scene_.material.diameter;
-  builder_ = NeighborBuilder(box_, rmax, scene_.skin, scene_.sort_interval);
+  builder_ = NeighborBuilder(box_, rmax, scene_.skin, scene_.sort_interval,
+                             scene_.spread_rebuild_test ? RebuildTest::spread : RebuildTest::displacement);
   builder_.set_simd(scene_.simd);
   list_.half = scene_.half_list;
   list_.chunk = grain;  // the pair kernel's ranges (for_blocks)
@@ -280,7 +286,7 @@ void DemSystem::compute_forces() {
   }
 }
 
-Displacement2 DemSystem::kick_drift(std::size_t begin, std::size_t end) {
+Displacements DemSystem::kick_drift(std::size_t begin, std::size_t end) {
   ParticleView v = particles_.view();
   const double dt = scene_.dt;
   kernels_.kick(v, 0.5 * dt, gravity_, fluid_view(), begin, end);
@@ -291,37 +297,37 @@ Displacement2 DemSystem::kick_drift(std::size_t begin, std::size_t end) {
 
 void DemSystem::step() {
   const std::size_t n = particles_.size();
-  Displacement2 moved;
+  Displacements moved;
   {
     ScopedPhase t(phases_.integration);
-    // max is exact and associative: the reduction is thread-count independent
+    // min and max are exact and associative: the reduction is thread-count independent
     moved = n <= grain ? kick_drift(0, n)
                        : tbb::parallel_reduce(
-                             tbb::blocked_range<std::size_t>(0, n, grain), Displacement2{},
-                             [&](const tbb::blocked_range<std::size_t>& r, const Displacement2& acc) {
-                               return max(acc, kick_drift(r.begin(), r.end()));
+                             tbb::blocked_range<std::size_t>(0, n, grain), Displacements{},
+                             [&](const tbb::blocked_range<std::size_t>& r, const Displacements& acc) {
+                               return merge(acc, kick_drift(r.begin(), r.end()));
                              },
-                             [](const Displacement2& a, const Displacement2& b) { return max(a, b); });
+                             [](const Displacements& a, const Displacements& b) { return merge(a, b); });
   }
   step_after_drift(moved);
 }
 
-void DemSystem::step_after_drift(const Displacement2& moved) {
+void DemSystem::step_after_drift(const Displacements& moved) {
   const std::size_t n = particles_.size();
   const double dt = scene_.dt, half = 0.5 * dt;
   if (rebuild_due(moved)) {
     if (scene_.near_skin > 0 && scene_.near_adaptive) {
-      // The fastest particle drifted half the skin in `interval` steps; at that pace the near list,
-      // rebuilt when one has drifted half the near skin, would be rebuilt every interval · near_skin / skin
-      // steps. Below kNearBuildBreakEven steps between its builds it does not pay (measured on the
-      // developed slug: PERFORMANCE.md, "The near list in the developed slug"), so the next interval
-      // walks the whole Verlet list: the same contacts in the same order, so the same bits.
+      // The particles' displacements reached the rebuild test's limit in `interval` steps; at that pace
+      // the near list, rebuilt by the same test scaled to the near skin, would be rebuilt every
+      // interval · near_skin / skin steps. Below kNearBuildBreakEven steps between its builds it does not pay (measured
+      // on the developed slug: PERFORMANCE.md, "The near list in the developed slug"), so the next interval walks the
+      // whole Verlet list: the same contacts in the same order, so the same bits.
       const double interval = static_cast<double>(steps_ - steps_at_build_);
       near_pays_ = interval * scene_.near_skin >= kNearBuildBreakEven * scene_.skin;
       near_skipped_intervals_ += near_pays_ ? 0 : 1;
     }
     rebuild_neighbors();  // (the near list too, at the evaluation)
-  } else if (near_.valid && NearList::stale(moved.since_near, scene_.near_skin))
+  } else if (near_.valid && NearList::stale(builder_.rebuild_test(), moved.since_near, scene_.near_skin))
     release_near_list();
   compute_forces();
   {

@@ -28,7 +28,7 @@ using PairKernelFn = void (*)(ParticleView, NeighborView, const Box&, const Cont
 using WallKernelFn = void (*)(ParticleView, const Wall*, std::size_t, double* const*, const ContactParams&,
                               std::size_t, std::size_t, ContactDiagnosticsView);
 using KickFn = void (*)(ParticleView, double, const Gravity&, const FluidForce&, std::size_t, std::size_t);
-using DriftFn = Displacement2 (*)(ParticleView, const DriftReference&, double, std::size_t, std::size_t);
+using DriftFn = Displacements (*)(ParticleView, const DriftReference&, double, std::size_t, std::size_t);
 
 // The kernels one scene runs, chosen once at load from the physics switches.
 struct DemKernels {
@@ -45,6 +45,7 @@ struct KernelChoice {
   bool simd = true;  // vectorised pair, wall, integration kernels (false: the scalar references)
   bool half_list = true;  // each pair once, with its reaction (false: from both sides)
   bool float_laws = false;  // the SIMD pair kernel's laws in single precision (kernels.pair_precision)
+  bool spread_rebuild_test = true;  // the drift measures the displacements' box (false: the largest |Δ|²)
 };
 DemKernels select_kernels(const KernelChoice& choice);
 // Instruction set of the vectorised pair kernel in this build ("avx512f", "avx2", ...).
@@ -72,12 +73,12 @@ class DemSystem {
   // The same step in two parts, for a caller that runs the first inside its
   // own particle loop (the coupling's drag phase, while the particles are in
   // cache): kick_drift over [begin, end), every particle once (the half-kick
-  // with the current forces, the drift; returns the largest squared
-  // displacements since the neighbour list's and the near list's builds),
-  // then step_after_drift with the largest of those (max()). step() is exactly
+  // with the current forces, the drift; returns the displacements since the
+  // neighbour list's and the near list's builds), then step_after_drift with
+  // those of all the ranges merged (merge()). step() is exactly
   // these two; only the first is not timed here (the caller's phase holds it).
-  Displacement2 kick_drift(std::size_t begin, std::size_t end);
-  void step_after_drift(const Displacement2& moved);
+  Displacements kick_drift(std::size_t begin, std::size_t end);
+  void step_after_drift(const Displacements& moved);
   void run_steps(std::int64_t n) {
     for (std::int64_t i = 0; i < n; ++i) step();
   }
@@ -103,11 +104,9 @@ class DemSystem {
   std::int64_t near_list_skipped_intervals() const { return near_skipped_intervals_; }
   const NeighborBuilder& neighbor_builder() const { return builder_; }
   std::int64_t neighbor_builds() const { return builder_.stats().builds; }
-  // Whether step_after_drift(max_disp2) rebuilds the neighbour list (and so
+  // Whether step_after_drift(moved) rebuilds the neighbour list (and so
   // re-sorts, permuting the particle store) before its forces.
-  bool rebuild_due(const Displacement2& moved) const {
-    return builder_.displacement_exceeds_half_skin(moved.since_build);
-  }
+  bool rebuild_due(const Displacements& moved) const { return builder_.rebuild_due(moved.since_build); }
   const ContactParams& contact_params() const { return params_; }
   const Box& box() const { return box_; }
   const std::vector<Wall>& walls() const { return walls_; }

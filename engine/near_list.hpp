@@ -12,8 +12,10 @@
 // those moves the kernel needs only the entries with gap < s: ~3.1 per
 // particle at s = 0.05 d. The engine rebuilds this list from the Verlet list
 // (no cell search: one distance test per entry) when the drift reports a
-// displacement above `rebuild_fraction` s since its build, and after every
-// Verlet build.
+// displacement above `rebuild_fraction` s since its build (with
+// neighbor.rebuild_test = "spread", the default: the particles' displacements
+// spread over more than 2 `rebuild_fraction` s; engine/neighbor.hpp), and after
+// every Verlet build.
 //
 // Exactness: the near list is a subsequence of the Verlet list in its order,
 // and the entries it leaves out are apart at every step it is used, so the
@@ -97,10 +99,11 @@ struct NearList {
   // The pair kernel's view: this list's entries and histories, the Verlet
   // list's reaction lines and crossing entries.
   NeighborView view(NeighborList& verlet);
-  // Whether a drift's squared displacement since the build makes it stale.
-  static bool stale(double since_near2, double near_skin) {
-    const double limit = rebuild_fraction * near_skin;
-    return since_near2 > limit * limit;
+  // Whether a drift's displacements since the build make it stale (the
+  // rebuild test with f = rebuild_fraction: with either test no entry left out
+  // can have closed its gap, nor a particle left out of the wall runs reached a wall).
+  static bool stale(RebuildTest test, const DisplacementBox& since_near, double near_skin) {
+    return list_stale(test, since_near, near_skin, rebuild_fraction);
   }
 
  private:

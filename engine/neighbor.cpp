@@ -92,8 +92,8 @@ std::int32_t CellGrid::rank_of(double x, double y, double z) const {
   return rank_of_coord_[ix + static_cast<std::size_t>(n_[0]) * (iy + static_cast<std::size_t>(n_[1]) * iz)];
 }
 
-NeighborBuilder::NeighborBuilder(const Box& box, double max_radius, double skin, int sort_interval)
-    : box_(box), grid_(box, 2.0 * max_radius + skin), skin_(skin), sort_interval_(sort_interval) {}
+NeighborBuilder::NeighborBuilder(const Box& box, double max_radius, double skin, int sort_interval, RebuildTest test)
+    : box_(box), grid_(box, 2.0 * max_radius + skin), skin_(skin), sort_interval_(sort_interval), test_(test) {}
 
 void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
   const std::size_t n = p.size();
@@ -240,7 +240,7 @@ void NeighborBuilder::build(ParticleStore& p, NeighborList& list) {
   list.index_owners();
   if (half) list.index_partners(n);
 
-  // 7. Reference positions for the half-skin displacement test.
+  // 7. Reference positions for the rebuild test (rebuild_due).
   std::copy(p.x.begin(), p.x.end(), p.x_build.begin());
   std::copy(p.y.begin(), p.y.end(), p.y_build.begin());
   std::copy(p.z.begin(), p.z.end(), p.z_build.begin());

@@ -7,8 +7,8 @@
 // counting-sorted by that cell rank and every field is permuted (ParticleStore::
 // permute). Why at builds: the binning is computed for the build anyway, so the
 // sort costs one O(N) counting pass plus one sweep over the fields (~250 B per
-// particle), small beside the pair search; and between builds particles move less
-// than skin/2, so the order cannot decay much before the next one. Default 1
+// particle), small beside the pair search; and between builds particles move
+// less than a skin, so the order cannot decay much before the next one. Default 1
 // (sort at every build); the measured trade lives in bench/.
 //
 // The list is stored as CSR, with the tangential history of each entry beside
@@ -37,6 +37,7 @@
 #include "engine/particles.hpp"
 #include "kernels/box.hpp"
 #include "kernels/contact_forces.hpp"
+#include "kernels/integrate.hpp"  // DisplacementBox
 
 namespace slugflow {
 
@@ -121,6 +122,21 @@ struct NeighborList {
   }
 };
 
+// neighbor.rebuild_test: when a list built with a skin s is stale.
+//   spread (the default): the box of the particles' displacements since the
+//     build has a diagonal past 2 f s (kernels/integrate.hpp, DisplacementBox:
+//     no two particles have closed in by more than that, nor has one moved
+//     more). Exact for any motion, and ~2x the steps of the other test when the
+//     particles move one way together.
+//   displacement: any particle has moved more than f s (LAMMPS's and
+//     LIGGGHTS's neigh_modify check yes, with f = 1/2).
+// f: the fraction of the skin a particle may use, 1/2 for the exact bound.
+enum class RebuildTest { spread, displacement };
+inline bool list_stale(RebuildTest test, const DisplacementBox& moved, double skin, double fraction) {
+  const double limit = fraction * skin;
+  return test == RebuildTest::spread ? moved.spread2() > 4.0 * limit * limit : moved.max_norm2 > limit * limit;
+}
+
 struct NeighborStats {
   std::int64_t builds = 0;
   std::int64_t sorts = 0;
@@ -129,13 +145,26 @@ struct NeighborStats {
 class NeighborBuilder {
  public:
   NeighborBuilder() = default;
-  NeighborBuilder(const Box& box, double max_radius, double skin, int sort_interval);
+  NeighborBuilder(const Box& box, double max_radius, double skin, int sort_interval,
+                  RebuildTest test = RebuildTest::spread);
 
   // Wraps positions into the box, optionally re-sorts, rebuilds `list` (half or
   // full, as list.half says) and carries the tangential history of surviving
   // pairs over.
   void build(ParticleStore& p, NeighborList& list);
-  bool displacement_exceeds_half_skin(double max_disp2) const { return max_disp2 > 0.25 * skin_ * skin_; }
+  // Whether the list is stale after `moved` (the rebuild test with f = 1/2), or a
+  // particle has drifted past a quarter of a periodic length, beyond which a
+  // minimum image of two wrapped-at-the-build positions needs more than the one
+  // shift Box::min_image makes (the spread test allows a skin of drift, and the
+  // scene lets a skin reach half a period less d; the displacement test stays
+  // below a quarter anyway).
+  bool rebuild_due(const DisplacementBox& moved) const {
+    if (list_stale(test_, moved, skin_, 0.5)) return true;
+    for (int a = 0; a < 3; ++a)
+      if (box_.periodic[a] && moved.reach(a) > 0.24 * box_.len[a]) return true;
+    return false;
+  }
+  RebuildTest rebuild_test() const { return test_; }
 
   double skin() const { return skin_; }
   // The candidate distance test over xsimd batches (kernels/neighbor_simd.hpp)
@@ -157,6 +186,7 @@ class NeighborBuilder {
   CellGrid grid_;
   double skin_ = 0;
   int sort_interval_ = 1;
+  RebuildTest test_ = RebuildTest::spread;
   bool simd_ = false;
   NeighborStats stats_;
   // scratch, kept between builds so a build allocates only when N or the pair count grows

@@ -13,7 +13,8 @@ struct Box {
   bool periodic[3] = {false, false, false};
 
   // Minimum-image separation along one axis, for |d| < 1.5 L: positions are
-  // wrapped at every neighbour build and move less than skin/2 between builds.
+  // wrapped at every neighbour build and move less than a skin, and less than
+  // L/4, between builds (NeighborBuilder::rebuild_due).
   // The two compares are odd-symmetric, min_image(−d) == −min_image(d) exactly,
   // so the pair j→i sees −(i→j) and Newton's third law holds to the last bit.
   double min_image(double d, int axis) const {

@@ -51,13 +51,43 @@ void half_kick(ParticleView p, double half_dt, const G& g, std::size_t begin, st
   }
 }
 
-// The largest squared displacements of a drift's particles: since the
-// neighbour list's build (its rebuild test, skin/2) and since the near list's
-// (engine/near_list.hpp; 0 when the scene has none). Max is exact, so combining
-// blocks in any order gives the same value.
-struct Displacement2 {
-  double since_build = 0.0;
-  double since_near = 0.0;
+// What a drift's particles moved since a list's build, for its rebuild test:
+// the bounding box of their displacement vectors Δ, with the origin in it
+// (lo ≤ 0 ≤ hi on each axis), or the largest |Δ|² of one particle: the drift
+// measures the one the test reads (DriftMeasure) and leaves the other zero.
+//
+// Why the box: a pair the list left out was at least `skin` apart at the build
+// and can only touch once |Δ_i − Δ_j| ≥ skin, and |Δ_i − Δ_j|² ≤ the box's
+// squared diagonal (spread2) for any two particles. The usual test (any
+// particle past skin/2, i.e. 2 max|Δ|) bounds the same thing by twice the
+// largest displacement; when the particles move one way together, as a slug
+// into a resting layer does, the diagonal is about max|Δ|, so the list lasts
+// about twice as many steps. The origin in the box makes spread2 ≥ |Δ_i|² as
+// well, which a wall (it does not move) and the wrapped positions need.
+// Min and max are exact, so combining blocks in any order gives the same box.
+struct DisplacementBox {
+  double lo[3] = {0.0, 0.0, 0.0};
+  double hi[3] = {0.0, 0.0, 0.0};
+  double max_norm2 = 0.0;  // max |Δ|² (the displacement test, neighbor.rebuild_test = "displacement")
+  double spread2() const {
+    double s = 0.0;
+    for (int a = 0; a < 3; ++a) s += (hi[a] - lo[a]) * (hi[a] - lo[a]);
+    return s;
+  }
+  // The largest displacement along axis a (bounds the drift past a periodic face).
+  double reach(int a) const { return hi[a] > -lo[a] ? hi[a] : -lo[a]; }
+};
+
+// What the drift measures: the box (neighbor.rebuild_test = "spread") or the
+// largest |Δ|² ("displacement"). A template parameter of the drift, chosen
+// once at scene load, so that each test's drift does only its own compares.
+enum class DriftMeasure { box, largest };
+
+// The displacements since the neighbour list's build and since the near list's
+// (engine/near_list.hpp; all zero when the drift had no near reference).
+struct Displacements {
+  DisplacementBox since_build;
+  DisplacementBox since_near;
 };
 
 // Where a drift measures displacements from: the positions at the neighbour
@@ -69,25 +99,39 @@ struct DriftReference {
 
 namespace detail {
 inline double max_of(double a, double b) { return a > b ? a : b; }
+inline double min_of(double a, double b) { return a < b ? a : b; }
+// Δ = (dx, dy, dz) of one particle into what M measures
+template <DriftMeasure M>
+inline void include(DisplacementBox& box, double dx, double dy, double dz) {
+  if constexpr (M == DriftMeasure::box) {
+    const double d[3] = {dx, dy, dz};
+    for (int a = 0; a < 3; ++a) box.lo[a] = min_of(d[a], box.lo[a]), box.hi[a] = max_of(d[a], box.hi[a]);
+  } else {
+    box.max_norm2 = max_of(dx * dx + dy * dy + dz * dz, box.max_norm2);
+  }
+}
 }  // namespace detail
-inline Displacement2 max(const Displacement2& a, const Displacement2& b) {
-  return {detail::max_of(a.since_build, b.since_build), detail::max_of(a.since_near, b.since_near)};
+inline DisplacementBox merge(const DisplacementBox& a, const DisplacementBox& b) {
+  DisplacementBox m;
+  for (int k = 0; k < 3; ++k) m.lo[k] = detail::min_of(a.lo[k], b.lo[k]), m.hi[k] = detail::max_of(a.hi[k], b.hi[k]);
+  m.max_norm2 = detail::max_of(a.max_norm2, b.max_norm2);
+  return m;
+}
+inline Displacements merge(const Displacements& a, const Displacements& b) {
+  return {merge(a.since_build, b.since_build), merge(a.since_near, b.since_near)};
 }
 
-// Drift; the largest squared displacements since the builds (Displacement2).
-inline Displacement2 drift(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
-  Displacement2 m;
+// Drift; the displacements since the builds, as M measures them (Displacements).
+template <DriftMeasure M>
+Displacements drift(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
+  Displacements m;
   const bool near = ref.x_near != nullptr;
   for (std::size_t i = begin; i != end; ++i) {
     p.x[i] += dt * p.vx[i];
     p.y[i] += dt * p.vy[i];
     p.z[i] += dt * p.vz[i];
-    const double dx = p.x[i] - ref.x_build[i], dy = p.y[i] - ref.y_build[i], dz = p.z[i] - ref.z_build[i];
-    m.since_build = detail::max_of(dx * dx + dy * dy + dz * dz, m.since_build);
-    if (near) {
-      const double nx = p.x[i] - ref.x_near[i], ny = p.y[i] - ref.y_near[i], nz = p.z[i] - ref.z_near[i];
-      m.since_near = detail::max_of(nx * nx + ny * ny + nz * nz, m.since_near);
-    }
+    detail::include<M>(m.since_build, p.x[i] - ref.x_build[i], p.y[i] - ref.y_build[i], p.z[i] - ref.z_build[i]);
+    if (near) detail::include<M>(m.since_near, p.x[i] - ref.x_near[i], p.y[i] - ref.y_near[i], p.z[i] - ref.z_near[i]);
   }
   return m;
 }

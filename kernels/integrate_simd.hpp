@@ -7,7 +7,7 @@
 //
 // Per particle the half kick streams 15 doubles in (f, τ, v, ω, m, 1/m, 1/I;
 // +3 with the fluid force) and 6 out, ~12 flops; the drift 9 in, 3 out, ~12
-// flops and a max. Both are memory-streaming loops: for the pile (11 000
+// flops and 6 min/max (the box) or a max. Both are memory-streaming loops: for the pile (11 000
 // particles, ~2.3 MB of fields) they run from L2/L3, for 100 000 from DRAM.
 //
 // Why an explicit version at all: GCC 12 -O3 does not vectorise either scalar
@@ -90,22 +90,58 @@ inline B squared_distance(const B& x, const B& y, const B& z, const B& rx, const
   return dx * dx + dy * dy + dz * dz;
 #endif
 }
-// The largest lane (max is exact: the lane order does not matter).
+// The largest and the smallest lane (exact: the lane order does not matter).
 template <class B>
 inline double max_lane(const B& v) {
   alignas(64) double lane[B::size];
   v.store_aligned(lane);
-  double m = 0.0;
-  for (std::size_t l = 0; l < B::size; ++l) m = lane[l] > m ? lane[l] : m;
+  double m = lane[0];
+  for (std::size_t l = 1; l < B::size; ++l) m = lane[l] > m ? lane[l] : m;
+  return m;
+}
+template <class B>
+inline double min_lane(const B& v) {
+  alignas(64) double lane[B::size];
+  v.store_aligned(lane);
+  double m = lane[0];
+  for (std::size_t l = 1; l < B::size; ++l) m = lane[l] < m ? lane[l] : m;
   return m;
 }
 
+// DisplacementBox over batches: per lane, then across the lanes, what M
+// measures. The accumulators start at 0 and a tail's idle lanes load 0
+// (Δ = 0), so neither changes the result (the box holds the origin anyway).
+// xsimd::min(a, b) and max are vminpd / vmaxpd, a < b ? a : b and a > b ? a : b
+// (b for a NaN), the scalar reference's expressions: one instruction each
+// where a select is two.
+template <class B, DriftMeasure M>
+struct DisplacementLanes {
+  B lo[3] = {B(0.0), B(0.0), B(0.0)}, hi[3] = {B(0.0), B(0.0), B(0.0)}, max_norm2 = B(0.0);
+  void include(const B& x, const B& y, const B& z, const B& rx, const B& ry, const B& rz) {
+    if constexpr (M == DriftMeasure::box) {
+      const B d[3] = {x - rx, y - ry, z - rz};
+      for (int a = 0; a < 3; ++a) lo[a] = xsimd::min(d[a], lo[a]), hi[a] = xsimd::max(d[a], hi[a]);
+    } else {
+      max_norm2 = xsimd::max(squared_distance(x, y, z, rx, ry, rz), max_norm2);
+    }
+  }
+  DisplacementBox reduce() const {
+    DisplacementBox box;
+    if constexpr (M == DriftMeasure::box) {
+      for (int a = 0; a < 3; ++a) box.lo[a] = min_lane(lo[a]), box.hi[a] = max_lane(hi[a]);
+    } else {
+      box.max_norm2 = max_lane(max_norm2);
+    }
+    return box;
+  }
+};
+
 // The drift, measuring from the near list's build too when Near.
-template <class Arch, bool Near>
-Displacement2 drift_batches(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
+template <class Arch, DriftMeasure M, bool Near>
+Displacements drift_batches(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
   using B = Batch<Arch>;
   constexpr std::size_t W = B::size;
-  B since_build(0.0), since_near(0.0);  // the tail's idle lanes load 0: their d2 is 0 and cannot win
+  DisplacementLanes<B, M> since_build, since_near;
   for (std::size_t i = begin; i < end; i += W) {
     const LaneRange<Arch> r = lanes_at<Arch>(i, end);
     const B x = r.load(p.x) + dt * r.load(p.vx);
@@ -114,23 +150,19 @@ Displacement2 drift_batches(ParticleView p, const DriftReference& ref, double dt
     r.store(p.x, x);
     r.store(p.y, y);
     r.store(p.z, z);
-    const B d2 = squared_distance(x, y, z, r.load(ref.x_build), r.load(ref.y_build), r.load(ref.z_build));
-    since_build = xsimd::select(d2 > since_build, d2, since_build);
-    if constexpr (Near) {
-      const B n2 = squared_distance(x, y, z, r.load(ref.x_near), r.load(ref.y_near), r.load(ref.z_near));
-      since_near = xsimd::select(n2 > since_near, n2, since_near);
-    }
+    since_build.include(x, y, z, r.load(ref.x_build), r.load(ref.y_build), r.load(ref.z_build));
+    if constexpr (Near) since_near.include(x, y, z, r.load(ref.x_near), r.load(ref.y_near), r.load(ref.z_near));
   }
-  return {max_lane(since_build), Near ? max_lane(since_near) : 0.0};
+  return {since_build.reduce(), Near ? since_near.reduce() : DisplacementBox{}};
 }
 }  // namespace simd_detail
 
-// x ← x + Δt v; the largest squared displacements since the builds
-// (Displacement2; the near list's only when ref has it: else no extra loads).
-template <class Arch>
-Displacement2 drift_simd(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
-  return ref.x_near ? simd_detail::drift_batches<Arch, true>(p, ref, dt, begin, end)
-                    : simd_detail::drift_batches<Arch, false>(p, ref, dt, begin, end);
+// x ← x + Δt v; the displacements since the builds (Displacements; the near
+// list's only when ref has it: else no extra loads).
+template <class Arch, DriftMeasure M>
+Displacements drift_simd(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
+  return ref.x_near ? simd_detail::drift_batches<Arch, M, true>(p, ref, dt, begin, end)
+                    : simd_detail::drift_batches<Arch, M, false>(p, ref, dt, begin, end);
 }
 
 }  // namespace slugflow

@@ -162,25 +162,52 @@ void check_integrator(std::uint64_t seed) {
     }
     half_kick(ref.view(), 1.25e-6, g, b, e, fr);
     half_kick_simd<Arch>(simd.view(), 1.25e-6, g, b, e, fs);
-    // Both displacements, from the build and from the near list's build (the
-    // build's positions moved by 0.1–0.5 mm), then once more without the
-    // near reference, which must leave since_near at 0 and since_build alike.
+    // The drift under each measure, from the build and from the near list's
+    // build (the build's positions moved by 0.1–0.5 mm), bitwise against the
+    // reference; then once more without the near reference, which must leave
+    // since_near empty and since_build alike. Each measure against its
+    // definition: the displacements' least and greatest components with 0
+    // (the box; max_norm2 left 0), or the largest |Δ|² (the box left 0).
     const NearReference near(in);
-    const Displacement2 d_ref = drift(ref.view(), near.of(ref), 2.5e-6, b, e);
-    const Displacement2 d_simd = drift_simd<Arch>(simd.view(), near.of(simd), 2.5e-6, b, e);
-    EXPECT_EQ(std::memcmp(&d_ref.since_build, &d_simd.since_build, sizeof(double)), 0)
-        << d_ref.since_build << " vs " << d_simd.since_build;
-    EXPECT_EQ(std::memcmp(&d_ref.since_near, &d_simd.since_near, sizeof(double)), 0)
-        << d_ref.since_near << " vs " << d_simd.since_near;
-    EXPECT_GT(d_ref.since_build, 0.0);
-    EXPECT_NE(d_ref.since_near, d_ref.since_build);  // (the near reference lies 0.1–0.5 mm off)
-    EXPECT_GT(d_ref.since_near, 0.0);
+    DisplacementBox expect;
+    for (std::size_t i = b; i < e; ++i) {
+      const double d[3] = {ref.x[i] + 2.5e-6 * ref.vx[i] - ref.x_build[i],
+                           ref.y[i] + 2.5e-6 * ref.vy[i] - ref.y_build[i],
+                           ref.z[i] + 2.5e-6 * ref.vz[i] - ref.z_build[i]};
+      for (int k = 0; k < 3; ++k)
+        expect.lo[k] = std::min(expect.lo[k], d[k]), expect.hi[k] = std::max(expect.hi[k], d[k]);
+      expect.max_norm2 = std::max(expect.max_norm2, d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    }
+    {
+      Fields ref2 = ref, simd2 = simd;  // (the displacement test's drift, from the same kicked state)
+      const Displacements l_ref = drift<DriftMeasure::largest>(ref2.view(), near.of(ref2), 2.5e-6, b, e);
+      const Displacements l_simd = drift_simd<Arch, DriftMeasure::largest>(simd2.view(), near.of(simd2), 2.5e-6, b, e);
+      EXPECT_EQ(std::memcmp(&l_ref, &l_simd, sizeof(Displacements)), 0);
+      EXPECT_NEAR(l_ref.since_build.max_norm2, expect.max_norm2, 1e-9 * expect.max_norm2);
+      EXPECT_GT(l_ref.since_build.max_norm2, 0.0);
+      EXPECT_EQ(l_ref.since_build.spread2(), 0.0);
+      EXPECT_NE(l_ref.since_near.max_norm2, l_ref.since_build.max_norm2);  // (the near reference lies 0.1–0.5 mm off)
+      EXPECT_GT(l_ref.since_near.max_norm2, 0.0);
+    }
+    const Displacements d_ref = drift<DriftMeasure::box>(ref.view(), near.of(ref), 2.5e-6, b, e);
+    const Displacements d_simd = drift_simd<Arch, DriftMeasure::box>(simd.view(), near.of(simd), 2.5e-6, b, e);
+    EXPECT_EQ(std::memcmp(&d_ref, &d_simd, sizeof(Displacements)), 0);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(d_ref.since_build.lo[k], expect.lo[k], 1e-15) << "axis " << k;
+      EXPECT_NEAR(d_ref.since_build.hi[k], expect.hi[k], 1e-15) << "axis " << k;
+    }
+    EXPECT_EQ(d_ref.since_build.max_norm2, 0.0);
+    EXPECT_GT(d_ref.since_build.spread2(), 0.0);
+    EXPECT_NE(d_ref.since_near.spread2(), d_ref.since_build.spread2());
+    EXPECT_GT(d_ref.since_near.spread2(), 0.0);
     {
       Fields once = ref;
-      const Displacement2 build_only =
-          drift_simd<Arch>(once.view(), {once.x_build.data(), once.y_build.data(), once.z_build.data()}, 0.0, b, e);
-      EXPECT_EQ(build_only.since_near, 0.0);
-      EXPECT_EQ(std::memcmp(&build_only.since_build, &d_ref.since_build, sizeof(double)), 0);  // Δt = 0: same x
+      const Displacements build_only = drift_simd<Arch, DriftMeasure::box>(
+          once.view(), {once.x_build.data(), once.y_build.data(), once.z_build.data()}, 0.0, b, e);
+      const DisplacementBox empty;
+      EXPECT_EQ(std::memcmp(&build_only.since_near, &empty, sizeof empty), 0);
+      EXPECT_EQ(std::memcmp(&build_only.since_build, &d_ref.since_build, sizeof(DisplacementBox)),
+                0);  // Δt = 0: same x
     }
     const auto a = ref.doubles(), s = simd.doubles();
     for (std::size_t k = 0; k < a.size(); ++k) EXPECT_TRUE(same_bits(*a[k], *s[k])) << "field " << k;

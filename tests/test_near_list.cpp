@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -145,8 +146,11 @@ TEST(NearList, StepsBitwiseEqualToTheWholeVerletList) {
 // fraction 0.31, no gravity) and given random velocities of up to 2 m/s in
 // each component, Δt = 1e-5 s: head-on approaches of up to ~0.07 mm per step,
 // so an entry's gap closes within a few steps of the near list's rebuild test.
-// `policy`: neighbor.near_policy; `speed`: the velocity components' bound [m/s].
-DemSystem granular_gas(const std::vector<std::string>& extra, const char* policy = "always", double speed = 2.0) {
+// `policy`: neighbor.near_policy; `speed`: the velocity components' bound [m/s];
+// `drift`: a velocity along x added to every particle, `stream`: one added to
+// the even particles and taken from the odd ones (two counter-flowing streams) [m/s].
+DemSystem granular_gas(const std::vector<std::string>& extra, const char* policy = "always", double speed = 2.0,
+                       double drift = 0.0, double stream = 0.0) {
   std::vector<std::string> o = {"domain.length=[0.04, 0.04, 0.04]", "time.dt=1e-5",
                                 std::string("neighbor.near_policy=\"") + policy + "\""};
   o.insert(o.end(), extra.begin(), extra.end());
@@ -154,7 +158,8 @@ DemSystem granular_gas(const std::vector<std::string>& extra, const char* policy
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(-speed, speed);
   ParticleStore& p = dem.particles();
-  for (std::size_t i = 0; i < p.size(); ++i) p.vx[i] = u(rng), p.vy[i] = u(rng), p.vz[i] = u(rng);
+  for (std::size_t i = 0; i < p.size(); ++i)
+    p.vx[i] = drift + (i % 2 ? -stream : stream) + u(rng), p.vy[i] = u(rng), p.vz[i] = u(rng);
   dem.refresh_forces();
   return dem;
 }
@@ -171,6 +176,60 @@ TEST(NearList, GranularGasBitwiseEqualToTheWholeVerletList) {
   whole.run_steps(2000);
   EXPECT_GT(near.near_list().builds, 300);
   EXPECT_LT(near.snapshot().kinetic_energy, 0.9 * e0);  // collisions dissipated energy
+  expect_same_state(near, whole);
+}
+
+// neighbor.rebuild_test = "spread" (the default) against "displacement" on a
+// granular gas drifting at 2 m/s along x in two streams at ±3 m/s about that
+// (so +5 and −1 m/s; random components of up to 0.3 m/s; Δt = 1e-5 s, 2000
+// steps). Head-on pairs of the two streams close in at the full width of the
+// displacements' box, so the spread test is tight here: its 2 mm limit, or
+// the list, must hold. At every step a brute-force search finds no touching
+// pair missing from the spread test's Verlet list (the near list off, so that
+// the Verlet list is what the kernel walks); with a limit of twice the skin a
+// pair goes missing at step 35. The displacement test rebuilds when the +5 m/s
+// stream has moved 1 mm, the spread test when the box is 2 mm wide (6 m/s
+// across it): measured 66 against 46 builds.
+TEST(RebuildTest, SpreadTestMissesNoContactOfADriftingGasWithFewerBuilds) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
+  DemSystem spread = granular_gas({"neighbor.near_skin=0"}, "always", 0.3, 2.0, 3.0);
+  DemSystem displacement =
+      granular_gas({"neighbor.near_skin=0", "neighbor.rebuild_test=\"displacement\""}, "always", 0.3, 2.0, 3.0);
+  std::size_t touching = 0;
+  for (int s = 0; s < 2000; ++s) {
+    spread.step();
+    displacement.step();
+    const ParticleStore& p = spread.particles();
+    const NeighborList& l = spread.neighbor_list();
+    std::vector<std::int32_t> partners;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      partners.assign(l.neighbor.begin() + l.offsets[i], l.neighbor.begin() + l.offsets[i + 1]);
+      std::sort(partners.begin(), partners.end());
+      for (std::size_t j = i + 1; j < p.size(); ++j) {
+        const Vec3d d = spread.box().min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
+        const double rs = p.radius[i] + p.radius[j];
+        if (norm2(d) >= rs * rs) continue;
+        ++touching;
+        ASSERT_TRUE(std::binary_search(partners.begin(), partners.end(), static_cast<std::int32_t>(j)))
+            << "step " << s << ": touching pair " << p.id[i] << "-" << p.id[j] << " missing from the Verlet list";
+      }
+    }
+  }
+  EXPECT_GT(touching, 2000u * 40u);  // (~89 pairs touch at a time)
+  EXPECT_GE(spread.neighbor_builds(), 20);
+  EXPECT_GT(10 * displacement.neighbor_builds(), 13 * spread.neighbor_builds());  // at least 1.3x fewer
+}
+
+// The near list under the spread test (the default) on the drifting streams:
+// bitwise equal to the whole Verlet list after 2000 steps, with the near list
+// rebuilt every few steps (432 builds; a limit of twice the near skin fails).
+TEST(RebuildTest, DriftingGasOnTheNearListBitwiseEqualToTheWholeVerletList) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
+  DemSystem near = granular_gas({}, "always", 0.3, 2.0, 3.0),
+            whole = granular_gas({"neighbor.near_skin=0"}, "always", 0.3, 2.0, 3.0);
+  near.run_steps(2000);
+  whole.run_steps(2000);
+  EXPECT_GT(near.near_list().builds, 200);
   expect_same_state(near, whole);
 }
 
@@ -206,13 +265,29 @@ TEST(NearList, AdaptivePolicyWalksTheWholeListWhereTheNearListWouldNotPay) {
 
 // A rebuild is due past rebuild_fraction (0.49) of the near skin, and not at
 // it: the exact bound is half the skin (two surfaces approach by at most the
-// sum of their displacements).
+// sum of their displacements). The displacement test reads one particle's
+// |Δ|²; the spread test the box of all of them, whose diagonal bounds the sum:
+// a uniform shift of 0.98 s (twice the displacement test's limit) is not
+// stale, two particles each 0.49 s the other way are at the limit.
 TEST(NearList, StaleJustPastTheRebuildFraction) {
   const double s = 2e-4, limit = NearList::rebuild_fraction * s;
   EXPECT_LT(NearList::rebuild_fraction, 0.5);
-  EXPECT_FALSE(NearList::stale(limit * limit, s));
-  EXPECT_TRUE(NearList::stale(std::nextafter(limit * limit, 1.0), s));
-  EXPECT_FALSE(NearList::stale(0.0, s));
+  DisplacementBox at, past, none;
+  at.max_norm2 = limit * limit, past.max_norm2 = std::nextafter(limit * limit, 1.0);
+  EXPECT_FALSE(NearList::stale(RebuildTest::displacement, at, s));
+  EXPECT_TRUE(NearList::stale(RebuildTest::displacement, past, s));
+  EXPECT_FALSE(NearList::stale(RebuildTest::displacement, none, s));
+  DisplacementBox shift, apart;
+  shift.hi[0] = 2 * limit, shift.max_norm2 = shift.hi[0] * shift.hi[0];
+  EXPECT_TRUE(NearList::stale(RebuildTest::displacement, shift, s));
+  EXPECT_FALSE(NearList::stale(RebuildTest::spread, shift, s));
+  shift.hi[0] = std::nextafter(2 * limit, 1.0);
+  EXPECT_TRUE(NearList::stale(RebuildTest::spread, shift, s));
+  apart.lo[1] = -limit, apart.hi[1] = limit, apart.max_norm2 = limit * limit;
+  EXPECT_FALSE(NearList::stale(RebuildTest::spread, apart, s));
+  apart.hi[1] = limit * (1 + 1e-12);  // (limit + its next double would round back to 2 limit)
+  EXPECT_TRUE(NearList::stale(RebuildTest::spread, apart, s));
+  EXPECT_FALSE(NearList::stale(RebuildTest::spread, none, s));
 }
 
 }  // namespace

@@ -98,7 +98,7 @@ void CoupledSystem::step() {
   // A gas error surfaces after the DEM step either way, so the particles are
   // never left between the kick-drift and the rest of their step.
   if (!overlap) {
-    const Displacement2 moved = porosity_and_forces(true);
+    const Displacements moved = porosity_and_forces(true);
     std::exception_ptr gas_error;
     if (solves_gas()) try {
         solve_gas();
@@ -110,7 +110,7 @@ void CoupledSystem::step() {
     if (solves_gas()) finish_gas(false, true);
     return;
   }
-  const Displacement2 moved = porosity_and_forces(true);
+  const Displacements moved = porosity_and_forces(true);
   // The next coupling step's porosity reads only the positions, and the rest
   // of this DEM step does not move them (the second half-kick changes only
   // the velocities) unless it rebuilds the neighbour list, whose Morton
@@ -170,7 +170,7 @@ void CoupledSystem::gas_gradients() {
   gas_gradients_current_ = true;
 }
 
-Displacement2 CoupledSystem::particle_forces(bool with_kick_drift) {
+Displacements CoupledSystem::particle_forces(bool with_kick_drift) {
   ParticleStore& p = dem_.particles();
   const std::size_t n = p.size();
   reaction_x_.resize(n);
@@ -222,7 +222,7 @@ Displacement2 CoupledSystem::particle_forces(bool with_kick_drift) {
     });
   if (by_rows) fields.rows = gas_rows_.data();
   const std::size_t blocks = (n + kBlock - 1) / kBlock;
-  block_disp2_.resize(blocks);
+  block_moved_.resize(blocks);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& range) {
     alignas(64) double eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
@@ -250,12 +250,12 @@ Displacement2 CoupledSystem::particle_forces(bool with_kick_drift) {
              p.fluid_fx.data() + b0, p.fluid_fy.data() + b0, p.fluid_fz.data() + b0, reaction_x_.data() + b0,
              reaction_y_.data() + b0, reaction_z_.data() + b0);
       // (4) the DEM step's first half-kick and drift, with these forces
-      if (with_kick_drift) block_disp2_[b] = dem_.kick_drift(b0, b0 + m);
+      if (with_kick_drift) block_moved_[b] = dem_.kick_drift(b0, b0 + m);
     }
   });
-  Displacement2 moved;
+  Displacements moved;
   if (with_kick_drift)
-    for (const Displacement2& d : block_disp2_) moved = max(moved, d);  // exact: any order
+    for (const Displacements& d : block_moved_) moved = merge(moved, d);  // exact: any order
   return moved;
 }
 
@@ -268,9 +268,9 @@ void CoupledSystem::couple() {
   finish_gas(false, false);
 }
 
-Displacement2 CoupledSystem::porosity_and_forces(bool with_kick_drift) {
+Displacements CoupledSystem::porosity_and_forces(bool with_kick_drift) {
   update_porosity();
-  Displacement2 moved;
+  Displacements moved;
   {
     ScopedPhase t(dem_.phase_times().drag);  // (with the kick-drift: the first integration is timed as drag)
     moved = particle_forces(with_kick_drift);

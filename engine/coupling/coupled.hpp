@@ -124,10 +124,10 @@ class CoupledSystem {
   // The fluid forces on the particles and their reactions. With
   // `with_kick_drift` each block of particles then takes the DEM step's first
   // half-kick and drift (DemSystem::kick_drift) while it is in cache; returns
-  // the largest squared displacements since the builds (else zeros).
-  Displacement2 particle_forces(bool with_kick_drift);
+  // the displacements since the builds (else zeros).
+  Displacements particle_forces(bool with_kick_drift);
   // The coupling step up to the spreading and the gas solve (see particle_forces).
-  Displacement2 porosity_and_forces(bool with_kick_drift);
+  Displacements porosity_and_forces(bool with_kick_drift);
   bool solves_gas() const { return scene_.gas.solve; }  // two-way coupling (false: the gas is held)
   // The gas solve of a coupling step, timed by its own clock (it may run on
   // another thread, where ScopedPhase must not record); finish_gas() adds the
@@ -154,8 +154,8 @@ class CoupledSystem {
   std::vector<double> eps_ahead_;
   PorosityUpdate ahead_update_;
   std::int64_t ahead_step_ = -1, ahead_builds_ = -1;
-  // particle_forces: per block, the kick-drift's largest squared displacements
-  std::vector<Displacement2> block_disp2_;
+  // particle_forces: per block, the kick-drift's displacements since the builds
+  std::vector<Displacements> block_moved_;
   // Per cell: the gas fields' gradients of the last gas step and ∇ε of the
   // current coupling step (zero for what the interpolation model or the grid
   // leaves out: the nearest cell, a one-cell y).

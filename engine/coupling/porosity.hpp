@@ -49,8 +49,9 @@ struct CellLattice {
     return i;
   }
   // Minimum image of a separation along a periodic axis (d itself otherwise).
-  // Positions are wrapped at every neighbour build and drift less than skin/2
-  // between builds, so |d| < 1.5 L and one compare-and-shift suffices.
+  // Positions are wrapped at every neighbour build and drift less than L/4
+  // between builds (NeighborBuilder::rebuild_due), so |d| < 1.5 L and one
+  // compare-and-shift suffices.
   double min_image(int axis, double d) const {
     if (!periodic[axis]) return d;
     const double len = n[axis] * h[axis];
