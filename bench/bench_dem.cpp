@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "engine/dem.hpp"
+#include "engine/near_list.hpp"
 #include "engine/scene.hpp"
 #include "kernels/simd_arch.hpp"
 
@@ -169,6 +170,25 @@ void BM_NeighborBuild(benchmark::State& state) {
       static_cast<double>(state.iterations()) * static_cast<double>(n), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_NeighborBuild)->ArgsProduct({{11000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// The near list's build from the settled pile's Verlet list (6.5 entries per
+// particle, the developed slug's count too) at the default near skin, with the
+// write-back of its histories that precedes every rebuild in the engine
+// (engine/near_list.hpp; the wall runs not included). Arg 0: threads.
+void BM_NearListBuild(benchmark::State& state) {
+  constexpr int n = 11000;
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
+  const Scene scene = pile_scene(n, 2.5e-6);
+  DemSystem dem(scene, settled_pile(n));
+  NeighborList& verlet = dem.neighbor_list();
+  NearList near;
+  near.build(dem.particles(), dem.box(), scene.near_skin, verlet, scene.simd);
+  for (auto _ : state) near.build(dem.particles(), dem.box(), scene.near_skin, verlet, scene.simd);
+  state.counters["verlet_entries_per_s"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * static_cast<double>(verlet.pairs()), benchmark::Counter::kIsRate);
+  state.counters["near_entries_per_particle"] = static_cast<double>(near.entries()) / n;
+}
+BENCHMARK(BM_NearListBuild)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 }  // namespace
 

@@ -27,10 +27,12 @@ namespace {
 
 constexpr std::size_t grain = 256;  // particles per task: ~10 µs of contact work
 // neighbor.near_policy = "adaptive": the fewest steps between near-list builds for which the near list
-// pays. A build took ~1.2 ms on the developed slug (11 000 particles, 2 threads), about what it saves over
-// 10 steps; with builds every 13 steps the slug's coupled step was 3-5 % slower than on the whole list,
-// every 47 steps even, every ~90 steps (the slug's first 0.03 s) 10-15 % faster (PERFORMANCE.md).
-constexpr double kNearBuildBreakEven = 50;
+// pays. On the developed slug (11 000 particles, 2 threads, the gas solve on one core) a build took
+// ~0.53 ms (0.76 ms with its wall runs beside the gas solve) and the near list saved ~50 us per step end to
+// end: builds every 24 steps made the coupled step 1.5 % faster than the whole list, every 6 steps 5 %
+// slower (PERFORMANCE.md, "The near list's build on the SIMD distance test"). Before that build was
+// vectorised (1.2 ms) the break-even was ~47 steps.
+constexpr double kNearBuildBreakEven = 20;
 static_assert(grain <= simd_detail::RowSums::capacity, "the pair kernel's row sums take the engine's chunks whole");
 
 // ---- the registry: every combination of policies, generated -----------------
@@ -240,7 +242,7 @@ void DemSystem::compute_forces() {
   const bool near = near_list_active();
   if (near && !near_.valid) {
     ScopedPhase t(phases_.neighbor);
-    near_.build(particles_, box_, scene_.near_skin, list_);
+    near_.build(particles_, box_, scene_.near_skin, list_, scene_.simd);
     if (!walls_.empty())
       near_.build_wall_runs(particles_, walls_.data(), walls_.size(), scene_.near_skin, grain,
                             wall_history_ptrs_.data(),

@@ -6,10 +6,14 @@
 #include <algorithm>
 #include <cassert>
 
+#include "kernels/neighbor_simd.hpp"
+#include "kernels/simd_arch.hpp"
+
 namespace slugflow {
 
 namespace {
 constexpr std::size_t grain = 512;  // particles per task
+using NearArch = NativeArch;  // the distance test's instruction set (kernels/simd_arch.hpp), as the Verlet build's
 
 template <class F>
 void for_particles(std::size_t n, F&& f) {
@@ -27,38 +31,38 @@ void NearList::store_history(NeighborList& verlet) const {
   });
 }
 
-void NearList::build(const ParticleStore& p, const Box& box, double near_skin, NeighborList& verlet) {
+void NearList::build(const ParticleStore& p, const Box& box, double near_skin, NeighborList& verlet, bool simd) {
   if (valid) store_history(verlet);
   const std::size_t n = p.size();
   const std::size_t verlet_entries = verlet.neighbor.size();
-  reserve_with_slack(keep_, verlet_entries);
-  keep_.resize(verlet_entries);
+  reserve_with_slack(kept_, verlet_entries);
+  kept_.resize(verlet_entries);
   offsets.resize(n + 1);
   offsets[0] = 0;
 
-  // 1. Which entries are near (per entry, into keep_), counted per particle;
-  // the others are apart: their histories end here, as the Verlet list's
-  // kernel would end them at this evaluation.
+  // 1. Which entries are near: the Verlet build's own distance test (kernels/
+  // neighbor_simd.hpp) over each particle's entries as candidates, with the
+  // near skin, writing the positions k of the near ones to the front of the
+  // particle's own range of kept_ (so the threads never share a range). Per 8
+  // entries 4 gathers, ~14 flops and a compress: ~5x faster than the scalar
+  // test with its branches (BM_NearListBuild, PERFORMANCE.md).
+  const CandidateFields fields{p.x.data(), p.y.data(), p.z.data(), p.radius.data()};
   for_particles(n, [&](std::size_t b, std::size_t e) {
     for (std::size_t i = b; i != e; ++i) {
-      std::int32_t count = 0;
-      for (std::int32_t k = verlet.offsets[i]; k < verlet.offsets[i + 1]; ++k) {
-        const auto j = static_cast<std::size_t>(verlet.neighbor[k]);
-        const double dx = box.min_image(p.x[j] - p.x[i], 0);
-        const double dy = box.min_image(p.y[j] - p.y[i], 1);
-        const double dz = box.min_image(p.z[j] - p.z[i], 2);
-        const double reach = p.radius[i] + p.radius[j] + near_skin;
-        const bool near = dx * dx + dy * dy + dz * dz < reach * reach;
-        keep_[k] = near;
-        count += near;
-        if (!near) verlet.hist_x[k] = verlet.hist_y[k] = verlet.hist_z[k] = 0.0;
-      }
-      offsets[i + 1] = count;
+      const NeighborQuery q{p.x[i], p.y[i], p.z[i], p.radius[i], static_cast<std::int32_t>(i), near_skin, false};
+      const auto kb = static_cast<std::size_t>(verlet.offsets[i]), ke = static_cast<std::size_t>(verlet.offsets[i + 1]);
+      std::int32_t* at = kept_.data() + kb;
+      offsets[i + 1] = simd ? accept_candidates_simd<NearArch>(fields, box, q, verlet.neighbor.data(), kb, ke, at, true)
+                            : accept_candidates(fields, box, q, verlet.neighbor.data(), kb, ke, at, true);
     }
   });
   for (std::size_t i = 0; i < n; ++i) offsets[i + 1] += offsets[i];  // (~n adds: serial)
 
-  // 2. The near entries in list order, with their histories and crossing lines.
+  // 2. The near entries in list order, with their histories and crossing
+  // lines; then every entry's history in the Verlet list set to zero: the
+  // others are apart, and their histories end here, as the Verlet list's
+  // kernel would end them at this evaluation (the near ones' live in this
+  // list until store_history writes them back).
   const auto m = static_cast<std::size_t>(offsets[n]);
   for (auto* v : {&neighbor, &owner, &entry, &slot}) {
     reserve_with_slack(*v, m);
@@ -72,19 +76,22 @@ void NearList::build(const ParticleStore& p, const Box& box, double near_skin, N
   assert(!verlet.half || verlet.crossing_slot.size() == verlet_entries);  // (NeighborList::index_partners)
   for_particles(n, [&](std::size_t b, std::size_t e) {
     for (std::size_t i = b; i != e; ++i) {
-      std::int32_t at = offsets[i];
-      for (std::int32_t k = verlet.offsets[i]; k < verlet.offsets[i + 1]; ++k) {
-        if (!keep_[k]) continue;
+      const std::int32_t first = offsets[i], count = offsets[i + 1] - first;
+      const auto kb = static_cast<std::size_t>(verlet.offsets[i]);
+      for (std::int32_t c = 0; c < count; ++c) {
+        const auto k = static_cast<std::size_t>(kept_[kb + static_cast<std::size_t>(c)]);
+        const auto at = static_cast<std::size_t>(first + c);
         neighbor[at] = verlet.neighbor[k];
         owner[at] = static_cast<std::int32_t>(i);
-        entry[at] = k;
+        entry[at] = static_cast<std::int32_t>(k);
         slot[at] = verlet.half ? verlet.crossing_slot[k] : -1;
         hist_x[at] = verlet.hist_x[k], hist_y[at] = verlet.hist_y[k], hist_z[at] = verlet.hist_z[k];
-        ++at;
       }
-      assert(at == offsets[i + 1]);
       x_ref[i] = p.x[i], y_ref[i] = p.y[i], z_ref[i] = p.z[i];
     }
+    // (the task's particles' entries are one contiguous range: one fill per array)
+    const auto kb = static_cast<std::size_t>(verlet.offsets[b]), ke = static_cast<std::size_t>(verlet.offsets[e]);
+    for (auto* h : {&verlet.hist_x, &verlet.hist_y, &verlet.hist_z}) std::fill(h->begin() + kb, h->begin() + ke, 0.0);
   });
   valid = true;
   ++builds;

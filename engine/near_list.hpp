@@ -25,10 +25,10 @@
 // build). Tested bitwise (tests/test_near_list.cpp).
 //
 // History: the entries' tangential histories live here while the list is valid
-// (contiguous, as the kernel reads them); store_history writes them back to the
-// Verlet list, which the engine does before a Verlet build, a checkpoint or any
-// reader of the Verlet list's history. The half list's reaction lines stay the
-// Verlet list's; `slot` maps each near entry to its crossing line.
+// (contiguous, as the kernel reads them; the Verlet list's are zero meanwhile);
+// store_history writes them back to the Verlet list, which the engine does
+// before a Verlet build, a checkpoint or any reader of the Verlet list's history. The half list's reaction lines stay
+// the Verlet list's; `slot` maps each near entry to its crossing line.
 //
 // Walls: the same argument for a particle and a plane. The build also lists
 // the groups of 8 particles with a member within near_skin of a wall
@@ -89,11 +89,13 @@ struct NearList {
   }
 
   std::size_t entries() const { return neighbor.size(); }
-  // The entries of `verlet` with gap |d| − R_i − R_j < near_skin at the
-  // current positions, in list order, with their histories; the histories of
-  // the others are set to zero in `verlet` (they are apart). Writes this
-  // list's histories back first if it is valid. Parallel over particles.
-  void build(const ParticleStore& p, const Box& box, double near_skin, NeighborList& verlet);
+  // The entries of `verlet` with |d| < R_i + R_j + near_skin at the current
+  // positions, in list order, with their histories; every history in `verlet`
+  // is set to zero (the others are apart; the near ones live here until
+  // store_history). Writes this list's histories back first if it is valid.
+  // Parallel over particles; `simd`: the xsimd distance test, else its scalar
+  // reference (the same entries).
+  void build(const ParticleStore& p, const Box& box, double near_skin, NeighborList& verlet, bool simd);
   // This list's histories into their Verlet entries.
   void store_history(NeighborList& verlet) const;
   // The pair kernel's view: this list's entries and histories, the Verlet
@@ -107,7 +109,7 @@ struct NearList {
   }
 
  private:
-  std::vector<std::uint8_t> keep_;  // per Verlet entry, scratch of build
+  std::vector<std::int32_t> kept_;  // per Verlet entry, scratch of build: the near entries' positions
 };
 
 }  // namespace slugflow

@@ -50,10 +50,13 @@ struct NeighborQuery {
   bool half = false;  // accept only j > i (a half list: each pair once)
 };
 
-// Scalar reference: appends the accepted j to out (when out is not null) and
-// returns how many were accepted.
+// Scalar reference: appends the accepted j to out (when out is not null; with
+// `positions`, their candidate positions k instead: the near list's build,
+// engine/near_list.cpp, keeps the Verlet entries) and returns how many were
+// accepted.
 inline std::int32_t accept_candidates(const CandidateFields& c, const Box& box, const NeighborQuery& q,
-                                      const std::int32_t* index, std::size_t kb, std::size_t ke, std::int32_t* out) {
+                                      const std::int32_t* index, std::size_t kb, std::size_t ke, std::int32_t* out,
+                                      bool positions = false) {
   std::int32_t accepted = 0;
   for (std::size_t k = kb; k < ke; ++k) {
     const std::int32_t j = index ? index[k] : static_cast<std::int32_t>(k);
@@ -61,7 +64,7 @@ inline std::int32_t accept_candidates(const CandidateFields& c, const Box& box, 
     const Vec3d d{box.min_image(c.x[j] - q.x, 0), box.min_image(c.y[j] - q.y, 1), box.min_image(c.z[j] - q.z, 2)};
     const double cut = q.radius + c.radius[j] + q.skin;
     if (norm2(d) < cut * cut) {
-      if (out) out[accepted] = j;
+      if (out) out[accepted] = positions ? static_cast<std::int32_t>(k) : j;
       ++accepted;
     }
   }
@@ -121,7 +124,8 @@ inline unsigned excluded_lanes_i32(const std::int32_t* src, unsigned valid, std:
 // accepted lane one compress and one masked store of the indices.
 template <class Arch>
 std::int32_t accept_candidates_simd(const CandidateFields& c, const Box& box, const NeighborQuery& q,
-                                    const std::int32_t* index, std::size_t kb, std::size_t ke, std::int32_t* out) {
+                                    const std::int32_t* index, std::size_t kb, std::size_t ke, std::int32_t* out,
+                                    bool positions = false) {
   using B = simd_detail::Batch<Arch>;
   using I = simd_detail::IndexBatch<Arch>;
   constexpr std::size_t W = B::size;
@@ -155,7 +159,7 @@ std::int32_t accept_candidates_simd(const CandidateFields& c, const Box& box, co
     const unsigned bits = simd_detail::lane_bits<Arch>(norm2(d) < cut * cut) & valid & ~self;
     if (bits == 0) continue;
     if (out)
-      simd_detail::pack_store_exact_i32<Arch>(out + accepted, bits, index ? index + k0 : nullptr,
+      simd_detail::pack_store_exact_i32<Arch>(out + accepted, bits, index && !positions ? index + k0 : nullptr,
                                               static_cast<std::int32_t>(k0), valid);
     accepted += std::popcount(bits);
   }

@@ -384,6 +384,16 @@ TYPED_TEST(KernelsSimd, NeighborCandidatesIdentical) {
         ASSERT_EQ(a, b) << "count " << count << " indexed " << indexed;
         ASSERT_EQ(a, counted);
         ASSERT_EQ(out_ref, out_simd) << "count " << count << " indexed " << indexed;  // the canaries after them too
+        // the same with the candidates' positions out (the near list's build): k where index[k] was accepted
+        std::vector<std::int32_t> at_ref(count + W, -1), at_simd(count + W, -1);
+        ASSERT_EQ(accept_candidates(c, box, q, index, kb, kb + count, at_ref.data(), true), a);
+        ASSERT_EQ(accept_candidates_simd<Arch>(c, box, q, index, kb, kb + count, at_simd.data(), true), a);
+        ASSERT_EQ(at_ref, at_simd) << "positions, count " << count << " indexed " << indexed;
+        for (std::int32_t e = 0; e < a; ++e) {
+          const auto k = static_cast<std::size_t>(at_ref[e]);
+          ASSERT_TRUE(k >= kb && k < kb + count);
+          ASSERT_EQ(index ? index[k] : static_cast<std::int32_t>(k), out_ref[e]);
+        }
         accepted_total += a;
         rejected_total += static_cast<std::int64_t>(count) - a;
       }

@@ -35,66 +35,80 @@ Scene heap_scene(const std::vector<std::string>& extra) {
 }
 
 // The near list against its definition, entry by entry, on the heap after
-// 10 000 steps (landed, still settling: entries at every gap): it holds exactly
-// the Verlet entries with |d| < R_i + R_j + s, in list order, each with its
-// partner, owner, crossing line and history, and the Verlet list's entries it
-// leaves out have their histories zeroed (each entry is given a distinct
-// non-zero history first).
+// 10 000 steps (landed, still settling: entries at every gap), built with the
+// SIMD distance test and with its scalar reference: it holds exactly the
+// Verlet entries with |d| < R_i + R_j + s, in list order, each with its
+// partner, owner, crossing line and history; the Verlet list's histories are
+// zero after the build, and store_history gives the near ones back (each entry
+// is given a distinct non-zero history first, so that the far ones' zeroing
+// and the near ones' copy both show).
 TEST(NearList, HoldsExactlyTheEntriesWithinTheNearSkin) {
   for (const char* list : {"\"half\"", "\"full\""}) {
     SCOPED_TRACE(list);
     const Scene scene = heap_scene({std::string("neighbor.list=") + list});
     DemSystem dem(scene);
     dem.run_steps(10000);
-    NeighborList& verlet = dem.neighbor_list();  // (the engine's near list written back)
-    // A distinct history in every entry, near or far, so that the build's
-    // zeroing of the far ones and its copy of the near ones both show.
-    for (std::size_t k = 0; k < verlet.pairs(); ++k) {
-      verlet.hist_x[k] = 1e-9 * static_cast<double>(k + 1);
-      verlet.hist_y[k] = -2e-9 * static_cast<double>(k + 1);
-      verlet.hist_z[k] = 3e-9 * static_cast<double>(k + 1);
+    NeighborList& engine_list = dem.neighbor_list();  // (the engine's near list written back)
+    for (std::size_t k = 0; k < engine_list.pairs(); ++k) {
+      engine_list.hist_x[k] = 1e-9 * static_cast<double>(k + 1);
+      engine_list.hist_y[k] = -2e-9 * static_cast<double>(k + 1);
+      engine_list.hist_z[k] = 3e-9 * static_cast<double>(k + 1);
     }
+    const NeighborList before = engine_list;
     const ParticleStore& p = dem.particles();
     const Box& box = dem.box();
     const double s = scene.near_skin;
     ASSERT_GT(s, 0.0);
-    const NeighborList before = verlet;
-    NearList near;
-    near.build(p, box, s, verlet);
-    std::size_t at = 0, near_apart = 0, far = 0;
-    for (std::size_t i = 0; i < p.size(); ++i) {
-      ASSERT_EQ(near.offsets[i], static_cast<std::int32_t>(at)) << "particle " << i;
-      for (std::int32_t k = before.offsets[i]; k < before.offsets[i + 1]; ++k) {
-        const auto j = static_cast<std::size_t>(before.neighbor[k]);
-        const Vec3d d = box.min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
-        const double gap = std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z) - p.radius[i] - p.radius[j];
-        if (gap < s) {
-          ASSERT_LT(at, near.entries());
-          EXPECT_EQ(near.entry[at], k);
-          EXPECT_EQ(near.neighbor[at], before.neighbor[k]);
-          EXPECT_EQ(near.owner[at], static_cast<std::int32_t>(i));
-          EXPECT_EQ(near.slot[at], before.half ? before.crossing_slot[k] : -1);
-          EXPECT_EQ(near.hist_x[at], before.hist_x[k]);
-          EXPECT_EQ(near.hist_y[at], before.hist_y[k]);
-          EXPECT_EQ(near.hist_z[at], before.hist_z[k]);
-          EXPECT_EQ(verlet.hist_x[k], before.hist_x[k]);  // a near entry's Verlet history is left as it was
-          near_apart += gap > 0;
-          ++at;
-        } else {
-          ++far;
+    for (const bool simd : {true, false}) {
+      SCOPED_TRACE(simd ? "simd" : "scalar");
+      NeighborList verlet = before;
+      NearList near;
+      near.build(p, box, s, verlet, simd);
+      std::size_t at = 0, near_apart = 0, far = 0;
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        ASSERT_EQ(near.offsets[i], static_cast<std::int32_t>(at)) << "particle " << i;
+        for (std::int32_t k = before.offsets[i]; k < before.offsets[i + 1]; ++k) {
+          const auto j = static_cast<std::size_t>(before.neighbor[k]);
+          const Vec3d d = box.min_image(Vec3d{p.x[j] - p.x[i], p.y[j] - p.y[i], p.z[j] - p.z[i]});
+          const double gap = std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z) - p.radius[i] - p.radius[j];
           EXPECT_EQ(verlet.hist_x[k], 0.0);
           EXPECT_EQ(verlet.hist_y[k], 0.0);
           EXPECT_EQ(verlet.hist_z[k], 0.0);
+          if (gap < s) {
+            ASSERT_LT(at, near.entries());
+            EXPECT_EQ(near.entry[at], k);
+            EXPECT_EQ(near.neighbor[at], before.neighbor[k]);
+            EXPECT_EQ(near.owner[at], static_cast<std::int32_t>(i));
+            EXPECT_EQ(near.slot[at], before.half ? before.crossing_slot[k] : -1);
+            EXPECT_EQ(near.hist_x[at], before.hist_x[k]);
+            EXPECT_EQ(near.hist_y[at], before.hist_y[k]);
+            EXPECT_EQ(near.hist_z[at], before.hist_z[k]);
+            near_apart += gap > 0;
+            ++at;
+          } else {
+            ++far;
+          }
         }
       }
+      EXPECT_EQ(at, near.entries());
+      EXPECT_EQ(near.offsets[p.size()], static_cast<std::int32_t>(at));
+      // the test saw both kinds of entries, and entries near but apart
+      EXPECT_GT(near.entries(), p.size());
+      EXPECT_LT(near.entries(), before.pairs() / 2);
+      EXPECT_GT(near_apart, 50u);
+      EXPECT_EQ(far + near.entries(), before.pairs());
+      // written back: the near entries' histories as they were, the far ones' zero
+      near.store_history(verlet);
+      std::size_t restored = 0;
+      for (std::size_t k = 0; k < before.pairs(); ++k)
+        if (verlet.hist_x[k] != 0.0) {
+          ++restored;
+          EXPECT_EQ(verlet.hist_x[k], before.hist_x[k]);
+          EXPECT_EQ(verlet.hist_y[k], before.hist_y[k]);
+          EXPECT_EQ(verlet.hist_z[k], before.hist_z[k]);
+        }
+      EXPECT_EQ(restored, near.entries());
     }
-    EXPECT_EQ(at, near.entries());
-    EXPECT_EQ(near.offsets[p.size()], static_cast<std::int32_t>(at));
-    // the test saw both kinds of entries, and entries near but apart
-    EXPECT_GT(near.entries(), p.size());
-    EXPECT_LT(near.entries(), before.pairs() / 2);
-    EXPECT_GT(near_apart, 50u);
-    EXPECT_EQ(far + near.entries(), before.pairs());
   }
 }
 
@@ -235,13 +249,13 @@ TEST(RebuildTest, DriftingGasOnTheNearListBitwiseEqualToTheWholeVerletList) {
 
 // neighbor.near_policy = "adaptive" (the default): at each Verlet build the near
 // list is kept for the next interval iff, at the pace of the last one, its own
-// builds would come at least kNearBuildBreakEven = 50 steps apart (interval ·
+// builds would come at least kNearBuildBreakEven = 20 steps apart (interval ·
 // near_skin / skin, engine/dem.cpp). The granular gas at up to 2 m/s per
-// component rebuilds its Verlet list every ~65 steps (31 builds in 2000) and,
-// with "always", its near list every ~6.5 (307 builds): after the first
+// component rebuilds its Verlet list every ~54 steps (37 builds in 2000) and,
+// with "always", its near list every ~5.6 (354 builds): after the first
 // interval the whole Verlet list is walked, and the state is the same bits as
-// on the near list throughout. At 0.05 m/s the Verlet intervals are ~1300
-// steps and the near builds ~110 apart (4 and 35 in 4000 steps): it stays on.
+// on the near list throughout. At 0.05 m/s the Verlet intervals are ~800
+// steps and the near builds ~87 apart (5 and 46 in 4000 steps): it stays on.
 TEST(NearList, AdaptivePolicyWalksTheWholeListWhereTheNearListWouldNotPay) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 2);
   DemSystem adaptive = granular_gas({}, "adaptive"), always = granular_gas({}, "always");
