@@ -322,8 +322,8 @@ void DemSystem::step_after_drift(const Displacements& moved) {
       // The particles' displacements reached the rebuild test's limit in `interval` steps; at that pace
       // the near list, rebuilt by the same test scaled to the near skin, would be rebuilt every
       // interval · near_skin / skin steps. Below kNearBuildBreakEven steps between its builds it does not pay (measured
-      // on the developed slug: PERFORMANCE.md, "The near list in the developed slug"), so the next interval walks the
-      // whole Verlet list: the same contacts in the same order, so the same bits.
+      // on the developed slug: see its comment), so the next interval walks the whole Verlet list: the same
+      // contacts in the same order, so the same bits.
       const double interval = static_cast<double>(steps_ - steps_at_build_);
       near_pays_ = interval * scene_.near_skin >= kNearBuildBreakEven * scene_.skin;
       near_skipped_intervals_ += near_pays_ ? 0 : 1;

@@ -44,8 +44,9 @@ void NearList::build(const ParticleStore& p, const Box& box, double near_skin, N
   // neighbor_simd.hpp) over each particle's entries as candidates, with the
   // near skin, writing the positions k of the near ones to the front of the
   // particle's own range of kept_ (so the threads never share a range). Per 8
-  // entries 4 gathers, ~14 flops and a compress: ~5x faster than the scalar
-  // test with its branches (BM_NearListBuild, PERFORMANCE.md).
+  // entries 4 gathers, ~14 flops and a compress, where the scalar test took
+  // three branchy minimum images and a branch on its result per entry: the
+  // whole build 2.6x faster (BM_NearListBuild, PERFORMANCE.md).
   const CandidateFields fields{p.x.data(), p.y.data(), p.z.data(), p.radius.data()};
   for_particles(n, [&](std::size_t b, std::size_t e) {
     for (std::size_t i = b; i != e; ++i) {

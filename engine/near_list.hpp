@@ -27,8 +27,9 @@
 // History: the entries' tangential histories live here while the list is valid
 // (contiguous, as the kernel reads them; the Verlet list's are zero meanwhile);
 // store_history writes them back to the Verlet list, which the engine does
-// before a Verlet build, a checkpoint or any reader of the Verlet list's history. The half list's reaction lines stay
-// the Verlet list's; `slot` maps each near entry to its crossing line.
+// before a Verlet build, a checkpoint or any reader of the Verlet list's
+// history. The half list's reaction lines stay the Verlet list's; `slot` maps
+// each near entry to its crossing line.
 //
 // Walls: the same argument for a particle and a plane. The build also lists
 // the groups of 8 particles with a member within near_skin of a wall
