@@ -440,7 +440,7 @@ void BM_Sweep_Integration(benchmark::State& state, SweepConfig c) {
   double disp = 0;
   for (auto _ : state) {
     half_kick(v, 0.0, Gravity{}, 0, c.n);
-    disp += drift<DriftMeasure::box>(v, {p.x_build.data(), p.y_build.data(), p.z_build.data()}, 0.0, 0, c.n)
+    disp += drift<RebuildTest::spread>(v, {p.x_build.data(), p.y_build.data(), p.z_build.data()}, 0.0, 0, c.n)
                 .since_build.spread2();
     half_kick(v, 0.0, Gravity{}, 0, c.n);
     benchmark::DoNotOptimize(disp);

@@ -211,7 +211,7 @@ void run_kick(benchmark::State& state, KickKernel kernel) {
 
 // The drift of the default spread test (the displacements' box, BM_Drift*)
 // and of the displacement test (the largest |Δ|², BM_DriftLargest*).
-template <DriftMeasure M>
+template <RebuildTest T>
 void run_drift(benchmark::State& state, DriftKernel kernel) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
   DemSystem& dem = pile(copies_for(state.range(0)));
@@ -227,7 +227,7 @@ void run_drift(benchmark::State& state, DriftKernel kernel) {
   rate_counters(state, d.n);
   Fields a = initial, b = initial;
   const DisplacementBox ma =
-      drift<M>(a.view(), {a.x_build.data(), a.y_build.data(), a.z_build.data()}, 2.5e-6, 0, a.n).since_build;
+      drift<T>(a.view(), {a.x_build.data(), a.y_build.data(), a.z_build.data()}, 2.5e-6, 0, a.n).since_build;
   const DisplacementBox mb =
       kernel(b.view(), {b.x_build.data(), b.y_build.data(), b.z_build.data()}, 2.5e-6, 0, b.n).since_build;
   if (a.f != b.f || std::memcmp(&ma, &mb, sizeof ma) != 0)
@@ -239,17 +239,17 @@ template <class Arch>
 void BM_KickSimd(benchmark::State& state) {
   run_kick(state, &half_kick_simd<Arch, Gravity, NoFluidForce>);
 }
-void BM_DriftScalar(benchmark::State& state) { run_drift<DriftMeasure::box>(state, &drift<DriftMeasure::box>); }
+void BM_DriftScalar(benchmark::State& state) { run_drift<RebuildTest::spread>(state, &drift<RebuildTest::spread>); }
 template <class Arch>
 void BM_DriftSimd(benchmark::State& state) {
-  run_drift<DriftMeasure::box>(state, &drift_simd<Arch, DriftMeasure::box>);
+  run_drift<RebuildTest::spread>(state, &drift_simd<Arch, RebuildTest::spread>);
 }
 void BM_DriftLargestScalar(benchmark::State& state) {
-  run_drift<DriftMeasure::largest>(state, &drift<DriftMeasure::largest>);
+  run_drift<RebuildTest::displacement>(state, &drift<RebuildTest::displacement>);
 }
 template <class Arch>
 void BM_DriftLargestSimd(benchmark::State& state) {
-  run_drift<DriftMeasure::largest>(state, &drift_simd<Arch, DriftMeasure::largest>);
+  run_drift<RebuildTest::displacement>(state, &drift_simd<Arch, RebuildTest::displacement>);
 }
 
 // ---- neighbour-build distance test ------------------------------------------------------

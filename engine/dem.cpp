@@ -158,21 +158,20 @@ DemKernels select_kernels(const KernelChoice& k) {
 #else
     if (k.float_laws) throw std::invalid_argument("select_kernels: this build has no float pair laws");
 #endif
-    const DriftFn drift =
-        k.spread_rebuild_test ? &drift_simd<PairArch, DriftMeasure::box> : &drift_simd<PairArch, DriftMeasure::largest>;
+    const DriftFn drift = k.rebuild_test == RebuildTest::spread ? &drift_simd<PairArch, RebuildTest::spread>
+                                                                : &drift_simd<PairArch, RebuildTest::displacement>;
     return {pairs, simd_wall_kernels[t][r], kick_table<true>[g][f], drift};
   }
-  const DriftFn drift =
-      k.spread_rebuild_test ? &slugflow::drift<DriftMeasure::box> : &slugflow::drift<DriftMeasure::largest>;
+  const DriftFn drift = k.rebuild_test == RebuildTest::spread ? &slugflow::drift<RebuildTest::spread>
+                                                              : &slugflow::drift<RebuildTest::displacement>;
   return {pair_kernels[l][t][r], wall_kernels[t][r], kick_table<false>[g][f], drift};
 }
 
 const char* simd_architecture() { return PairArch::name(); }
 
 KernelChoice DemSystem::kernel_choice(bool fluid_force) const {
-  return {
-      scene_.tangential_history, scene_.rolling_friction,   scene_.gravity, fluid_force, scene_.simd, scene_.half_list,
-      scene_.float_laws,         scene_.spread_rebuild_test};
+  return {scene_.tangential_history, scene_.rolling_friction, scene_.gravity,     fluid_force, scene_.simd,
+          scene_.half_list,          scene_.float_laws,       scene_.rebuild_test};
 }
 
 void DemSystem::enable_fluid_force(bool on) { kernels_ = select_kernels(kernel_choice(on)); }
@@ -193,8 +192,7 @@ void DemSystem::init() {
   double rmax = 0;
   for (double r : particles_.radius) rmax = std::max(rmax, r);
   if (rmax == 0) rmax = 0.5 * scene_.material.diameter;
-  builder_ = NeighborBuilder(box_, rmax, scene_.skin, scene_.sort_interval,
-                             scene_.spread_rebuild_test ? RebuildTest::spread : RebuildTest::displacement);
+  builder_ = NeighborBuilder(box_, rmax, scene_.skin, scene_.sort_interval, scene_.rebuild_test);
   builder_.set_simd(scene_.simd);
   list_.half = scene_.half_list;
   list_.chunk = grain;  // the pair kernel's ranges (for_blocks)

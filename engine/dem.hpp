@@ -45,7 +45,7 @@ struct KernelChoice {
   bool simd = true;  // vectorised pair, wall, integration kernels (false: the scalar references)
   bool half_list = true;  // each pair once, with its reaction (false: from both sides)
   bool float_laws = false;  // the SIMD pair kernel's laws in single precision (kernels.pair_precision)
-  bool spread_rebuild_test = true;  // the drift measures the displacements' box (false: the largest |Δ|²)
+  RebuildTest rebuild_test = RebuildTest::spread;  // what the drift measures for it (kernels/integrate.hpp)
 };
 DemKernels select_kernels(const KernelChoice& choice);
 // Instruction set of the vectorised pair kernel in this build ("avx512f", "avx2", ...).

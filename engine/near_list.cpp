@@ -50,7 +50,8 @@ void NearList::build(const ParticleStore& p, const Box& box, double near_skin, N
   const CandidateFields fields{p.x.data(), p.y.data(), p.z.data(), p.radius.data()};
   for_particles(n, [&](std::size_t b, std::size_t e) {
     for (std::size_t i = b; i != e; ++i) {
-      const NeighborQuery q{p.x[i], p.y[i], p.z[i], p.radius[i], static_cast<std::int32_t>(i), near_skin, false};
+      // self = −1: a Verlet entry is never i itself
+      const NeighborQuery q{p.x[i], p.y[i], p.z[i], p.radius[i], -1, near_skin, false};
       const auto kb = static_cast<std::size_t>(verlet.offsets[i]), ke = static_cast<std::size_t>(verlet.offsets[i + 1]);
       std::int32_t* at = kept_.data() + kb;
       offsets[i + 1] = simd ? accept_candidates_simd<NearArch>(fields, box, q, verlet.neighbor.data(), kb, ke, at, true)

@@ -37,7 +37,7 @@
 #include "engine/particles.hpp"
 #include "kernels/box.hpp"
 #include "kernels/contact_forces.hpp"
-#include "kernels/integrate.hpp"  // DisplacementBox
+#include "kernels/integrate.hpp"  // DisplacementBox, RebuildTest
 
 namespace slugflow {
 
@@ -122,16 +122,8 @@ struct NeighborList {
   }
 };
 
-// neighbor.rebuild_test: when a list built with a skin s is stale.
-//   spread (the default): the box of the particles' displacements since the
-//     build has a diagonal past 2 f s (kernels/integrate.hpp, DisplacementBox:
-//     no two particles have closed in by more than that, nor has one moved
-//     more). Exact for any motion, and ~2x the steps of the other test when the
-//     particles move one way together.
-//   displacement: any particle has moved more than f s (LAMMPS's and
-//     LIGGGHTS's neigh_modify check yes, with f = 1/2).
-// f: the fraction of the skin a particle may use, 1/2 for the exact bound.
-enum class RebuildTest { spread, displacement };
+// Whether a list built with skin s is stale under `test` (kernels/integrate.hpp,
+// RebuildTest), f = fraction of the skin a particle may use.
 inline bool list_stale(RebuildTest test, const DisplacementBox& moved, double skin, double fraction) {
   const double limit = fraction * skin;
   return test == RebuildTest::spread ? moved.spread2() > 4.0 * limit * limit : moved.max_norm2 > limit * limit;

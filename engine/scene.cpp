@@ -499,7 +499,9 @@ Scene read_scene(toml::table& root, const std::string& source) {
   s.near_skin =
       r.number("neighbor.near_skin", 0.1 * s.skin, Range{0, s.skin, false, true}, " m (0: off; below neighbor.skin)");
   s.near_adaptive = r.choice("neighbor.near_policy", "adaptive", {"adaptive", "always"}) == "adaptive";
-  s.spread_rebuild_test = r.choice("neighbor.rebuild_test", "spread", {"spread", "displacement"}) == "spread";
+  s.rebuild_test = r.choice("neighbor.rebuild_test", "spread", {"spread", "displacement"}) == "spread"
+                       ? RebuildTest::spread
+                       : RebuildTest::displacement;
   s.sort_interval = static_cast<int>(r.integer("neighbor.sort_interval", 1, 0, 1'000'000));
   s.half_list = r.choice("neighbor.list", "half", {"half", "full"}) == "half";
 

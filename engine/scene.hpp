@@ -13,6 +13,7 @@
 
 #include "engine/contact_model.hpp"
 #include "kernels/contact_forces.hpp"
+#include "kernels/integrate.hpp"  // RebuildTest
 
 namespace slugflow {
 
@@ -118,10 +119,10 @@ struct Scene {
   // intervals long enough for it to pay (DemSystem::step_after_drift);
   // "always" through every one. The forces are the same bits either way.
   bool near_adaptive = true;
-  // neighbor.rebuild_test: "spread" (true) rebuilds a list when the box of the
+  // neighbor.rebuild_test: "spread" rebuilds a list when the box of the
   // displacements since its build outgrows the skin, "displacement" when one
-  // particle has moved half of it (engine/neighbor.hpp, RebuildTest).
-  bool spread_rebuild_test = true;
+  // particle has moved half of it (kernels/integrate.hpp, RebuildTest).
+  RebuildTest rebuild_test = RebuildTest::spread;
   int sort_interval = 1;
   bool half_list = true;  // neighbor.list: each pair once (half) or from both sides (full)
 

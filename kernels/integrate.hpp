@@ -54,7 +54,7 @@ void half_kick(ParticleView p, double half_dt, const G& g, std::size_t begin, st
 // What a drift's particles moved since a list's build, for its rebuild test:
 // the bounding box of their displacement vectors Δ, with the origin in it
 // (lo ≤ 0 ≤ hi on each axis), or the largest |Δ|² of one particle: the drift
-// measures the one the test reads (DriftMeasure) and leaves the other zero.
+// measures the one its rebuild test reads (RebuildTest) and leaves the other zero.
 //
 // Why the box: a pair the list left out was at least `skin` apart at the build
 // and can only touch once |Δ_i − Δ_j| ≥ skin, and |Δ_i − Δ_j|² ≤ the box's
@@ -78,10 +78,19 @@ struct DisplacementBox {
   double reach(int a) const { return hi[a] > -lo[a] ? hi[a] : -lo[a]; }
 };
 
-// What the drift measures: the box (neighbor.rebuild_test = "spread") or the
-// largest |Δ|² ("displacement"). A template parameter of the drift, chosen
-// once at scene load, so that each test's drift does only its own compares.
-enum class DriftMeasure { box, largest };
+// neighbor.rebuild_test: when a list built with a skin s is stale.
+//   spread (the default): the box of the particles' displacements since the
+//     build has a diagonal past 2 f s (DisplacementBox: no two particles have
+//     closed in by more than that, nor has one moved more). Exact for any
+//     motion, and ~2x the steps of the other test when the particles move one
+//     way together.
+//   displacement: any particle has moved more than f s (LAMMPS's and
+//     LIGGGHTS's neigh_modify check yes, with f = 1/2).
+// f: the fraction of the skin a particle may use, 1/2 for the exact bound
+// (engine/neighbor.hpp, list_stale). Chosen once at scene load; the drift is
+// templated on it so that each test's drift measures only what the test reads:
+// the box for spread, the largest |Δ|² for displacement.
+enum class RebuildTest { spread, displacement };
 
 // The displacements since the neighbour list's build and since the near list's
 // (engine/near_list.hpp; all zero when the drift had no near reference).
@@ -100,10 +109,10 @@ struct DriftReference {
 namespace detail {
 inline double max_of(double a, double b) { return a > b ? a : b; }
 inline double min_of(double a, double b) { return a < b ? a : b; }
-// Δ = (dx, dy, dz) of one particle into what M measures
-template <DriftMeasure M>
+// Δ = (dx, dy, dz) of one particle into what test T reads
+template <RebuildTest T>
 inline void include(DisplacementBox& box, double dx, double dy, double dz) {
-  if constexpr (M == DriftMeasure::box) {
+  if constexpr (T == RebuildTest::spread) {
     const double d[3] = {dx, dy, dz};
     for (int a = 0; a < 3; ++a) box.lo[a] = min_of(d[a], box.lo[a]), box.hi[a] = max_of(d[a], box.hi[a]);
   } else {
@@ -121,8 +130,8 @@ inline Displacements merge(const Displacements& a, const Displacements& b) {
   return {merge(a.since_build, b.since_build), merge(a.since_near, b.since_near)};
 }
 
-// Drift; the displacements since the builds, as M measures them (Displacements).
-template <DriftMeasure M>
+// Drift; the displacements since the builds, as test T reads them (Displacements).
+template <RebuildTest T>
 Displacements drift(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
   Displacements m;
   const bool near = ref.x_near != nullptr;
@@ -130,8 +139,8 @@ Displacements drift(ParticleView p, const DriftReference& ref, double dt, std::s
     p.x[i] += dt * p.vx[i];
     p.y[i] += dt * p.vy[i];
     p.z[i] += dt * p.vz[i];
-    detail::include<M>(m.since_build, p.x[i] - ref.x_build[i], p.y[i] - ref.y_build[i], p.z[i] - ref.z_build[i]);
-    if (near) detail::include<M>(m.since_near, p.x[i] - ref.x_near[i], p.y[i] - ref.y_near[i], p.z[i] - ref.z_near[i]);
+    detail::include<T>(m.since_build, p.x[i] - ref.x_build[i], p.y[i] - ref.y_build[i], p.z[i] - ref.z_build[i]);
+    if (near) detail::include<T>(m.since_near, p.x[i] - ref.x_near[i], p.y[i] - ref.y_near[i], p.z[i] - ref.z_near[i]);
   }
   return m;
 }

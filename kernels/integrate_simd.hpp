@@ -108,17 +108,17 @@ inline double min_lane(const B& v) {
   return m;
 }
 
-// DisplacementBox over batches: per lane, then across the lanes, what M
-// measures. The accumulators start at 0 and a tail's idle lanes load 0
+// DisplacementBox over batches: per lane, then across the lanes, what test T
+// reads. The accumulators start at 0 and a tail's idle lanes load 0
 // (Δ = 0), so neither changes the result (the box holds the origin anyway).
 // xsimd::min(a, b) and max are vminpd / vmaxpd, a < b ? a : b and a > b ? a : b
 // (b for a NaN), the scalar reference's expressions: one instruction each
 // where a select is two.
-template <class B, DriftMeasure M>
+template <class B, RebuildTest T>
 struct DisplacementLanes {
   B lo[3] = {B(0.0), B(0.0), B(0.0)}, hi[3] = {B(0.0), B(0.0), B(0.0)}, max_norm2 = B(0.0);
   void include(const B& x, const B& y, const B& z, const B& rx, const B& ry, const B& rz) {
-    if constexpr (M == DriftMeasure::box) {
+    if constexpr (T == RebuildTest::spread) {
       const B d[3] = {x - rx, y - ry, z - rz};
       for (int a = 0; a < 3; ++a) lo[a] = xsimd::min(d[a], lo[a]), hi[a] = xsimd::max(d[a], hi[a]);
     } else {
@@ -127,7 +127,7 @@ struct DisplacementLanes {
   }
   DisplacementBox reduce() const {
     DisplacementBox box;
-    if constexpr (M == DriftMeasure::box) {
+    if constexpr (T == RebuildTest::spread) {
       for (int a = 0; a < 3; ++a) box.lo[a] = min_lane(lo[a]), box.hi[a] = max_lane(hi[a]);
     } else {
       box.max_norm2 = max_lane(max_norm2);
@@ -137,11 +137,11 @@ struct DisplacementLanes {
 };
 
 // The drift, measuring from the near list's build too when Near.
-template <class Arch, DriftMeasure M, bool Near>
+template <class Arch, RebuildTest T, bool Near>
 Displacements drift_batches(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
   using B = Batch<Arch>;
   constexpr std::size_t W = B::size;
-  DisplacementLanes<B, M> since_build, since_near;
+  DisplacementLanes<B, T> since_build, since_near;
   for (std::size_t i = begin; i < end; i += W) {
     const LaneRange<Arch> r = lanes_at<Arch>(i, end);
     const B x = r.load(p.x) + dt * r.load(p.vx);
@@ -159,10 +159,10 @@ Displacements drift_batches(ParticleView p, const DriftReference& ref, double dt
 
 // x ← x + Δt v; the displacements since the builds (Displacements; the near
 // list's only when ref has it: else no extra loads).
-template <class Arch, DriftMeasure M>
+template <class Arch, RebuildTest T>
 Displacements drift_simd(ParticleView p, const DriftReference& ref, double dt, std::size_t begin, std::size_t end) {
-  return ref.x_near ? simd_detail::drift_batches<Arch, M, true>(p, ref, dt, begin, end)
-                    : simd_detail::drift_batches<Arch, M, false>(p, ref, dt, begin, end);
+  return ref.x_near ? simd_detail::drift_batches<Arch, T, true>(p, ref, dt, begin, end)
+                    : simd_detail::drift_batches<Arch, T, false>(p, ref, dt, begin, end);
 }
 
 }  // namespace slugflow

@@ -45,7 +45,9 @@ struct CandidateFields {
 // Particle i, as the test sees it.
 struct NeighborQuery {
   double x, y, z, radius;  // of i
-  std::int32_t self;       // i, never its own neighbour
+  // i, never its own neighbour; −1 when no candidate can be i (the near list's
+  // build tests a Verlet list's entries: the SIMD test then skips the lanes' compare)
+  std::int32_t self;
   double skin;
   bool half = false;  // accept only j > i (a half list: each pair once)
 };
@@ -144,11 +146,13 @@ std::int32_t accept_candidates_simd(const CandidateFields& c, const Box& box, co
       yj = simd_detail::gather<Arch>(c.y, j);
       zj = simd_detail::gather<Arch>(c.z, j);
       rj = simd_detail::gather<Arch>(c.radius, j);
-      self = simd_detail::excluded_lanes_i32<Arch>(index + k0, valid, q.self, q.half);
+      self = q.self < 0 ? 0u : simd_detail::excluded_lanes_i32<Arch>(index + k0, valid, q.self, q.half);
     } else {
       xj = r.load(c.x), yj = r.load(c.y), zj = r.load(c.z), rj = r.load(c.radius);
       const std::size_t s = static_cast<std::size_t>(q.self);
-      if (q.half)  // the lanes k0 + l <= i
+      if (q.self < 0)
+        self = 0u;
+      else if (q.half)  // the lanes k0 + l <= i
         self = s < k0 ? 0u : s >= k0 + W - 1 ? all_lanes : (2u << (s - k0)) - 1u;
       else
         self = s >= k0 && s < k0 + W ? 1u << (s - k0) : 0u;

@@ -180,8 +180,8 @@ void check_integrator(std::uint64_t seed) {
     }
     {
       Fields ref2 = ref, simd2 = simd;  // (the displacement test's drift, from the same kicked state)
-      const Displacements l_ref = drift<DriftMeasure::largest>(ref2.view(), near.of(ref2), 2.5e-6, b, e);
-      const Displacements l_simd = drift_simd<Arch, DriftMeasure::largest>(simd2.view(), near.of(simd2), 2.5e-6, b, e);
+      const Displacements l_ref = drift<RebuildTest::displacement>(ref2.view(), near.of(ref2), 2.5e-6, b, e);
+      const Displacements l_simd = drift_simd<Arch, RebuildTest::displacement>(simd2.view(), near.of(simd2), 2.5e-6, b, e);
       EXPECT_EQ(std::memcmp(&l_ref, &l_simd, sizeof(Displacements)), 0);
       EXPECT_NEAR(l_ref.since_build.max_norm2, expect.max_norm2, 1e-9 * expect.max_norm2);
       EXPECT_GT(l_ref.since_build.max_norm2, 0.0);
@@ -189,8 +189,8 @@ void check_integrator(std::uint64_t seed) {
       EXPECT_NE(l_ref.since_near.max_norm2, l_ref.since_build.max_norm2);  // (the near reference lies 0.1–0.5 mm off)
       EXPECT_GT(l_ref.since_near.max_norm2, 0.0);
     }
-    const Displacements d_ref = drift<DriftMeasure::box>(ref.view(), near.of(ref), 2.5e-6, b, e);
-    const Displacements d_simd = drift_simd<Arch, DriftMeasure::box>(simd.view(), near.of(simd), 2.5e-6, b, e);
+    const Displacements d_ref = drift<RebuildTest::spread>(ref.view(), near.of(ref), 2.5e-6, b, e);
+    const Displacements d_simd = drift_simd<Arch, RebuildTest::spread>(simd.view(), near.of(simd), 2.5e-6, b, e);
     EXPECT_EQ(std::memcmp(&d_ref, &d_simd, sizeof(Displacements)), 0);
     for (int k = 0; k < 3; ++k) {
       EXPECT_NEAR(d_ref.since_build.lo[k], expect.lo[k], 1e-15) << "axis " << k;
@@ -202,7 +202,7 @@ void check_integrator(std::uint64_t seed) {
     EXPECT_GT(d_ref.since_near.spread2(), 0.0);
     {
       Fields once = ref;
-      const Displacements build_only = drift_simd<Arch, DriftMeasure::box>(
+      const Displacements build_only = drift_simd<Arch, RebuildTest::spread>(
           once.view(), {once.x_build.data(), once.y_build.data(), once.z_build.data()}, 0.0, b, e);
       const DisplacementBox empty;
       EXPECT_EQ(std::memcmp(&build_only.since_near, &empty, sizeof empty), 0);
@@ -348,7 +348,9 @@ TYPED_TEST(KernelsSimd, WallsNoHistoryNoRolling) { check_walls<TypeParam, NoHist
 // ---- neighbour distance test: the kernel alone ------------------------------------
 // Candidates around a particle in a small periodic box (so the minimum image
 // wraps), half of them within the cut; runs of every length 0..3W+1, with and
-// without an index array, the particle itself among them. Identical output.
+// without an index array, the particle itself among them, and with self = −1
+// (the near build's query: no candidate excluded, the particle itself then
+// accepted at distance 0). Identical output.
 TYPED_TEST(KernelsSimd, NeighborCandidatesIdentical) {
   using Arch = TypeParam;
   constexpr std::size_t W = xsimd::batch<double, Arch>::size;
@@ -367,10 +369,11 @@ TYPED_TEST(KernelsSimd, NeighborCandidatesIdentical) {
   std::vector<std::int32_t> shuffled(n);
   std::iota(shuffled.begin(), shuffled.end(), 0);
   std::shuffle(shuffled.begin(), shuffled.end(), rng);
-  std::int64_t accepted_total = 0, rejected_total = 0;
-  for (std::size_t trial = 0; trial < 60; ++trial) {
+  std::int64_t accepted_total = 0, rejected_total = 0, itself_accepted = 0;
+  for (std::size_t trial = 0; trial < 80; ++trial) {
     const std::int32_t self = static_cast<std::int32_t>(trial * 3 % n);
-    const NeighborQuery q{x[self], y[self], z[self], r[self], self, 3e-3};
+    const bool no_self = trial >= 60;
+    const NeighborQuery q{x[self], y[self], z[self], r[self], no_self ? -1 : self, 3e-3};
     for (const bool indexed : {false, true}) {
       const std::int32_t* index = indexed ? shuffled.data() : nullptr;
       for (std::size_t count = 0; count <= 3 * W + 1; ++count) {
@@ -393,6 +396,8 @@ TYPED_TEST(KernelsSimd, NeighborCandidatesIdentical) {
           const auto k = static_cast<std::size_t>(at_ref[e]);
           ASSERT_TRUE(k >= kb && k < kb + count);
           ASSERT_EQ(index ? index[k] : static_cast<std::int32_t>(k), out_ref[e]);
+          ASSERT_TRUE(no_self || out_ref[e] != self);
+          itself_accepted += out_ref[e] == self;
         }
         accepted_total += a;
         rejected_total += static_cast<std::int64_t>(count) - a;
@@ -401,6 +406,7 @@ TYPED_TEST(KernelsSimd, NeighborCandidatesIdentical) {
   }
   EXPECT_GT(accepted_total, 500);
   EXPECT_GT(rejected_total, 500);
+  EXPECT_GT(itself_accepted, 20);  // the self = −1 runs that held the particle
 }
 
 // ---- neighbour build: scalar vs SIMD vs O(N²) ----------------------------------------

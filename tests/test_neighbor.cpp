@@ -270,5 +270,38 @@ TEST(VerletList, NoTouchingPairIsMissingBeforeTheNextRebuild) {
   EXPECT_GT(dem.neighbor_builds(), 3);
 }
 
+// The quarter-period guard of NeighborBuilder::rebuild_due: with a skin of 0.4
+// of a periodic length (the scene allows up to half a period less d), a
+// uniform shift of 0.3 L leaves the spread test's box diagonal at 0.3 L < skin,
+// so only the guard makes the list due: past 0.24 L along a periodic axis it
+// is, at 0.235 L it is not, and the same 0.3 L along the non-periodic z is not
+// (no wrap to protect). The displacement test trips at skin / 2 = 0.2 L on its
+// own.
+TEST(VerletList, RebuildDueOnceAParticleDriftsPastAQuarterOfAPeriod) {
+  const double lo[3] = {0, 0, 0}, len[3] = {0.01, 0.01, 0.01};
+  const bool per[3] = {true, true, false};
+  const Box box = make_box(lo, len, per);
+  const double L = 0.01, skin = 0.4 * L;
+  const NeighborBuilder spread(box, 0.0005, skin, 1, RebuildTest::spread);
+  const NeighborBuilder displacement(box, 0.0005, skin, 1, RebuildTest::displacement);
+  auto shifted = [&](int axis, double d) {  // every particle moved by d along axis
+    DisplacementBox b;
+    b.hi[axis] = d;
+    b.max_norm2 = d * d;
+    return b;
+  };
+  for (int axis : {0, 1}) {
+    SCOPED_TRACE(axis);
+    EXPECT_FALSE(list_stale(RebuildTest::spread, shifted(axis, 0.3 * L), skin, 0.5));  // the box alone: not stale
+    EXPECT_TRUE(spread.rebuild_due(shifted(axis, 0.3 * L)));                           // the guard
+    EXPECT_TRUE(spread.rebuild_due(shifted(axis, 0.245 * L)));
+    EXPECT_FALSE(spread.rebuild_due(shifted(axis, 0.235 * L)));
+    EXPECT_TRUE(displacement.rebuild_due(shifted(axis, 0.21 * L)));
+    EXPECT_FALSE(displacement.rebuild_due(shifted(axis, 0.19 * L)));
+  }
+  EXPECT_FALSE(spread.rebuild_due(shifted(2, 0.3 * L)));  // z is not periodic
+  EXPECT_TRUE(spread.rebuild_due(shifted(2, 0.41 * L)));  // the spread test itself
+}
+
 }  // namespace
 }  // namespace slugflow

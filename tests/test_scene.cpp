@@ -168,7 +168,7 @@ TEST(Scene, ResolvedTableHasEveryDefaultFilledIn) {
   EXPECT_DOUBLE_EQ(*r["neighbor"]["near_skin"].value<double>(), 0.0002);  // 0.1 x the skin
   EXPECT_EQ(r["neighbor"]["near_policy"].value<std::string>(), "adaptive");
   EXPECT_EQ(r["neighbor"]["rebuild_test"].value<std::string>(), "spread");
-  EXPECT_TRUE(s.spread_rebuild_test);
+  EXPECT_EQ(s.rebuild_test, RebuildTest::spread);
   EXPECT_EQ(r["time"]["max_rayleigh_fraction"].value<double>(), 0.2);
   EXPECT_EQ(r["time"]["allow_unsafe_dt"].value<bool>(), false);
   EXPECT_EQ(r["material"]["rolling_friction"].value<double>(), 0.0);
@@ -378,7 +378,7 @@ TEST(Scene, NegativeOrZeroWhereForbiddenIsRefused) {
                  {"neighbor.near_policy = \"sometimes\"", "\"adaptive\", \"always\""});
   expect_refused({"neighbor.rebuild_test=\"never\""},
                  {"neighbor.rebuild_test = \"never\"", "\"spread\", \"displacement\""});
-  EXPECT_FALSE(mini({"neighbor.rebuild_test=\"displacement\""}).spread_rebuild_test);
+  EXPECT_EQ(mini({"neighbor.rebuild_test=\"displacement\""}).rebuild_test, RebuildTest::displacement);
   expect_refused({"neighbor.skin=0.001", "neighbor.near_skin=0.0015"}, {"neighbor.near_skin = 0.0015", "[0, 0.001)"});
   EXPECT_EQ(mini({"neighbor.near_skin=0"}).near_skin, 0.0);
   EXPECT_DOUBLE_EQ(mini({"neighbor.skin=0.001"}).near_skin, 0.0001);  // the default follows the skin
