@@ -552,7 +552,8 @@ Scene read_scene(toml::table& root, const std::string& source) {
     g.solve = r.boolean("gas.solve", true);
     g.alpha_u = r.number("gas.alpha_u", 1.0, Range{0, 1, true, false});
     g.alpha_p = r.number("gas.alpha_p", 1.0, Range{0, 1, true, false});
-    g.pressure_tolerance = r.number("gas.pressure_tolerance", 1e-3, Range{0, 1, true, true});
+    g.pressure_tolerance = r.number("gas.pressure_tolerance", 5e-2, Range{0, 1, true, true});
+    g.momentum_tolerance = r.number("gas.momentum_tolerance", 1e-2, Range{0, 1, true, true});
     g.extrapolate_start = r.boolean("gas.extrapolate_start", true);
     g.factorization = r.choice("gas.factorization", "step", {"step", "iteration"});
     g.concurrent = r.boolean("gas.concurrent", true);

@@ -61,11 +61,17 @@ struct GasSpec {
                                       // uniform at the superficial velocity): one-way coupling
   double alpha_u = 1.0;               // momentum under-relaxation: 1 suits the paper's tiny Δt
   double alpha_p = 1.0;               // pressure under-relaxation
-  // Relative residual of each pressure-correction solve inside a SIMPLE
-  // iteration (SIMPLE itself iterates to gas.tolerance). Measured on the slug
-  // scene, 2000 coupled steps: 1e-3 instead of 1e-10 changes the pressure drop
-  // by 3.5e-10 relative and takes 0.44x the gas time; looser gains nothing more.
-  double pressure_tolerance = 1e-3;
+  // Relative residuals of the linear solves inside a SIMPLE iteration: each
+  // pressure correction's and each momentum component's (SIMPLE itself
+  // iterates to gas.tolerance, which bounds the converged step whatever the
+  // inner solves left). Measured on the developed slug (PERFORMANCE.md, "The
+  // inner tolerances"), 4000 coupled steps at the paper's settings against
+  // 1e-6 / 1e-6 with gas.tolerance 1e-9: 5e-2 / 1e-2 move the pressure drop by
+  // 4.8e-7 relative (1e-3 / 1e-4: 1.8e-7) and cut the gas solve by ~22 %;
+  // SIMPLE's iteration count stays 4.0 (6.1 at Δt = 1e-5 s). Looser pressure
+  // solves (1e-1) add SIMPLE iterations at Δt = 1e-5 s.
+  double pressure_tolerance = 5e-2;
+  double momentum_tolerance = 1e-2;
   // Start each gas step's SIMPLE iterations from the linear extrapolation of
   // the last two steps (GasParams::extrapolate_start); false: from the last step.
   bool extrapolate_start = true;

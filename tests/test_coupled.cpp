@@ -199,6 +199,40 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   EXPECT_GT(gas_on->pressure_drop(), 0.0);
 }
 
+// gas.pressure_tolerance and gas.momentum_tolerance reach the solver's inner
+// solves, and loosening them (the defaults 5e-2 / 1e-2 against 1e-6 / 1e-6)
+// leaves the step SIMPLE converges to within its own tolerance: 200 coupled
+// steps of the small slug, the pressure drop within 1e-5 relative (gas.tolerance
+// is 1e-6 on the normalised residuals; 4.8e-7 was measured on the developed
+// slug, PERFORMANCE.md "The inner tolerances"), the gas velocities within
+// 1e-5 U, with fewer linear iterations in the last step for both solves.
+TEST(CoupledInnerTolerances, LooseInnerSolvesConvergeToTheSameStep) {
+  auto run = [](const std::vector<std::string>& extra) {
+    auto o = test::small_slug_overrides();
+    o.insert(o.end(), extra.begin(), extra.end());
+    const Scene scene = load_scene("builtin:slug", o);
+    auto dem = std::make_unique<DemSystem>(scene);
+    auto coupled = std::make_unique<CoupledSystem>(*dem, scene);
+    for (int k = 0; k < 200; ++k) coupled->step();
+    return std::pair{std::move(dem), std::move(coupled)};
+  };
+  const auto [dem_loose, loose] = run({});
+  const auto [dem_tight, tight] = run({"gas.pressure_tolerance=1e-6", "gas.momentum_tolerance=1e-6"});
+  const gas::SimpleStats &a = loose->stats().last, &b = tight->stats().last;
+  EXPECT_TRUE(a.converged && b.converged);
+  EXPECT_LT(a.pressure_linear_iterations, b.pressure_linear_iterations);
+  EXPECT_LT(a.momentum_linear_iterations, b.momentum_linear_iterations);
+  EXPECT_GT(tight->pressure_drop(), 0.0);
+  EXPECT_NEAR(loose->pressure_drop(), tight->pressure_drop(), 1e-5 * tight->pressure_drop());
+  const double U = 2.09;
+  const auto &ul = loose->gas().state().u, &ut = tight->gas().state().u;
+  const auto &wl = loose->gas().state().w, &wt = tight->gas().state().w;
+  for (std::size_t c = 0; c < ul.size(); ++c) {
+    ASSERT_NEAR(ul[c], ut[c], 1e-5 * U) << "cell " << c;
+    ASSERT_NEAR(wl[c], wt[c], 1e-5 * U) << "cell " << c;
+  }
+}
+
 // The fused kick-drift on the scenes' other coupling modes: gas every third
 // DEM step (the steps between couple nothing and run DemSystem::step whole)
 // and one-way coupling (gas.solve = false: the held gas, no solve), each on 2

@@ -186,20 +186,21 @@ void BM_Stream(benchmark::State& st) {
 // One SIMPLE time step of the slug scene's gas (what the coupled step calls
 // every DEM step at the paper's settings): the paper grid 180×1×7, periodic x,
 // walls in z, the paper's gas and superficial velocity 2.09 m/s, Δt = 2.5e-6 s,
-// gas.tolerance 1e-6, gas.pressure_tolerance 1e-3 and α_u = α_p = 1 as the
-// slug scene; range(0): 1 = gas.extrapolate_start (the default), 0 = off;
-// range(1): 1 = gas.factorization "step" (the scene default), 0 = "iteration". The
-// particles are a slug of ε = 0.445 over x ∈ [0.5, 1.15] (cell-averaged) on a settled layer (ε = 0.45 in the bottom
-// cell), moving at 1.76 m/s (the base case's slug velocity): ε changes every step as in the coupled run. Their drag on
-// the gas is a volumetric force 8e3 (1 − ε)/0.555 N/m³ along x, the size of the base case's slug pressure gradient. 400
-// steps of warm-up from the uniform flow, then 20 timed steps per iteration from that state; counters: SIMPLE and
-// linear iterations per step, µs per step, ns per cell and SIMPLE iteration.
+// gas.tolerance 1e-6, gas.pressure_tolerance 5e-2, gas.momentum_tolerance 1e-2
+// and α_u = α_p = 1 as the slug scene's defaults (engine/scene.hpp, GasSpec); range(0): 1 = gas.extrapolate_start (the
+// default), 0 = off; range(1): 1 = gas.factorization "step" (the scene default), 0 = "iteration". The particles are a
+// slug of ε = 0.445 over x ∈ [0.5, 1.15] (cell-averaged) on a settled layer (ε = 0.45 in the bottom cell), moving
+// at 1.76 m/s (the base case's slug velocity): ε changes every step as in the coupled run. Their drag on the gas is a
+// volumetric force 8e3 (1 − ε)/0.555 N/m³ along x, the size of the base case's slug pressure gradient. 400 steps of
+// warm-up from the uniform flow, then 20 timed steps per iteration from that state; counters: SIMPLE and linear
+// iterations per step, µs per step, ns per cell and SIMPLE iteration.
 void BM_SimpleStep(benchmark::State& st) {
   const Grid g{180, 1, 7, 1.8, 0.013, 0.05};
   GasParams prm;
   prm.mass_flow = prm.rho * 2.09 * g.ly * g.lz;
   prm.tolerance = 1e-6;
-  prm.pressure_solve.rel_tol = 1e-3;
+  prm.pressure_solve.rel_tol = 5e-2;
+  prm.momentum_solve.rel_tol = 1e-2;
   prm.alpha_u = prm.alpha_p = 1.0;  // the scene's (engine/scene.hpp): no relaxation at the paper's Δt
   prm.extrapolate_start = st.range(0) != 0;
   prm.factorization = st.range(1) != 0 ? Factorization::PerStep : Factorization::PerIteration;

@@ -62,6 +62,7 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   prm.alpha_u = g.alpha_u;
   prm.alpha_p = g.alpha_p;
   prm.pressure_solve.rel_tol = g.pressure_tolerance;
+  prm.momentum_solve.rel_tol = g.momentum_tolerance;
   prm.extrapolate_start = g.extrapolate_start;
   prm.factorization = g.factorization == "iteration" ? gas::Factorization::PerIteration : gas::Factorization::PerStep;
   prm.velocity_scale = std::max(g.superficial_velocity, 0.1);
