@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "engine/aligned.hpp"
+#include "engine/gas/face_runs.hpp"
 
 namespace slugflow::gas {
 
@@ -152,8 +153,8 @@ inline Side side_of(const Grid& g, bool periodic_x, int d, int s, const int p[3]
 // side were 370 in every pass. A pass that sums over the directions of a cell
 // runs one direction after the other, in the order of active_, as a cell loop
 // over the directions did.
-template <class Fast, class Edge>
-void GasSolver::along(int d, Fast&& fast, Edge&& edge) const {
+template <class Run, class Edge>
+void GasSolver::along_runs(int d, Run&& run, Edge&& edge) const {
   const std::size_t nx = static_cast<std::size_t>(g_.nx), ny = static_cast<std::size_t>(g_.ny);
   const std::size_t nz = static_cast<std::size_t>(g_.nz);
   auto id = [](std::size_t q) { return static_cast<int>(q); };
@@ -165,13 +166,22 @@ void GasSolver::along(int d, Fast&& fast, Edge&& edge) const {
         for (std::size_t i = 0; i < nx; ++i) edge(base + i, id(i), id(j), id(k));
       } else if (d == 0) {
         edge(base, 0, id(j), id(k));
-        for (std::size_t c = base + 1; c + 1 < base + nx; ++c) fast(c, c + line);
+        if (nx > 2) run(base + 1, base + nx - 1, base + 1 + line);
         if (nx > 1) edge(base + nx - 1, id(nx - 1), id(j), id(k));
       } else {
-        const std::size_t lo = d == 1 ? base + nx * k : base;
-        for (std::size_t i = 0; i < nx; ++i) fast(base + i, lo + i);
+        run(base, base + nx, d == 1 ? base + nx * k : base);
       }
     }
+}
+
+template <class Fast, class Edge>
+void GasSolver::along(int d, Fast&& fast, Edge&& edge) const {
+  along_runs(
+      d,
+      [&](std::size_t c0, std::size_t c1, std::size_t lo0) {
+        for (std::size_t c = c0; c != c1; ++c) fast(c, lo0 + (c - c0));
+      },
+      edge);
 }
 
 void GasSolver::reset_fluxes() {
@@ -230,7 +240,9 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
       return 0.5 * (p[c] + p[nb]);
     };
     const std::size_t st = g_.stride(d);
-    auto fast = [&](std::size_t c, std::size_t) { gp[d][c] = (interior(c, c + st) - interior(c, c - st)) * inv_h_[d]; };
+    auto run = [&](std::size_t c0, std::size_t c1, std::size_t) {
+      runs::gradient_run(c1 - c0, st, inv_h_[d], p.data() + c0 - st, wg.data() + c0 - st, gp[d].data() + c0 - st);
+    };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
       const Side lo = side_of(g_, bc_.periodic_x(), d, 0, q, c);
@@ -243,7 +255,7 @@ void GasSolver::cell_gradient(const std::vector<double>& p, bool correction,
       };
       gp[d][c] = (face_value(hi, lo, 1) - face_value(lo, hi, 0)) * inv_h_[d];
     };
-    along(d, fast, edge);
+    along_runs(d, run, edge);
   }
 }
 
@@ -295,11 +307,11 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
   for (int a = 0; a < nactive_; ++a) {
     const int d = active_[a];
     const std::size_t st = g_.stride(d);
-    auto fast = [&](std::size_t c, std::size_t lo) {
-      double aP = sum_aP[c];
-      aP += interior(d, 0, c, c - st, lo);
-      aP += interior(d, 1, c, c + st, lo + st);
-      sum_aP[c] = aP;
+    auto run = [&](std::size_t c0, std::size_t c1, std::size_t lo0) {
+      const double* eps = s_.eps.data() + c0;
+      const double* flux = s_.flux[d].data() + lo0;
+      runs::momentum_faces_run(c1 - c0, face_diffusion[d], eps, eps - st, eps + st, flux, flux + st, lo_arr[d] + c0,
+                               hi_arr[d] + c0, sum_aP + c0);
     };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
@@ -337,7 +349,7 @@ void GasSolver::assemble_momentum(int m, double dt, const ForceField& fpf) {
       sum_aP[c] = aP;
       sum_b[c] = b;
     };
-    along(d, fast, edge);
+    along_runs(d, run, edge);
   }
   finish_momentum(m, storage, fpf);
 }
@@ -549,7 +561,18 @@ void GasSolver::rhie_chow_fluxes() {
       pcoef_[d][fi] = coefp;
     };
     const std::size_t st = g_.stride(d);
-    auto fast = [&](std::size_t c, std::size_t lo) { interior(c, c + st, lo + st); };
+    // A run of fast cells: interior() on each one's high face, in a free
+    // function over restrict pointers (in the lambda GCC must assume that each
+    // store may change what the next face reads, and keeps the loop scalar).
+    // The same expressions in the same order.
+    auto run = [&](std::size_t c0, std::size_t c1, std::size_t lo0) {
+      const std::vector<double>& v0 = d == 0 ? s_.u_old : d == 1 ? s_.v_old : s_.w_old;
+      runs::rhie_chow_run(c1 - c0, st, rho * A, inv_h, prm_.rhie_chow_history ? 1.0 - prm_.alpha_u : 0.0,
+                          prm_.rhie_chow_history, s_.eps.data() + c0, vel.data() + c0, dc.data() + c0, gp.data() + c0,
+                          s_.p.data() + c0, v0.data() + c0, start_[d].data() + c0, s_.eps_old.data() + c0,
+                          ratio0_[d].data() + c0, flux_n_[d].data() + lo0 + st, s_.flux[d].data() + lo0 + st,
+                          pcoef_[d].data() + lo0 + st);
+    };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
       for (int s = 0; s < 2; ++s) {
@@ -581,7 +604,7 @@ void GasSolver::rhie_chow_fluxes() {
         }
       }
     };
-    along(d, fast, edge);
+    along_runs(d, run, edge);
   }
 }
 
@@ -613,19 +636,9 @@ void GasSolver::assemble_pressure_correction(double dt) {
     const double* flux = s_.flux[d].data();
     const double* pcoef = pcoef_[d].data();
     const bool wrap = d == 0 && per;
-    auto fast = [&](std::size_t c, std::size_t lo) {
-      double aP = M.aP[c], imb = b0_[c], b1 = b1_[c];
-      for (int s = 0; s < 2; ++s) {
-        const std::size_t fi = s ? lo + st : lo;
-        const double sign = s ? 1.0 : -1.0;
-        imb += sign * flux[fi];
-        (s ? hi_coef : lo_coef)[c] = pcoef[fi];
-        aP += pcoef[fi];
-        if (wrap) b1 -= sign * hx * pcoef[fi];
-      }
-      M.aP[c] = aP;
-      b0_[c] = imb;
-      b1_[c] = b1;
+    auto run = [&](std::size_t c0, std::size_t c1, std::size_t lo0) {
+      runs::pressure_faces_run(c1 - c0, st, wrap, hx, flux + lo0, pcoef + lo0, M.aP.data() + c0, b0_.data() + c0,
+                               b1_.data() + c0, lo_coef + c0, hi_coef + c0);
     };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
@@ -649,7 +662,7 @@ void GasSolver::assemble_pressure_correction(double dt) {
       b0_[c] = imb;
       b1_[c] = b1;
     };
-    along(d, fast, edge);
+    along_runs(d, run, edge);
   }
   for (std::size_t c = 0; c < n; ++c) b0_[c] = -b0_[c];
 }
@@ -753,7 +766,10 @@ void GasSolver::correct(double Gp) {
       s_.flux[d][fi] += dF;
     };
     const std::size_t st = g_.stride(d);
-    auto fast = [&](std::size_t c, std::size_t lo) { interior(c, c + st, lo + st); };
+    auto run = [&](std::size_t c0, std::size_t c1, std::size_t lo0) {
+      runs::correct_run(c1 - c0, st, d == 0 && per, hx, Gp, pp0_.data() + c0, pcoef_[d].data() + lo0 + st,
+                        s_.flux[d].data() + lo0 + st);
+    };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};
       const Side hi = side_of(g_, per, d, 1, q, c);
@@ -769,7 +785,7 @@ void GasSolver::correct(double Gp) {
         s_.flux[d][f0] -= pcoef_[d][f0] * pp0_[c];
       }
     };
-    along(d, fast, edge);
+    along_runs(d, run, edge);
   }
   // Cell velocities.
   cell_gradient(pp0_, true, gradp_);  // gradp_ reused as scratch: recomputed next iteration

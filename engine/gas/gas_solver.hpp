@@ -204,6 +204,11 @@ class GasSolver {
   // which cells are fast can move results by an ulp.
   template <class Fast, class Edge>
   void along(int d, Fast&& fast, Edge&& edge) const;
+  // The same cells, the fast ones as runs: run(c0, c1, lo0) for the cells
+  // c0 … c1 − 1 of one line, their low faces lo0 … (contiguous: a loop over a
+  // run can stream arrays through restrict pointers and vectorise).
+  template <class Run, class Edge>
+  void along_runs(int d, Run&& run, Edge&& edge) const;
 
   Grid g_;
   // g_'s cell sizes, their reciprocals and the face areas, computed once (Grid derives
