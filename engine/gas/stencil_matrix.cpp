@@ -69,17 +69,78 @@ void line_multiply(const StencilMatrix& A, const double* __restrict x, double* _
   }
 }
 
+// The same product on a line of a grid without y (ny = 1) in one pass: each
+// cell's terms in line_multiply's order (P, W, E, then B and T where the line
+// has them), so the same roundings, with y written once instead of 3–5 times.
+// The line's two end cells keep line_multiply's order too (E before the wrap
+// W at i = 0, W before the wrap E at i = nx − 1).
+// v − a b as the passes of line_multiply round it: their y − a x, with y in
+// memory, contracts into one fused multiply-subtract where the target has FMA.
+// In one expression the compiler could fuse the other product instead.
+inline double minus_product(double v, double a, double b) {
+#if defined(__FMA__)
+  return std::fma(-a, b, v);
+#else
+  return v - a * b;
+#endif
+}
+
+template <bool Below, bool Above>
+void line_multiply_2d(const StencilMatrix& A, const double* __restrict x, double* __restrict y, std::size_t c0,
+                      std::size_t nx, std::size_t sz) {
+  const double* __restrict aP = A.aP.data() + c0;
+  const double* __restrict aW = A.aW.data() + c0;
+  const double* __restrict aE = A.aE.data() + c0;
+  const double* __restrict aB = A.aB.data() + c0;
+  const double* __restrict aT = A.aT.data() + c0;
+  const double* __restrict xl = x + c0;
+  double* __restrict yl = y + c0;
+  auto vertical = [&](std::size_t i, double v) {
+    if constexpr (Below) v = minus_product(v, aB[i], xl[i - sz]);
+    if constexpr (Above) v = minus_product(v, aT[i], xl[i + sz]);
+    return v;
+  };
+  for (std::size_t i = 1; i + 1 < nx; ++i) {
+    double v = aP[i] * xl[i];
+    v = minus_product(v, aW[i], xl[i - 1]);
+    v = minus_product(v, aE[i], xl[i + 1]);
+    yl[i] = vertical(i, v);
+  }
+  // i = 0 and i = nx − 1 (nx ≥ 2)
+  double v0 = aP[0] * xl[0];
+  v0 = minus_product(v0, aE[0], xl[1]);
+  if (A.periodic_x) v0 = minus_product(v0, aW[0], xl[nx - 1]);
+  double vn = aP[nx - 1] * xl[nx - 1];
+  vn = minus_product(vn, aW[nx - 1], xl[nx - 2]);
+  if (A.periodic_x) vn = minus_product(vn, aE[nx - 1], xl[0]);
+  yl[0] = vertical(0, v0);
+  yl[nx - 1] = vertical(nx - 1, vn);
+}
+
 }  // namespace
 
 void multiply(const StencilMatrix& A, std::span<const double> x, std::span<double> y) {
   const Grid& g = A.grid;
+  const std::size_t nx = static_cast<std::size_t>(g.nx), sz = g.stride(2);
   for (int k = 0; k < g.nz; ++k)
     for (int j = 0; j < g.ny; ++j) {
       const std::size_t c0 = g.index(0, j, k);
-      if (A.has_y())
-        line_multiply<true>(A, x.data(), y.data(), c0);
+      if (A.has_y() || nx < 2) {
+        if (A.has_y())
+          line_multiply<true>(A, x.data(), y.data(), c0);
+        else
+          line_multiply<false>(A, x.data(), y.data(), c0);
+        continue;
+      }
+      const bool below = k > 0, above = k < g.nz - 1;
+      if (below && above)
+        line_multiply_2d<true, true>(A, x.data(), y.data(), c0, nx, sz);
+      else if (below)
+        line_multiply_2d<true, false>(A, x.data(), y.data(), c0, nx, sz);
+      else if (above)
+        line_multiply_2d<false, true>(A, x.data(), y.data(), c0, nx, sz);
       else
-        line_multiply<false>(A, x.data(), y.data(), c0);
+        line_multiply_2d<false, false>(A, x.data(), y.data(), c0, nx, sz);
     }
 }
 

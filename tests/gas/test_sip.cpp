@@ -109,17 +109,21 @@ INSTANTIATE_TEST_SUITE_P(Grids, SipVsEigen,
                                            Case{3, 1, 5, true}));
 
 // The multiply used by every residual agrees with Eigen's sparse product,
-// periodic wrap included.
+// periodic wrap included: a 3D grid (the per-direction passes) and grids
+// without y (the one-pass lines, stencil_matrix.cpp), with 1, 2 and 5 z
+// lines (below, above, both, neither) and lines of 2, 3, 9 and 17 cells.
 TEST(StencilMatrix, MultiplyMatchesEigen) {
-  for (bool per : {false, true}) {
-    Grid g{9, 4, 5, 1.0, 1.0, 1.0};
-    const StencilMatrix A = random_matrix(g, per, 0.3, 7);
-    std::vector<double> x(A.size()), y(A.size());
-    for (std::size_t i = 0; i < x.size(); ++i) x[i] = std::sin(0.37 * static_cast<double>(i));
-    multiply(A, x, y);
-    const Eigen::VectorXd ye = to_eigen(A) * Eigen::Map<Eigen::VectorXd>(x.data(), static_cast<Eigen::Index>(x.size()));
-    for (std::size_t i = 0; i < x.size(); ++i) EXPECT_NEAR(y[i], ye[static_cast<Eigen::Index>(i)], 1e-13);
-  }
+  for (bool per : {false, true})
+    for (const Grid g : {Grid{9, 4, 5, 1.0, 1.0, 1.0}, Grid{9, 1, 5, 1.0, 1.0, 1.0}, Grid{2, 1, 2, 1.0, 1.0, 1.0},
+                         Grid{3, 1, 5, 1.0, 1.0, 1.0}, Grid{17, 1, 1, 1.0, 1.0, 1.0}}) {
+      const StencilMatrix A = random_matrix(g, per, 0.3, 7);
+      std::vector<double> x(A.size()), y(A.size());
+      for (std::size_t i = 0; i < x.size(); ++i) x[i] = std::sin(0.37 * static_cast<double>(i));
+      multiply(A, x, y);
+      const Eigen::VectorXd ye =
+          to_eigen(A) * Eigen::Map<Eigen::VectorXd>(x.data(), static_cast<Eigen::Index>(x.size()));
+      for (std::size_t i = 0; i < x.size(); ++i) EXPECT_NEAR(y[i], ye[static_cast<Eigen::Index>(i)], 1e-13);
+    }
 }
 
 // norm2 and subtract_from sum the squares in 8 interleaved partial sums
