@@ -115,4 +115,31 @@ namespace slugflow::gas::runs {
   }
 }
 
+// deferred_quick along an x-line (stride 1): the corrections C_f = F (φ_f − φ_U)
+// of m faces with both upwind-upwind cells on the line, φ_f = ¾ φ_U + ⅜ φ_D −
+// ⅛ φ_UU (U, D, UU chosen by the sign of F); face j lies between phi[j] and
+// phi[j + 1] and has flux[j]; phi[−1] and phi[m + 1] are read.
+[[gnu::noinline]] inline void quick_corrections_run(std::size_t m, const double* __restrict phi,
+                                                    const double* __restrict flux, double* __restrict C) {
+  for (std::size_t j = 0; j < m; ++j) {
+    const double F = flux[j];
+    const bool forward = F >= 0.0;
+    const double up = forward ? phi[j] : phi[j + 1], down = forward ? phi[j + 1] : phi[j];
+    const double upup = forward ? phi[j - 1] : phi[j + 2];
+    const double phif = 0.75 * up + 0.375 * down - 0.125 * upup;
+    C[j] = F * (phif - up);
+  }
+}
+
+// ... and their sums into b in the order the face loop made them: face j
+// subtracts C_j from its low cell j and adds it to its high cell j + 1, so cell
+// j ≥ 1 gets (b + C_{j−1}) − C_j (cell 0's earlier terms and cell m's later ones
+// come from the caller's other faces).
+[[gnu::noinline]] inline void quick_sums_run(std::size_t m, const double* __restrict C, double* __restrict b) {
+  if (m == 0) return;
+  b[0] -= C[0];
+  for (std::size_t j = 1; j < m; ++j) b[j] = (b[j] + C[j - 1]) - C[j];
+  b[m] += C[m - 1];
+}
+
 }  // namespace slugflow::gas::runs

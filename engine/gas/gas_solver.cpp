@@ -83,6 +83,7 @@ GasSolver::GasSolver(const Grid& g, const Boundaries& bc, const GasParams& prm)
     pcoef_[d].assign(s_.flux[d].size(), 0.0);
   }
   for (auto* f : {&b0_, &b1_, &pp0_, &pp1_, &ug_, &sum_aP_, &sum_b_, &zeros_}) f->assign(n, 0.0);
+  quick_c_.assign(static_cast<std::size_t>(std::max({g.nx, g.ny, g.nz})), 0.0);
   for (int d = 0; d < 3; ++d) start_[d].assign(n, 0.0);
   for (auto* f : {&hist_u_, &hist_v_, &hist_w_, &hist_p_}) f->assign(n, 0.0);
   for (int d = 0; d < 3; ++d) hist_flux_[d].assign(s_.flux[d].size(), 0.0);
@@ -482,10 +483,16 @@ void GasSolver::deferred_quick(int m) {
       // the faces in order: 0, then 1 … n − 3 (both upwind-upwind cells on the
       // line), then n − 2 (the last with both cells on the line), then the wrap
       end_face(0);
-      for (std::size_t q = 1; q + 2 < n; ++q) {
-        const std::size_t c = c0 + q * st;
-        const double F = flux[f0 + (q + 1) * st];
-        correct_face(c, c + st, F, F >= 0.0 ? phi[c - st] : phi[c + 2 * st], true);
+      if (st == 1 && n > 3) {  // an x-line: the faces 1 … n − 3 as vectorised runs
+        double* C = quick_c_.data();
+        runs::quick_corrections_run(n - 3, phi + c0 + 1, flux + f0 + 2, C);
+        runs::quick_sums_run(n - 3, C, b + c0 + 1);
+      } else {
+        for (std::size_t q = 1; q + 2 < n; ++q) {
+          const std::size_t c = c0 + q * st;
+          const double F = flux[f0 + (q + 1) * st];
+          correct_face(c, c + st, F, F >= 0.0 ? phi[c - st] : phi[c + 2 * st], true);
+        }
       }
       if (n > 2) end_face(n - 2);
       if (wrap) end_face(n - 1);
@@ -963,7 +970,7 @@ std::size_t GasSolver::memory_bytes() const {
   for (const StencilMatrix* m : {&mom_, &pc_}) b += capacity_bytes(m->aP, m->aW, m->aE, m->aS, m->aN, m->aB, m->aT, m->b);
   for (const auto* set : {&s_.flux, &dcoef_, &gradp_, &pcoef_, &wgt_, &ratio0_, &flux_n_, &start_, &hist_flux_})
     b += capacity_bytes((*set)[0], (*set)[1], (*set)[2]);
-  b += capacity_bytes(b0_, b1_, pp0_, pp1_, ug_, sum_aP_, sum_b_, zeros_, hist_u_, hist_v_, hist_w_, hist_p_);
+  b += capacity_bytes(b0_, b1_, pp0_, pp1_, ug_, sum_aP_, sum_b_, zeros_, quick_c_, hist_u_, hist_v_, hist_w_, hist_p_);
   for (const SipSolver& sip : sip_mom_) b += sip.memory_bytes();
   return b + sip_p_.memory_bytes();
 }

@@ -235,6 +235,7 @@ class GasSolver {
   // in checkpoints; finish_momentum leaves each cell's a_P − a0 in sum_b_ for
   // its fallback) and the zero force or β of a scene without them
   std::vector<double> sum_aP_, sum_b_, zeros_;
+  std::vector<double> quick_c_;               // deferred_quick's corrections along one line (scratch)
   std::array<std::vector<double>, 3> start_;  // velocities at the start of a SIMPLE iteration
   int plin_ = 0;
   SolveStats last_pstats_{};

@@ -156,5 +156,26 @@ TEST(FaceRuns, RhieChowFluxIsTheInterpolatedFluxWithThePressureBracketAndHistory
       }
 }
 
+// deferred_quick's x-line faces 1 … n − 3 as the scalar face loop made them:
+// face q between cells q and q + 1, upwind by the sign of F, b[q] −= C and
+// b[q + 1] += C in face order.
+TEST(FaceRuns, QuickCorrectionsSumLikeTheFaceLoop) {
+  Fields f;
+  for (std::size_t n : {4, 5, 9, 12, 13, 20, 37}) {
+    const std::vector<double> phi = f.make(n, -2, 3), flux = f.make(n + 1, -1e-3, 1e-3);
+    std::vector<double> ref = f.make(n, -1, 1), got = ref, C(n, 0.0);
+    for (std::size_t q = 1; q + 2 < n; ++q) {  // face q has flux[q + 1] (the line's face numbering)
+      const double F = flux[q + 1];
+      const std::size_t U = F >= 0.0 ? q : q + 1, D = F >= 0.0 ? q + 1 : q, UU = F >= 0.0 ? q - 1 : q + 2;
+      const double c = F * (0.75 * phi[U] + 0.375 * phi[D] - 0.125 * phi[UU] - phi[U]);
+      ref[q] -= c;
+      ref[q + 1] += c;
+    }
+    runs::quick_corrections_run(n - 3, phi.data() + 1, flux.data() + 2, C.data());
+    runs::quick_sums_run(n - 3, C.data(), got.data() + 1);
+    for (std::size_t c = 0; c < n; ++c) ASSERT_NEAR(got[c], ref[c], 1e-15) << "n " << n << " cell " << c;
+  }
+}
+
 }  // namespace
 }  // namespace slugflow::gas
