@@ -144,14 +144,14 @@ inline Side side_of(const Grid& g, bool periodic_x, int d, int s, const int p[3]
 }
 }  // namespace
 
-// The cells for direction d, each once: fast(c, lo) for those with both
-// neighbours along d on the grid without a wrap (c ± stride(d); lo is the low
-// face along d in flux[d]'s numbering, face_index, and the high face is
-// lo + stride(d)), edge(c, i, j, k) for the first and last cell of every line
-// along d (a boundary or periodic side). Per direction, so that a cell next to
-// a wall in z is still a fast cell for x: on the paper's 180 × 1 × 7 grid the x
-// pass has 14 edge cells and the z pass 360, where the cells with any boundary
-// side were 370 in every pass. A pass that sums over the directions of a cell
+// The cells for direction d, each once: run(c0, c1, lo0) for each line's cells
+// c0 … c1 − 1 with both neighbours along d on the grid without a wrap
+// (c ± stride(d); lo0 … their low faces along d in flux[d]'s numbering,
+// face_index, the high face of each lo + stride(d)), edge(c, i, j, k) for the
+// first and last cell of every line along d (a boundary or periodic side). Per
+// direction, so that a cell next to a wall in z is still a fast cell for x: on
+// the paper's 180 × 1 × 7 grid the x pass has 14 edge cells and the z pass 360,
+// where the cells with any boundary side were 370 in every pass. A pass that sums over the directions of a cell
 // runs one direction after the other, in the order of active_, as a cell loop
 // over the directions did.
 template <class Run, class Edge>
@@ -173,16 +173,6 @@ void GasSolver::along_runs(int d, Run&& run, Edge&& edge) const {
         run(base, base + nx, d == 1 ? base + nx * k : base);
       }
     }
-}
-
-template <class Fast, class Edge>
-void GasSolver::along(int d, Fast&& fast, Edge&& edge) const {
-  along_runs(
-      d,
-      [&](std::size_t c0, std::size_t c1, std::size_t lo0) {
-        for (std::size_t c = c0; c != c1; ++c) fast(c, lo0 + (c - c0));
-      },
-      edge);
 }
 
 void GasSolver::reset_fluxes() {
@@ -574,11 +564,10 @@ void GasSolver::rhie_chow_fluxes() {
     // The same expressions in the same order.
     auto run = [&](std::size_t c0, std::size_t c1, std::size_t lo0) {
       const std::vector<double>& v0 = d == 0 ? s_.u_old : d == 1 ? s_.v_old : s_.w_old;
-      runs::rhie_chow_run(c1 - c0, st, rho * A, inv_h, prm_.rhie_chow_history ? 1.0 - prm_.alpha_u : 0.0,
-                          prm_.rhie_chow_history, s_.eps.data() + c0, vel.data() + c0, dc.data() + c0, gp.data() + c0,
-                          s_.p.data() + c0, v0.data() + c0, start_[d].data() + c0, s_.eps_old.data() + c0,
-                          ratio0_[d].data() + c0, flux_n_[d].data() + lo0 + st, s_.flux[d].data() + lo0 + st,
-                          pcoef_[d].data() + lo0 + st);
+      runs::rhie_chow_run(c1 - c0, st, rho * A, inv_h, 1.0 - prm_.alpha_u, prm_.rhie_chow_history, s_.eps.data() + c0,
+                          vel.data() + c0, dc.data() + c0, gp.data() + c0, s_.p.data() + c0, v0.data() + c0,
+                          start_[d].data() + c0, s_.eps_old.data() + c0, ratio0_[d].data() + c0,
+                          flux_n_[d].data() + lo0 + st, s_.flux[d].data() + lo0 + st, pcoef_[d].data() + lo0 + st);
     };
     auto edge = [&](std::size_t c, int i, int j, int k) {
       const int q[3] = {i, j, k};

@@ -197,16 +197,13 @@ class GasSolver {
                            const std::vector<double>* restart, const SolveControl& ctl, bool& fresh);
   int factorizations_ = 0, refactorizations_ = 0;  // of the current step
 
-  // Every cell once for direction d: fast(c, lo) where both neighbours along d
-  // are on the grid without a wrap (c ± stride(d); lo the low face), edge(c, i,
-  // j, k) at the ends of the lines along d (gas_solver.cpp). The two bodies are
-  // the same expressions, but GCC may contract them into FMAs differently, so
-  // which cells are fast can move results by an ulp.
-  template <class Fast, class Edge>
-  void along(int d, Fast&& fast, Edge&& edge) const;
-  // The same cells, the fast ones as runs: run(c0, c1, lo0) for the cells
-  // c0 … c1 − 1 of one line, their low faces lo0 … (contiguous: a loop over a
-  // run can stream arrays through restrict pointers and vectorise).
+  // Every cell once for direction d: run(c0, c1, lo0) for each line's cells
+  // c0 … c1 − 1 with both neighbours along d on the grid without a wrap
+  // (c ± stride(d); their low faces lo0 …, contiguous: the runs of
+  // face_runs.hpp stream them through restrict pointers and vectorise),
+  // edge(c, i, j, k) at the ends of the lines along d (gas_solver.cpp). The
+  // two paths are the same expressions, but GCC may contract them into FMAs
+  // differently, so which cells are fast can move results by an ulp.
   template <class Run, class Edge>
   void along_runs(int d, Run&& run, Edge&& edge) const;
 

@@ -69,11 +69,6 @@ void line_multiply(const StencilMatrix& A, const double* __restrict x, double* _
   }
 }
 
-// The same product on a line of a grid without y (ny = 1) in one pass: each
-// cell's terms in line_multiply's order (P, W, E, then B and T where the line
-// has them), so the same roundings, with y written once instead of 3–5 times.
-// The line's two end cells keep line_multiply's order too (E before the wrap
-// W at i = 0, W before the wrap E at i = nx − 1).
 // v − a b as the passes of line_multiply round it: their y − a x, with y in
 // memory, contracts into one fused multiply-subtract where the target has FMA.
 // In one expression the compiler could fuse the other product instead.
@@ -85,6 +80,11 @@ inline double minus_product(double v, double a, double b) {
 #endif
 }
 
+// The same product on a line of a grid without y (ny = 1, nx ≥ 2) in one
+// pass: each cell's terms in line_multiply's order (P, W, E, then B and T
+// where the line has them), so the same roundings, with y written once instead
+// of 3–5 times. The line's two end cells keep line_multiply's order too (E
+// before the wrap W at i = 0, W before the wrap E at i = nx − 1).
 template <bool Below, bool Above>
 void line_multiply_2d(const StencilMatrix& A, const double* __restrict x, double* __restrict y, std::size_t c0,
                       std::size_t nx, std::size_t sz) {
@@ -125,15 +125,12 @@ void multiply(const StencilMatrix& A, std::span<const double> x, std::span<doubl
   for (int k = 0; k < g.nz; ++k)
     for (int j = 0; j < g.ny; ++j) {
       const std::size_t c0 = g.index(0, j, k);
-      if (A.has_y() || nx < 2) {
-        if (A.has_y())
-          line_multiply<true>(A, x.data(), y.data(), c0);
-        else
-          line_multiply<false>(A, x.data(), y.data(), c0);
-        continue;
-      }
       const bool below = k > 0, above = k < g.nz - 1;
-      if (below && above)
+      if (A.has_y())
+        line_multiply<true>(A, x.data(), y.data(), c0);
+      else if (nx < 2)
+        line_multiply<false>(A, x.data(), y.data(), c0);
+      else if (below && above)
         line_multiply_2d<true, true>(A, x.data(), y.data(), c0, nx, sz);
       else if (below)
         line_multiply_2d<true, false>(A, x.data(), y.data(), c0, nx, sz);

@@ -100,7 +100,6 @@ TEST(FaceRuns, PressureCorrectionRowsHoldTheFaceCoefficientsImbalanceAndWrapColu
         }
         runs::pressure_faces_run(m, st, wrap, hx, flux.data(), pcoef.data(), aP.data(), b0.data(), b1.data(), lo.data(),
                                  hi.data());
-        for (auto* v : {&aP_ref, &b0_ref, &b1_ref, &aP, &b0, &b1}) v->resize(n);
         expect_close(aP_ref, aP, "a_P");
         expect_close(b0_ref, b0, "imbalance");
         expect_close(b1_ref, b1, "b1");
