@@ -12,6 +12,7 @@
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
 #include "engine/output.hpp"
+#include "engine/particles.hpp"
 #include "engine/slug_diagnostics.hpp"
 
 namespace slugflow {
@@ -135,8 +136,10 @@ std::string encode_checkpoint(const std::string& scene_text, const CheckpointPar
   return std::move(w.bytes());
 }
 
-void decode_checkpoint(std::string_view bytes, const std::filesystem::path& path, const std::string& scene_text,
-                       const CheckpointParts& parts) {
+namespace {
+// After the header and scene checks: a reader at the first part.
+CheckpointReader scene_checked_reader(std::string_view bytes, const std::filesystem::path& path,
+                                      const std::string& scene_text) {
   Header h;
   const std::string_view payload = checked_payload(bytes, path, h);
   if (h.scene_hash != fnv1a64(scene_text))
@@ -147,6 +150,13 @@ void decode_checkpoint(std::string_view bytes, const std::filesystem::path& path
   r(text);
   if (text != scene_text)
     throw CheckpointError(fmt::format("{}: checkpoint of another scene (same hash, different text)", path.string()));
+  return r;
+}
+}  // namespace
+
+void decode_checkpoint(std::string_view bytes, const std::filesystem::path& path, const std::string& scene_text,
+                       const CheckpointParts& parts) {
+  CheckpointReader r = scene_checked_reader(bytes, path, scene_text);
   visit_parts(r, parts);
   if (r.remaining() != 0)
     throw CheckpointError(fmt::format("{}: {} bytes left over after the last part (written by another build?)",
@@ -217,6 +227,21 @@ std::filesystem::path load_latest_checkpoint(const std::filesystem::path& dir, c
     }
   }
   throw CheckpointError(fmt::format("{}: no usable checkpoint:{}", dir.string(), why));
+}
+
+bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::string& scene_text, ParticleStore& out) {
+  for (const auto& p : list_checkpoints(dir)) {
+    try {
+      const std::string bytes = read_file(p);
+      CheckpointReader r = scene_checked_reader(bytes, p, scene_text);
+      RunProgress progress;  // the parts in visit_parts' order: the progress, then the DEM system's particles
+      r(progress);
+      r(out);
+      return true;
+    } catch (const CheckpointError&) {  // load_latest_checkpoint reports it
+    }
+  }
+  return false;
 }
 
 }  // namespace slugflow

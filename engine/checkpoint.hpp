@@ -34,6 +34,7 @@ class CoupledSystem;
 class SlugTracker;
 class CsvSeries;
 class PvdSeries;
+class ParticleStore;
 
 // A checkpoint that cannot be used: truncated, corrupt, another version or
 // another scene. The message names the path and what is wrong.
@@ -198,5 +199,13 @@ std::vector<std::filesystem::path> list_checkpoints(const std::filesystem::path&
 // refused file.
 std::filesystem::path load_latest_checkpoint(const std::filesystem::path& dir, const std::string& scene_text,
                                              const CheckpointParts& parts, std::vector<std::string>* warnings);
+// The particles of the newest checkpoint of DIR whose header, checksum, scene and
+// particle part pass the checks, into `out` (true), or false when none does. A
+// resumed run builds its DEM system from them instead of inserting the scene's
+// particles only to overwrite them (2.2 s of the default slug's set-up);
+// load_latest_checkpoint then restores the full state, and its checks and
+// warnings decide which checkpoint that is. The neighbour grid is sized from
+// the largest radius, which no checkpoint of a run changes.
+bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::string& scene_text, ParticleStore& out);
 
 }  // namespace slugflow

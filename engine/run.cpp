@@ -16,6 +16,7 @@
 #include "engine/checkpoint.hpp"
 #include "engine/coupling/coupled.hpp"
 #include "engine/dem.hpp"
+#include "engine/insertion.hpp"
 #include "engine/output.hpp"
 #include "engine/slug_diagnostics.hpp"
 #include "engine/trace.hpp"
@@ -73,9 +74,20 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     write_atomic(opt.out_dir / "scene.resolved.toml", os.str());
   }
 
+  // Checkpoints: the resolved scene text is embedded and its hash checked on resume.
+  const std::string scene_text = [&] {
+    std::ostringstream os;
+    os << scene.resolved;
+    return os.str();
+  }();
   RunReport report;
   const auto t_setup = clock_type::now();
-  DemSystem dem(scene);
+  // A resume starts from the checkpoint's particles (the state is restored below);
+  // the scene's insertion runs only for a new run, or when no checkpoint is readable
+  // (load_latest_checkpoint then refuses with every file's reason).
+  ParticleStore resumed;
+  report.particles_from_checkpoint = opt.resume && latest_checkpoint_particles(opt.out_dir, scene_text, resumed);
+  DemSystem dem(scene, report.particles_from_checkpoint ? std::move(resumed) : insert_particles(scene));
   std::unique_ptr<CoupledSystem> coupled;
   if (scene.gas.enabled) coupled = std::make_unique<CoupledSystem>(dem, scene);
   report.setup_time = seconds_since(t_setup);
@@ -123,12 +135,6 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
     for (const auto& old : list_checkpoints(opt.out_dir)) std::filesystem::remove(old, ec);
   }
 
-  // Checkpoints: the resolved scene text is embedded and its hash checked on resume.
-  const std::string scene_text = [&] {
-    std::ostringstream os;
-    os << scene.resolved;
-    return os.str();
-  }();
   RunProgress run_progress;
   run_progress.threads = threads;
   const CheckpointParts parts{&dem, coupled.get(), slugs.get(), &series, &pvd, &run_progress};

@@ -39,6 +39,7 @@ struct RunReport {
   std::size_t checkpoint_bytes = 0;    // its size
   double checkpoint_seconds = 0;       // wall time to encode and write it (fsync included)
   std::string resumed_from;        // the checkpoint a resumed run started from
+  bool particles_from_checkpoint = false;  // a resume built its DEM system from the checkpoint (no insertion)
   std::vector<std::string> warnings;  // e.g. a newer checkpoint refused on resume
 };
 

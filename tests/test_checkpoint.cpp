@@ -81,6 +81,9 @@ void straight_vs_resumed(const Scene& scene, std::int64_t stop, bool dem_only = 
   ASSERT_EQ(rb2.status, "completed") << rb2.error;
   EXPECT_EQ(fs::path(rb2.resumed_from).filename(), fmt::format("ckpt_{:012d}.bin", stop));
   EXPECT_TRUE(rb2.warnings.empty());
+  // the resume built its DEM system from the checkpoint's particles, not the scene's insertion
+  EXPECT_FALSE(ra.particles_from_checkpoint);
+  EXPECT_TRUE(rb2.particles_from_checkpoint);
   EXPECT_EQ(ra.steps, rb2.steps);
 
   test::RestoredRun sa(scene, final_checkpoint(a.path())), sb(scene, final_checkpoint(b.path()));
@@ -235,6 +238,7 @@ TEST_F(Damaged, CorruptLatestFallsBackToThePrevious) {
   const RunReport rep = run(scene_, dir_.path(), true);
   ASSERT_EQ(rep.status, "completed") << rep.error;
   EXPECT_EQ(fs::path(rep.resumed_from), all_[1]);
+  EXPECT_TRUE(rep.particles_from_checkpoint);  // (the previous one's: the newest fails its checksum)
   ASSERT_EQ(rep.warnings.size(), 1u);
   EXPECT_CONTAINS(rep.warnings[0], latest_.string());
   EXPECT_CONTAINS(rep.warnings[0], "checksum");
