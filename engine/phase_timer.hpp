@@ -11,10 +11,12 @@ struct PhaseTimes {
   double neighbor = 0;     // wrap, bin, re-sort, Verlet build
   double contacts = 0;     // particle–particle forces
   double walls = 0;        // particle–wall forces
-  double integration = 0;  // kicks, drift, displacement test (a coupling step's first kick and drift: in drag)
+  double integration = 0;  // kicks, drift, displacement test (a coupling step's first kick and drift: in drag,
+                           // but for the blocks the other thread's drag left, with the gas overlapped)
   double porosity = 0;     // porosity and particle→cell weights (coupling)
   double drag = 0;         // gas properties at particles, particle–fluid forces, spreading; on a coupling
                            // step also the first half-kick and drift, fused into its particle loop
+                           // (overlapped: on the time loop's thread only)
   double gas = 0;          // gas solve (SIMPLE with SIP)
   double output = 0;       // frames, series, summary
   double other = 0;        // stability checks, reductions

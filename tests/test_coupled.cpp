@@ -162,19 +162,24 @@ void expect_same_particles(const ParticleStore& a, const ParticleStore& b, const
 // run with the phases in turn: every particle field and the gas after 300
 // coupled steps on 2 threads, with neighbour rebuilds (and their Morton
 // re-sorts) falling inside the overlapped steps (a 2 µm skin). Both fuse the
-// DEM step's first half-kick and drift into the drag loop, so both must also
-// equal the unfused order: the whole coupling step (couple()), then a whole
-// DEM step (DemSystem::step, whose kick-drift is its own loop).
+// DEM step's first half-kick and drift into the drag loop (overlapped: the
+// blocks of the time loop's thread; the others are kicked after the drag
+// phase), so both must also equal the unfused order: the whole coupling step
+// (couple()), then a whole DEM step (DemSystem::step, whose kick-drift is its
+// own loop). Which blocks the other thread takes varies from run to run, so
+// the overlapped order with no block fused pins the path after the drag phase.
 TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
-  enum class Order { concurrent, in_turn, unfused };
+  enum class Order { concurrent, concurrent_kick_after, in_turn, unfused };
   auto run = [](Order order) {
     auto o = test::small_slug_overrides();
-    o.push_back(std::string("gas.concurrent=") + (order == Order::concurrent ? "true" : "false"));
+    const bool concurrent = order == Order::concurrent || order == Order::concurrent_kick_after;
+    o.push_back(std::string("gas.concurrent=") + (concurrent ? "true" : "false"));
     o.push_back("neighbor.skin=2e-6");
     const Scene scene = load_scene("builtin:slug", o);
     auto dem = std::make_unique<DemSystem>(scene);
     auto coupled = std::make_unique<CoupledSystem>(*dem, scene);
+    coupled->fuse_kick_drift_in_drag(order != Order::concurrent_kick_after);
     coupled->step();  // turns the gas and the fluid force on (the unfused order then couples every step by hand)
     for (int k = 1; k < 300; ++k) {
       if (order != Order::unfused) {
@@ -188,9 +193,11 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   };
   const auto [dem_on, gas_on] = run(Order::concurrent);
   EXPECT_GE(dem_on->neighbor_builds(), 3);
-  for (const Order other : {Order::in_turn, Order::unfused}) {
+  for (const Order other : {Order::concurrent_kick_after, Order::in_turn, Order::unfused}) {
     const auto [dem_off, gas_off] = run(other);
-    const char* name = other == Order::in_turn ? "in turn" : "unfused";
+    const char* name = other == Order::in_turn ? "in turn" : other == Order::unfused ? "unfused" : "kicked after";
+    // overlapped, every block kicked after the drag phase (6 blocks of 256 particles, 300 steps)
+    if (other == Order::concurrent_kick_after) EXPECT_EQ(gas_off->blocks_kicked_after_drag(), 6 * 300) << name;
     expect_same_particles(dem_on->particles(), dem_off->particles(), name, true);
     EXPECT_EQ(gas_on->gas().state().u, gas_off->gas().state().u) << name;
     EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p) << name;

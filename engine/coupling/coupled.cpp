@@ -4,15 +4,20 @@
 #include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 #include <tbb/task_group.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <exception>
 
 namespace slugflow {
 
 namespace {
+// The drag phase's blocks of particles (particle_forces, kick_unkicked_blocks).
+constexpr std::size_t kBlock = 256;
+
 // f(c) for every cell c, in parallel: each call writes only cell c's values,
 // so the result is the same for any thread count.
 template <class F>
@@ -93,13 +98,14 @@ void CoupledSystem::step() {
   // One-way coupling has no gas solve to overlap.
   const bool overlap = solves_gas() && scene_.gas.concurrent &&
                        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
-  // Both ways, the DEM step's first half-kick and drift run inside the drag
-  // phase's loop (particle_forces): per particle the same operations on the
-  // same values as in DemSystem::step, so the same bits.
+  // In turn, the DEM step's first half-kick and drift run inside the drag
+  // phase's loop (particle_forces), each block while it is in cache; overlapped,
+  // after it (below). Both ways per particle the same operations on the same
+  // values as in DemSystem::step, so the same bits.
   // A gas error surfaces after the DEM step either way, so the particles are
   // never left between the kick-drift and the rest of their step.
   if (!overlap) {
-    const Displacements moved = porosity_and_forces(true);
+    const Displacements moved = porosity_and_forces(KickDrift::all);
     std::exception_ptr gas_error;
     if (solves_gas()) try {
         solve_gas();
@@ -111,7 +117,23 @@ void CoupledSystem::step() {
     if (solves_gas()) finish_gas(false, true);
     return;
   }
-  const Displacements moved = porosity_and_forces(true);
+  // The drag phase on every thread, but the kick-drift only on this one (the
+  // thread of the DEM step's contacts): the other thread computes the fluid
+  // forces of its blocks and leaves their particles' v, ω and x unwritten; once
+  // the gas task has started on it, this thread kicks and drifts those blocks
+  // too. A block kicked and drifted on the other thread would leave its v, ω and
+  // x modified in that core's cache, where this thread's contacts then fetch
+  // them: on the developed slug at the paper's settings (2 threads) the
+  // contacts took 543 us after the drag phase with the kick-drift on both
+  // threads, 433 us after one on this thread alone (PERFORMANCE.md, "The
+  // kick-drift on the contacts' thread"). The operations per particle are those
+  // of the phases in turn, so the same bits.
+  update_porosity();
+  Displacements moved;
+  {
+    ScopedPhase t(dem_.phase_times().drag);
+    moved = particle_forces(KickDrift::on_this_thread);
+  }
   // The next coupling step's porosity reads only the positions, and the rest
   // of this DEM step does not move them (the second half-kick changes only
   // the velocities) unless it rebuilds the neighbour list, whose Morton
@@ -124,12 +146,17 @@ void CoupledSystem::step() {
   // DEM step's contacts had shared before: measured on the slug, 2 threads,
   // in one process, alternate 50-step blocks with and without: 0.961 of the
   // step time (median of 20 block pairs, 707 vs 737 us per step); in a slow
-  // minute, 911 vs 1003 us (PERFORMANCE.md).
-  const bool ahead = scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(moved);
+  // minute, 911 vs 1003 us (PERFORMANCE.md). The positions it reads are the
+  // drifted ones: the task waits for this thread's decision (`ahead`), which
+  // comes after the drift (in practice long before the solve ends).
   const std::int64_t next_step = k + 1, builds = dem_.neighbor_builds();
+  std::atomic<int> ahead{-1};  // -1: the drift is not done; then 1 (compute ahead) or 0
+  auto decide = [&ahead](int value) {
+    ahead.store(value);
+    ahead.notify_one();
+  };
   // The DEM step reads the fluid forces just computed from the gas of the
-  // previous coupling step (its kick-drift already ran with them); the gas
-  // solve reads only ε and the spread forces
+  // previous coupling step; the gas solve reads only ε and the spread forces
   // (eps_, Fx_…, the coupling's own arrays, which the DEM step does not touch)
   // and writes only its own state and the gas gradients (grad_u_…, read by the
   // next coupling step's drag, never by the DEM step). So the
@@ -137,13 +164,20 @@ void CoupledSystem::step() {
   // task while the DEM step's parallel loops take the other threads, and each
   // computes exactly what it computes in turn.
   tbb::task_group solving;
-  solving.run([this, ahead, next_step, builds] {
+  solving.run([this, &ahead, next_step, builds] {
     solve_gas();
-    if (ahead) porosity_ahead(next_step, builds);
+    ahead.wait(-1);
+    if (ahead.load() == 1) porosity_ahead(next_step, builds);
   });
   try {
+    {
+      ScopedPhase t(dem_.phase_times().integration);
+      moved = merge(moved, kick_unkicked_blocks());
+    }
+    decide(scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(moved) ? 1 : 0);
     dem_.step_after_drift(moved);
   } catch (...) {
+    if (ahead.load() == -1) decide(0);  // (the task must not wait for a drift that never comes)
     try {
       solving.wait();  // the task uses this object: finish it before unwinding
     } catch (...) {
@@ -171,7 +205,7 @@ void CoupledSystem::gas_gradients() {
   gas_gradients_current_ = true;
 }
 
-Displacements CoupledSystem::particle_forces(bool with_kick_drift) {
+Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   ParticleStore& p = dem_.particles();
   const std::size_t n = p.size();
   reaction_x_.resize(n);
@@ -194,7 +228,6 @@ Displacements CoupledSystem::particle_forces(bool with_kick_drift) {
   // (3) f_d = β (u − v) and the formulation's force and reaction
   // (kernels/drag.hpp, over batches with kernels.simd); (4) with the
   // kick-drift, the DEM step's first integration of the block.
-  constexpr std::size_t kBlock = 256;
   GasCellFields fields{s.u.data(),
                        has_v ? s.v.data() : nullptr,
                        s.w.data(),
@@ -223,7 +256,9 @@ Displacements CoupledSystem::particle_forces(bool with_kick_drift) {
     });
   if (by_rows) fields.rows = gas_rows_.data();
   const std::size_t blocks = (n + kBlock - 1) / kBlock;
-  block_moved_.resize(blocks);
+  block_moved_.assign(blocks, Displacements{});
+  unkicked_.assign(blocks, 0);
+  const int this_thread = fuse_kick_drift_ ? tbb::this_task_arena::current_thread_index() : -1;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& range) {
     alignas(64) double eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
@@ -251,30 +286,46 @@ Displacements CoupledSystem::particle_forces(bool with_kick_drift) {
              p.fluid_fx.data() + b0, p.fluid_fy.data() + b0, p.fluid_fz.data() + b0, reaction_x_.data() + b0,
              reaction_y_.data() + b0, reaction_z_.data() + b0);
       // (4) the DEM step's first half-kick and drift, with these forces
-      if (with_kick_drift) block_moved_[b] = dem_.kick_drift(b0, b0 + m);
+      if (kick_drift == KickDrift::all ||
+          (kick_drift == KickDrift::on_this_thread && tbb::this_task_arena::current_thread_index() == this_thread))
+        block_moved_[b] = dem_.kick_drift(b0, b0 + m);
+      else if (kick_drift == KickDrift::on_this_thread)
+        unkicked_[b] = 1;
     }
   });
   Displacements moved;
-  if (with_kick_drift)
-    for (const Displacements& d : block_moved_) moved = merge(moved, d);  // exact: any order
+  if (kick_drift != KickDrift::none)
+    for (const Displacements& d : block_moved_) moved = merge(moved, d);  // exact: any order (unkicked: zeros)
+  return moved;
+}
+
+Displacements CoupledSystem::kick_unkicked_blocks() {
+  const std::size_t n = dem_.particles().size();
+  Displacements moved;
+  for (std::size_t b = 0; b < unkicked_.size(); ++b)
+    if (unkicked_[b]) {
+      moved = merge(moved, dem_.kick_drift(b * kBlock, std::min(n, (b + 1) * kBlock)));
+      unkicked_[b] = 0;
+      ++blocks_kicked_after_drag_;
+    }
   return moved;
 }
 
 // Each phase is timed into the DEM system's PhaseTimes (so the phase table, the
 // checkpointed totals and the --trace events come from the same clock readings).
 void CoupledSystem::couple() {
-  porosity_and_forces(false);
+  porosity_and_forces(KickDrift::none);
   if (!solves_gas()) return;
   solve_gas();
   finish_gas(false, false);
 }
 
-Displacements CoupledSystem::porosity_and_forces(bool with_kick_drift) {
+Displacements CoupledSystem::porosity_and_forces(KickDrift kick_drift) {
   update_porosity();
   Displacements moved;
   {
     ScopedPhase t(dem_.phase_times().drag);  // (with the kick-drift: the first integration is timed as drag)
-    moved = particle_forces(with_kick_drift);
+    moved = particle_forces(kick_drift);
   }
   if (!solves_gas()) ++stats_.gas_steps;  // one-way: the particles feel the held gas, the gas feels nothing
   return moved;

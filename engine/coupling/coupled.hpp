@@ -45,8 +45,9 @@ class CoupledSystem {
   // One DEM step, preceded by a coupling step when one is due: the porosity,
   // the drag with the DEM step's first half-kick and drift fused into its
   // loop, the gas solve, then the rest of the DEM step. With gas.concurrent
-  // the gas solve runs on a TBB task alongside the rest of the DEM step (see
-  // coupled.cpp); the result is bitwise the same. A gas error is thrown after
+  // the gas solve runs on a TBB task alongside the rest of the DEM step, and
+  // the kick-drift is fused only on this thread (see coupled.cpp); the result
+  // is bitwise the same. A gas error is thrown after
   // the DEM step, so the state is then that of a whole step.
   void step();
   void run_steps(std::int64_t n) {
@@ -64,6 +65,13 @@ class CoupledSystem {
   const aligned_vector<double>& gas_rows() const { return gas_rows_; }
   const CellLattice& lattice() const { return lattice_; }
   const CouplingStats& stats() const { return stats_; }
+  // Blocks of particles whose first half-kick and drift this thread ran after
+  // an overlapped step's drag phase, because the other thread had computed
+  // their fluid forces (see step()); counted since construction, not saved.
+  std::int64_t blocks_kicked_after_drag() const { return blocks_kicked_after_drag_; }
+  // Tests: false makes the overlapped step's drag phase fuse no block, so that
+  // every block takes the path after it, whichever thread computed it.
+  void fuse_kick_drift_in_drag(bool on) { fuse_kick_drift_ = on; }
   bool gas_on() const { return gas_on_; }
 
   // Pressure drop over one period, G Lx [Pa], of the last gas step.
@@ -121,13 +129,18 @@ class CoupledSystem {
   // On the gas task, after the solve: the next coupling step's porosity into
   // porosity_ahead_ (see step()).
   void porosity_ahead(std::int64_t step, std::int64_t builds);
-  // The fluid forces on the particles and their reactions. With
-  // `with_kick_drift` each block of particles then takes the DEM step's first
-  // half-kick and drift (DemSystem::kick_drift) while it is in cache; returns
-  // the displacements since the builds (else zeros).
-  Displacements particle_forces(bool with_kick_drift);
+  // The fluid forces on the particles and their reactions. With the kick-drift
+  // a block of particles then takes the DEM step's first half-kick and drift
+  // (DemSystem::kick_drift) while it is in cache: every block (`all`), or only
+  // the blocks that the calling thread computes (`on_this_thread`; the others
+  // are marked in unkicked_, for kick_unkicked_blocks). Returns the
+  // displacements since the builds of the blocks kicked here (else zeros).
+  enum class KickDrift { none, all, on_this_thread };
+  Displacements particle_forces(KickDrift kick_drift);
+  // The first half-kick and drift of the blocks particle_forces left unkicked, on this thread.
+  Displacements kick_unkicked_blocks();
   // The coupling step up to the spreading and the gas solve (see particle_forces).
-  Displacements porosity_and_forces(bool with_kick_drift);
+  Displacements porosity_and_forces(KickDrift kick_drift);
   bool solves_gas() const { return scene_.gas.solve; }  // two-way coupling (false: the gas is held)
   // The gas solve of a coupling step, timed by its own clock (it may run on
   // another thread, where ScopedPhase must not record); finish_gas() adds the
@@ -154,8 +167,12 @@ class CoupledSystem {
   std::vector<double> eps_ahead_;
   PorosityUpdate ahead_update_;
   std::int64_t ahead_step_ = -1, ahead_builds_ = -1;
-  // particle_forces: per block, the kick-drift's displacements since the builds
+  // particle_forces: per block, the kick-drift's displacements since the builds,
+  // and whether the block still waits for its kick-drift (KickDrift::on_this_thread)
   std::vector<Displacements> block_moved_;
+  std::vector<char> unkicked_;
+  std::int64_t blocks_kicked_after_drag_ = 0;
+  bool fuse_kick_drift_ = true;
   // Per cell: the gas fields' gradients of the last gas step and ∇ε of the
   // current coupling step (zero for what the interpolation model or the grid
   // leaves out: the nearest cell, a one-cell y).
