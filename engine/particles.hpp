@@ -9,6 +9,7 @@
 // list and is carried across a re-sort by global id (engine/neighbor.cpp).
 #include <cstdint>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "engine/aligned.hpp"
@@ -89,7 +90,13 @@ class ParticleStore {
 #undef SLUGFLOW_SERIALIZE_FIELD
     ar(wall_history);
     ar(index_of_id);
+    if constexpr (requires { ar.fail(std::string()); })  // a reader: the parts must fit together
+      if (const std::string why = inconsistency(); !why.empty()) ar.fail("particles: " + why);
   }
+  // "" when every field, every wall history and index_of_id have size() entries
+  // and index_of_id inverts id; else what does not fit (a checkpoint's store is
+  // checked before anything runs on it).
+  std::string inconsistency() const;
 
   ParticleView view();
   void rebuild_id_map();

@@ -14,6 +14,8 @@
 #include <fstream>
 
 #include "checkpoint_support.hpp"
+#include "engine/insertion.hpp"
+#include "engine/particles.hpp"
 #include "engine/run.hpp"
 
 namespace slugflow {
@@ -119,19 +121,25 @@ TEST(Checkpoint, EncodeDecodeRoundTrip) {
 // A neighbour list read back whole but inconsistent (a valid checksum does not
 // prove the contents) is refused before the rebuild of its owners and
 // crossing entries indexes with it.
+// What reading `written` back into `back` says: "accepted", or the CheckpointError's message.
+template <class T>
+std::string read_back_into(T written, T back, const char* file) {
+  CheckpointWriter w;
+  w(written);
+  CheckpointReader r(w.bytes(), file);
+  try {
+    r(back);
+  } catch (const CheckpointError& e) {
+    return std::string(e.what());
+  }
+  return std::string("accepted");
+}
+
 TEST(Checkpoint, InconsistentNeighbourListIsRefused) {
   auto read_back = [](NeighborList written) {
-    CheckpointWriter w;
-    w(written);
     NeighborList back;
     back.half = true;
-    CheckpointReader r(w.bytes(), "list.bin");
-    try {
-      r(back);
-    } catch (const CheckpointError& e) {
-      return std::string(e.what());
-    }
-    return std::string("accepted");
+    return read_back_into(std::move(written), std::move(back), "list.bin");
   };
   NeighborList good;  // 3 particles: 0 lists 1 and 2, 1 lists 2
   good.offsets = {0, 2, 3, 3};
@@ -151,6 +159,50 @@ TEST(Checkpoint, InconsistentNeighbourListIsRefused) {
   EXPECT_CONTAINS(read_back(bad), "2 history values for 3 entries");
   bad = good, bad.offsets.clear();
   EXPECT_CONTAINS(read_back(bad), "0 offsets for 0 particles");
+}
+
+// The same for the particle store: every field, wall history and the id map
+// must have one entry per particle (the resume runs a neighbour build on the
+// store before the rest of the checkpoint is restored).
+TEST(Checkpoint, InconsistentParticleStoreIsRefused) {
+  auto read_back = [](ParticleStore written) {
+    return read_back_into(std::move(written), ParticleStore{}, "particles.bin");
+  };
+  const ParticleStore good = insert_particles(dem_scene());
+  ASSERT_GT(good.size(), 100u);
+  ASSERT_FALSE(good.wall_history.empty());
+  EXPECT_EQ(read_back(good), "accepted");
+  ParticleStore bad = good;
+  bad.vy.pop_back();
+  EXPECT_CONTAINS(read_back(bad), fmt::format("particles.bin: damaged checkpoint: particles: vy has {} entries for {} particles",
+                                              good.size() - 1, good.size()));
+  bad = good, bad.wall_history[1].push_back(0.0);
+  EXPECT_CONTAINS(read_back(bad), "wall history 1 has");
+  bad = good, std::swap(bad.index_of_id[3], bad.index_of_id[4]);
+  EXPECT_CONTAINS(read_back(bad), "index_of_id does not invert id");
+}
+
+// A resume builds its DEM system from the particles latest_checkpoint_particles
+// reads: they must be those the full restore then holds (the probe reads the
+// parts in the file's order: the progress, then the DEM system's store).
+TEST(Checkpoint, ProbedParticlesAreTheRestoredOnes) {
+  const Scene scene = dem_scene();
+  test::TempDir d("slugflow_ckpt_probe");
+  ASSERT_EQ(run(scene, d.path(), false, 120).status, "interrupted");
+  ParticleStore probed;
+  ASSERT_TRUE(latest_checkpoint_particles(d.path(), test::scene_text(scene), probed));
+  test::RestoredRun r(scene, final_checkpoint(d.path()));
+  const ParticleStore& restored = r.dem->particles();
+  EXPECT_TRUE(probed.inconsistency().empty());
+  EXPECT_EQ(probed.id, restored.id);
+  EXPECT_EQ(probed.x, restored.x);
+  EXPECT_EQ(probed.vz, restored.vz);
+  EXPECT_EQ(probed.wy, restored.wy);
+  EXPECT_EQ(probed.radius, restored.radius);
+  EXPECT_EQ(probed.wall_history, restored.wall_history);
+  ParticleStore none;  // another scene's checkpoints are not read
+  EXPECT_FALSE(latest_checkpoint_particles(d.path(), test::scene_text(scene) + "#", none));
+  EXPECT_EQ(none.size(), 0u);
 }
 
 class Damaged : public ::testing::Test {

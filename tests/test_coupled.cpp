@@ -170,16 +170,18 @@ void expect_same_particles(const ParticleStore& a, const ParticleStore& b, const
 // the overlapped order with no block fused pins the path after the drag phase.
 TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
-  enum class Order { concurrent, concurrent_kick_after, in_turn, unfused };
+  enum class Order { concurrent, concurrent_kick_after, concurrent_mixed, in_turn, unfused };
   auto run = [](Order order) {
     auto o = test::small_slug_overrides();
-    const bool concurrent = order == Order::concurrent || order == Order::concurrent_kick_after;
+    const bool concurrent = order != Order::in_turn && order != Order::unfused;
     o.push_back(std::string("gas.concurrent=") + (concurrent ? "true" : "false"));
     o.push_back("neighbor.skin=2e-6");
     const Scene scene = load_scene("builtin:slug", o);
     auto dem = std::make_unique<DemSystem>(scene);
     auto coupled = std::make_unique<CoupledSystem>(*dem, scene);
-    coupled->fuse_kick_drift_in_drag(order != Order::concurrent_kick_after);
+    coupled->fuse_kick_drift_in_drag(order == Order::concurrent_kick_after ? 0
+                                     : order == Order::concurrent_mixed   ? 2
+                                                                          : 1);
     coupled->step();  // turns the gas and the fluid force on (the unfused order then couples every step by hand)
     for (int k = 1; k < 300; ++k) {
       if (order != Order::unfused) {
@@ -193,11 +195,20 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   };
   const auto [dem_on, gas_on] = run(Order::concurrent);
   EXPECT_GE(dem_on->neighbor_builds(), 3);
-  for (const Order other : {Order::concurrent_kick_after, Order::in_turn, Order::unfused}) {
+  for (const Order other : {Order::concurrent_kick_after, Order::concurrent_mixed, Order::in_turn, Order::unfused}) {
     const auto [dem_off, gas_off] = run(other);
-    const char* name = other == Order::in_turn ? "in turn" : other == Order::unfused ? "unfused" : "kicked after";
-    // overlapped, every block kicked after the drag phase (6 blocks of 256 particles, 300 steps)
+    const char* name = other == Order::in_turn           ? "in turn"
+                       : other == Order::unfused         ? "unfused"
+                       : other == Order::concurrent_mixed ? "mixed"
+                                                          : "kicked after";
+    // overlapped, every block kicked after the drag phase (6 blocks of 256 particles, 300 steps); mixed: at
+    // least the odd blocks (3 a step, more when the other thread takes even ones); in turn: none
     if (other == Order::concurrent_kick_after) EXPECT_EQ(gas_off->blocks_kicked_after_drag(), 6 * 300) << name;
+    if (other == Order::concurrent_mixed) {
+      EXPECT_GE(gas_off->blocks_kicked_after_drag(), 3 * 300) << name;
+      EXPECT_LT(gas_off->blocks_kicked_after_drag(), 6 * 300) << name;  // (block 0 is this thread's at first)
+    }
+    if (other == Order::in_turn) EXPECT_EQ(gas_off->blocks_kicked_after_drag(), 0) << name;
     expect_same_particles(dem_on->particles(), dem_off->particles(), name, true);
     EXPECT_EQ(gas_on->gas().state().u, gas_off->gas().state().u) << name;
     EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p) << name;

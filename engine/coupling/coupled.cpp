@@ -100,8 +100,9 @@ void CoupledSystem::step() {
                        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) > 1;
   // In turn, the DEM step's first half-kick and drift run inside the drag
   // phase's loop (particle_forces), each block while it is in cache; overlapped,
-  // after it (below). Both ways per particle the same operations on the same
-  // values as in DemSystem::step, so the same bits.
+  // only in this thread's blocks, the rest after the loop (below). Both ways per
+  // particle the same operations on the same values as in DemSystem::step, so
+  // the same bits.
   // A gas error surfaces after the DEM step either way, so the particles are
   // never left between the kick-drift and the rest of their step.
   if (!overlap) {
@@ -258,7 +259,7 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   const std::size_t blocks = (n + kBlock - 1) / kBlock;
   block_moved_.assign(blocks, Displacements{});
   unkicked_.assign(blocks, 0);
-  const int this_thread = fuse_kick_drift_ ? tbb::this_task_arena::current_thread_index() : -1;
+  const int this_thread = tbb::this_task_arena::current_thread_index();
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& range) {
     alignas(64) double eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
@@ -287,7 +288,8 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
              reaction_y_.data() + b0, reaction_z_.data() + b0);
       // (4) the DEM step's first half-kick and drift, with these forces
       if (kick_drift == KickDrift::all ||
-          (kick_drift == KickDrift::on_this_thread && tbb::this_task_arena::current_thread_index() == this_thread))
+          (kick_drift == KickDrift::on_this_thread && tbb::this_task_arena::current_thread_index() == this_thread &&
+           fuse_every_ > 0 && b % static_cast<std::size_t>(fuse_every_) == 0))
         block_moved_[b] = dem_.kick_drift(b0, b0 + m);
       else if (kick_drift == KickDrift::on_this_thread)
         unkicked_[b] = 1;
@@ -356,12 +358,12 @@ void CoupledSystem::finish_gas(bool concurrent, bool after_dem_step) {
   // clears ahead_step_ at every coupling step)
   const bool ahead = concurrent && ahead_step_ == dem_.step_count();
   double& porosity = dem_.phase_times().porosity;
-  if (ahead) porosity += std::chrono::duration<double>(ahead_end_ - gas_end_).count();
+  if (ahead) porosity += std::chrono::duration<double>(ahead_end_ - ahead_begin_).count();
   if (PhaseTrace* trace = active_phase_trace) {
     auto record = concurrent ? record_concurrent_phase : record_phase;
     record(*trace, &drag, spread_begin_, gas_begin_);
     record(*trace, &gas, gas_begin_, gas_end_);
-    if (ahead) record(*trace, &porosity, gas_end_, ahead_end_);
+    if (ahead) record(*trace, &porosity, ahead_begin_, ahead_end_);
   }
   // the coupling step's own step and time (checked after the DEM step, but for couple())
   const std::int64_t step = dem_.step_count() - (after_dem_step ? 1 : 0);
@@ -374,6 +376,7 @@ void CoupledSystem::finish_gas(bool concurrent, bool after_dem_step) {
 }
 
 void CoupledSystem::porosity_ahead(std::int64_t step, std::int64_t builds) {
+  ahead_begin_ = std::chrono::steady_clock::now();  // (after the task's wait for the drift)
   // porosity_'s scratch (no part of its result) is lent for the computation,
   // so that neither field allocates scratch of its own
   struct Lend {

@@ -69,9 +69,11 @@ class CoupledSystem {
   // an overlapped step's drag phase, because the other thread had computed
   // their fluid forces (see step()); counted since construction, not saved.
   std::int64_t blocks_kicked_after_drag() const { return blocks_kicked_after_drag_; }
-  // Tests: false makes the overlapped step's drag phase fuse no block, so that
-  // every block takes the path after it, whichever thread computed it.
-  void fuse_kick_drift_in_drag(bool on) { fuse_kick_drift_ = on; }
+  // Tests: the overlapped step's drag phase fuses the kick-drift into this
+  // thread's blocks b with b % every == 0 only (1, the default: all of them;
+  // 0: none), so that the path after it is taken whichever thread computed a
+  // block (0), or both paths in one step (2).
+  void fuse_kick_drift_in_drag(int every) { fuse_every_ = every; }
   bool gas_on() const { return gas_on_; }
 
   // Pressure drop over one period, G Lx [Pa], of the last gas step.
@@ -148,7 +150,7 @@ class CoupledSystem {
   // the time loop's thread.
   void solve_gas();
   void finish_gas(bool concurrent, bool after_dem_step);
-  std::chrono::steady_clock::time_point spread_begin_, gas_begin_, gas_end_, ahead_end_;
+  std::chrono::steady_clock::time_point spread_begin_, gas_begin_, gas_end_, ahead_begin_, ahead_end_;
 
   DemSystem& dem_;
   Scene scene_;
@@ -172,7 +174,7 @@ class CoupledSystem {
   std::vector<Displacements> block_moved_;
   std::vector<char> unkicked_;
   std::int64_t blocks_kicked_after_drag_ = 0;
-  bool fuse_kick_drift_ = true;
+  int fuse_every_ = 1;
   // Per cell: the gas fields' gradients of the last gas step and ∇ε of the
   // current coupling step (zero for what the interpolation model or the grid
   // leaves out: the nearest cell, a one-cell y).
