@@ -14,7 +14,6 @@
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
-#include <tbb/parallel_reduce.h>
 
 #include <array>
 #include <cmath>
@@ -125,18 +124,24 @@ constexpr std::array<std::array<KickFn, 2>, 2> kick_table = {
 // thread count (blocked_range's own pieces depend on the partitioner's run-time
 // choices), which the half list needs: its sums run in an order set by the
 // blocks. One block runs inline: a task round trip costs more than a small
-// system's step.
+// system's step. `same_threads`: TBB's static partitioner, one contiguous run of
+// blocks per thread, the same run in every such loop of a step (see
+// DemSystem::step); else its auto partitioner, which balances dynamically.
 template <class F>
-void for_blocks(std::size_t n, F&& f) {
+void for_blocks(std::size_t n, F&& f, bool same_threads = false) {
   const std::size_t chunks = (n + grain - 1) / grain;
   auto run = [&](std::size_t c) { f(c * grain, std::min(n, (c + 1) * grain)); };
   if (chunks <= 1) {
     if (n > 0) run(0);
     return;
   }
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+  auto body = [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t c = r.begin(); c != r.end(); ++c) run(c);
-  });
+  };
+  if (same_threads)
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), body, tbb::static_partitioner());
+  else
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), body);
 }
 
 Box box_of(const Scene& s) {
@@ -255,7 +260,7 @@ void DemSystem::compute_forces() {
       for_blocks(n, [&](std::size_t b, std::size_t e) {
         for (int f = 0; f < 8; ++f)
           for (std::size_t i = b; i < e; ++i) f32[f * n + i] = static_cast<float>(from[f][i]);
-      });
+      }, same_threads_);
       v.f32 = f32;
       v.f32_stride = n;
     }
@@ -267,8 +272,11 @@ void DemSystem::compute_forces() {
     // after every block, each particle adds the stored ones from owners in
     // other blocks. The order of every sum is fixed by the list and the
     // blocks, so any thread count gives the same bits.
-    for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); });
-    if (list_.half) for_blocks(n, [&](std::size_t b, std::size_t e) { add_external_reactions(v, nl, b, e, diag); });
+    for_blocks(
+        n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); }, same_threads_);
+    if (list_.half)
+      for_blocks(
+          n, [&](std::size_t b, std::size_t e) { add_external_reactions(v, nl, b, e, diag); }, same_threads_);
   }
   if (!walls_.empty()) {
     ScopedPhase t(phases_.walls);
@@ -277,12 +285,15 @@ void DemSystem::compute_forces() {
       kernels_.walls(v, walls_.data(), walls_.size(), wall_history_ptrs_.data(), params_, b, e, diag);
     };
     // with the near list, only the groups of particles near a wall (NearList::build_wall_runs)
-    for_blocks(n, [&](std::size_t b, std::size_t e) {
-      if (near)
-        near_.for_wall_runs(b, walls);
-      else
-        walls(b, e);
-    });
+    for_blocks(
+        n,
+        [&](std::size_t b, std::size_t e) {
+          if (near)
+            near_.for_wall_runs(b, walls);
+          else
+            walls(b, e);
+        },
+        same_threads_);
   }
 }
 
@@ -295,19 +306,28 @@ Displacements DemSystem::kick_drift(std::size_t begin, std::size_t end) {
   return kernels_.drift(v, ref, dt, begin, end);
 }
 
+// A whole step has every thread to itself, so its loops keep each thread on the
+// same blocks (for_blocks' same_threads): a particle kicked and drifted on one
+// core has its contacts, walls and second half-kick on that core, instead of
+// where the auto partitioner's stealing happens to send its block. Settled
+// pile, 2 threads, one binary alternating (bench_dem, medians of 5): 351 / 355
+// / 360 -> 324 / 325 / 325 us. Not in the coupled step's DEM part
+// (CoupledSystem), whose other thread holds the gas task: there the static
+// halves waited for it (developed slug, 834 / 839 against 794 / 825 us).
 void DemSystem::step() {
   const std::size_t n = particles_.size();
   Displacements moved;
+  same_threads_ = true;
+  struct Reset {
+    bool& flag;
+    ~Reset() { flag = false; }
+  } reset{same_threads_};
   {
     ScopedPhase t(phases_.integration);
-    // min and max are exact and associative: the reduction is thread-count independent
-    moved = n <= grain ? kick_drift(0, n)
-                       : tbb::parallel_reduce(
-                             tbb::blocked_range<std::size_t>(0, n, grain), Displacements{},
-                             [&](const tbb::blocked_range<std::size_t>& r, const Displacements& acc) {
-                               return merge(acc, kick_drift(r.begin(), r.end()));
-                             },
-                             [](const Displacements& a, const Displacements& b) { return merge(a, b); });
+    // min and max are exact and associative: the merge is thread-count independent
+    block_moved_.assign((n + grain - 1) / grain, Displacements{});
+    for_blocks(n, [&](std::size_t b, std::size_t e) { block_moved_[b / grain] = kick_drift(b, e); }, true);
+    for (const Displacements& d : block_moved_) moved = merge(moved, d);
   }
   step_after_drift(moved);
 }
@@ -333,7 +353,8 @@ void DemSystem::step_after_drift(const Displacements& moved) {
   {
     ScopedPhase t(phases_.integration);
     ParticleView v2 = particles_.view();  // the rebuild may have permuted the store
-    for_blocks(n, [&](std::size_t b, std::size_t e) { kernels_.kick(v2, half, gravity_, fluid_view(), b, e); });
+    for_blocks(
+        n, [&](std::size_t b, std::size_t e) { kernels_.kick(v2, half, gravity_, fluid_view(), b, e); }, same_threads_);
   }
   ++steps_;
   time_ = static_cast<double>(steps_) * dt;

@@ -171,6 +171,9 @@ class DemSystem {
   Gravity gravity_;
   DemKernels kernels_;
   std::int64_t force_evaluations_ = 0;  // compute_forces calls: the half list's reaction stamps
+  // Inside step(): the loops keep each thread on the same blocks (dem.cpp, for_blocks).
+  bool same_threads_ = false;
+  std::vector<Displacements> block_moved_;  // step(): each block's displacements since the builds
   NeighborBuilder builder_;
   NeighborList list_;
   NearList near_;                    // used when scene_.near_skin > 0 and near_pays_
