@@ -257,10 +257,13 @@ void DemSystem::compute_forces() {
       if (kinematics_f32_.size() != 8 * n) kinematics_f32_.assign(8 * n, 0.0f);  // (only when n changes)
       float* f32 = kinematics_f32_.data();
       const double* from[8] = {v.vx, v.vy, v.vz, v.wx, v.wy, v.wz, v.inv_mass, v.inv_inertia};
-      for_blocks(n, [&](std::size_t b, std::size_t e) {
-        for (int f = 0; f < 8; ++f)
-          for (std::size_t i = b; i < e; ++i) f32[f * n + i] = static_cast<float>(from[f][i]);
-      }, same_threads_);
+      for_blocks(
+          n,
+          [&](std::size_t b, std::size_t e) {
+            for (int f = 0; f < 8; ++f)
+              for (std::size_t i = b; i < e; ++i) f32[f * n + i] = static_cast<float>(from[f][i]);
+          },
+          same_threads_);
       v.f32 = f32;
       v.f32_stride = n;
     }
@@ -326,7 +329,8 @@ void DemSystem::step() {
     ScopedPhase t(phases_.integration);
     // min and max are exact and associative: the merge is thread-count independent
     block_moved_.assign((n + grain - 1) / grain, Displacements{});
-    for_blocks(n, [&](std::size_t b, std::size_t e) { block_moved_[b / grain] = kick_drift(b, e); }, true);
+    for_blocks(
+        n, [&](std::size_t b, std::size_t e) { block_moved_[b / grain] = kick_drift(b, e); }, true);
     for (const Displacements& d : block_moved_) moved = merge(moved, d);
   }
   step_after_drift(moved);

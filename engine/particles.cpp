@@ -62,9 +62,10 @@ void ParticleStore::permute(std::span<const std::int32_t> order) {
 std::string ParticleStore::inconsistency() const {
   const std::size_t n = size();
   std::string why;
-#define SLUGFLOW_CHECK_FIELD(type, name, doc) \
-  if (why.empty() && name.size() != n)        \
-    why = std::string(#name) + " has " + std::to_string(name.size()) + " entries for " + std::to_string(n) + " particles";
+#define SLUGFLOW_CHECK_FIELD(type, name, doc)                                                                \
+  if (why.empty() && name.size() != n)                                                                       \
+    why = std::string(#name) + " has " + std::to_string(name.size()) + " entries for " + std::to_string(n) + \
+          " particles";
   SLUGFLOW_PARTICLE_FIELDS(SLUGFLOW_CHECK_FIELD)
 #undef SLUGFLOW_CHECK_FIELD
   if (!why.empty()) return why;
@@ -73,7 +74,8 @@ std::string ParticleStore::inconsistency() const {
       return "wall history " + std::to_string(w) + " has " + std::to_string(wall_history[w].size()) + " entries";
   if (index_of_id.size() != n) return "index_of_id has " + std::to_string(index_of_id.size()) + " entries";
   for (std::size_t i = 0; i < n; ++i)
-    if (id[i] < 0 || static_cast<std::size_t>(id[i]) >= n || index_of_id[static_cast<std::size_t>(id[i])] != static_cast<std::int32_t>(i))
+    if (id[i] < 0 || static_cast<std::size_t>(id[i]) >= n ||
+        index_of_id[static_cast<std::size_t>(id[i])] != static_cast<std::int32_t>(i))
       return "index_of_id does not invert id at particle " + std::to_string(i);
   return {};
 }

@@ -174,8 +174,9 @@ TEST(Checkpoint, InconsistentParticleStoreIsRefused) {
   EXPECT_EQ(read_back(good), "accepted");
   ParticleStore bad = good;
   bad.vy.pop_back();
-  EXPECT_CONTAINS(read_back(bad), fmt::format("particles.bin: damaged checkpoint: particles: vy has {} entries for {} particles",
-                                              good.size() - 1, good.size()));
+  EXPECT_CONTAINS(read_back(bad),
+                  fmt::format("particles.bin: damaged checkpoint: particles: vy has {} entries for {} particles",
+                              good.size() - 1, good.size()));
   bad = good, bad.wall_history[1].push_back(0.0);
   EXPECT_CONTAINS(read_back(bad), "wall history 1 has");
   bad = good, std::swap(bad.index_of_id[3], bad.index_of_id[4]);

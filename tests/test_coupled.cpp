@@ -180,8 +180,8 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
     auto dem = std::make_unique<DemSystem>(scene);
     auto coupled = std::make_unique<CoupledSystem>(*dem, scene);
     coupled->fuse_kick_drift_in_drag(order == Order::concurrent_kick_after ? 0
-                                     : order == Order::concurrent_mixed   ? 2
-                                                                          : 1);
+                                     : order == Order::concurrent_mixed    ? 2
+                                                                           : 1);
     coupled->step();  // turns the gas and the fluid force on (the unfused order then couples every step by hand)
     for (int k = 1; k < 300; ++k) {
       if (order != Order::unfused) {
@@ -197,8 +197,8 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   EXPECT_GE(dem_on->neighbor_builds(), 3);
   for (const Order other : {Order::concurrent_kick_after, Order::concurrent_mixed, Order::in_turn, Order::unfused}) {
     const auto [dem_off, gas_off] = run(other);
-    const char* name = other == Order::in_turn           ? "in turn"
-                       : other == Order::unfused         ? "unfused"
+    const char* name = other == Order::in_turn            ? "in turn"
+                       : other == Order::unfused          ? "unfused"
                        : other == Order::concurrent_mixed ? "mixed"
                                                           : "kicked after";
     // overlapped, every block kicked after the drag phase (6 blocks of 256 particles, 300 steps); mixed: at
