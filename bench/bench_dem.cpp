@@ -64,6 +64,16 @@ void set_counters(benchmark::State& state, std::size_t particles, const DemSyste
       2.0 * static_cast<double>(dem.snapshot().pair_contacts) / static_cast<double>(particles);
 }
 
+// Where the timed steps went: µs per step in each phase of the step.
+void set_phase_counters(benchmark::State& state, const PhaseTimes& before, const PhaseTimes& after) {
+  const auto b = before.rows();
+  const auto a = after.rows();
+  const double steps = static_cast<double>(state.iterations());
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (a[i].second > b[i].second)
+      state.counters[std::string("us_") + a[i].first] = (a[i].second - b[i].second) * 1e6 / steps;
+}
+
 // The full DEM step (kick, drift, displacement test, rebuild when due, pair and
 // wall contacts, kick) on the settled pile. Arg 2: 1 = SIMD pair kernel, 0 = scalar.
 void BM_DemStep_SettledPile(benchmark::State& state) {
@@ -71,8 +81,10 @@ void BM_DemStep_SettledPile(benchmark::State& state) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(1)));
   DemSystem dem(pile_scene(n, 2.5e-6, 1, state.range(2) != 0), settled_pile(n));
   dem.run_steps(100);  // warm caches and the history
+  const PhaseTimes before = dem.phase_times();
   for (auto _ : state) dem.step();
   set_counters(state, dem.particles().size(), dem);
+  set_phase_counters(state, before, dem.phase_times());
   // the pile must still be at rest: a benchmark of a blown-up state is void. (A
   // few surface particles creep once the history restarts at zero: 0.067 m/s at
   // the most, ~8000 steps in, the same with either list; a blow-up is faster.)
@@ -156,6 +168,38 @@ void BM_DemStep_ShuffledPile(benchmark::State& state) {
   if (dem.snapshot().max_speed > kAtRest) state.SkipWithError("the pile is not at rest");
 }
 BENCHMARK(BM_DemStep_ShuffledPile)->ArgsProduct({{1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// Uneven work along the particle order: the settled pile's particles with
+// x < 0.6 m (a third of the channel, at rest, ~4.7 contacts each) and, over the
+// rest of the channel, particles on a loose lattice (4.5 mm apart in x, 6.5 mm
+// in y and z: no contact, no near-list entry) that start to fall. Morton order
+// runs along x at the coarse scale, so the dense particles are one contiguous
+// run: a split by particle count would give one thread nearly all the
+// contacts. Arg 0: threads.
+ParticleStore half_dense_pile() {
+  const ParticleStore& pile = settled_pile(11000);
+  ParticleStore p;
+  constexpr double density = 922.0, dense_end = 0.6;
+  for (std::size_t i = 0; i < pile.size(); ++i)
+    if (pile.x[i] < dense_end) p.add(pile.x[i], pile.y[i], pile.z[i], pile.radius[i], density);
+  const double r = pile.radius[0];
+  for (int i = 0; dense_end + 0.003 + 0.0045 * i < 1.8 - 0.003; ++i)
+    for (int j = 0; j < 2; ++j)
+      for (int k = 0; k < 7; ++k)
+        p.add(dense_end + 0.003 + 0.0045 * i, 0.00325 + 0.0065 * j, 0.005 + 0.0065 * k, r, density);
+  return p;
+}
+void BM_DemStep_HalfDensePile(benchmark::State& state) {
+  tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(0)));
+  static const ParticleStore start = half_dense_pile();
+  DemSystem dem(pile_scene(11000, 2.5e-6), start);
+  dem.run_steps(100);
+  const PhaseTimes before = dem.phase_times();
+  for (auto _ : state) dem.step();
+  set_counters(state, dem.particles().size(), dem);
+  set_phase_counters(state, before, dem.phase_times());
+}
+BENCHMARK(BM_DemStep_HalfDensePile)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // The pair kernel alone, scalar vs SIMD on the same data: bench/bench_kernels.cpp.
 

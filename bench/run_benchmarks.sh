@@ -4,7 +4,8 @@
 #   OUT.md    a Markdown table of the medians, plus the ratios the issue-5 targets ask for
 # and prints the table. The set:
 #   bench_dem      the DEM step on the paper's settled pile (11 000; 1 and 2 threads; scalar, SIMD;
-#                  half and full neighbour list; with and without the near list)
+#                  half and full neighbour list; with and without the near list), and on a pile
+#                  dense over a third of the channel only (uneven work, 1 and 2 threads)
 #   bench_kernels  the pair kernel on the pile section, and the kernel sweep (1k-1M, dilute/dense)
 #   bench_coupled  the coupled slug step and the DEM-only step on the same particles (1 and 2 threads)
 #   bench_coupling the coupling's kernels, scalar reference against SIMD (drag β, lenses, the
@@ -30,7 +31,7 @@ run() {  # run NAME FILTER
     --benchmark_report_aggregates_only=true --benchmark_min_time="$min_time" \
     --benchmark_out="$tmp/$name.json" --benchmark_out_format=json >&2
 }
-run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/|BM_DemStep_SettledPileFloatLaws/|BM_DemStep_SettledPileNearSkin/(0|200)/'
+run bench_dem 'BM_DemStep_SettledPile(FullList)?/(11000/)?[12]/|BM_DemStep_SettledPileFloatLaws/|BM_DemStep_SettledPileNearSkin/(0|200)/|BM_DemStep_HalfDensePile/'
 run bench_kernels '.'
 run bench_coupled '.'
 run bench_coupling '.'
@@ -112,6 +113,8 @@ for t in ("1", "2"):
 for s in ("0", "1"):
     ratio(f"BM_DemStep_SettledPile/11000/1/{s}/real_time", f"BM_DemStep_SettledPile/11000/2/{s}/real_time",
           f"pile step 1 / 2 threads, {'SIMD' if s == '1' else 'scalar'} (target ≥ 1.8)")
+ratio("BM_DemStep_HalfDensePile/1/real_time", "BM_DemStep_HalfDensePile/2/real_time",
+      "uneven pile step 1 / 2 threads (runs of equal work)")
 for n in ("1000", "10000", "100000", "1000000"):
     for p in ("dilute", "dense"):
         for arch in ("Avx512", "Avx2"):  # (a build registers the sweep of its own instruction set only)

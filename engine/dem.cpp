@@ -13,7 +13,9 @@
 
 #include <fmt/format.h>
 #include <tbb/blocked_range.h>
+#include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <array>
 #include <cmath>
@@ -124,24 +126,34 @@ constexpr std::array<std::array<KickFn, 2>, 2> kick_table = {
 // thread count (blocked_range's own pieces depend on the partitioner's run-time
 // choices), which the half list needs: its sums run in an order set by the
 // blocks. One block runs inline: a task round trip costs more than a small
-// system's step. `same_threads`: TBB's static partitioner, one contiguous run of
-// blocks per thread, the same run in every such loop of a step (see
-// DemSystem::step); else its auto partitioner, which balances dynamically.
+// system's step. `runs` (DemSystem::step, plan_thread_runs): under TBB's static
+// partitioner, so that each thread takes the same blocks in every such loop of
+// a step, either its equal share of the blocks or the blocks [bounds[t],
+// bounds[t + 1]) of thread slot t; by default TBB's auto partitioner, which
+// balances dynamically.
 template <class F>
-void for_blocks(std::size_t n, F&& f, bool same_threads = false) {
+void for_blocks(std::size_t n, F&& f, const BlockRuns& runs = {}) {
   const std::size_t chunks = (n + grain - 1) / grain;
   auto run = [&](std::size_t c) { f(c * grain, std::min(n, (c + 1) * grain)); };
   if (chunks <= 1) {
     if (n > 0) run(0);
     return;
   }
-  auto body = [&](const tbb::blocked_range<std::size_t>& r) {
+  auto blocks = [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t c = r.begin(); c != r.end(); ++c) run(c);
   };
-  if (same_threads)
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), body, tbb::static_partitioner());
+  const std::vector<std::size_t>& bounds = runs.bounds;
+  if (runs.mode == BlockRuns::weighted && !bounds.empty() && bounds.back() == chunks)
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, bounds.size() - 1, 1),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+          for (std::size_t t = r.begin(); t != r.end(); ++t) blocks({bounds[t], bounds[t + 1]});
+        },
+        tbb::static_partitioner());
+  else if (runs.mode != BlockRuns::dynamic)
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), blocks, tbb::static_partitioner());
   else
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), body);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), blocks);
 }
 
 Box box_of(const Scene& s) {
@@ -194,6 +206,8 @@ void DemSystem::init() {
   params_ = derive_contact_params(scene_.material, scene_.dt);
   gravity_ = {scene_.gravity_vector[0], scene_.gravity_vector[1], scene_.gravity_vector[2]};
   kernels_ = select_kernels(kernel_choice(false));
+  // (plan_thread_runs: the time loop does not allocate when the runs first become weighted)
+  thread_runs_.bounds.reserve(static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()) + 1);
   double rmax = 0;
   for (double r : particles_.radius) rmax = std::max(rmax, r);
   if (rmax == 0) rmax = 0.5 * scene_.material.diameter;
@@ -263,7 +277,7 @@ void DemSystem::compute_forces() {
             for (int f = 0; f < 8; ++f)
               for (std::size_t i = b; i < e; ++i) f32[f * n + i] = static_cast<float>(from[f][i]);
           },
-          same_threads_);
+          thread_runs_);
       v.f32 = f32;
       v.f32_stride = n;
     }
@@ -276,10 +290,10 @@ void DemSystem::compute_forces() {
     // other blocks. The order of every sum is fixed by the list and the
     // blocks, so any thread count gives the same bits.
     for_blocks(
-        n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); }, same_threads_);
+        n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); }, thread_runs_);
     if (list_.half)
       for_blocks(
-          n, [&](std::size_t b, std::size_t e) { add_external_reactions(v, nl, b, e, diag); }, same_threads_);
+          n, [&](std::size_t b, std::size_t e) { add_external_reactions(v, nl, b, e, diag); }, thread_runs_);
   }
   if (!walls_.empty()) {
     ScopedPhase t(phases_.walls);
@@ -296,7 +310,7 @@ void DemSystem::compute_forces() {
           else
             walls(b, e);
         },
-        same_threads_);
+        thread_runs_);
   }
 }
 
@@ -309,8 +323,55 @@ Displacements DemSystem::kick_drift(std::size_t begin, std::size_t end) {
   return kernels_.drift(v, ref, dt, begin, end);
 }
 
+// Each thread's run of blocks for this step. A block's work is taken as its
+// particles plus the entries of the list the pair kernel walks (the near list
+// when it is built, else the Verlet list), one unit each. A rough model: on the
+// settled pile, 1 thread, an entry costs ~15 ns (contacts 497 us over 33 170
+// near entries) and a particle ~7 ns outside the contacts (kicks, drift, walls
+// ~80 us over 11 000), but it places the boundary within a block or two. When
+// equal particle counts leave a thread more than 5 % above the mean work, the
+// threads get runs of equal work instead: otherwise one thread would take the
+// dense part of a scene whose contacts are uneven along the Morton order
+// (bench_dem BM_DemStep_HalfDensePile, 2 threads, medians of 5, one binary:
+// 204-207 us with equal counts against 160-161 with equal work and 180-181 with
+// the auto partitioner; 214-220 on 1 thread). Below the 5 % the equal counts stay: on the uniform settled pile the
+// runs of equal work measured 1-3 % slower than TBB's own static split even
+// with the same boundary (331-337 against 321-331 us, alternating; not
+// understood).
+void DemSystem::plan_thread_runs() {
+  const std::size_t n = particles_.size(), chunks = (n + grain - 1) / grain;
+  const std::size_t threads =
+      std::min<std::size_t>(static_cast<std::size_t>(std::max(1, tbb::this_task_arena::max_concurrency())),
+                            tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+  const std::vector<std::int32_t>& offsets = near_.valid ? near_.offsets : list_.offsets;
+  thread_runs_.mode = BlockRuns::equal;
+  if (threads < 2 || chunks < 2 || offsets.size() != n + 1) return;  // (no list yet: equal counts)
+  // the work of the blocks [0, c)
+  auto work_before = [&](std::size_t c) {
+    const std::size_t end = std::min(n, c * grain);
+    return static_cast<double>(end) + static_cast<double>(offsets[end] - offsets[0]);
+  };
+  const double total = work_before(chunks), mean = total / static_cast<double>(threads);
+  double heaviest = 0;  // with equal counts
+  for (std::size_t t = 0; t < threads; ++t)
+    heaviest = std::max(heaviest, work_before(chunks * (t + 1) / threads) - work_before(chunks * t / threads));
+  if (heaviest <= 1.05 * mean) return;
+  std::vector<std::size_t>& bounds = thread_runs_.bounds;
+  bounds.assign(threads + 1, chunks);  // (the same size every step: no allocation after the first)
+  bounds[0] = 0;
+  std::size_t c = 0;
+  for (std::size_t t = 1; t < threads; ++t) {
+    const double share = mean * static_cast<double>(t);
+    while (c < chunks && work_before(c + 1) <= share) ++c;
+    if (c < chunks && share - work_before(c) > work_before(c + 1) - share) ++c;  // the nearer boundary
+    bounds[t] = c;
+  }
+  thread_runs_.mode = BlockRuns::weighted;
+  ++weighted_run_steps_;
+}
+
 // A whole step has every thread to itself, so its loops keep each thread on the
-// same blocks (for_blocks' same_threads): a particle kicked and drifted on one
+// same blocks (for_blocks' runs, plan_thread_runs): a particle kicked and drifted on one
 // core has its contacts, walls and second half-kick on that core, instead of
 // where the auto partitioner's stealing happens to send its block. Settled
 // pile, 2 threads, one binary alternating (bench_dem, medians of 5): 351 / 355
@@ -320,17 +381,17 @@ Displacements DemSystem::kick_drift(std::size_t begin, std::size_t end) {
 void DemSystem::step() {
   const std::size_t n = particles_.size();
   Displacements moved;
-  same_threads_ = true;
+  plan_thread_runs();
   struct Reset {
-    bool& flag;
-    ~Reset() { flag = false; }
-  } reset{same_threads_};
+    BlockRuns& runs;
+    ~Reset() { runs.mode = BlockRuns::dynamic; }
+  } reset{thread_runs_};
   {
     ScopedPhase t(phases_.integration);
     // min and max are exact and associative: the merge is thread-count independent
     block_moved_.assign((n + grain - 1) / grain, Displacements{});
     for_blocks(
-        n, [&](std::size_t b, std::size_t e) { block_moved_[b / grain] = kick_drift(b, e); }, true);
+        n, [&](std::size_t b, std::size_t e) { block_moved_[b / grain] = kick_drift(b, e); }, thread_runs_);
     for (const Displacements& d : block_moved_) moved = merge(moved, d);
   }
   step_after_drift(moved);
@@ -358,7 +419,7 @@ void DemSystem::step_after_drift(const Displacements& moved) {
     ScopedPhase t(phases_.integration);
     ParticleView v2 = particles_.view();  // the rebuild may have permuted the store
     for_blocks(
-        n, [&](std::size_t b, std::size_t e) { kernels_.kick(v2, half, gravity_, fluid_view(), b, e); }, same_threads_);
+        n, [&](std::size_t b, std::size_t e) { kernels_.kick(v2, half, gravity_, fluid_view(), b, e); }, thread_runs_);
   }
   ++steps_;
   time_ = static_cast<double>(steps_) * dt;

@@ -62,6 +62,15 @@ struct DemSnapshot {  // reductions for series.csv, summed in index order
   double momentum[3] = {0, 0, 0};
 };
 
+// How a loop over the fixed blocks of particles is shared among the threads
+// (dem.cpp, for_blocks): TBB's auto partitioner (dynamic), its static one
+// (equal: each thread an equal run of blocks), or runs of equal work, thread
+// slot t taking the blocks [bounds[t], bounds[t + 1]) (weighted).
+struct BlockRuns {
+  enum Mode { dynamic, equal, weighted } mode = dynamic;
+  std::vector<std::size_t> bounds;
+};
+
 class DemSystem {
  public:
   // Builds particles from the scene's insertion regions.
@@ -104,6 +113,8 @@ class DemSystem {
   std::int64_t near_list_skipped_intervals() const { return near_skipped_intervals_; }
   const NeighborBuilder& neighbor_builder() const { return builder_; }
   std::int64_t neighbor_builds() const { return builder_.stats().builds; }
+  // Steps whose loops ran on runs of blocks of equal work (plan_thread_runs in dem.cpp).
+  std::int64_t weighted_run_steps() const { return weighted_run_steps_; }
   // Whether step_after_drift(moved) rebuilds the neighbour list (and so
   // re-sorts, permuting the particle store) before its forces.
   bool rebuild_due(const Displacements& moved) const { return builder_.rebuild_due(moved.since_build); }
@@ -171,8 +182,11 @@ class DemSystem {
   Gravity gravity_;
   DemKernels kernels_;
   std::int64_t force_evaluations_ = 0;  // compute_forces calls: the half list's reaction stamps
-  // Inside step(): the loops keep each thread on the same blocks (dem.cpp, for_blocks).
-  bool same_threads_ = false;
+  // Inside step(): which blocks each thread takes, the same in every loop of the
+  // step (dem.cpp, for_blocks and plan_thread_runs); dynamic outside it.
+  BlockRuns thread_runs_;
+  std::int64_t weighted_run_steps_ = 0;
+  void plan_thread_runs();
   std::vector<Displacements> block_moved_;  // step(): each block's displacements since the builds
   NeighborBuilder builder_;
   NeighborList list_;
