@@ -82,9 +82,12 @@ void BM_DemStep_SettledPile(benchmark::State& state) {
   DemSystem dem(pile_scene(n, 2.5e-6, 1, state.range(2) != 0), settled_pile(n));
   dem.run_steps(100);  // warm caches and the history
   const PhaseTimes before = dem.phase_times();
+  const std::int64_t weighted_before = dem.weighted_run_steps();
   for (auto _ : state) dem.step();
   set_counters(state, dem.particles().size(), dem);
   set_phase_counters(state, before, dem.phase_times());
+  state.counters["weighted_step_share"] =
+      static_cast<double>(dem.weighted_run_steps() - weighted_before) / static_cast<double>(state.iterations());
   // the pile must still be at rest: a benchmark of a blown-up state is void. (A
   // few surface particles creep once the history restarts at zero: 0.067 m/s at
   // the most, ~8000 steps in, the same with either list; a blow-up is faster.)
@@ -195,9 +198,12 @@ void BM_DemStep_HalfDensePile(benchmark::State& state) {
   DemSystem dem(pile_scene(11000, 2.5e-6), start);
   dem.run_steps(100);
   const PhaseTimes before = dem.phase_times();
+  const std::int64_t weighted_before = dem.weighted_run_steps();
   for (auto _ : state) dem.step();
   set_counters(state, dem.particles().size(), dem);
   set_phase_counters(state, before, dem.phase_times());
+  state.counters["weighted_step_share"] =
+      static_cast<double>(dem.weighted_run_steps() - weighted_before) / static_cast<double>(state.iterations());
 }
 BENCHMARK(BM_DemStep_HalfDensePile)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 

@@ -19,6 +19,7 @@
 
 #include <array>
 #include <cmath>
+#include <stdexcept>
 
 #include "engine/insertion.hpp"
 
@@ -143,14 +144,18 @@ void for_blocks(std::size_t n, F&& f, const BlockRuns& runs = {}) {
     for (std::size_t c = r.begin(); c != r.end(); ++c) run(c);
   };
   const std::vector<std::size_t>& bounds = runs.bounds;
-  if (runs.mode == BlockRuns::weighted && !bounds.empty() && bounds.back() == chunks)
+  if (runs.mode == BlockRuns::weighted) {
+    if (bounds.size() < 2 || bounds.front() != 0 || bounds.back() != chunks)  // (n is fixed within a step)
+      throw std::logic_error(
+          fmt::format("for_blocks: runs planned for other blocks ({} bounds, {} blocks)", bounds.size(), chunks));
+    ++runs.loops;
     tbb::parallel_for(
         tbb::blocked_range<std::size_t>(0, bounds.size() - 1, 1),
         [&](const tbb::blocked_range<std::size_t>& r) {
           for (std::size_t t = r.begin(); t != r.end(); ++t) blocks({bounds[t], bounds[t + 1]});
         },
         tbb::static_partitioner());
-  else if (runs.mode != BlockRuns::dynamic)
+  } else if (runs.mode != BlockRuns::dynamic)
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), blocks, tbb::static_partitioner());
   else
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), blocks);
@@ -328,16 +333,20 @@ Displacements DemSystem::kick_drift(std::size_t begin, std::size_t end) {
 // when it is built, else the Verlet list), one unit each. A rough model: on the
 // settled pile, 1 thread, an entry costs ~15 ns (contacts 497 us over 33 170
 // near entries) and a particle ~7 ns outside the contacts (kicks, drift, walls
-// ~80 us over 11 000), but it places the boundary within a block or two. When
-// equal particle counts leave a thread more than 5 % above the mean work, the
-// threads get runs of equal work instead: otherwise one thread would take the
-// dense part of a scene whose contacts are uneven along the Morton order
-// (bench_dem BM_DemStep_HalfDensePile, 2 threads, medians of 5, one binary:
-// 204-207 us with equal counts against 160-161 with equal work and 180-181 with
-// the auto partitioner; 214-220 on 1 thread). Below the 5 % the equal counts stay: on the uniform settled pile the
-// runs of equal work measured 1-3 % slower than TBB's own static split even
-// with the same boundary (331-337 against 321-331 us, alternating; not
-// understood).
+// ~80 us over 11 000), but it places the boundary within a block or two.
+// The threads get runs of equal work when these lower the busiest thread's work
+// by more than 5 % against equal particle counts; otherwise one thread would
+// take the dense part of a scene whose contacts are uneven along the Morton
+// order (bench_dem BM_DemStep_HalfDensePile, 2 threads, medians of 5, one
+// binary: 204-207 us with equal counts against 160-161 with equal work and
+// 180-181 with the auto partitioner; 214-220 on 1 thread). Else the equal
+// counts stay (TBB's own static split): on the uniform settled pile the runs of
+// equal work measured 1-3 % slower than it even with the same boundary
+// (331-337 against 321-331 us, alternating; not understood).
+// (TBB's static split has as many pieces as the arena has slots, so "equal"
+// means equal counts per thread only when every slot may run, as on the
+// reference machine; under a lower max_allowed_parallelism the runs here
+// still are per thread.)
 void DemSystem::plan_thread_runs() {
   const std::size_t n = particles_.size(), chunks = (n + grain - 1) / grain;
   const std::size_t threads =
@@ -351,13 +360,9 @@ void DemSystem::plan_thread_runs() {
     const std::size_t end = std::min(n, c * grain);
     return static_cast<double>(end) + static_cast<double>(offsets[end] - offsets[0]);
   };
-  const double total = work_before(chunks), mean = total / static_cast<double>(threads);
-  double heaviest = 0;  // with equal counts
-  for (std::size_t t = 0; t < threads; ++t)
-    heaviest = std::max(heaviest, work_before(chunks * (t + 1) / threads) - work_before(chunks * t / threads));
-  if (heaviest <= 1.05 * mean) return;
+  const double mean = work_before(chunks) / static_cast<double>(threads);
   std::vector<std::size_t>& bounds = thread_runs_.bounds;
-  bounds.assign(threads + 1, chunks);  // (the same size every step: no allocation after the first)
+  bounds.assign(threads + 1, chunks);  // (reserved in init: no allocation in the time loop)
   bounds[0] = 0;
   std::size_t c = 0;
   for (std::size_t t = 1; t < threads; ++t) {
@@ -366,8 +371,14 @@ void DemSystem::plan_thread_runs() {
     if (c < chunks && share - work_before(c) > work_before(c + 1) - share) ++c;  // the nearer boundary
     bounds[t] = c;
   }
+  double heaviest_equal = 0, heaviest_weighted = 0;
+  for (std::size_t t = 0; t < threads; ++t) {
+    heaviest_equal =
+        std::max(heaviest_equal, work_before(chunks * (t + 1) / threads) - work_before(chunks * t / threads));
+    heaviest_weighted = std::max(heaviest_weighted, work_before(bounds[t + 1]) - work_before(bounds[t]));
+  }
+  if (heaviest_weighted > 0.95 * heaviest_equal) return;  // (equal counts: TBB's own static split)
   thread_runs_.mode = BlockRuns::weighted;
-  ++weighted_run_steps_;
 }
 
 // A whole step has every thread to itself, so its loops keep each thread on the
@@ -381,11 +392,16 @@ void DemSystem::plan_thread_runs() {
 void DemSystem::step() {
   const std::size_t n = particles_.size();
   Displacements moved;
-  plan_thread_runs();
   struct Reset {
     BlockRuns& runs;
-    ~Reset() { runs.mode = BlockRuns::dynamic; }
-  } reset{thread_runs_};
+    std::int64_t& weighted_steps;
+    ~Reset() {
+      weighted_steps += runs.loops > 0 ? 1 : 0;
+      runs.mode = BlockRuns::dynamic;
+      runs.loops = 0;
+    }
+  } reset{thread_runs_, weighted_run_steps_};
+  plan_thread_runs();
   {
     ScopedPhase t(phases_.integration);
     // min and max are exact and associative: the merge is thread-count independent

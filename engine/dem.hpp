@@ -69,6 +69,7 @@ struct DemSnapshot {  // reductions for series.csv, summed in index order
 struct BlockRuns {
   enum Mode { dynamic, equal, weighted } mode = dynamic;
   std::vector<std::size_t> bounds;
+  mutable std::int64_t loops = 0;  // loops run on the weighted bounds (for weighted_run_steps)
 };
 
 class DemSystem {
@@ -113,7 +114,8 @@ class DemSystem {
   std::int64_t near_list_skipped_intervals() const { return near_skipped_intervals_; }
   const NeighborBuilder& neighbor_builder() const { return builder_; }
   std::int64_t neighbor_builds() const { return builder_.stats().builds; }
-  // Steps whose loops ran on runs of blocks of equal work (plan_thread_runs in dem.cpp).
+  // Steps whose loops ran on runs of blocks of equal work (plan_thread_runs in dem.cpp),
+  // counted from the loops that used them.
   std::int64_t weighted_run_steps() const { return weighted_run_steps_; }
   // Whether step_after_drift(moved) rebuilds the neighbour list (and so
   // re-sorts, permuting the particle store) before its forces.

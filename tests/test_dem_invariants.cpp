@@ -2,6 +2,7 @@
 // it, bitwise determinism across thread counts, and the stability guards.
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
+#include <tbb/task_arena.h>
 
 #include <cmath>
 #include <cstring>
@@ -118,13 +119,14 @@ TEST(DemInvariants, BitwiseIdenticalForOneAndTwoThreads) {
 }
 
 // Contacts uneven along the particle order: a block of particles in touch
-// (a simple cubic packing, 10 um overlaps) over the first third of a 0.2 m
-// channel and a loose lattice (6 mm apart, no contact) over the rest. On 2
+// (a simple cubic packing, 10 um overlaps) over the first 0.07 m of a 1.1 m
+// channel, about 2 of the engine's 8 blocks, and a loose lattice (8 mm apart in
+// x and z, 6.5 mm in y: no contact, no list entry) over the rest. On 2 and 4
 // threads the DEM step then splits its blocks by work (engine/dem.cpp,
 // plan_thread_runs) instead of by count; the result must still be bitwise that
 // of 1 thread, which splits nothing.
 TEST(DemInvariants, RunsOfEqualWorkAreBitwiseOneThread) {
-  const Scene scene = test_scene({"domain.length=[0.2, 0.013, 0.06]", "domain.periodic=[true, true, false]",
+  const Scene scene = test_scene({"domain.length=[1.1, 0.013, 0.06]", "domain.periodic=[true, true, false]",
                                   "walls[1].position=0.06", "physics.gravity=true", "time.dt=1e-5"},
                                  test::z_walls);
   const double r = 0.5 * scene.material.diameter, dense = 2 * r - 1e-5;
@@ -133,27 +135,34 @@ TEST(DemInvariants, RunsOfEqualWorkAreBitwiseOneThread) {
     for (int j = 0; j < 3; ++j)
       for (int k = 0; k < 10; ++k)
         start.add((i + 0.5) * dense, (j + 0.5) * dense, r + k * dense, r, scene.material.density);
-  for (int i = 0; 0.075 + 0.006 * i < 0.2 - r; ++i)
+  for (int i = 0; i < 128; ++i)
     for (int j = 0; j < 2; ++j)
-      for (int k = 0; k < 8; ++k)
-        start.add(0.075 + 0.006 * i, 0.0035 + 0.006 * j, 0.01 + 0.006 * k, r, scene.material.density);
-  ASSERT_GT(start.size(), 3 * 256u);  // more than 3 of the engine's blocks
-  std::vector<std::vector<char>> result[2];
-  for (int threads : {1, 2}) {
+      for (int k = 0; k < 6; ++k)
+        start.add(0.076 + 0.008 * i, 0.00325 + 0.0065 * j, 0.01 + 0.008 * k, r, scene.material.density);
+  ASSERT_GT(start.size(), 7 * 256u);  // more than 7 of the engine's blocks
+  // 4 threads (an arena of 4 slots on this 2-core machine): three boundaries to place
+  std::vector<std::vector<char>> result[3];
+  const int thread_counts[3] = {1, 2, 4};
+  for (int r = 0; r < 3; ++r) {
+    const int threads = thread_counts[r];
     tbb::global_control gc(tbb::global_control::max_allowed_parallelism, threads);
-    DemSystem dem(scene, start);
-    dem.run_steps(2000);
-    EXPECT_GT(dem.snapshot().pair_contacts, 300);
-    if (threads == 1) EXPECT_EQ(dem.weighted_run_steps(), 0);
-    if (threads == 2) EXPECT_GT(dem.weighted_run_steps(), 1000);
-    result[threads - 1] = test::state_bytes(dem);
+    tbb::task_arena arena(threads);
+    arena.execute([&] {
+      DemSystem dem(scene, start);
+      dem.run_steps(2000);
+      EXPECT_GT(dem.snapshot().pair_contacts, 300);
+      if (threads == 1) EXPECT_EQ(dem.weighted_run_steps(), 0);
+      if (threads > 1) EXPECT_GT(dem.weighted_run_steps(), 1000) << threads << " threads";
+      result[r] = test::state_bytes(dem);
+    });
   }
-  ASSERT_EQ(result[0].size(), result[1].size());
-  for (std::size_t f = 0; f < result[0].size(); ++f) EXPECT_TRUE(result[0][f] == result[1][f]) << "field " << f;
+  for (int r = 1; r < 3; ++r) {
+    ASSERT_EQ(result[0].size(), result[r].size());
+    for (std::size_t f = 0; f < result[0].size(); ++f)
+      EXPECT_TRUE(result[0][f] == result[r][f]) << "field " << f << ", " << thread_counts[r] << " threads";
+  }
 }
 
-// Heavy initial overlap: the run stops at the first check with a message naming
-// the particle and the bound, instead of launching the pair at absurd speed.
 TEST(DemInvariants, HeavyOverlapStopsWithAClearError) {
   const Scene scene = test_scene();
   ParticleStore p;
