@@ -3,11 +3,12 @@
 #include <fmt/format.h>
 #include <tbb/global_control.h>
 #include <tbb/info.h>
+#include <tbb/task_arena.h>
 #include <unistd.h>
 
 #include <chrono>
-#include <csignal>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -59,10 +60,25 @@ nlohmann::json phases_json(const PhaseTimes& ph, double particle_steps) {
 
 }  // namespace
 
+namespace {
+RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads);
+}  // namespace
+
+// The run in an arena of exactly `threads` slots, not only under a cap on the
+// threads: TBB's static partitioner cuts a loop into as many pieces as the
+// arena has slots, and the DEM step relies on one piece per thread to keep each
+// block on one core (engine/dem.cpp, for_blocks). With the default arena,
+// --threads 2 on a 16-core machine would cut every loop into 16 pieces shared
+// by 2 threads in no fixed way.
 RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   const int threads = opt.threads > 0 ? opt.threads : tbb::info::default_concurrency();
   tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+  tbb::task_arena arena(threads);
+  return arena.execute([&] { return run_in_arena(scene, opt, threads); });
+}
 
+namespace {
+RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   std::error_code ec;
   std::filesystem::create_directories(opt.out_dir, ec);
   if (ec) throw IoError(fmt::format("cannot create output directory {}: {}", opt.out_dir.string(), ec.message()));
@@ -380,6 +396,7 @@ RunReport run_scene(const Scene& scene, const RunOptions& opt) {
   finish("completed");
   return report;
 }
+}  // namespace
 
 void install_interrupt_handlers() {
   struct sigaction sa {};
