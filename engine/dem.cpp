@@ -329,11 +329,12 @@ Displacements DemSystem::kick_drift(std::size_t begin, std::size_t end) {
 }
 
 // Each thread's run of blocks for this step. A block's work is taken as its
-// particles plus the entries of the list the pair kernel walks (the near list
-// when it is built, else the Verlet list), one unit each. A rough model: on the
-// settled pile, 1 thread, an entry costs ~15 ns (contacts 497 us over 33 170
-// near entries) and a particle ~7 ns outside the contacts (kicks, drift, walls
-// ~80 us over 11 000), but it places the boundary within a block or two.
+// particles plus twice the entries of the list the pair kernel walks (the near
+// list when it is built, else the Verlet list): on the settled pile, 1 thread,
+// an entry costs ~15 ns (contacts 497 us over 33 170 near entries) and a
+// particle ~7 ns outside the contacts (kicks, drift, walls ~80 us over 11 000).
+// On the uneven pile below, entries weighted 2, 3 and 4 measured 148-153 us,
+// weighted 1 160-161 us (2 threads, medians of 5, alternating).
 // The threads get runs of equal work when these lower the busiest thread's work
 // by more than 5 % against equal particle counts; otherwise one thread would
 // take the dense part of a scene whose contacts are uneven along the Morton
@@ -358,7 +359,7 @@ void DemSystem::plan_thread_runs() {
   // the work of the blocks [0, c)
   auto work_before = [&](std::size_t c) {
     const std::size_t end = std::min(n, c * grain);
-    return static_cast<double>(end) + static_cast<double>(offsets[end] - offsets[0]);
+    return static_cast<double>(end) + 2.0 * static_cast<double>(offsets[end] - offsets[0]);
   };
   const double mean = work_before(chunks) / static_cast<double>(threads);
   std::vector<std::size_t>& bounds = thread_runs_.bounds;
