@@ -64,14 +64,21 @@ void set_counters(benchmark::State& state, std::size_t particles, const DemSyste
       2.0 * static_cast<double>(dem.snapshot().pair_contacts) / static_cast<double>(particles);
 }
 
-// Where the timed steps went: µs per step in each phase of the step.
-void set_phase_counters(benchmark::State& state, const PhaseTimes& before, const PhaseTimes& after) {
+// The timed steps, with the step counters and where they went: µs per step in
+// each phase, and the share of steps whose blocks were split by work
+// (DemSystem::weighted_run_steps).
+void time_steps(benchmark::State& state, DemSystem& dem) {
+  const PhaseTimes before = dem.phase_times();
+  const std::int64_t weighted_before = dem.weighted_run_steps();
+  for (auto _ : state) dem.step();
+  set_counters(state, dem.particles().size(), dem);
   const auto b = before.rows();
-  const auto a = after.rows();
+  const auto a = dem.phase_times().rows();
   const double steps = static_cast<double>(state.iterations());
   for (std::size_t i = 0; i < a.size(); ++i)
     if (a[i].second > b[i].second)
       state.counters[std::string("us_") + a[i].first] = (a[i].second - b[i].second) * 1e6 / steps;
+  state.counters["weighted_step_share"] = static_cast<double>(dem.weighted_run_steps() - weighted_before) / steps;
 }
 
 // The full DEM step (kick, drift, displacement test, rebuild when due, pair and
@@ -81,13 +88,7 @@ void BM_DemStep_SettledPile(benchmark::State& state) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(state.range(1)));
   DemSystem dem(pile_scene(n, 2.5e-6, 1, state.range(2) != 0), settled_pile(n));
   dem.run_steps(100);  // warm caches and the history
-  const PhaseTimes before = dem.phase_times();
-  const std::int64_t weighted_before = dem.weighted_run_steps();
-  for (auto _ : state) dem.step();
-  set_counters(state, dem.particles().size(), dem);
-  set_phase_counters(state, before, dem.phase_times());
-  state.counters["weighted_step_share"] =
-      static_cast<double>(dem.weighted_run_steps() - weighted_before) / static_cast<double>(state.iterations());
+  time_steps(state, dem);
   // the pile must still be at rest: a benchmark of a blown-up state is void. (A
   // few surface particles creep once the history restarts at zero: 0.067 m/s at
   // the most, ~8000 steps in, the same with either list; a blow-up is faster.)
@@ -182,7 +183,8 @@ BENCHMARK(BM_DemStep_ShuffledPile)->ArgsProduct({{1, 2}, {0, 1}})->Unit(benchmar
 ParticleStore half_dense_pile() {
   const ParticleStore& pile = settled_pile(11000);
   ParticleStore p;
-  constexpr double density = 922.0, dense_end = 0.6;
+  const double density = pile_scene(11000, 2.5e-6).material.density;
+  constexpr double dense_end = 0.6;
   for (std::size_t i = 0; i < pile.size(); ++i)
     if (pile.x[i] < dense_end) p.add(pile.x[i], pile.y[i], pile.z[i], pile.radius[i], density);
   const double r = pile.radius[0];
@@ -197,13 +199,7 @@ void BM_DemStep_HalfDensePile(benchmark::State& state) {
   static const ParticleStore start = half_dense_pile();
   DemSystem dem(pile_scene(11000, 2.5e-6), start);
   dem.run_steps(100);
-  const PhaseTimes before = dem.phase_times();
-  const std::int64_t weighted_before = dem.weighted_run_steps();
-  for (auto _ : state) dem.step();
-  set_counters(state, dem.particles().size(), dem);
-  set_phase_counters(state, before, dem.phase_times());
-  state.counters["weighted_step_share"] =
-      static_cast<double>(dem.weighted_run_steps() - weighted_before) / static_cast<double>(state.iterations());
+  time_steps(state, dem);
 }
 BENCHMARK(BM_DemStep_HalfDensePile)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 

@@ -58,26 +58,6 @@ nlohmann::json phases_json(const PhaseTimes& ph, double particle_steps) {
   return j;
 }
 
-}  // namespace
-
-namespace {
-RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads);
-}  // namespace
-
-// The run in an arena of exactly `threads` slots, not only under a cap on the
-// threads: TBB's static partitioner cuts a loop into as many pieces as the
-// arena has slots, and the DEM step relies on one piece per thread to keep each
-// block on one core (engine/dem.cpp, for_blocks). With the default arena,
-// --threads 2 on a 16-core machine would cut every loop into 16 pieces shared
-// by 2 threads in no fixed way.
-RunReport run_scene(const Scene& scene, const RunOptions& opt) {
-  const int threads = opt.threads > 0 ? opt.threads : tbb::info::default_concurrency();
-  tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
-  tbb::task_arena arena(threads);
-  return arena.execute([&] { return run_in_arena(scene, opt, threads); });
-}
-
-namespace {
 RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   std::error_code ec;
   std::filesystem::create_directories(opt.out_dir, ec);
@@ -396,7 +376,21 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   finish("completed");
   return report;
 }
+
 }  // namespace
+
+// The run in an arena of exactly `threads` slots, not only under a cap on the
+// threads: TBB's static partitioner cuts a loop into as many pieces as the
+// arena has slots, and the DEM step relies on one piece per thread to keep each
+// block on one core (engine/dem.cpp, for_blocks). With the default arena,
+// --threads 2 on a 16-core machine would cut every loop into 16 pieces shared
+// by 2 threads in no fixed way.
+RunReport run_scene(const Scene& scene, const RunOptions& opt) {
+  const int threads = opt.threads > 0 ? opt.threads : tbb::info::default_concurrency();
+  tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
+  tbb::task_arena arena(threads);
+  return arena.execute([&] { return run_in_arena(scene, opt, threads); });
+}
 
 void install_interrupt_handlers() {
   struct sigaction sa {};

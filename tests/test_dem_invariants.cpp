@@ -143,8 +143,8 @@ TEST(DemInvariants, RunsOfEqualWorkAreBitwiseOneThread) {
   // 4 threads (an arena of 4 slots on this 2-core machine): three boundaries to place
   std::vector<std::vector<char>> result[3];
   const int thread_counts[3] = {1, 2, 4};
-  for (int r = 0; r < 3; ++r) {
-    const int threads = thread_counts[r];
+  for (int run = 0; run < 3; ++run) {
+    const int threads = thread_counts[run];
     tbb::global_control gc(tbb::global_control::max_allowed_parallelism, threads);
     tbb::task_arena arena(threads);
     arena.execute([&] {
@@ -153,16 +153,18 @@ TEST(DemInvariants, RunsOfEqualWorkAreBitwiseOneThread) {
       EXPECT_GT(dem.snapshot().pair_contacts, 300);
       if (threads == 1) EXPECT_EQ(dem.weighted_run_steps(), 0);
       if (threads > 1) EXPECT_GT(dem.weighted_run_steps(), 1000) << threads << " threads";
-      result[r] = test::state_bytes(dem);
+      result[run] = test::state_bytes(dem);
     });
   }
-  for (int r = 1; r < 3; ++r) {
-    ASSERT_EQ(result[0].size(), result[r].size());
+  for (int run = 1; run < 3; ++run) {
+    ASSERT_EQ(result[0].size(), result[run].size());
     for (std::size_t f = 0; f < result[0].size(); ++f)
-      EXPECT_TRUE(result[0][f] == result[r][f]) << "field " << f << ", " << thread_counts[r] << " threads";
+      EXPECT_TRUE(result[0][f] == result[run][f]) << "field " << f << ", " << thread_counts[run] << " threads";
   }
 }
 
+// Heavy initial overlap: the run stops at the first check with a message naming
+// the particle and the bound, instead of launching the pair at absurd speed.
 TEST(DemInvariants, HeavyOverlapStopsWithAClearError) {
   const Scene scene = test_scene();
   ParticleStore p;
