@@ -16,6 +16,10 @@
 // (/0; /2 with GCC's vectoriser off) vs the xsimd kernel (/1), 88 000 pairs (8 per particle for
 // 11 000 particles; the slug scene has 2.08), the paper's 6 mm sphere and 2 mm particle,
 // distances uniform over the reach (~10 % inside, the rest lenses).
+// BM_LsqGradients: the least-squares gradients of 4 fields (p, u, w, ε: what a
+// coupling step takes) on the paper's 180 x 1 x 7 grid, per cell through
+// LsqGradient::gradient's neighbour list (/0) vs per axis with
+// LsqGradient::gradients (/1), one thread.
 // Run: bench_coupling --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 #include <fmt/format.h>
@@ -28,6 +32,7 @@
 #include <vector>
 
 #include "engine/aligned.hpp"
+#include "engine/coupling/interpolation.hpp"
 #include "kernels/drag.hpp"
 #include "kernels/drag_simd.hpp"
 #include "kernels/gas_sample_simd.hpp"
@@ -64,6 +69,37 @@ void BM_DragBeta(benchmark::State& state) {
   state.SetLabel(simd ? DragArch::name() : "scalar");
 }
 BENCHMARK(BM_DragBeta)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
+
+void BM_LsqGradients(benchmark::State& state) {
+  const bool by_axis = state.range(0) != 0;
+  CellLattice g;
+  g.n[0] = 180, g.n[1] = 1, g.n[2] = 7;
+  g.h[0] = 0.01, g.h[1] = 0.013, g.h[2] = 0.05 / 7;
+  g.periodic[0] = g.periodic[1] = true;
+  const LsqGradient grad(g);
+  const std::size_t nc = g.cells();
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<std::vector<double>> fields(4, std::vector<double>(nc));
+  for (auto& f : fields)
+    for (double& v : f) v = u(rng);
+  std::vector<std::vector<Vec3d>> out(4, std::vector<Vec3d>(nc));
+  for (auto _ : state) {
+    for (std::size_t q = 0; q < fields.size(); ++q) {
+      if (by_axis) {
+        grad.gradients(fields[q], out[q].data(), 0, nc);
+      } else {
+        for (std::size_t c = 0; c < nc; ++c) out[q][c] = grad.gradient(fields[q], c);
+      }
+      benchmark::DoNotOptimize(out[q].data());
+    }
+    benchmark::ClobberMemory();
+  }
+  state.counters["cells_per_s"] =
+      benchmark::Counter(static_cast<double>(nc * fields.size()), benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(by_axis ? "by axis" : "per cell");
+}
+BENCHMARK(BM_LsqGradients)->Arg(0)->Arg(1)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
 void BM_FluidForces(benchmark::State& state) {
   const bool simd = state.range(0) != 0;

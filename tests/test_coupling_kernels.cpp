@@ -9,6 +9,8 @@
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <utility>
+#include <vector>
 
 #include "engine/coupling/interpolation.hpp"
 #include "engine/coupling/porosity.hpp"
@@ -298,6 +300,52 @@ TEST(Interpolation, LeastSquaresIsExactForLinearFields) {
       int idx[3];
       const std::size_t c = cell_of(g, pos, idx);
       EXPECT_EQ(interpolate(g, grad, InterpolationModel::nearest_cell, phi, pos), phi[c]);
+    }
+  }
+}
+
+// LsqGradient::gradients (by axis, in pieces of a row) against gradient() (the
+// neighbour list, per cell) on every cell: equal to the last bit (== also takes
+// a −0 for +0, the one difference the sums allow). Lattices: the paper's 2D
+// grid; 3D with walls in y and z; a periodic axis of 2 cells (whose high
+// neighbour is the low one, listed once); a bounded x. Ranges split at cells
+// that are not row ends, and a range of one cell at a row end.
+TEST(Interpolation, GradientsByAxisEqualTheNeighbourList) {
+  std::vector<CellLattice> lattices;
+  lattices.push_back(paper_lattice());
+  CellLattice g3;
+  g3.n[0] = 9, g3.n[1] = 4, g3.n[2] = 5;
+  g3.h[0] = 0.01, g3.h[1] = 0.004, g3.h[2] = 0.007;
+  g3.periodic[0] = true;
+  lattices.push_back(g3);
+  CellLattice two = g3;
+  two.n[1] = 2;
+  two.periodic[1] = true;
+  lattices.push_back(two);
+  CellLattice bounded = g3;
+  bounded.n[0] = 70;
+  bounded.periodic[0] = false;
+  lattices.push_back(bounded);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-2.0, 2.0);
+  for (std::size_t t = 0; t < lattices.size(); ++t) {
+    const CellLattice& g = lattices[t];
+    const LsqGradient grad(g);
+    const std::size_t nc = g.cells();
+    std::vector<double> phi(nc);
+    for (double& v : phi) v = u(rng);
+    const std::size_t nx = static_cast<std::size_t>(g.n[0]);
+    const std::vector<std::pair<std::size_t, std::size_t>> splits = {{0, nc},      {0, 5}, {5, nx + 3}, {nx + 3, nc},
+                                                                     {nx - 1, nx}, {0, 1}, {nc - 1, nc}};
+    for (const auto& [b, e] : splits) {
+      std::vector<Vec3d> out(nc, Vec3d{-7.0, -7.0, -7.0});
+      grad.gradients(phi, out.data(), b, e);
+      for (std::size_t c = 0; c < nc; ++c) {
+        const Vec3d want = c >= b && c < e ? grad.gradient(phi, c) : Vec3d{-7.0, -7.0, -7.0};
+        EXPECT_EQ(out[c].x, want.x) << "lattice " << t << ", cell " << c << ", range [" << b << ", " << e << ")";
+        EXPECT_EQ(out[c].y, want.y) << "lattice " << t << ", cell " << c << ", range [" << b << ", " << e << ")";
+        EXPECT_EQ(out[c].z, want.z) << "lattice " << t << ", cell " << c << ", range [" << b << ", " << e << ")";
+      }
     }
   }
 }

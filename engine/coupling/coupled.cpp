@@ -18,13 +18,12 @@ namespace {
 // The drag phase's blocks of particles (particle_forces, kick_unkicked_blocks).
 constexpr std::size_t kBlock = 256;
 
-// f(c) for every cell c, in parallel: each call writes only cell c's values,
-// so the result is the same for any thread count.
+// f(begin, end) over the cells in ranges, in parallel: each call writes only
+// its cells' values, so the result is the same for any thread count.
 template <class F>
-void for_each_cell(std::size_t cells, F&& f) {
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t c = r.begin(); c != r.end(); ++c) f(c);
-  });
+void for_cell_ranges(std::size_t cells, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256),
+                    [&](const tbb::blocked_range<std::size_t>& r) { f(r.begin(), r.end()); });
 }
 }  // namespace
 
@@ -196,12 +195,12 @@ void CoupledSystem::gas_gradients() {
   const gas::GasState& s = gas_->state();
   const bool has_v = lattice_.n[1] > 1;
   const bool lsq = interpolation_ == InterpolationModel::least_squares;
-  for_each_cell(lattice_.cells(), [&](std::size_t c) {
-    grad_p_[c] = gradient_.gradient(s.p, c);  // the pressure-gradient force needs it in either model
-    if (!lsq) return;                         // nearest cell: φ_p = φ_c (zero gradient)
-    grad_u_[c] = gradient_.gradient(s.u, c);
-    if (has_v) grad_v_[c] = gradient_.gradient(s.v, c);
-    grad_w_[c] = gradient_.gradient(s.w, c);
+  for_cell_ranges(lattice_.cells(), [&](std::size_t b, std::size_t e) {
+    gradient_.gradients(s.p, grad_p_.data(), b, e);  // the pressure-gradient force needs it in either model
+    if (!lsq) return;                                // nearest cell: φ_p = φ_c (zero gradient)
+    gradient_.gradients(s.u, grad_u_.data(), b, e);
+    if (has_v) gradient_.gradients(s.v, grad_v_.data(), b, e);
+    gradient_.gradients(s.w, grad_w_.data(), b, e);
   });
   gas_gradients_current_ = true;
 }
@@ -251,9 +250,10 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   // time on 1 thread (219 vs 243 us), 0.865 on 2. Packing: 1260 cells x 16.
   const bool lsq = interpolation_ == InterpolationModel::least_squares, by_rows = !gas_rows_.empty();
   if (lsq || by_rows)
-    for_each_cell(lattice_.cells(), [&](std::size_t c) {
-      if (lsq) grad_eps_[c] = gradient_.gradient(eps_, c);
-      if (by_rows) pack_gas_row(fields, c, gas_rows_.data() + 16 * c);
+    for_cell_ranges(lattice_.cells(), [&](std::size_t b, std::size_t e) {
+      if (lsq) gradient_.gradients(eps_, grad_eps_.data(), b, e);
+      if (by_rows)
+        for (std::size_t c = b; c < e; ++c) pack_gas_row(fields, c, gas_rows_.data() + 16 * c);
     });
   if (by_rows) fields.rows = gas_rows_.data();
   const std::size_t blocks = (n + kBlock - 1) / kBlock;

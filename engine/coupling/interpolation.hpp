@@ -28,10 +28,26 @@ class LsqGradient {
   explicit LsqGradient(const CellLattice& g);
 
   Vec3d gradient(std::span<const double> phi, std::size_t cell) const;
+  // out[c] = gradient(phi, c) for the cells c in [begin, end): the same values
+  // (up to the sign of a zero component) at a fraction of the cost.
+  void gradients(std::span<const double> phi, Vec3d* out, std::size_t begin, std::size_t end) const;
 
  private:
   std::vector<std::int32_t> offsets_, neighbour_;
   std::vector<Vec3d> coefficient_;
+  // The same coefficients by axis: the neighbours are face neighbours, so the
+  // normal matrix Σ w Δr Δrᵀ is diagonal and each c_k has one non-zero
+  // component, that of its axis. Per active axis a and cell c, the cell on
+  // the low and the high side and their coefficients; a side without a
+  // neighbour (a wall, or the high side of a periodic axis of 2 cells, which
+  // is the low one) holds the cell itself and the coefficient 0.
+  struct AxisNeighbours {
+    std::vector<std::int32_t> low, high;
+    std::vector<double> low_coefficient, high_coefficient;
+  };
+  AxisNeighbours axis_[3];
+  bool active_[3] = {false, false, false};
+  int nx_ = 1;  // cells per x row (the lattice's index is x-fastest)
 };
 
 // Index of the cell holding a point (wrapped on periodic axes, clamped on bounded ones).
