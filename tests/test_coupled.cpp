@@ -203,12 +203,16 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
                                                           : "kicked after";
     // overlapped, every block kicked after the drag phase (6 blocks of 256 particles, 300 steps); mixed: at
     // least the odd blocks (3 a step, more when the other thread takes even ones); in turn: none
-    if (other == Order::concurrent_kick_after) EXPECT_EQ(gas_off->blocks_kicked_after_drag(), 6 * 300) << name;
+    if (other == Order::concurrent_kick_after) {
+      EXPECT_EQ(gas_off->blocks_kicked_after_drag(), 6 * 300) << name;
+    }
     if (other == Order::concurrent_mixed) {
       EXPECT_GE(gas_off->blocks_kicked_after_drag(), 3 * 300) << name;
       EXPECT_LT(gas_off->blocks_kicked_after_drag(), 6 * 300) << name;  // (block 0 is this thread's at first)
     }
-    if (other == Order::in_turn) EXPECT_EQ(gas_off->blocks_kicked_after_drag(), 0) << name;
+    if (other == Order::in_turn) {
+      EXPECT_EQ(gas_off->blocks_kicked_after_drag(), 0) << name;
+    }
     expect_same_particles(dem_on->particles(), dem_off->particles(), name, true);
     EXPECT_EQ(gas_on->gas().state().u, gas_off->gas().state().u) << name;
     EXPECT_EQ(gas_on->gas().state().p, gas_off->gas().state().p) << name;

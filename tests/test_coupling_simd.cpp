@@ -30,6 +30,7 @@
 #include "kernels/gas_sample_simd.hpp"
 #include "kernels/measuring_stencil_simd.hpp"
 #include "kernels/sphere_lens_simd.hpp"
+#include "kernels/stream_copy.hpp"
 #include "simd_test_archs.hpp"
 #include "test_support.hpp"
 
@@ -473,6 +474,27 @@ Scene channel_section_with_block(double height, int count, int seed, const std::
 // particle (the SIMD lanes keep the vol > 0 filter), and porosities and
 // weights within 1e-14 (the lens tolerance above, summed over ~50 lenses per
 // cell).
+// stream_copy (kernels/stream_copy.hpp) against a plain copy: every element of
+// the range copied exactly, none outside written, for starts at every offset
+// from the vector alignment and lengths across the scalar head, the streamed
+// body and the tail.
+TEST(StreamCopy, EqualsAPlainCopyOfTheRange) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  aligned_vector<double> src(64);
+  for (double& v : src) v = u(rng);
+  for (std::size_t start = 0; start < 9; ++start)
+    for (std::size_t count = 0; start + count <= 48; ++count) {
+      aligned_vector<double> dst(64, -7.0);
+      stream_copy(src.data() + start, dst.data() + start, count);
+      stream_fence();
+      for (std::size_t i = 0; i < dst.size(); ++i) {
+        const double want = i >= start && i < start + count ? src[i] : -7.0;
+        ASSERT_EQ(dst[i], want) << "start " << start << ", count " << count << ", element " << i;
+      }
+    }
+}
+
 TEST(PorositySimd, MatchesScalarReference) {
   const Scene scene = channel_section_with_block(0.05, 1201, 9);  // not a multiple of a batch: a tail
   DemSystem dem(scene);

@@ -12,6 +12,8 @@
 #include <cmath>
 #include <exception>
 
+#include "kernels/stream_copy.hpp"
+
 namespace slugflow {
 
 namespace {
@@ -128,6 +130,13 @@ void CoupledSystem::step() {
   // threads, 433 us after one on this thread alone (PERFORMANCE.md, "The
   // kick-drift on the contacts' thread"). The operations per particle are those
   // of the phases in turn, so the same bits.
+  // Nor does the other thread read this thread's x and v: it samples the gas
+  // from a streamed copy of them (particle_forces), and the porosity ahead
+  // reads a streamed copy of the drifted positions (kick_drift_and_copy). Had
+  // it read x and v themselves, its core would hold their lines, and every
+  // store of this thread's kick-drift would first have to invalidate them:
+  // bench_coupled's slug on 2 threads, 3 rounds alternating, 721-730 us per
+  // step reading them, 693-703 with the copies (PERFORMANCE.md).
   update_porosity();
   Displacements moved;
   {
@@ -174,6 +183,7 @@ void CoupledSystem::step() {
       ScopedPhase t(dem_.phase_times().integration);
       moved = merge(moved, kick_unkicked_blocks());
     }
+    stream_fence();  // the drifted positions' copy before the decision that lets the task read it
     decide(scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(moved) ? 1 : 0);
     dem_.step_after_drift(moved);
   } catch (...) {
@@ -260,6 +270,18 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   block_moved_.assign(blocks, Displacements{});
   unkicked_.assign(blocks, 0);
   const int this_thread = tbb::this_task_arena::current_thread_index();
+  // Overlapped: every block samples from the streamed copy of x and v (see
+  // step() and sampled_kinematics_), made here on this thread.
+  const double* kinematics[6] = {p.x.data(), p.y.data(), p.z.data(), p.vx.data(), p.vy.data(), p.vz.data()};
+  if (kick_drift == KickDrift::on_this_thread) {
+    for (int a = 0; a < 6; ++a) {
+      sampled_kinematics_[a].resize(n);
+      stream_copy(kinematics[a], sampled_kinematics_[a].data(), n);
+      kinematics[a] = sampled_kinematics_[a].data();
+    }
+    for (auto& a : drifted_positions_) a.resize(n);
+    stream_fence();  // (before the loop's tasks reach the other thread)
+  }
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& range) {
     alignas(64) double eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
@@ -268,12 +290,14 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
       const std::size_t b0 = b * kBlock, m = std::min(kBlock, n - b0);
       // (1) the gas at the particles: cell, ε and the slip u − v
       if (simd) {
-        sample_gas_batch<DragArch>(fields, p.x.data() + b0, p.y.data() + b0, p.z.data() + b0, p.vx.data() + b0,
-                                   p.vy.data() + b0, p.vz.data() + b0, m, cell, eps, sx, sy, sz);
+        sample_gas_batch<DragArch>(fields, kinematics[0] + b0, kinematics[1] + b0, kinematics[2] + b0,
+                                   kinematics[3] + b0, kinematics[4] + b0, kinematics[5] + b0, m, cell, eps, sx, sy,
+                                   sz);
       } else {
         for (std::size_t l = 0; l < m; ++l) {
           const std::size_t i = b0 + l;
-          const GasSample gs = sample_gas(fields, {p.x[i], p.y[i], p.z[i]}, {p.vx[i], p.vy[i], p.vz[i]});
+          const GasSample gs = sample_gas(fields, {kinematics[0][i], kinematics[1][i], kinematics[2][i]},
+                                          {kinematics[3][i], kinematics[4][i], kinematics[5][i]});
           cell[l] = gs.cell, eps[l] = gs.eps, sx[l] = gs.slip.x, sy[l] = gs.slip.y, sz[l] = gs.slip.z;
         }
       }
@@ -287,10 +311,11 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
              p.fluid_fx.data() + b0, p.fluid_fy.data() + b0, p.fluid_fz.data() + b0, reaction_x_.data() + b0,
              reaction_y_.data() + b0, reaction_z_.data() + b0);
       // (4) the DEM step's first half-kick and drift, with these forces
-      if (kick_drift == KickDrift::all ||
-          (kick_drift == KickDrift::on_this_thread && tbb::this_task_arena::current_thread_index() == this_thread &&
-           fuse_every_ > 0 && b % static_cast<std::size_t>(fuse_every_) == 0))
+      if (kick_drift == KickDrift::all)
         block_moved_[b] = dem_.kick_drift(b0, b0 + m);
+      else if (kick_drift == KickDrift::on_this_thread && tbb::this_task_arena::current_thread_index() == this_thread &&
+               fuse_every_ > 0 && b % static_cast<std::size_t>(fuse_every_) == 0)
+        block_moved_[b] = kick_drift_and_copy(b0, b0 + m);
       else if (kick_drift == KickDrift::on_this_thread)
         unkicked_[b] = 1;
     }
@@ -306,10 +331,19 @@ Displacements CoupledSystem::kick_unkicked_blocks() {
   Displacements moved;
   for (std::size_t b = 0; b < unkicked_.size(); ++b)
     if (unkicked_[b]) {
-      moved = merge(moved, dem_.kick_drift(b * kBlock, std::min(n, (b + 1) * kBlock)));
+      moved = merge(moved, kick_drift_and_copy(b * kBlock, std::min(n, (b + 1) * kBlock)));
       unkicked_[b] = 0;
       ++blocks_kicked_after_drag_;
     }
+  return moved;
+}
+
+Displacements CoupledSystem::kick_drift_and_copy(std::size_t begin, std::size_t end) {
+  const Displacements moved = dem_.kick_drift(begin, end);
+  const ParticleStore& p = dem_.particles();
+  stream_copy(p.x.data() + begin, drifted_positions_[0].data() + begin, end - begin);
+  stream_copy(p.y.data() + begin, drifted_positions_[1].data() + begin, end - begin);
+  stream_copy(p.z.data() + begin, drifted_positions_[2].data() + begin, end - begin);
   return moved;
 }
 
@@ -384,7 +418,9 @@ void CoupledSystem::porosity_ahead(std::int64_t step, std::int64_t builds) {
     Lend(PorosityField& a, PorosityField& b) : from(a), to(b) { swap_scratch(from, to); }
     ~Lend() { swap_scratch(from, to); }
   } lent(porosity_, porosity_ahead_);
-  ahead_update_ = porosity_into(porosity_ahead_, eps_ahead_);
+  const double* positions[3] = {drifted_positions_[0].data(), drifted_positions_[1].data(),
+                                drifted_positions_[2].data()};
+  ahead_update_ = porosity_into(porosity_ahead_, eps_ahead_, positions);
   ahead_step_ = step;
   ahead_builds_ = builds;
   ahead_end_ = std::chrono::steady_clock::now();
@@ -430,8 +466,9 @@ void CoupledSystem::update_porosity() {
   }
 }
 
-CoupledSystem::PorosityUpdate CoupledSystem::porosity_into(PorosityField& field, std::vector<double>& eps) {
-  compute_porosity(dem_.particles(), lattice_, porosity_options_, field);
+CoupledSystem::PorosityUpdate CoupledSystem::porosity_into(PorosityField& field, std::vector<double>& eps,
+                                                           const double* const* positions) {
+  compute_porosity(dem_.particles(), lattice_, porosity_options_, field, positions);
   // The gas is incompressible and the periodic channel is closed, so its
   // volume Σ ε_c V_c must not change. The particles' solid volume does not, but
   // the spherical-cell estimate of it drifts a little as particles move (the

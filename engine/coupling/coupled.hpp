@@ -63,6 +63,13 @@ class CoupledSystem {
   const PorosityField& porosity_ahead() const { return porosity_ahead_; }
   // The gas fields as the drag phase reads them with AVX-512 (empty otherwise; memory report).
   const aligned_vector<double>& gas_rows() const { return gas_rows_; }
+  // The capacity of the overlapped step's copies of particle fields, in bytes.
+  std::size_t copy_bytes() const {
+    std::size_t bytes = 0;
+    for (const auto& a : sampled_kinematics_) bytes += a.capacity() * sizeof(double);
+    for (const auto& a : drifted_positions_) bytes += a.capacity() * sizeof(double);
+    return bytes;
+  }
   const CellLattice& lattice() const { return lattice_; }
   const CouplingStats& stats() const { return stats_; }
   // Blocks of particles whose first half-kick and drift this thread ran after
@@ -123,7 +130,8 @@ class CoupledSystem {
   struct PorosityUpdate {
     double shift = 0, min_porosity = 1;
   };
-  PorosityUpdate porosity_into(PorosityField& field, std::vector<double>& eps);
+  PorosityUpdate porosity_into(PorosityField& field, std::vector<double>& eps,
+                               const double* const* positions = nullptr);
   // porosity_ and eps_ for this coupling step (taken from porosity_ahead_ when
   // it holds these positions), the ε bound's check and, at the first
   // coupling, the initial gas.
@@ -141,6 +149,9 @@ class CoupledSystem {
   Displacements particle_forces(KickDrift kick_drift);
   // The first half-kick and drift of the blocks particle_forces left unkicked, on this thread.
   Displacements kick_unkicked_blocks();
+  // The kick-drift of [begin, end) on the overlapped path, followed by the
+  // streamed copy of the drifted positions for the porosity ahead.
+  Displacements kick_drift_and_copy(std::size_t begin, std::size_t end);
   // The coupling step up to the spreading and the gas solve (see particle_forces).
   Displacements porosity_and_forces(KickDrift kick_drift);
   bool solves_gas() const { return scene_.gas.solve; }  // two-way coupling (false: the gas is held)
@@ -172,6 +183,12 @@ class CoupledSystem {
   // particle_forces: per block, the kick-drift's displacements since the builds,
   // and whether the block still waits for its kick-drift (KickDrift::on_this_thread)
   std::vector<Displacements> block_moved_;
+  // The overlapped step's streamed copies (kernels/stream_copy.hpp) of what
+  // the gas task's thread reads of the particles, so that its core never holds
+  // the lines this thread writes: x, y, z, vx, vy, vz at the drag phase's start
+  // (every block samples the gas from them), and x, y, z after the drift (the
+  // porosity ahead reads them).
+  aligned_vector<double> sampled_kinematics_[6], drifted_positions_[3];
   std::vector<char> unkicked_;
   std::int64_t blocks_kicked_after_drag_ = 0;
   int fuse_every_ = 1;

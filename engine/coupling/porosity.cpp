@@ -57,7 +57,11 @@ double largest_radius(const aligned_vector<double>& radius) {
 
 }  // namespace
 
-void compute_porosity(const ParticleStore& p, const CellLattice& g, const PorosityOptions& opt, PorosityField& out) {
+void compute_porosity(const ParticleStore& p, const CellLattice& g, const PorosityOptions& opt, PorosityField& out,
+                      const double* const* positions) {
+  const double* px = positions ? positions[0] : p.x.data();
+  const double* py = positions ? positions[1] : p.y.data();
+  const double* pz = positions ? positions[2] : p.z.data();
   const std::size_t nc = g.cells();
   out.solid_volume.assign(nc, 0.0);
   out.porosity.resize(nc);
@@ -73,7 +77,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
       for (int j = 0; j < g.n[1]; ++j)
         for (int i = 0; i < g.n[0]; ++i) out.measuring_volume[g.index(i, j, k)] = g.cell_volume();
     for (std::size_t q = 0; q < p.size(); ++q) {
-      const double pos[3] = {p.x[q], p.y[q], p.z[q]};
+      const double pos[3] = {px[q], py[q], pz[q]};
       int idx[3];
       const std::size_t c = g.cell_of(pos, idx);
       out.solid_volume[c] += 4.0 / 3.0 * std::numbers::pi * p.radius[q] * p.radius[q] * p.radius[q];
@@ -127,7 +131,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         // measuring sphere goes whole to the cell holding its centre
         // (kernels/measuring_stencil.hpp).
         auto centre_cell = [&](std::size_t l) {
-          const double pos[3] = {p.x[b0 + l], p.y[b0 + l], p.z[b0 + l]};
+          const double pos[3] = {px[b0 + l], py[b0 + l], pz[b0 + l]};
           int idx[3];
           return static_cast<std::int32_t>(g.cell_of(pos, idx));
         };
@@ -137,13 +141,13 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
         double* run_lens = out.slot_lens.data() + at;
         double* run_weight = out.slot_weight.data() + at;
         if (opt.simd) {
-          measuring_lenses_batch<NativeArch>(stencil, p.x.data() + b0, p.y.data() + b0, p.z.data() + b0,
-                                             p.radius.data() + b0, m, block_cell, block_lens, block);
+          measuring_lenses_batch<NativeArch>(stencil, px + b0, py + b0, pz + b0, p.radius.data() + b0, m, block_cell,
+                                             block_lens, block);
           compact_lenses_batch<NativeArch>(block_cell, block_lens, block, slots, m, centre_cell, run_cell, run_lens,
                                            run_weight, entries);
         } else {
           for (std::size_t l = 0; l < m; ++l)
-            measuring_lenses(stencil, p.x[b0 + l], p.y[b0 + l], p.z[b0 + l], p.radius[b0 + l], block_cell + l,
+            measuring_lenses(stencil, px[b0 + l], py[b0 + l], pz[b0 + l], p.radius[b0 + l], block_cell + l,
                              block_lens + l, block);
           compact_lenses(block_cell, block_lens, block, slots, m, centre_cell, run_cell, run_lens, run_weight, entries);
         }

@@ -108,8 +108,12 @@ struct PorosityOptions {
   bool simd = true;  // the stencil search and its lens volumes with xsimd (kernels.simd; false: the scalar reference)
 };
 
-// Fills `out` (reusing its storage). Parallel; the result is thread-count independent.
-void compute_porosity(const ParticleStore& p, const CellLattice& grid, const PorosityOptions& opt, PorosityField& out);
+// Fills `out` (reusing its storage). Parallel; the result is thread-count
+// independent. `positions`, if given, holds x, y, z arrays of p.size() to read
+// in place of p's (the same values, copied for a reader on another core; see
+// CoupledSystem::step).
+void compute_porosity(const ParticleStore& p, const CellLattice& grid, const PorosityOptions& opt, PorosityField& out,
+                      const double* const* positions = nullptr);
 
 // Spreads per-particle forces onto cells as a volumetric force density
 // F_c = Σ_i w_ic f_i / V_c [N/m³] with the weights of the last compute_porosity.
