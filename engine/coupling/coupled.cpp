@@ -11,6 +11,7 @@
 #include <atomic>
 #include <cmath>
 #include <exception>
+#include <utility>
 
 #include "kernels/stream_copy.hpp"
 
@@ -132,7 +133,9 @@ void CoupledSystem::step() {
   // of the phases in turn, so the same bits.
   // Nor does the other thread read this thread's x and v: it samples the gas
   // from a streamed copy of them (particle_forces), and the porosity ahead
-  // reads a streamed copy of the drifted positions (kick_drift_and_copy). Had
+  // reads a streamed copy of the drifted positions (kick_drift_and_copy); the
+  // reactions of this thread's blocks and the fluid forces of the other's are
+  // handed over the same way (particle_forces). Had
   // it read x and v themselves, its core would hold their lines, and every
   // store of this thread's kick-drift would first have to invalidate them:
   // bench_coupled's slug on 2 threads, 3 rounds alternating, 721-730 us per
@@ -286,6 +289,7 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
     alignas(64) double eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
     alignas(64) std::int32_t cell[kBlock];
+    alignas(64) double handed_over[3][kBlock];
     for (std::size_t b = range.begin(); b != range.end(); ++b) {
       const std::size_t b0 = b * kBlock, m = std::min(kBlock, n - b0);
       // (1) the gas at the particles: cell, ε and the slip u − v
@@ -305,11 +309,25 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
       for (std::size_t l = 0; l < m; ++l) slip_speed[l] = std::sqrt(sx[l] * sx[l] + sy[l] * sy[l] + sz[l] * sz[l]);
       const double* radius = p.radius.data() + b0;
       di_felice_beta_batch<DragArch>(drag_, radius, eps, slip_speed, beta, m);
-      // (3) the forces and their reactions
+      // (3) the forces and their reactions. Overlapped, what the other thread
+      // reads next goes through streamed copies (see step()): from this
+      // thread the reactions (the gas task spreads them), from the other the
+      // fluid forces (this thread kicks with them).
+      const bool overlapped = kick_drift == KickDrift::on_this_thread;
+      const bool here = tbb::this_task_arena::current_thread_index() == this_thread;
+      double* force_out[3] = {p.fluid_fx.data() + b0, p.fluid_fy.data() + b0, p.fluid_fz.data() + b0};
+      double* reaction_out[3] = {reaction_x_.data() + b0, reaction_y_.data() + b0, reaction_z_.data() + b0};
+      double** streamed = !overlapped ? nullptr : here ? reaction_out : force_out;
+      double* final_out[3] = {};
+      if (streamed != nullptr)
+        for (int a = 0; a < 3; ++a) final_out[a] = std::exchange(streamed[a], handed_over[a]);
       auto forces = simd ? &fluid_forces_batch<DragArch> : &fluid_forces;
-      forces(fluid, radius, eps, beta, sx, sy, sz, cell, &grad_p_[0].x, p.inv_mass.data() + b0, m,
-             p.fluid_fx.data() + b0, p.fluid_fy.data() + b0, p.fluid_fz.data() + b0, reaction_x_.data() + b0,
-             reaction_y_.data() + b0, reaction_z_.data() + b0);
+      forces(fluid, radius, eps, beta, sx, sy, sz, cell, &grad_p_[0].x, p.inv_mass.data() + b0, m, force_out[0],
+             force_out[1], force_out[2], reaction_out[0], reaction_out[1], reaction_out[2]);
+      if (streamed != nullptr) {
+        for (int a = 0; a < 3; ++a) stream_copy(handed_over[a], final_out[a], m);
+        stream_fence();  // (before the loop's join or the gas task's spawn hands them over)
+      }
       // (4) the DEM step's first half-kick and drift, with these forces
       if (kick_drift == KickDrift::all)
         block_moved_[b] = dem_.kick_drift(b0, b0 + m);
