@@ -269,6 +269,10 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
       j["near_list_entries"] = near.entries();
       j["near_list_skipped_intervals"] = dem.near_list_skipped_intervals();  // (near_policy = "adaptive")
     }
+    if (coupled) {  // the overlapped step's hand-over through streamed copies (engine/coupling/copy_tuner.hpp)
+      j["streamed_copy_steps"] = coupled->streamed_copy_steps();
+      j["copy_tuner_trials"] = coupled->copy_tuner().trials();
+    }
     j["memory"] = memory_json(report.memory);
     if (report.status == "failed") {  // the state in memory failed its checks: do not report it
       write_atomic(opt.out_dir / "summary.json", j.dump(2) + "\n");

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/coupling/copy_tuner.hpp"
 #include "engine/coupling/coupled.hpp"
 #include "engine/memory.hpp"
 #include "engine/scene.hpp"
@@ -168,9 +169,12 @@ void expect_same_particles(const ParticleStore& a, const ParticleStore& b, const
 // (couple()), then a whole DEM step (DemSystem::step, whose kick-drift is its
 // own loop). Which blocks the other thread takes varies from run to run, so
 // the overlapped order with no block fused pins the path after the drag phase.
+// The overlapped step hands data between the threads through streamed copies
+// or not, as its tuner chooses (copy_tuner.hpp): both ways forced, and the
+// tuner's own run (which tries both), must give the same bits too.
 TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
-  enum class Order { concurrent, concurrent_kick_after, concurrent_mixed, in_turn, unfused };
+  enum class Order { concurrent, concurrent_kick_after, concurrent_mixed, copies, no_copies, in_turn, unfused };
   auto run = [](Order order) {
     auto o = test::small_slug_overrides();
     const bool concurrent = order != Order::in_turn && order != Order::unfused;
@@ -182,6 +186,7 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
     coupled->fuse_kick_drift_in_drag(order == Order::concurrent_kick_after ? 0
                                      : order == Order::concurrent_mixed    ? 2
                                                                            : 1);
+    if (order == Order::copies || order == Order::no_copies) coupled->force_streamed_copies(order == Order::copies);
     coupled->step();  // turns the gas and the fluid force on (the unfused order then couples every step by hand)
     for (int k = 1; k < 300; ++k) {
       if (order != Order::unfused) {
@@ -195,12 +200,25 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   };
   const auto [dem_on, gas_on] = run(Order::concurrent);
   EXPECT_GE(dem_on->neighbor_builds(), 3);
-  for (const Order other : {Order::concurrent_kick_after, Order::concurrent_mixed, Order::in_turn, Order::unfused}) {
+  // the tuner tried the other way at least once (its first trial ends after ~65 steps)
+  EXPECT_GE(gas_on->copy_tuner().trials(), 1);
+  EXPECT_GT(gas_on->streamed_copy_steps(), 0);
+  EXPECT_LT(gas_on->streamed_copy_steps(), 300);
+  for (const Order other : {Order::concurrent_kick_after, Order::concurrent_mixed, Order::copies, Order::no_copies,
+                            Order::in_turn, Order::unfused}) {
     const auto [dem_off, gas_off] = run(other);
     const char* name = other == Order::in_turn            ? "in turn"
                        : other == Order::unfused          ? "unfused"
                        : other == Order::concurrent_mixed ? "mixed"
+                       : other == Order::copies           ? "streamed copies"
+                       : other == Order::no_copies        ? "no streamed copies"
                                                           : "kicked after";
+    if (other == Order::copies) {
+      EXPECT_EQ(gas_off->streamed_copy_steps(), 300) << name;
+    }
+    if (other == Order::no_copies) {
+      EXPECT_EQ(gas_off->streamed_copy_steps(), 0) << name;
+    }
     // overlapped, every block kicked after the drag phase (6 blocks of 256 particles, 300 steps); mixed: at
     // least the odd blocks (3 a step, more when the other thread takes even ones); in turn: none
     if (other == Order::concurrent_kick_after) {
@@ -219,6 +237,32 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
     EXPECT_EQ(gas_on->pressure_drop(), gas_off->pressure_drop()) << name;
   }
   EXPECT_GT(gas_on->pressure_drop(), 0.0);
+}
+
+// CopyTuner's schedule on synthetic step times: the choice the faster mean
+// keeps, both ways round, and the trial's first step untimed (a huge time there
+// must not decide). Period 10, trial 4, first period 6.
+TEST(CopyTuner, KeepsTheFasterWayAndSkipsTheFirstStepOfATrial) {
+  for (const bool copies_faster : {true, false}) {
+    CopyTuner t(10, 4, 6);
+    EXPECT_TRUE(t.copies());  // starts with the copies
+    for (int step = 0; step < 200; ++step) {
+      const bool c = t.copies();
+      t.record(c == copies_faster ? 1.0 : 1.1);
+    }
+    EXPECT_EQ(t.copies(), copies_faster) << copies_faster;
+    EXPECT_GE(t.trials(), 10);
+    EXPECT_EQ(t.switches(), copies_faster ? 0 : 1) << copies_faster;  // once decided, it stays
+  }
+  // the first step of each trial (and after it) is an outlier: not counted
+  CopyTuner t(10, 4, 6);
+  int step = 0;
+  for (; step < 6; ++step) t.record(1.0);  // the first period, copies: 1.0
+  EXPECT_FALSE(t.copies());                // the trial of the other way
+  t.record(100.0);                         // its first step: not timed
+  for (int k = 0; k < 4; ++k) t.record(0.9);
+  EXPECT_FALSE(t.copies());  // 0.9 < 1.0: the other way kept
+  EXPECT_EQ(t.switches(), 1);
 }
 
 // gas.pressure_tolerance and gas.momentum_tolerance reach the solver's inner

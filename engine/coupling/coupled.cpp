@@ -139,7 +139,14 @@ void CoupledSystem::step() {
   // it read x and v themselves, its core would hold their lines, and every
   // store of this thread's kick-drift would first have to invalidate them:
   // bench_coupled's slug on 2 threads, 3 rounds alternating, 721-730 us per
-  // step reading them, 693-703 with the copies (PERFORMANCE.md).
+  // step reading them, 693-703 with the copies (PERFORMANCE.md). When lines
+  // move cheaply between the cores, the copies cost more than they save (5 %
+  // slower, measured an hour later on the same machine), so a tuner times both
+  // ways as the run goes and keeps the faster (copy_tuner.hpp): the same bits
+  // either way.
+  const auto step_begin = std::chrono::steady_clock::now();
+  copies_this_step_ = forced_copies_ >= 0 ? forced_copies_ == 1 : copy_tuner_.copies();
+  if (copies_this_step_) ++streamed_copy_steps_;
   update_porosity();
   Displacements moved;
   {
@@ -199,6 +206,8 @@ void CoupledSystem::step() {
   }
   solving.wait();  // rethrows a gas-solver exception
   finish_gas(true, true);
+  if (forced_copies_ < 0)
+    copy_tuner_.record(std::chrono::duration<double>(std::chrono::steady_clock::now() - step_begin).count());
 }
 
 void CoupledSystem::gas_gradients() {
@@ -276,7 +285,7 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   // Overlapped: every block samples from the streamed copy of x and v (see
   // step() and sampled_kinematics_), made here on this thread.
   const double* kinematics[6] = {p.x.data(), p.y.data(), p.z.data(), p.vx.data(), p.vy.data(), p.vz.data()};
-  if (kick_drift == KickDrift::on_this_thread) {
+  if (kick_drift == KickDrift::on_this_thread && copies_this_step_) {
     for (int a = 0; a < 6; ++a) {
       sampled_kinematics_[a].resize(n);
       stream_copy(kinematics[a], sampled_kinematics_[a].data(), n);
@@ -317,7 +326,7 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
       const bool here = tbb::this_task_arena::current_thread_index() == this_thread;
       double* force_out[3] = {p.fluid_fx.data() + b0, p.fluid_fy.data() + b0, p.fluid_fz.data() + b0};
       double* reaction_out[3] = {reaction_x_.data() + b0, reaction_y_.data() + b0, reaction_z_.data() + b0};
-      double** streamed = !overlapped ? nullptr : here ? reaction_out : force_out;
+      double** streamed = !(overlapped && copies_this_step_) ? nullptr : here ? reaction_out : force_out;
       double* final_out[3] = {};
       if (streamed != nullptr)
         for (int a = 0; a < 3; ++a) final_out[a] = std::exchange(streamed[a], handed_over[a]);
@@ -358,6 +367,7 @@ Displacements CoupledSystem::kick_unkicked_blocks() {
 
 Displacements CoupledSystem::kick_drift_and_copy(std::size_t begin, std::size_t end) {
   const Displacements moved = dem_.kick_drift(begin, end);
+  if (!copies_this_step_) return moved;
   const ParticleStore& p = dem_.particles();
   stream_copy(p.x.data() + begin, drifted_positions_[0].data() + begin, end - begin);
   stream_copy(p.y.data() + begin, drifted_positions_[1].data() + begin, end - begin);
@@ -438,7 +448,7 @@ void CoupledSystem::porosity_ahead(std::int64_t step, std::int64_t builds) {
   } lent(porosity_, porosity_ahead_);
   const double* positions[3] = {drifted_positions_[0].data(), drifted_positions_[1].data(),
                                 drifted_positions_[2].data()};
-  ahead_update_ = porosity_into(porosity_ahead_, eps_ahead_, positions);
+  ahead_update_ = porosity_into(porosity_ahead_, eps_ahead_, copies_this_step_ ? positions : nullptr);
   ahead_step_ = step;
   ahead_builds_ = builds;
   ahead_end_ = std::chrono::steady_clock::now();

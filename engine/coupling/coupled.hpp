@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "engine/aligned.hpp"
+#include "engine/coupling/copy_tuner.hpp"
 #include "engine/coupling/interpolation.hpp"
 #include "engine/coupling/porosity.hpp"
 #include "engine/dem.hpp"
@@ -81,6 +82,13 @@ class CoupledSystem {
   // 0: none), so that the path after it is taken whichever thread computed a
   // block (0), or both paths in one step (2).
   void fuse_kick_drift_in_drag(int every) { fuse_every_ = every; }
+  // Tests: the overlapped step with the streamed copies always (1) or never
+  // (0) instead of as the tuner chooses (-1, the default; engine/coupling/copy_tuner.hpp).
+  void force_streamed_copies(int mode) { forced_copies_ = mode; }
+  // Overlapped steps taken with the streamed copies, and the tuner's trials
+  // and switches, since construction (not saved).
+  std::int64_t streamed_copy_steps() const { return streamed_copy_steps_; }
+  const CopyTuner& copy_tuner() const { return copy_tuner_; }
   bool gas_on() const { return gas_on_; }
 
   // Pressure drop over one period, G Lx [Pa], of the last gas step.
@@ -189,6 +197,11 @@ class CoupledSystem {
   // (every block samples the gas from them), and x, y, z after the drift (the
   // porosity ahead reads them).
   aligned_vector<double> sampled_kinematics_[6], drifted_positions_[3];
+  // whether this overlapped step makes and reads them (copy_tuner_ chooses)
+  bool copies_this_step_ = false;
+  int forced_copies_ = -1;
+  CopyTuner copy_tuner_;
+  std::int64_t streamed_copy_steps_ = 0;
   std::vector<char> unkicked_;
   std::int64_t blocks_kicked_after_drag_ = 0;
   int fuse_every_ = 1;

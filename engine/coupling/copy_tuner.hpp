@@ -1,0 +1,75 @@
+#pragma once
+// Chooses, while a run goes, whether the overlapped coupling step hands data
+// between its two threads through streamed copies (CoupledSystem::step). The
+// two ways compute the same bits; which one is faster depends on what a line
+// moved between the two cores costs, and on the reference machine (a VM of
+// 2 cores) that changed within one session: with the copies the 2-thread
+// coupled step measured 4 % faster at one time and 5 % slower an hour later,
+// when the plain step's kick-drift of the other thread's blocks had become
+// cheap (PERFORMANCE.md, "The gas task's thread reads streamed copies").
+//
+// The schedule: `period` steps with the current choice, of which the last
+// `trial` are timed, then `trial` steps with the other choice, timed; the
+// faster mean keeps the next period. The first step after a switch is not
+// timed (its caches hold the other way's lines). The first period is short,
+// so that a run decides early.
+#include <cstdint>
+
+namespace slugflow {
+
+class CopyTuner {
+ public:
+  CopyTuner(int period = 400, int trial = 16, int first_period = 48)
+      : period_(period), trial_(trial), left_(first_period) {}
+
+  // Whether the next step uses the copies.
+  bool copies() const { return trial_running_ ? !choice_ : choice_; }
+
+  // Records the wall time of a step taken with copies() as it was, and
+  // advances the schedule.
+  void record(double seconds) {
+    const bool timed = !skip_next_;
+    skip_next_ = false;
+    if (!trial_running_) {
+      if (timed && left_ <= trial_) {
+        kept_sum_ += seconds;
+        ++kept_n_;
+      }
+      if (--left_ > 0) return;
+      trial_running_ = true;  // now the other choice
+      left_ = trial_ + 1;
+      skip_next_ = true;
+      trial_sum_ = 0;
+      trial_n_ = 0;
+      return;
+    }
+    if (timed) {
+      trial_sum_ += seconds;
+      ++trial_n_;
+    }
+    if (--left_ > 0) return;
+    // the trial is over: the faster mean wins
+    if (trial_n_ > 0 && kept_n_ > 0 && trial_sum_ / trial_n_ < kept_sum_ / kept_n_) {
+      choice_ = !choice_;
+      ++switches_;
+    }
+    trial_running_ = false;
+    skip_next_ = true;
+    left_ = period_;
+    kept_sum_ = 0;
+    kept_n_ = 0;
+    ++trials_;
+  }
+
+  std::int64_t trials() const { return trials_; }
+  std::int64_t switches() const { return switches_; }
+
+ private:
+  int period_, trial_, left_;
+  bool choice_ = true, trial_running_ = false, skip_next_ = true;
+  double kept_sum_ = 0, trial_sum_ = 0;
+  int kept_n_ = 0, trial_n_ = 0;
+  std::int64_t trials_ = 0, switches_ = 0;
+};
+
+}  // namespace slugflow
