@@ -4,7 +4,7 @@
 // two ways compute the same bits; which one is faster depends on what a line
 // moved between the two cores costs, and on the reference machine (a VM of
 // 2 cores) that changed within one session: with the copies the 2-thread
-// coupled step measured 4 % faster at one time and 5 % slower an hour later,
+// coupled step measured 4 % faster at one time and 5 % slower 20 minutes later,
 // when the plain step's kick-drift of the other thread's blocks had become
 // cheap (PERFORMANCE.md, "The gas task's thread reads streamed copies").
 //

@@ -141,7 +141,7 @@ void CoupledSystem::step() {
   // bench_coupled's slug on 2 threads, 3 rounds alternating, 721-730 us per
   // step reading them, 693-703 with the copies (PERFORMANCE.md). When lines
   // move cheaply between the cores, the copies cost more than they save (5 %
-  // slower, measured an hour later on the same machine), so a tuner times both
+  // slower, measured 20 minutes later on the same machine), so a tuner times both
   // ways as the run goes and keeps the faster (copy_tuner.hpp): the same bits
   // either way.
   const auto step_begin = std::chrono::steady_clock::now();
