@@ -8,12 +8,14 @@
 // kick-drift of blocks the gas task's thread had sampled: 83-104 us for what
 // takes ~30 us on lines no other core holds; PERFORMANCE.md). A copy that
 // only the other core reads, written with streaming stores, takes no line
-// into this core's cache and asks no other core for ownership; the reader
-// fetches it from memory. The values are the same, so whoever reads the copy
+// into this core's cache and does not fetch a line before writing it (the
+// other core's copy is still invalidated, without this core waiting for it);
+// the reader fetches it from memory. The values are the same, so whoever reads the copy
 // computes the same bits.
 //
 // The scalar head and tail (to the vector alignment, and the last count mod W
-// elements) use plain stores; the SIMD-free build copies plainly throughout.
+// elements) use plain stores; a target without SSE2 (not x86-64, where SSE2
+// is always there) copies plainly throughout.
 #include <cstddef>
 #include <cstdint>
 #if defined(__SSE2__)

@@ -469,11 +469,6 @@ Scene channel_section_with_block(double height, int count, int seed, const std::
   return test::test_scene(overrides, test::channel_walls + block + toml);
 }
 
-// compute_porosity with kernels.simd on and off, on a random dense block in a
-// periodic channel section with the paper's gas cells: the same cells per
-// particle (the SIMD lanes keep the vol > 0 filter), and porosities and
-// weights within 1e-14 (the lens tolerance above, summed over ~50 lenses per
-// cell).
 // stream_copy (kernels/stream_copy.hpp) against a plain copy: every element of
 // the range copied exactly, none outside written, for starts at every offset
 // from the vector alignment and lengths across the scalar head, the streamed
@@ -495,6 +490,11 @@ TEST(StreamCopy, EqualsAPlainCopyOfTheRange) {
     }
 }
 
+// compute_porosity with kernels.simd on and off, on a random dense block in a
+// periodic channel section with the paper's gas cells: the same cells per
+// particle (the SIMD lanes keep the vol > 0 filter), and porosities and
+// weights within 1e-14 (the lens tolerance above, summed over ~50 lenses per
+// cell).
 TEST(PorositySimd, MatchesScalarReference) {
   const Scene scene = channel_section_with_block(0.05, 1201, 9);  // not a multiple of a batch: a tail
   DemSystem dem(scene);

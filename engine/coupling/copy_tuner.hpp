@@ -8,19 +8,27 @@
 // when the plain step's kick-drift of the other thread's blocks had become
 // cheap (PERFORMANCE.md, "The gas task's thread reads streamed copies").
 //
-// The schedule: `period` steps with the current choice, of which the last
-// `trial` are timed, then `trial` steps with the other choice, timed; the
-// faster mean keeps the next period. The first step after a switch is not
-// timed (its caches hold the other way's lines). The first period is short,
-// so that a run decides early.
+// The schedule, in the steps the caller records: `period` steps with the
+// current choice, of which the last `trial` are timed, then `trial` + 1 steps
+// with the other choice, of which all but the first are timed (its caches
+// hold the other way's lines, as do the first step's of the next period);
+// the faster mean keeps the next period. The first period is short, so that a
+// run decides early. The caller records only steps of the same kind (the
+// coupling leaves out those with a neighbour rebuild or without the porosity
+// computed ahead: a rebuild alone is ~5 steps' time, which would decide a
+// 16-step mean).
 #include <cstdint>
+#include <stdexcept>
 
 namespace slugflow {
 
 class CopyTuner {
  public:
   CopyTuner(int period = 400, int trial = 16, int first_period = 48)
-      : period_(period), trial_(trial), left_(first_period) {}
+      : period_(period), trial_(trial), left_(first_period) {
+    if (!(trial > 0 && period > trial && first_period > trial))
+      throw std::invalid_argument("CopyTuner: needs trial > 0 and period, first_period > trial");
+  }
 
   // Whether the next step uses the copies.
   bool copies() const { return trial_running_ ? !choice_ : choice_; }

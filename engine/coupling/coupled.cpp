@@ -145,6 +145,7 @@ void CoupledSystem::step() {
   // ways as the run goes and keeps the faster (copy_tuner.hpp): the same bits
   // either way.
   const auto step_begin = std::chrono::steady_clock::now();
+  const std::int64_t builds_at_start = dem_.neighbor_builds();
   copies_this_step_ = forced_copies_ >= 0 ? forced_copies_ == 1 : copy_tuner_.copies();
   if (copies_this_step_) ++streamed_copy_steps_;
   update_porosity();
@@ -206,7 +207,8 @@ void CoupledSystem::step() {
   }
   solving.wait();  // rethrows a gas-solver exception
   finish_gas(true, true);
-  if (forced_copies_ < 0)
+  // the tuner times only steps alike: no rebuild, the porosity from the step before
+  if (forced_copies_ < 0 && porosity_taken_ahead_ && dem_.neighbor_builds() == builds_at_start)
     copy_tuner_.record(std::chrono::duration<double>(std::chrono::steady_clock::now() - step_begin).count());
 }
 
@@ -367,7 +369,8 @@ Displacements CoupledSystem::kick_unkicked_blocks() {
 
 Displacements CoupledSystem::kick_drift_and_copy(std::size_t begin, std::size_t end) {
   const Displacements moved = dem_.kick_drift(begin, end);
-  if (!copies_this_step_) return moved;
+  // (the porosity ahead, their only reader, needs the gas every step)
+  if (!copies_this_step_ || scene_.gas.coupling_interval != 1) return moved;
   const ParticleStore& p = dem_.particles();
   stream_copy(p.x.data() + begin, drifted_positions_[0].data() + begin, end - begin);
   stream_copy(p.y.data() + begin, drifted_positions_[1].data() + begin, end - begin);
@@ -465,7 +468,9 @@ void CoupledSystem::update_porosity() {
     swap_scratch(porosity_, porosity_ahead_);
     eps_.swap(eps_ahead_);
     u = ahead_update_;
+    porosity_taken_ahead_ = true;
   } else {
+    porosity_taken_ahead_ = false;
     ScopedPhase t(dem_.phase_times().porosity);
     u = porosity_into(porosity_, eps_);
   }

@@ -15,6 +15,7 @@
 //   III −∇P    f_d/ε − ρf V_p g      Σ (f_d/ε) / ΔV         ("model B")
 #include <chrono>
 #include <memory>
+#include <stdexcept>
 #include <type_traits>
 #include <vector>
 
@@ -84,7 +85,10 @@ class CoupledSystem {
   void fuse_kick_drift_in_drag(int every) { fuse_every_ = every; }
   // Tests: the overlapped step with the streamed copies always (1) or never
   // (0) instead of as the tuner chooses (-1, the default; engine/coupling/copy_tuner.hpp).
-  void force_streamed_copies(int mode) { forced_copies_ = mode; }
+  void force_streamed_copies(int mode) {
+    if (mode < -1 || mode > 1) throw std::invalid_argument("force_streamed_copies: mode must be -1, 0 or 1");
+    forced_copies_ = mode;
+  }
   // Overlapped steps taken with the streamed copies, and the tuner's trials
   // and switches, since construction (not saved).
   std::int64_t streamed_copy_steps() const { return streamed_copy_steps_; }
@@ -199,6 +203,7 @@ class CoupledSystem {
   aligned_vector<double> sampled_kinematics_[6], drifted_positions_[3];
   // whether this overlapped step makes and reads them (copy_tuner_ chooses)
   bool copies_this_step_ = false;
+  bool porosity_taken_ahead_ = false;  // this step's porosity came from the gas task (update_porosity)
   int forced_copies_ = -1;
   CopyTuner copy_tuner_;
   std::int64_t streamed_copy_steps_ = 0;

@@ -29,7 +29,9 @@ class LsqGradient {
 
   Vec3d gradient(std::span<const double> phi, std::size_t cell) const;
   // out[c] = gradient(phi, c) for the cells c in [begin, end): the same values
-  // (up to the sign of a zero component) at a fraction of the cost.
+  // for finite φ (up to the sign of a zero component; gradient()'s zero
+  // coefficients turn an inf or NaN neighbour along another axis into NaN in
+  // every component, this does not), at a fraction of the cost.
   void gradients(std::span<const double> phi, Vec3d* out, std::size_t begin, std::size_t end) const;
 
  private:
