@@ -52,7 +52,9 @@ MemoryReport measure_memory(DemSystem& dem, const CoupledSystem* coupled) {
       m.coupling_bytes +=
           capacity_bytes(f->porosity, f->solid_volume, f->measuring_volume, f->offsets, f->cell, f->weight, f->lens,
                          f->slot_cell, f->slot_lens, f->slot_weight, f->block_entries, f->solid_partial);
-    m.coupling_bytes += capacity_bytes(coupled->gas_rows()) + coupled->copy_bytes();
+    m.coupling_bytes += capacity_bytes(coupled->gas_rows());
+    for (const auto& copy : coupled->sampled_kinematics()) m.coupling_bytes += capacity_bytes(copy);
+    for (const auto& copy : coupled->drifted_positions()) m.coupling_bytes += capacity_bytes(copy);
     m.gas_bytes = coupled->gas().memory_bytes();
   }
   m.peak_rss_bytes = peak_rss_bytes();

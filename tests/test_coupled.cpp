@@ -200,7 +200,7 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   };
   const auto [dem_on, gas_on] = run(Order::concurrent);
   EXPECT_GE(dem_on->neighbor_builds(), 3);
-  // the tuner tried the other way at least once (its first trial ends after ~65 steps)
+  // the tuner tried the other way at least once (its first trial ends after ~65 timed steps)
   EXPECT_GE(gas_on->copy_tuner().trials(), 1);
   EXPECT_GT(gas_on->streamed_copy_steps(), 0);
   EXPECT_LT(gas_on->streamed_copy_steps(), 300);
@@ -256,8 +256,7 @@ TEST(CopyTuner, KeepsTheFasterWayAndSkipsTheFirstStepOfATrial) {
   }
   // the first step of each trial (and after it) is an outlier: not counted
   CopyTuner t(10, 4, 6);
-  int step = 0;
-  for (; step < 6; ++step) t.record(1.0);  // the first period, copies: 1.0
+  for (int k = 0; k < 6; ++k) t.record(1.0);  // the first period, copies: 1.0
   EXPECT_FALSE(t.copies());                // the trial of the other way
   t.record(100.0);                         // its first step: not timed
   for (int k = 0; k < 4; ++k) t.record(0.9);

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -342,9 +343,11 @@ TEST(Interpolation, GradientsByAxisEqualTheNeighbourList) {
       grad.gradients(phi, out.data(), b, e);
       for (std::size_t c = 0; c < nc; ++c) {
         const Vec3d want = c >= b && c < e ? grad.gradient(phi, c) : Vec3d{-7.0, -7.0, -7.0};
-        EXPECT_EQ(out[c].x, want.x) << "lattice " << t << ", cell " << c << ", range [" << b << ", " << e << ")";
-        EXPECT_EQ(out[c].y, want.y) << "lattice " << t << ", cell " << c << ", range [" << b << ", " << e << ")";
-        EXPECT_EQ(out[c].z, want.z) << "lattice " << t << ", cell " << c << ", range [" << b << ", " << e << ")";
+        const std::string where = "lattice " + std::to_string(t) + ", cell " + std::to_string(c) + ", range [" +
+                                  std::to_string(b) + ", " + std::to_string(e) + ")";
+        EXPECT_EQ(out[c].x, want.x) << where;
+        EXPECT_EQ(out[c].y, want.y) << where;
+        EXPECT_EQ(out[c].z, want.z) << where;
       }
     }
   }

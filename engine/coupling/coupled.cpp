@@ -194,7 +194,8 @@ void CoupledSystem::step() {
       ScopedPhase t(dem_.phase_times().integration);
       moved = merge(moved, kick_unkicked_blocks());
     }
-    stream_fence();  // the drifted positions' copy before the decision that lets the task read it
+    if (copies_this_step_)
+      stream_fence();  // the drifted positions' copy before the decision that lets the task read it
     decide(scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(moved) ? 1 : 0);
     dem_.step_after_drift(moved);
   } catch (...) {
@@ -296,7 +297,9 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
     for (auto& a : drifted_positions_) a.resize(n);
     stream_fence();  // (before the loop's tasks reach the other thread)
   }
+  const bool overlapped = kick_drift == KickDrift::on_this_thread, hands_over = overlapped && copies_this_step_;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const tbb::blocked_range<std::size_t>& range) {
+    const bool here = tbb::this_task_arena::current_thread_index() == this_thread;
     alignas(64) double eps[kBlock], slip_speed[kBlock], beta[kBlock];
     alignas(64) double sx[kBlock], sy[kBlock], sz[kBlock];
     alignas(64) std::int32_t cell[kBlock];
@@ -324,11 +327,9 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
       // reads next goes through streamed copies (see step()): from this
       // thread the reactions (the gas task spreads them), from the other the
       // fluid forces (this thread kicks with them).
-      const bool overlapped = kick_drift == KickDrift::on_this_thread;
-      const bool here = tbb::this_task_arena::current_thread_index() == this_thread;
       double* force_out[3] = {p.fluid_fx.data() + b0, p.fluid_fy.data() + b0, p.fluid_fz.data() + b0};
       double* reaction_out[3] = {reaction_x_.data() + b0, reaction_y_.data() + b0, reaction_z_.data() + b0};
-      double** streamed = !(overlapped && copies_this_step_) ? nullptr : here ? reaction_out : force_out;
+      double** streamed = !hands_over ? nullptr : here ? reaction_out : force_out;
       double* final_out[3] = {};
       if (streamed != nullptr)
         for (int a = 0; a < 3; ++a) final_out[a] = std::exchange(streamed[a], handed_over[a]);
@@ -342,10 +343,9 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
       // (4) the DEM step's first half-kick and drift, with these forces
       if (kick_drift == KickDrift::all)
         block_moved_[b] = dem_.kick_drift(b0, b0 + m);
-      else if (kick_drift == KickDrift::on_this_thread && tbb::this_task_arena::current_thread_index() == this_thread &&
-               fuse_every_ > 0 && b % static_cast<std::size_t>(fuse_every_) == 0)
+      else if (overlapped && here && fuse_every_ > 0 && b % static_cast<std::size_t>(fuse_every_) == 0)
         block_moved_[b] = kick_drift_and_copy(b0, b0 + m);
-      else if (kick_drift == KickDrift::on_this_thread)
+      else if (overlapped)
         unkicked_[b] = 1;
     }
   });

@@ -15,6 +15,7 @@
 //   III −∇P    f_d/ε − ρf V_p g      Σ (f_d/ε) / ΔV         ("model B")
 #include <chrono>
 #include <memory>
+#include <span>
 #include <stdexcept>
 #include <type_traits>
 #include <vector>
@@ -65,13 +66,9 @@ class CoupledSystem {
   const PorosityField& porosity_ahead() const { return porosity_ahead_; }
   // The gas fields as the drag phase reads them with AVX-512 (empty otherwise; memory report).
   const aligned_vector<double>& gas_rows() const { return gas_rows_; }
-  // The capacity of the overlapped step's copies of particle fields, in bytes.
-  std::size_t copy_bytes() const {
-    std::size_t bytes = 0;
-    for (const auto& a : sampled_kinematics_) bytes += a.capacity() * sizeof(double);
-    for (const auto& a : drifted_positions_) bytes += a.capacity() * sizeof(double);
-    return bytes;
-  }
+  // The overlapped step's streamed copies of particle fields (memory report).
+  std::span<const aligned_vector<double>, 6> sampled_kinematics() const { return sampled_kinematics_; }
+  std::span<const aligned_vector<double>, 3> drifted_positions() const { return drifted_positions_; }
   const CellLattice& lattice() const { return lattice_; }
   const CouplingStats& stats() const { return stats_; }
   // Blocks of particles whose first half-kick and drift this thread ran after

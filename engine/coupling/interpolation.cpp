@@ -107,11 +107,11 @@ void LsqGradient::gradients(std::span<const double> phi, Vec3d* out, std::size_t
       };
       if (a == 0) {
         // the row's first and last cells through the index lists, the rest next in memory
-        const std::size_t first = i0 == 0 ? 1 : 0, last = i0 + m == nx ? m - 1 : m;
-        for (std::size_t l = first; l < last; ++l) ga[l] = at(l, fc[l - 1], fc[l + 1]);
-        for (std::size_t l : {std::size_t{0}, m - 1})
-          if ((l == 0 && first == 1) || (l == m - 1 && last == m - 1))
-            ga[l] = at(l, f[ax.low[c0 + l]], f[ax.high[c0 + l]]);
+        const bool row_start = i0 == 0, row_end = i0 + m == nx;
+        for (std::size_t l = row_start ? 1 : 0; l < (row_end ? m - 1 : m); ++l) ga[l] = at(l, fc[l - 1], fc[l + 1]);
+        auto listed = [&](std::size_t l) { ga[l] = at(l, f[ax.low[c0 + l]], f[ax.high[c0 + l]]); };
+        if (row_start) listed(0);
+        if (row_end) listed(m - 1);
       } else {
         // along y or z the whole piece has its neighbours in one row each
         const double* lo = f + ax.low[c0];
