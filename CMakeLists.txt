@@ -23,6 +23,12 @@ add_library(slugflow_options INTERFACE)
 # -fno-math-errno: sqrt and friends compile to single instructions; nothing in
 # slugflow reads errno after a math call.
 target_compile_options(slugflow_options INTERFACE -Wall -Wextra -Wpedantic -fno-math-errno)
+# -ffp-contract=fast: a*b + c into one fused multiply-add wherever the compiler
+# finds it, across statements too. It is GCC's default for C++, and bitwise
+# tests lean on it (LsqGradient::gradients against gradient(): the split
+# product and sum in one, the fused form in the other). Stated, so that clang
+# (whose default, "on", fuses within one expression only) is asked for the same.
+target_compile_options(slugflow_options INTERFACE -ffp-contract=fast)
 if(SLUGFLOW_NATIVE)
   target_compile_options(slugflow_options INTERFACE -march=native)
 endif()

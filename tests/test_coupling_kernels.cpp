@@ -309,8 +309,10 @@ TEST(Interpolation, LeastSquaresIsExactForLinearFields) {
 // neighbour list, per cell) on every cell: equal to the last bit (== also takes
 // a −0 for +0, the one difference the sums allow). Lattices: the paper's 2D
 // grid; 3D with walls in y and z; a periodic axis of 2 cells (whose high
-// neighbour is the low one, listed once); a bounded x. Ranges split at cells
-// that are not row ends, and a range of one cell at a row end.
+// neighbour is the low one, listed once); a bounded x; a single x cell (each
+// row one cell, both of its ends), bounded and periodic; a periodic x of 2
+// cells. Ranges split at cells that are not row ends, and a range of one cell
+// at a row end (clamped to the lattice: empty where it has fewer cells).
 TEST(Interpolation, GradientsByAxisEqualTheNeighbourList) {
   std::vector<CellLattice> lattices;
   lattices.push_back(paper_lattice());
@@ -327,6 +329,15 @@ TEST(Interpolation, GradientsByAxisEqualTheNeighbourList) {
   bounded.n[0] = 70;
   bounded.periodic[0] = false;
   lattices.push_back(bounded);
+  CellLattice one_x = g3;
+  one_x.n[0] = 1;
+  one_x.periodic[0] = false;
+  lattices.push_back(one_x);
+  one_x.periodic[0] = true;
+  lattices.push_back(one_x);
+  CellLattice two_x = g3;
+  two_x.n[0] = 2;
+  lattices.push_back(two_x);
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-2.0, 2.0);
   for (std::size_t t = 0; t < lattices.size(); ++t) {
@@ -338,7 +349,8 @@ TEST(Interpolation, GradientsByAxisEqualTheNeighbourList) {
     const std::size_t nx = static_cast<std::size_t>(g.n[0]);
     const std::vector<std::pair<std::size_t, std::size_t>> splits = {{0, nc},      {0, 5}, {5, nx + 3}, {nx + 3, nc},
                                                                      {nx - 1, nx}, {0, 1}, {nc - 1, nc}};
-    for (const auto& [b, e] : splits) {
+    for (auto [b, e] : splits) {
+      b = std::min(b, nc), e = std::clamp(e, b, nc);
       std::vector<Vec3d> out(nc, Vec3d{-7.0, -7.0, -7.0});
       grad.gradients(phi, out.data(), b, e);
       for (std::size_t c = 0; c < nc; ++c) {

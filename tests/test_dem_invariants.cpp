@@ -151,8 +151,11 @@ TEST(DemInvariants, RunsOfEqualWorkAreBitwiseOneThread) {
       DemSystem dem(scene, start);
       dem.run_steps(2000);
       EXPECT_GT(dem.snapshot().pair_contacts, 300);
-      if (threads == 1) EXPECT_EQ(dem.weighted_run_steps(), 0);
-      if (threads > 1) EXPECT_GT(dem.weighted_run_steps(), 1000) << threads << " threads";
+      if (threads == 1) {
+        EXPECT_EQ(dem.weighted_run_steps(), 0);
+      } else {
+        EXPECT_GT(dem.weighted_run_steps(), 1000) << threads << " threads";
+      }
       result[run] = test::state_bytes(dem);
     });
   }
