@@ -171,7 +171,9 @@ void expect_same_particles(const ParticleStore& a, const ParticleStore& b, const
 // the overlapped order with no block fused pins the path after the drag phase.
 // The overlapped step hands data between the threads through streamed copies
 // or not, as its tuner chooses (copy_tuner.hpp): both ways forced, and the
-// tuner's own run (which tries both), must give the same bits too.
+// tuner's own run (which tries both), must give the same bits too. With the
+// copies, a step samples from the last step's copies of x (unless it rebuilt)
+// and of v.
 TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
   tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
   enum class Order { concurrent, concurrent_kick_after, concurrent_mixed, copies, no_copies, in_turn, unfused };
@@ -215,6 +217,10 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
                                                           : "kicked after";
     if (other == Order::copies) {
       EXPECT_EQ(gas_off->streamed_copy_steps(), 300) << name;
+      // the sampling read the last step's copies of x and v, but after a rebuild (x) and at the first step
+      EXPECT_EQ(gas_off->reused_copies().velocities, 299) << name;
+      EXPECT_GE(gas_off->reused_copies().positions, 299 - dem_off->neighbor_builds()) << name;
+      EXPECT_LT(gas_off->reused_copies().positions, 299) << name;
     }
     if (other == Order::no_copies) {
       EXPECT_EQ(gas_off->streamed_copy_steps(), 0) << name;

@@ -196,8 +196,26 @@ void CoupledSystem::step() {
     }
     if (copies_this_step_)
       stream_fence();  // the drifted positions' copy before the decision that lets the task read it
+    // every block's drifted positions are copied now (kick_drift_and_copy),
+    // and stay current until the next drift unless this step rebuilds
+    const bool drifted_copied = copies_this_step_ && scene_.gas.coupling_interval == 1;
+    drifted_copy_step_ = drifted_copied ? k : -1;
+    drifted_copy_builds_ = dem_.neighbor_builds();
     decide(scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(moved) ? 1 : 0);
     dem_.step_after_drift(moved);
+    // v for the next step's sampling, copied here rather than at its start:
+    // here beside the porosity ahead, which this thread shares when it is
+    // done, there in the drag phase's start, with the other thread idle
+    velocity_copy_step_ = -1;
+    if (copies_this_step_ && scene_.gas.coupling_interval == 1) {
+      const ParticleStore& p = dem_.particles();
+      const double* v[3] = {p.vx.data(), p.vy.data(), p.vz.data()};
+      for (int a = 0; a < 3; ++a) {
+        sampled_kinematics_[3 + a].resize(p.size());
+        stream_copy(v[a], sampled_kinematics_[3 + a].data(), p.size());
+      }
+      velocity_copy_step_ = k;
+    }
   } catch (...) {
     if (ahead.load() == -1) decide(0);  // (the task must not wait for a drift that never comes)
     try {
@@ -289,7 +307,28 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   // step() and sampled_kinematics_), made here on this thread.
   const double* kinematics[6] = {p.x.data(), p.y.data(), p.z.data(), p.vx.data(), p.vy.data(), p.vz.data()};
   if (kick_drift == KickDrift::on_this_thread && copies_this_step_) {
+    // x, y, z have not changed since the last step's drift when that step
+    // copied them after it and rebuilt no neighbour list (its re-sort and wrap
+    // are the only writes to positions in between): sample from that copy.
+    // The fused kick-drift below overwrites a block's copy only after the
+    // block's sampling, on the same thread; the other thread's blocks after the loop.
+    // Likewise v, copied after the last step's second half-kick (step()).
+    const std::int64_t last_step = dem_.step_count() - 1;
+    const bool drifted_copy_current = drifted_copy_step_ == last_step &&
+                                      drifted_copy_builds_ == dem_.neighbor_builds() &&
+                                      drifted_positions_[0].size() == n;
+    const bool velocity_copy_current = velocity_copy_step_ == last_step && sampled_kinematics_[3].size() == n;
+    reused_copies_.positions += drifted_copy_current;
+    reused_copies_.velocities += velocity_copy_current;
     for (int a = 0; a < 6; ++a) {
+      if (a < 3 && drifted_copy_current) {
+        kinematics[a] = drifted_positions_[a].data();
+        continue;
+      }
+      if (a >= 3 && velocity_copy_current) {
+        kinematics[a] = sampled_kinematics_[a].data();
+        continue;
+      }
       sampled_kinematics_[a].resize(n);
       stream_copy(kinematics[a], sampled_kinematics_[a].data(), n);
       kinematics[a] = sampled_kinematics_[a].data();

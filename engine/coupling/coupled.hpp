@@ -90,6 +90,12 @@ class CoupledSystem {
   // and switches, since construction (not saved).
   std::int64_t streamed_copy_steps() const { return streamed_copy_steps_; }
   const CopyTuner& copy_tuner() const { return copy_tuner_; }
+  // Of those steps, the ones whose sampling read the last step's copies of the
+  // drifted positions and of v instead of copying them again (not saved).
+  struct ReusedCopies {
+    std::int64_t positions = 0, velocities = 0;
+  };
+  ReusedCopies reused_copies() const { return reused_copies_; }
   bool gas_on() const { return gas_on_; }
 
   // Pressure drop over one period, G Lx [Pa], of the last gas step.
@@ -200,6 +206,11 @@ class CoupledSystem {
   aligned_vector<double> sampled_kinematics_[6], drifted_positions_[3];
   // whether this overlapped step makes and reads them (copy_tuner_ chooses)
   bool copies_this_step_ = false;
+  // the step whose drift the drifted positions' copies hold (all blocks), and
+  // the neighbour builds before that step's rebuild test (-1: none current)
+  std::int64_t drifted_copy_step_ = -1, drifted_copy_builds_ = -1;
+  std::int64_t velocity_copy_step_ = -1;  // the step after whose second half-kick v was copied
+  ReusedCopies reused_copies_;
   bool porosity_taken_ahead_ = false;  // this step's porosity came from the gas task (update_porosity)
   int forced_copies_ = -1;
   CopyTuner copy_tuner_;
