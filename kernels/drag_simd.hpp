@@ -20,6 +20,7 @@
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include <algorithm>
+#include <array>
 #include <cstddef>
 #include <numbers>
 #include <xsimd/xsimd.hpp>
@@ -30,31 +31,63 @@
 
 namespace slugflow {
 
-// β for lanes of (radius, porosity, slip speed) batches; see di_felice_beta.
-template <class Arch>
-xsimd::batch<double, Arch> di_felice_beta(const DragParams& p, xsimd::batch<double, Arch> radius,
-                                          xsimd::batch<double, Arch> porosity,
-                                          xsimd::batch<double, Arch> slip_speed) {
+// β for N independent batches of lanes of (radius, porosity, slip speed);
+// see di_felice_beta. Each statement runs on all N batches before the next:
+// one batch is a chain through log10, exp and exp (xsimd's, each a polynomial
+// with a division; ~5 ns per particle, one batch at a time, about the chain's
+// latency), and the next batch's chain starts only when its instructions
+// enter the reorder window. Issued side by side, N chains overlap. Every lane
+// computes the same operations in the same order for any N, so the same bits.
+template <class Arch, std::size_t N>
+std::array<xsimd::batch<double, Arch>, N> di_felice_beta(const DragParams& p,
+                                                         const std::array<xsimd::batch<double, Arch>, N>& radius,
+                                                         const std::array<xsimd::batch<double, Arch>, N>& porosity,
+                                                         const std::array<xsimd::batch<double, Arch>, N>& slip_speed) {
   using B = xsimd::batch<double, Arch>;
-  const B a = B(2.0 * p.gas_density / p.gas_viscosity) * radius * porosity;  // Re_p = a w
-  const B re_p = a * slip_speed;
-  const B root = B(0.63) * xsimd::sqrt(slip_speed) + B(4.8) / xsimd::sqrt(a);
-  const B l = B(1.5) - xsimd::log10(re_p);
-  const B chi = B(3.7) - B(0.65) * xsimd::exp(B(-0.5) * l * l);
+  std::array<B, N> a, re_p, root, l, chi, log_eps, beta;
+  for (std::size_t k = 0; k < N; ++k)
+    a[k] = B(2.0 * p.gas_density / p.gas_viscosity) * radius[k] * porosity[k];  // Re_p = a w
+  for (std::size_t k = 0; k < N; ++k) re_p[k] = a[k] * slip_speed[k];
+  for (std::size_t k = 0; k < N; ++k) l[k] = B(1.5) - xsimd::log10(re_p[k]);
+  for (std::size_t k = 0; k < N; ++k) log_eps[k] = xsimd::log(porosity[k]);
+  for (std::size_t k = 0; k < N; ++k) root[k] = B(0.63) * xsimd::sqrt(slip_speed[k]) + B(4.8) / xsimd::sqrt(a[k]);
+  for (std::size_t k = 0; k < N; ++k) chi[k] = B(3.7) - B(0.65) * xsimd::exp(B(-0.5) * l[k] * l[k]);
   // ε^{2−χ} as exp((2 − χ) ln ε): ε > 0, so pow's sign and integer-exponent
   // cases are dead weight (BM_DragBeta's batch loop: 68 → 58 µs per 11 000
   // particles; 1.1e-15 of the scalar law's std::pow at the most)
-  const B eps_power = xsimd::exp((B(2.0) - chi) * xsimd::log(porosity));
-  return B(0.5 * p.gas_density * std::numbers::pi) * radius * radius * eps_power * root * root;
+  for (std::size_t k = 0; k < N; ++k)
+    beta[k] = B(0.5 * p.gas_density * std::numbers::pi) * radius[k] * radius[k] *
+              xsimd::exp((B(2.0) - chi[k]) * log_eps[k]) * root[k] * root[k];
+  return beta;
 }
 
-// beta[i] = di_felice_beta(p, radius[i], porosity[i], slip_speed[i]) for i < n.
+// One batch (the lane-by-lane tests' entry point).
+template <class Arch>
+xsimd::batch<double, Arch> di_felice_beta(const DragParams& p, xsimd::batch<double, Arch> radius,
+                                          xsimd::batch<double, Arch> porosity, xsimd::batch<double, Arch> slip_speed) {
+  return di_felice_beta<Arch, 1>(p, {radius}, {porosity}, {slip_speed})[0];
+}
+
+// beta[i] = di_felice_beta(p, radius[i], porosity[i], slip_speed[i]) for i < n,
+// four batches at a time (BM_DragBeta/1, 11 000 particles, medians of 5: one
+// batch 56.0 µs, two 45.3, four 36.3, eight 38.1: the live values of eight
+// outgrow AVX-512's 32 registers).
 template <class Arch>
 void di_felice_beta_batch(const DragParams& p, const double* radius, const double* porosity,
                           const double* slip_speed, double* beta, std::size_t n) {
   using B = xsimd::batch<double, Arch>;
   constexpr std::size_t W = B::size;
   std::size_t i = 0;
+  for (; i + 4 * W <= n; i += 4 * W) {
+    std::array<B, 4> r, e, w;
+    for (std::size_t k = 0; k < 4; ++k) {
+      r[k] = B::load_unaligned(radius + i + k * W);
+      e[k] = B::load_unaligned(porosity + i + k * W);
+      w[k] = B::load_unaligned(slip_speed + i + k * W);
+    }
+    const auto out = di_felice_beta<Arch, 4>(p, r, e, w);
+    for (std::size_t k = 0; k < 4; ++k) out[k].store_unaligned(beta + i + k * W);
+  }
   for (; i + W <= n; i += W)
     di_felice_beta<Arch>(p, B::load_unaligned(radius + i), B::load_unaligned(porosity + i),
                          B::load_unaligned(slip_speed + i))

@@ -69,6 +69,18 @@ void check_against_scalar() {
     }
     EXPECT_EQ(d.beta[n], -1.0) << "the tail wrote past the end, n = " << n;
   }
+  // the four-batch loop issues the one-batch operations side by side: the same bits
+  using B = xsimd::batch<double, Arch>;
+  const DragData d = random_drag_data(8 * W, 5);
+  std::vector<double> beta(8 * W);
+  di_felice_beta_batch<Arch>(prm, d.radius.data(), d.eps.data(), d.slip.data(), beta.data(), 8 * W);
+  for (std::size_t i = 0; i < 8 * W; i += W) {
+    alignas(64) double one[W];
+    di_felice_beta<Arch>(prm, B::load_unaligned(d.radius.data() + i), B::load_unaligned(d.eps.data() + i),
+                         B::load_unaligned(d.slip.data() + i))
+        .store_aligned(one);
+    for (std::size_t l = 0; l < W; ++l) EXPECT_EQ(beta[i + l], one[l]) << "lane " << i + l;
+  }
 }
 
 TEST(DragSimd, MatchesScalarLaneByLane) {
