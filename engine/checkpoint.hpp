@@ -45,8 +45,9 @@ struct CheckpointError : std::runtime_error {
 // 2: the coupling's phase clocks moved into PhaseTimes; 3: the half neighbour
 // list; 4: the list without its kind (the scene's); 5: the gas step's stats
 // (in CouplingStats) count SIP factorisations; 6: the half list's partner
-// index is no longer stored (its crossing entries derive from the list)
-inline constexpr std::uint32_t kCheckpointVersion = 6;
+// index is no longer stored (its crossing entries derive from the list); 7:
+// the gas solver's SIP factors and their age (gas.refactor_interval)
+inline constexpr std::uint32_t kCheckpointVersion = 7;
 
 // FNV-1a, 64 bit (Fowler–Noll–Vo): one xor and one multiply per byte. Not
 // cryptographic; it catches torn writes and flipped bits, which is its job here.

@@ -556,6 +556,12 @@ Scene read_scene(toml::table& root, const std::string& source) {
     g.momentum_tolerance = r.number("gas.momentum_tolerance", 1e-2, Range{0, 1, true, true});
     g.extrapolate_start = r.boolean("gas.extrapolate_start", true);
     g.factorization = r.choice("gas.factorization", "step", {"step", "iteration"});
+    g.refactor_interval = static_cast<int>(r.integer("gas.refactor_interval", 1, 1, 100000));
+    if (g.refactor_interval > 1 && g.factorization != "step")
+      r.fail(
+          fmt::format("gas.refactor_interval = {} keeps a step's SIP factors for later steps, which needs "
+                      "gas.factorization = \"step\" (it is \"{}\")",
+                      g.refactor_interval, g.factorization));
     g.concurrent = r.boolean("gas.concurrent", true);
     if (g.enabled) {
       if (!s.periodic[0] || s.periodic[2])

@@ -107,6 +107,17 @@ TEST(Checkpoint, DemOnlyResumeBetweenCheckpoints) { straight_vs_resumed(dem_scen
 
 TEST(Checkpoint, CoupledResumeIsBitwiseIdentical) { straight_vs_resumed(coupled_scene(), 60); }
 
+// gas.refactor_interval = 16 carries SIP factors across steps, so the stop at
+// step 60 falls between two factorisations (at 48 and 64): the checkpoint must
+// hold the factors and their age for the resumed run to continue bitwise.
+TEST(Checkpoint, CoupledResumeWithFactorsKeptAcrossStepsIsBitwiseIdentical) {
+  auto o = test::small_coupled_overrides();
+  for (const char* s : {"time.end=3e-4", "output.series_interval=2.5e-5", "output.frame_interval=1e-4",
+                        "checkpoint.interval=7.5e-5", "gas.refactor_interval=16"})
+    o.emplace_back(s);
+  straight_vs_resumed(load_scene("builtin:slug", o), 60);
+}
+
 // The round trip itself: encode → decode into fresh systems → encode again gives the same bytes.
 TEST(Checkpoint, EncodeDecodeRoundTrip) {
   const Scene scene = coupled_scene();

@@ -72,6 +72,7 @@ CoupledSystem::CoupledSystem(DemSystem& dem, const Scene& scene) : dem_(dem), sc
   prm.momentum_solve.rel_tol = g.momentum_tolerance;
   prm.extrapolate_start = g.extrapolate_start;
   prm.factorization = g.factorization == "iteration" ? gas::Factorization::PerIteration : gas::Factorization::PerStep;
+  prm.refactor_interval = g.refactor_interval;
   prm.velocity_scale = std::max(g.superficial_velocity, 0.1);
   gas_ = std::make_unique<gas::GasSolver>(grid, bc, prm);
 

@@ -30,6 +30,12 @@ class XBlockCorrection {
   // A of setup() (with factors kept past a change of A, SipSolver::solve
   // recomputes r from the current A after every sweep).
   void apply(std::span<double> r, std::span<double> x);
+  // Checkpoints: the plane sums of the last setup(); relink() points them at their matrix.
+  template <class Ar>
+  void serialize(Ar& ar) {
+    for (auto* v : {&pA_, &pW_, &pE_, &pR_, &pY_, &pZ_, &pC_, &pD_, &inplane_}) ar(*v);
+  }
+  void relink(const StencilMatrix& A) { A_ = &A; }
   [[nodiscard]] std::size_t memory_bytes() const {
     return capacity_bytes(pA_, pW_, pE_, pR_, pY_, pZ_, pC_, pD_, inplane_);
   }

@@ -42,6 +42,7 @@ void GasParams::validate() const {
   if (!(velocity_scale > 0)) fail("gas.velocity_scale", velocity_scale, "(0, inf) m/s");
   if (!(sip.alpha >= 0 && sip.alpha < 1)) fail("gas.sip.alpha", sip.alpha, "[0, 1)");
   if (!std::isfinite(mass_flow)) fail("gas.mass_flow", mass_flow, "(-inf, inf) kg/s");
+  if (refactor_interval < 1) fail("gas.refactor_interval", refactor_interval, "[1, inf)");
 }
 
 void GasState::resize(const Grid& g) {
@@ -825,7 +826,7 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
     // use the current matrix, so the solves converge to the same solutions;
     // only the preconditioner is older. The factors never outlive the step, so
     // checkpoints need not hold them.
-    const bool refactorize = it == 0 || prm_.factorization == Factorization::PerIteration;
+    const bool refactorize = (it == 0 && steps_on_factors_ == 0) || prm_.factorization == Factorization::PerIteration;
     cell_gradient(s_.p, false, gradp_);
     start_[0] = s_.u;  // the iteration's starting velocities (same size: no allocation)
     start_[1] = s_.v;
@@ -863,6 +864,8 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
       break;
     }
   }
+  if (++steps_on_factors_ >= prm_.refactor_interval || prm_.factorization == Factorization::PerIteration)
+    steps_on_factors_ = 0;
   st.pressure_drop = s_.mean_pressure_gradient * g_.lx;
   st.mass_flow = flow_through_x_plane(0);
   st.momentum_linear_iterations = mlin;

@@ -66,6 +66,11 @@ struct GasParams {
   SolveControl pressure_solve{1e-10, 0.0, 2000};
   SipOptions sip{};
   Factorization factorization = Factorization::PerIteration;
+  // PerStep only: the factors of a step's first iteration also serve the next
+  // refactor_interval − 1 steps (1: every step refactorises). The kept factors
+  // are guarded as within a step (a solve whose residual grows tenfold, or
+  // that needs more than 50 iterations, starts again with fresh ones).
+  int refactor_interval = 1;
 
   void validate() const;  // throws std::invalid_argument naming key, value, range
 };
@@ -152,8 +157,8 @@ class GasSolver {
   // Checkpoints: the state and every array that outlives a step. cell_gradient
   // reads the previous step's interpolation weights wgt_ at a step's first
   // iteration; the other arrays are rewritten before use but are kept too, so
-  // that a resumed run cannot depend on what a fresh solver holds. The SIP
-  // factorisations are recomputed at every use.
+  // that a resumed run cannot depend on what a fresh solver holds; so are the
+  // SIP factors, which GasParams::refactor_interval > 1 keeps across steps.
   template <class Ar>
   void serialize(Ar& ar) {
     ar(s_);
@@ -169,6 +174,12 @@ class GasSolver {
     ar(hist_g_);
     ar(have_history_);
     ar(dt_prev_);
+    // the SIP factors and their age, which refactor_interval > 1 carries into later steps
+    ar(steps_on_factors_);
+    for (auto& sip : sip_mom_) ar(sip);
+    ar(sip_p_);
+    for (auto& sip : sip_mom_) sip.relink(mom_);  // (after a write: the matrices they had)
+    sip_p_.relink(pc_);
   }
 
  private:
@@ -219,6 +230,8 @@ class GasSolver {
   int nactive_ = 0;
 
   StencilMatrix mom_, pc_;
+  // steps since the SIP factors were last computed at a step's start (refactor_interval)
+  int steps_on_factors_ = 0;
   std::array<SipSolver, 3> sip_mom_;  // one per momentum component (their factors may outlive an iteration)
   SipSolver sip_p_;
   std::array<std::vector<double>, 3> dcoef_;   // V κ / aP per momentum component

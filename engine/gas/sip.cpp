@@ -221,6 +221,15 @@ void SipSolver::apply_preconditioner(std::span<double> r) {
   std::copy(R, R + n_, r.begin());
 }
 
+void SipSolver::relink(const StencilMatrix& A) {
+  if (n_ == 0) return;  // never factorised: solve() refuses until factorize()
+  if (A.size() != n_) throw std::invalid_argument("SipSolver::relink: the factors are of another size");
+  A_ = &A;
+  if (r_.size() != n_) r_.resize(n_);
+  if (work_.size() != n_ + 2 * pad_) work_.assign(n_ + 2 * pad_, 0.0);
+  if (use_block_) block_.relink(A);
+}
+
 std::size_t SipSolver::memory_bytes() const {
   return block_.memory_bytes() + capacity_bytes(lw_, ls_, lb_, ue_, un_, ut_, bp_, work_, r_);
 }

@@ -69,6 +69,17 @@ class SipSolver {
 
   // One forward + backward sweep on r in place (δ = M⁻¹ r). Public for benchmarks.
   void apply_preconditioner(std::span<double> r);
+  // Checkpoints: the factors (GasParams::refactor_interval lets them outlive a
+  // step); relink() then points them at their matrix again.
+  template <class Ar>
+  void serialize(Ar& ar) {
+    ar(n_);
+    ar(pad_);
+    for (auto* v : {&lw_, &ls_, &lb_, &ue_, &un_, &ut_, &bp_}) ar(*v);
+    ar(use_block_);
+    ar(block_);
+  }
+  void relink(const StencilMatrix& A);
   [[nodiscard]] bool block_correction_active() const { return use_block_; }
   // Bytes of the factors, the work vectors and the block correction's arrays (capacities).
   [[nodiscard]] std::size_t memory_bytes() const;

@@ -87,7 +87,7 @@ struct RunResult {
 // −β v_s; otherwise all explicit, β (u^n − v_s) from the previous step's
 // velocity, as the coupling does.
 RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_start = true,
-                Factorization factorization = Factorization::PerIteration) {
+                Factorization factorization = Factorization::PerIteration, int refactor_interval = 1) {
   const Grid g{180, 1, 7, kLa, kLth, kH};
   GasParams prm;
   prm.rho = kRho;
@@ -99,6 +99,7 @@ RunResult drive(int n, double v_s, bool implicit, double X_S0, bool extrapolate_
   prm.max_iterations = 200;
   prm.extrapolate_start = extrapolate_start;
   prm.factorization = factorization;
+  prm.refactor_interval = refactor_interval;
   GasSolver s(g, Boundaries::periodic_channel(), prm);
   const std::size_t nc = g.cells();
   std::vector<double> eps(nc), fx(nc, 0.0), b(nc, 0.0);
@@ -239,6 +240,31 @@ TEST(MovingSlug, ExtrapolatedStartConvergesToTheSameStepsInFewerIterations) {
   std::printf("extrapolated start: mean SIMPLE iterations %.2f (previous-step start %.2f), max |du| %.3g U_s, "
               "pressure drop %.6f vs %.6f Pa\n",
               on.mean_iterations, off.mean_iterations, du / kUs, on.pressure_drop, off.pressure_drop);
+}
+
+// gas.refactor_interval = N keeps one step's SIP factors for the next N − 1
+// steps too. The slug moves ε of its end cells by ~1.4e-4 per step, so after
+// 32 steps the preconditioner is that much older than the matrices; the steps
+// must still converge to the same solutions as with fresh factors every step
+// (the same bounds as above; measured: 1.6e-8 U_s, pressure drops equal to 9
+// digits), with at most 10 % more SIP iterations (measured: 183.7 against
+// 181.1; SIMPLE 2.985 against 2.975), and factorising at 13 of the 400 steps
+// (measured: 0.098 factorisations per step against 3).
+TEST(MovingSlug, FactorsKeptAcrossStepsGiveTheSameSteps) {
+  const RunResult kept = drive(400, 1.0, false, 0.405, true, Factorization::PerStep, 32);
+  const RunResult every_step = drive(400, 1.0, false, 0.405, true, Factorization::PerStep, 1);
+  const double du = expect_same_steps(kept, every_step);
+  EXPECT_LE(kept.mean_iterations, 1.05 * every_step.mean_iterations);
+  EXPECT_LE(kept.mean_linear_iterations, 1.10 * every_step.mean_linear_iterations);
+  EXPECT_DOUBLE_EQ(every_step.mean_factorizations, 3.0);
+  EXPECT_LE(kept.mean_factorizations,
+            3.0 * 13.0 / 400.0 + 0.05);  // 13 of 400 steps factorise; a few replacements allowed
+  std::printf(
+      "factors kept 32 steps: max |du| %.3g U_s, pressure drop %.10g vs %.10g Pa, SIMPLE iterations %.3f vs "
+      "%.3f, SIP iterations %.3f vs %.3f, factorisations %.3f vs %.3f per step\n",
+      du / kUs, kept.pressure_drop, every_step.pressure_drop, kept.mean_iterations, every_step.mean_iterations,
+      kept.mean_linear_iterations, every_step.mean_linear_iterations, kept.mean_factorizations,
+      every_step.mean_factorizations);
 }
 
 // gas.factorization = "step" (the coupled scenes' default) keeps the SIP factors of a step's
