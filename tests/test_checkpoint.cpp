@@ -14,6 +14,7 @@
 #include <fstream>
 
 #include "checkpoint_support.hpp"
+#include "engine/gas/gas_solver.hpp"
 #include "engine/insertion.hpp"
 #include "engine/particles.hpp"
 #include "engine/run.hpp"
@@ -144,6 +145,34 @@ std::string read_back_into(T written, T back, const char* file) {
     return std::string(e.what());
   }
   return std::string("accepted");
+}
+
+// The gas solver's SIP factors (kept across steps with gas.refactor_interval)
+// bound the sweeps' loops, so factors of another grid are refused on reading.
+TEST(Checkpoint, GasFactorsOfAnotherGridAreRefused) {
+  auto solver = [](int nx) {
+    gas::GasParams prm;
+    prm.factorization = gas::Factorization::PerStep;
+    prm.refactor_interval = 4;
+    prm.mass_flow = 1.205 * 2.0 * 0.013 * 0.05;
+    return gas::GasSolver(gas::Grid{nx, 1, 3, 0.01 * nx, 0.013, 0.05}, gas::Boundaries::periodic_channel(), prm);
+  };
+  gas::GasSolver written = solver(6);
+  written.step(2.5e-6, std::vector<double>(18, 0.6), {});  // factorises
+  auto read_into = [&](gas::GasSolver back) {
+    CheckpointWriter w;
+    w(written);
+    CheckpointReader r(w.bytes(), "gas.bin");
+    try {
+      r(back);
+    } catch (const CheckpointError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(read_into(solver(6)), "accepted");
+  EXPECT_CONTAINS(read_into(solver(5)),
+                  "gas.bin: damaged checkpoint: the gas solver's SIP factors do not fit its grid");
 }
 
 TEST(Checkpoint, InconsistentNeighbourListIsRefused) {

@@ -217,9 +217,12 @@ TEST(CoupledConcurrentGas, BitwiseEqualToThePhasesInTurn) {
                                                           : "kicked after";
     if (other == Order::copies) {
       EXPECT_EQ(gas_off->streamed_copy_steps(), 300) << name;
-      // the sampling read the last step's copies of x and v, but after a rebuild (x) and at the first step
+      // the sampling read the last step's copies of x and v, but at the first step and (x) after a
+      // rebuild: 299 − (builds − 1 − [the last step rebuilt]) steps, the first build at the start
+      const std::int64_t builds = dem_off->neighbor_builds();
       EXPECT_EQ(gas_off->reused_copies().velocities, 299) << name;
-      EXPECT_GE(gas_off->reused_copies().positions, 299 - dem_off->neighbor_builds()) << name;
+      EXPECT_GE(gas_off->reused_copies().positions, 300 - builds) << name;
+      EXPECT_LE(gas_off->reused_copies().positions, 301 - builds) << name;
       EXPECT_LT(gas_off->reused_copies().positions, 299) << name;
     }
     if (other == Order::no_copies) {

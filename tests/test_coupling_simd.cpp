@@ -69,12 +69,15 @@ void check_against_scalar() {
     }
     EXPECT_EQ(d.beta[n], -1.0) << "the tail wrote past the end, n = " << n;
   }
-  // the four-batch loop issues the one-batch operations side by side: the same bits
+  // the four-batch loop issues the one-batch operations side by side: the same
+  // bits (two rounds of four batches and one single batch compared; a tail of 3
+  // after them, checked by the loop above)
   using B = xsimd::batch<double, Arch>;
-  const DragData d = random_drag_data(8 * W, 5);
-  std::vector<double> beta(8 * W);
-  di_felice_beta_batch<Arch>(prm, d.radius.data(), d.eps.data(), d.slip.data(), beta.data(), 8 * W);
-  for (std::size_t i = 0; i < 8 * W; i += W) {
+  const std::size_t n = 9 * W + 3;
+  const DragData d = random_drag_data(n, 5);
+  std::vector<double> beta(n);
+  di_felice_beta_batch<Arch>(prm, d.radius.data(), d.eps.data(), d.slip.data(), beta.data(), n);
+  for (std::size_t i = 0; i + W <= n; i += W) {
     alignas(64) double one[W];
     di_felice_beta<Arch>(prm, B::load_unaligned(d.radius.data() + i), B::load_unaligned(d.eps.data() + i),
                          B::load_unaligned(d.slip.data() + i))

@@ -304,8 +304,9 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   block_moved_.assign(blocks, Displacements{});
   unkicked_.assign(blocks, 0);
   const int this_thread = tbb::this_task_arena::current_thread_index();
-  // Overlapped: every block samples from the streamed copy of x and v (see
-  // step() and sampled_kinematics_), made here on this thread.
+  // Overlapped: every block samples from streamed copies of x and v (see
+  // step() and sampled_kinematics_), made by this thread: here, or after the
+  // last step's drift (x) and second half-kick (v).
   const double* kinematics[6] = {p.x.data(), p.y.data(), p.z.data(), p.vx.data(), p.vy.data(), p.vz.data()};
   if (kick_drift == KickDrift::on_this_thread && copies_this_step_) {
     // x, y, z have not changed since the last step's drift when that step
@@ -321,6 +322,8 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
     const bool velocity_copy_current = velocity_copy_step_ == last_step && sampled_kinematics_[3].size() == n;
     reused_copies_.positions += drifted_copy_current;
     reused_copies_.velocities += velocity_copy_current;
+    // each copy serves one step: step() marks them again once this one is whole
+    drifted_copy_step_ = velocity_copy_step_ = -1;
     for (int a = 0; a < 6; ++a) {
       if (a < 3 && drifted_copy_current) {
         kinematics[a] = drifted_positions_[a].data();

@@ -87,7 +87,9 @@ class CoupledSystem {
     forced_copies_ = mode;
   }
   // Overlapped steps taken with the streamed copies, and the tuner's trials
-  // and switches, since construction (not saved).
+  // and switches, since construction (not saved). A step's sampling may read
+  // copies of x and v made during the step before (see particle_forces): edit
+  // the particles between coupled steps only through a new CoupledSystem.
   std::int64_t streamed_copy_steps() const { return streamed_copy_steps_; }
   const CopyTuner& copy_tuner() const { return copy_tuner_; }
   // Of those steps, the ones whose sampling read the last step's copies of the
@@ -130,6 +132,7 @@ class CoupledSystem {
     if constexpr (std::is_same_v<Ar, CheckpointReader>) {
       gas_gradients_current_ = false;
       ahead_step_ = -1;  // (a porosity computed ahead is not saved: the next coupling step computes it)
+      drifted_copy_step_ = velocity_copy_step_ = -1;  // (nor are the streamed copies)
     }
     dem_.enable_fluid_force(gas_on_);
   }
@@ -200,9 +203,10 @@ class CoupledSystem {
   std::vector<Displacements> block_moved_;
   // The overlapped step's streamed copies (kernels/stream_copy.hpp) of what
   // the gas task's thread reads of the particles, so that its core never holds
-  // the lines this thread writes: x, y, z, vx, vy, vz at the drag phase's start
-  // (every block samples the gas from them), and x, y, z after the drift (the
-  // porosity ahead reads them).
+  // the lines this thread writes: x, y, z, vx, vy, vz for the drag phase's
+  // sampling (copied at its start, or x, y, z taken from the last step's
+  // drifted copies and v copied at the end of the last step), and x, y, z after
+  // the drift (the porosity ahead reads them).
   aligned_vector<double> sampled_kinematics_[6], drifted_positions_[3];
   // whether this overlapped step makes and reads them (copy_tuner_ chooses)
   bool copies_this_step_ = false;

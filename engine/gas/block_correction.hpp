@@ -36,6 +36,13 @@ class XBlockCorrection {
     for (auto* v : {&pA_, &pW_, &pE_, &pR_, &pY_, &pZ_, &pC_, &pD_, &inplane_}) ar(*v);
   }
   void relink(const StencilMatrix& A) { A_ = &A; }
+  // Whether the arrays are those of a setup() on a matrix of A's grid.
+  [[nodiscard]] bool fits(const StencilMatrix& A) const {
+    const std::size_t nx = static_cast<std::size_t>(A.grid.nx);
+    for (const auto* v : {&pA_, &pW_, &pE_, &pR_, &pY_, &pZ_, &pC_, &pD_})
+      if (v->size() != nx) return false;
+    return inplane_.size() == A.size();
+  }
   [[nodiscard]] std::size_t memory_bytes() const {
     return capacity_bytes(pA_, pW_, pE_, pR_, pY_, pZ_, pC_, pD_, inplane_);
   }

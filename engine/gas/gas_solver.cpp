@@ -824,8 +824,8 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
     // the step's first iteration, whose matrices differ from the later ones by
     // the flux and a_P updates of one SIMPLE iteration. The residuals always
     // use the current matrix, so the solves converge to the same solutions;
-    // only the preconditioner is older. The factors never outlive the step, so
-    // checkpoints need not hold them.
+    // only the preconditioner is older. With refactor_interval > 1 they also
+    // serve later steps (checkpoints hold them and their age).
     const bool refactorize = (it == 0 && steps_on_factors_ == 0) || prm_.factorization == Factorization::PerIteration;
     cell_gradient(s_.p, false, gradp_);
     start_[0] = s_.u;  // the iteration's starting velocities (same size: no allocation)

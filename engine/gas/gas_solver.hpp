@@ -33,7 +33,8 @@ enum class Factorization {
   // The first iteration of each time step; the later ones precondition with
   // those factors while they fit (a solve whose residual grows tenfold, or
   // that needs more than 50 iterations, starts again with fresh ones, which
-  // then serve the rest of the step). Meant
+  // then serve in their place; GasParams::refactor_interval > 1 carries them
+  // into later steps too). Meant
   // for small time steps, where the time term dominates the matrices and they
   // change little between iterations (the coupled slug run's default).
   PerStep,
@@ -66,8 +67,9 @@ struct GasParams {
   SolveControl pressure_solve{1e-10, 0.0, 2000};
   SipOptions sip{};
   Factorization factorization = Factorization::PerIteration;
-  // PerStep only: the factors of a step's first iteration also serve the next
-  // refactor_interval − 1 steps (1: every step refactorises). The kept factors
+  // PerStep only: the factors of a step's first iteration (or those that
+  // replaced them) also serve the next refactor_interval − 1 gas steps (1:
+  // every step refactorises). The kept factors
   // are guarded as within a step (a solve whose residual grows tenfold, or
   // that needs more than 50 iterations, starts again with fresh ones).
   int refactor_interval = 1;
@@ -178,6 +180,11 @@ class GasSolver {
     ar(steps_on_factors_);
     for (auto& sip : sip_mom_) ar(sip);
     ar(sip_p_);
+    if constexpr (requires { ar.fail(std::string()); }) {  // reading: the sizes bound the sweeps
+      bool fit = steps_on_factors_ >= 0 && sip_p_.fits(pc_);
+      for (const auto& sip : sip_mom_) fit = fit && sip.fits(mom_);
+      if (!fit) ar.fail("the gas solver's SIP factors do not fit its grid");
+    }
     for (auto& sip : sip_mom_) sip.relink(mom_);  // (after a write: the matrices they had)
     sip_p_.relink(pc_);
   }

@@ -221,6 +221,14 @@ void SipSolver::apply_preconditioner(std::span<double> r) {
   std::copy(R, R + n_, r.begin());
 }
 
+bool SipSolver::fits(const StencilMatrix& A) const {
+  if (n_ == 0) return true;  // never factorised
+  const std::size_t with_y = A.has_y() ? n_ : 0;
+  return n_ == A.size() && pad_ == A.grid.stride(2) && lw_.size() == n_ && lb_.size() == n_ && ue_.size() == n_ &&
+         ut_.size() == n_ && bp_.size() == n_ && ls_.size() == with_y && un_.size() == with_y &&
+         (!use_block_ || block_.fits(A));
+}
+
 void SipSolver::relink(const StencilMatrix& A) {
   if (n_ == 0) return;  // never factorised: solve() refuses until factorize()
   if (A.size() != n_) throw std::invalid_argument("SipSolver::relink: the factors are of another size");

@@ -80,6 +80,9 @@ class SipSolver {
     ar(block_);
   }
   void relink(const StencilMatrix& A);
+  // Whether the factors (if any) are those of a matrix of A's grid: a read
+  // checkpoint's must be before relink() (their sizes are the sweeps' bounds).
+  [[nodiscard]] bool fits(const StencilMatrix& A) const;
   [[nodiscard]] bool block_correction_active() const { return use_block_; }
   // Bytes of the factors, the work vectors and the block correction's arrays (capacities).
   [[nodiscard]] std::size_t memory_bytes() const;
