@@ -46,8 +46,9 @@ struct CheckpointError : std::runtime_error {
 // list; 4: the list without its kind (the scene's); 5: the gas step's stats
 // (in CouplingStats) count SIP factorisations; 6: the half list's partner
 // index is no longer stored (its crossing entries derive from the list); 7:
-// the gas solver's SIP factors and their age (gas.refactor_interval)
-inline constexpr std::uint32_t kCheckpointVersion = 7;
+// the gas solver's SIP factors and their age (gas.refactor_interval); 8: the
+// coupling's copy tuner and its count of streamed-copy steps
+inline constexpr std::uint32_t kCheckpointVersion = 8;
 
 // FNV-1a, 64 bit (Fowler–Noll–Vo): one xor and one multiply per byte. Not
 // cryptographic; it catches torn writes and flipped bits, which is its job here.

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <fstream>
+#include <nlohmann/json.hpp>
 
 #include "checkpoint_support.hpp"
 #include "engine/gas/gas_solver.hpp"
@@ -117,6 +118,22 @@ TEST(Checkpoint, CoupledResumeWithFactorsKeptAcrossStepsIsBitwiseIdentical) {
                         "checkpoint.interval=7.5e-5", "gas.refactor_interval=16"})
     o.emplace_back(s);
   straight_vs_resumed(load_scene("builtin:slug", o), 60);
+}
+
+// The overlapped step's copy tuner and its count of streamed-copy steps are
+// checkpointed, so that a resumed run's summary covers the whole run: the
+// restored count is the one the interrupted run reported (2 threads; the tuner
+// starts with the copies, so the count is not 0).
+TEST(Checkpoint, StreamedCopyStepsSurviveAResume) {
+  const Scene scene = coupled_scene();
+  test::TempDir d("slugflow_ckpt_copies");
+  ASSERT_EQ(run(scene, d.path(), false, 60).status, "interrupted");
+  const nlohmann::json j = nlohmann::json::parse(slurp(d.path() / "summary.json"));
+  const std::int64_t reported = j.at("streamed_copy_steps").get<std::int64_t>();
+  EXPECT_GT(reported, 0);
+  test::RestoredRun r(scene, final_checkpoint(d.path()));
+  EXPECT_EQ(r.coupled->streamed_copy_steps(), reported);
+  EXPECT_EQ(r.coupled->copy_tuner().trials(), j.at("copy_tuner_trials").get<std::int64_t>());
 }
 
 // The round trip itself: encode → decode into fresh systems → encode again gives the same bytes.

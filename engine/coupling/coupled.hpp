@@ -87,7 +87,7 @@ class CoupledSystem {
     forced_copies_ = mode;
   }
   // Overlapped steps taken with the streamed copies, and the tuner's trials
-  // and switches, since construction (not saved). A step's sampling may read
+  // and switches, over the whole run (checkpointed). A step's sampling may read
   // copies of x and v made during the step before (see particle_forces): edit
   // the particles between coupled steps only through a new CoupledSystem.
   std::int64_t streamed_copy_steps() const { return streamed_copy_steps_; }
@@ -127,6 +127,10 @@ class CoupledSystem {
     ar(porosity_.weight);
     ar(porosity_.lens);
     ar(*gas_);
+    // the copies' tuner and its count, so that a resumed run's summary covers the whole run
+    // (the choice changes timing only: both ways give the same bits)
+    ar(copy_tuner_);
+    ar(streamed_copy_steps_);
     // The gas gradients are a function of the gas state: recomputed after a
     // read (not after a write, which changes nothing).
     if constexpr (std::is_same_v<Ar, CheckpointReader>) {
