@@ -70,8 +70,8 @@ xsimd::batch<double, Arch> di_felice_beta(const DragParams& p, xsimd::batch<doub
 
 // beta[i] = di_felice_beta(p, radius[i], porosity[i], slip_speed[i]) for i < n,
 // four batches at a time (BM_DragBeta/1, 11 000 particles, medians of 5: one
-// batch 56.0 µs, two 45.3, four 36.3, eight 38.1: the live values of eight
-// outgrow AVX-512's 32 registers).
+// batch 56.0 µs, two 45.3, four 36.3, eight 38.1: presumably eight batches'
+// live values spill AVX-512's 32 registers; the assembly was not read).
 template <class Arch>
 void di_felice_beta_batch(const DragParams& p, const double* radius, const double* porosity,
                           const double* slip_speed, double* beta, std::size_t n) {

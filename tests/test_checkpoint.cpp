@@ -51,11 +51,12 @@ std::vector<std::string> dem_overrides(const std::string& count = "600") {
 Scene dem_scene() { return load_scene("builtin:slug", dem_overrides()); }
 
 // The small coupled scene (checkpoint_support.hpp): 2N = 120 steps, gas every step.
-Scene coupled_scene() {
+Scene coupled_scene(const std::vector<std::string>& extra = {}) {
   auto o = test::small_coupled_overrides();
   for (const char* s :
        {"time.end=3e-4", "output.series_interval=2.5e-5", "output.frame_interval=1e-4", "checkpoint.interval=7.5e-5"})
     o.emplace_back(s);
+  o.insert(o.end(), extra.begin(), extra.end());
   return load_scene("builtin:slug", o);
 }
 
@@ -113,11 +114,7 @@ TEST(Checkpoint, CoupledResumeIsBitwiseIdentical) { straight_vs_resumed(coupled_
 // step 60 falls between two factorisations (at 48 and 64): the checkpoint must
 // hold the factors and their age for the resumed run to continue bitwise.
 TEST(Checkpoint, CoupledResumeWithFactorsKeptAcrossStepsIsBitwiseIdentical) {
-  auto o = test::small_coupled_overrides();
-  for (const char* s : {"time.end=3e-4", "output.series_interval=2.5e-5", "output.frame_interval=1e-4",
-                        "checkpoint.interval=7.5e-5", "gas.refactor_interval=16"})
-    o.emplace_back(s);
-  straight_vs_resumed(load_scene("builtin:slug", o), 60);
+  straight_vs_resumed(coupled_scene({"gas.refactor_interval=16"}), 60);
 }
 
 // The overlapped step's copy tuner and its count of streamed-copy steps are
@@ -147,9 +144,6 @@ TEST(Checkpoint, EncodeDecodeRoundTrip) {
   EXPECT_TRUE(encode_checkpoint(test::scene_text(scene), r.parts()) == slurp(p));
 }
 
-// A neighbour list read back whole but inconsistent (a valid checksum does not
-// prove the contents) is refused before the rebuild of its owners and
-// crossing entries indexes with it.
 // What reading `written` back into `back` says: "accepted", or the CheckpointError's message.
 template <class T>
 std::string read_back_into(T written, T back, const char* file) {
@@ -164,34 +158,9 @@ std::string read_back_into(T written, T back, const char* file) {
   return std::string("accepted");
 }
 
-// The gas solver's SIP factors (kept across steps with gas.refactor_interval)
-// bound the sweeps' loops, so factors of another grid are refused on reading.
-TEST(Checkpoint, GasFactorsOfAnotherGridAreRefused) {
-  auto solver = [](int nx) {
-    gas::GasParams prm;
-    prm.factorization = gas::Factorization::PerStep;
-    prm.refactor_interval = 4;
-    prm.mass_flow = 1.205 * 2.0 * 0.013 * 0.05;
-    return gas::GasSolver(gas::Grid{nx, 1, 3, 0.01 * nx, 0.013, 0.05}, gas::Boundaries::periodic_channel(), prm);
-  };
-  gas::GasSolver written = solver(6);
-  written.step(2.5e-6, std::vector<double>(18, 0.6), {});  // factorises
-  auto read_into = [&](gas::GasSolver back) {
-    CheckpointWriter w;
-    w(written);
-    CheckpointReader r(w.bytes(), "gas.bin");
-    try {
-      r(back);
-    } catch (const CheckpointError& e) {
-      return std::string(e.what());
-    }
-    return std::string("accepted");
-  };
-  EXPECT_EQ(read_into(solver(6)), "accepted");
-  EXPECT_CONTAINS(read_into(solver(5)),
-                  "gas.bin: damaged checkpoint: the gas solver's SIP factors do not fit its grid");
-}
-
+// A neighbour list read back whole but inconsistent (a valid checksum does not
+// prove the contents) is refused before the rebuild of its owners and
+// crossing entries indexes with it.
 TEST(Checkpoint, InconsistentNeighbourListIsRefused) {
   auto read_back = [](NeighborList written) {
     NeighborList back;
@@ -216,6 +185,23 @@ TEST(Checkpoint, InconsistentNeighbourListIsRefused) {
   EXPECT_CONTAINS(read_back(bad), "2 history values for 3 entries");
   bad = good, bad.offsets.clear();
   EXPECT_CONTAINS(read_back(bad), "0 offsets for 0 particles");
+}
+
+// The gas solver's SIP factors (kept across steps with gas.refactor_interval)
+// bound the sweeps' loops, so factors of another grid are refused on reading.
+TEST(Checkpoint, GasFactorsOfAnotherGridAreRefused) {
+  auto solver = [](int nx) {
+    gas::GasParams prm;
+    prm.factorization = gas::Factorization::PerStep;
+    prm.refactor_interval = 4;
+    prm.mass_flow = 1.205 * 2.0 * 0.013 * 0.05;
+    return gas::GasSolver(gas::Grid{nx, 1, 3, 0.01 * nx, 0.013, 0.05}, gas::Boundaries::periodic_channel(), prm);
+  };
+  gas::GasSolver written = solver(6);
+  written.step(2.5e-6, std::vector<double>(18, 0.6), {});  // factorises
+  EXPECT_EQ(read_back_into(written, solver(6), "gas.bin"), "accepted");
+  EXPECT_CONTAINS(read_back_into(written, solver(5), "gas.bin"),
+                  "gas.bin: damaged checkpoint: the gas solver's SIP factors do not fit its grid");
 }
 
 // The same for the particle store: every field, wall history and the id map

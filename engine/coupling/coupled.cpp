@@ -21,6 +21,12 @@ namespace {
 // The drag phase's blocks of particles (particle_forces, kick_unkicked_blocks).
 constexpr std::size_t kBlock = 256;
 
+// `to` = the first n values of `from`, streamed (kernels/stream_copy.hpp).
+void stream_copy_into(aligned_vector<double>& to, const double* from, std::size_t n) {
+  to.resize(n);
+  stream_copy(from, to.data(), n);
+}
+
 // f(begin, end) over the cells in ranges, in parallel: each call writes only
 // its cells' values, so the result is the same for any thread count.
 template <class F>
@@ -199,22 +205,18 @@ void CoupledSystem::step() {
       stream_fence();  // the drifted positions' copy before the decision that lets the task read it
     // every block's drifted positions are copied now (kick_drift_and_copy),
     // and stay current until the next drift unless this step rebuilds
-    const bool drifted_copied = copies_this_step_ && scene_.gas.coupling_interval == 1;
-    drifted_copy_step_ = drifted_copied ? k : -1;
+    drifted_copy_step_ = copies_for_next_step() ? k : -1;
     drifted_copy_builds_ = dem_.neighbor_builds();
     decide(scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(moved) ? 1 : 0);
     dem_.step_after_drift(moved);
-    // v for the next step's sampling, copied here rather than at its start:
-    // here beside the porosity ahead, which this thread shares when it is
-    // done, there in the drag phase's start, with the other thread idle
+    // v for the next step's sampling, copied now rather than at that step's
+    // start: now this thread would otherwise join the porosity ahead (which
+    // the gas task's thread goes on with), then the other thread would wait
     velocity_copy_step_ = -1;
-    if (copies_this_step_ && scene_.gas.coupling_interval == 1) {
+    if (copies_for_next_step()) {
       const ParticleStore& p = dem_.particles();
       const double* v[3] = {p.vx.data(), p.vy.data(), p.vz.data()};
-      for (int a = 0; a < 3; ++a) {
-        sampled_kinematics_[3 + a].resize(p.size());
-        stream_copy(v[a], sampled_kinematics_[3 + a].data(), p.size());
-      }
+      for (int a = 0; a < 3; ++a) stream_copy_into(sampled_kinematics_[3 + a], v[a], p.size());
       velocity_copy_step_ = k;
     }
   } catch (...) {
@@ -333,8 +335,7 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
         kinematics[a] = sampled_kinematics_[a].data();
         continue;
       }
-      sampled_kinematics_[a].resize(n);
-      stream_copy(kinematics[a], sampled_kinematics_[a].data(), n);
+      stream_copy_into(sampled_kinematics_[a], kinematics[a], n);
       kinematics[a] = sampled_kinematics_[a].data();
     }
     for (auto& a : drifted_positions_) a.resize(n);
@@ -412,8 +413,7 @@ Displacements CoupledSystem::kick_unkicked_blocks() {
 
 Displacements CoupledSystem::kick_drift_and_copy(std::size_t begin, std::size_t end) {
   const Displacements moved = dem_.kick_drift(begin, end);
-  // (the porosity ahead, their only reader, needs the gas every step)
-  if (!copies_this_step_ || scene_.gas.coupling_interval != 1) return moved;
+  if (!copies_for_next_step()) return moved;
   const ParticleStore& p = dem_.particles();
   stream_copy(p.x.data() + begin, drifted_positions_[0].data() + begin, end - begin);
   stream_copy(p.y.data() + begin, drifted_positions_[1].data() + begin, end - begin);

@@ -214,6 +214,10 @@ class CoupledSystem {
   aligned_vector<double> sampled_kinematics_[6], drifted_positions_[3];
   // whether this overlapped step makes and reads them (copy_tuner_ chooses)
   bool copies_this_step_ = false;
+  // Whether this step copies its drifted x and its v for the next step's
+  // readers (the porosity ahead and the sampling): only when the next step
+  // couples too, which is every step only with the gas every step.
+  bool copies_for_next_step() const { return copies_this_step_ && scene_.gas.coupling_interval == 1; }
   // the step whose drift the drifted positions' copies hold (all blocks), and
   // the neighbour builds before that step's rebuild test (-1: none current)
   std::int64_t drifted_copy_step_ = -1, drifted_copy_builds_ = -1;

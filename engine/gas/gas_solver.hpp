@@ -69,9 +69,9 @@ struct GasParams {
   Factorization factorization = Factorization::PerIteration;
   // PerStep only: the factors of a step's first iteration (or those that
   // replaced them) also serve the next refactor_interval − 1 gas steps (1:
-  // every step refactorises). The kept factors
-  // are guarded as within a step (a solve whose residual grows tenfold, or
-  // that needs more than 50 iterations, starts again with fresh ones).
+  // every step refactorises), guarded as within a step (a solve whose residual
+  // grows tenfold, or that needs more than 50 iterations, starts again with
+  // fresh ones).
   int refactor_interval = 1;
 
   void validate() const;  // throws std::invalid_argument naming key, value, range

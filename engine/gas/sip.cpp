@@ -1,6 +1,7 @@
 #include "engine/gas/sip.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <stdexcept>
 
@@ -231,7 +232,7 @@ bool SipSolver::fits(const StencilMatrix& A) const {
 
 void SipSolver::relink(const StencilMatrix& A) {
   if (n_ == 0) return;  // never factorised: solve() refuses until factorize()
-  if (A.size() != n_) throw std::invalid_argument("SipSolver::relink: the factors are of another size");
+  assert(fits(A));      // (a read checkpoint's factors are checked before; GasSolver::serialize)
   A_ = &A;
   if (r_.size() != n_) r_.resize(n_);
   if (work_.size() != n_ + 2 * pad_) work_.assign(n_ + 2 * pad_, 0.0);

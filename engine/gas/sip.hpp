@@ -79,7 +79,7 @@ class SipSolver {
     ar(use_block_);
     ar(block_);
   }
-  void relink(const StencilMatrix& A);
+  void relink(const StencilMatrix& A);  // needs fits(A)
   // Whether the factors (if any) are those of a matrix of A's grid: a read
   // checkpoint's must be before relink() (their sizes are the sweeps' bounds).
   [[nodiscard]] bool fits(const StencilMatrix& A) const;
