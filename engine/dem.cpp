@@ -78,6 +78,18 @@ constexpr auto simd_pair_table(Policies<T...>) {
 }
 constexpr std::array simd_pair_kernels = {simd_pair_table<HalfList>(TangentialPolicies{}),
                                           simd_pair_table<FullList>(TangentialPolicies{})};
+// The same for particles of one size (OneSize: the same bits, fewer loads and divisions).
+template <class T, class L, class... R>
+constexpr auto one_size_pair_row(Policies<R...>) {
+  return std::array<PairKernelFn, sizeof...(R)>{
+      &pair_contact_forces_simd<PairArch, T, R, L, double, simd_detail::kLawBatches, OneSize>...};
+}
+template <class L, class... T>
+constexpr auto one_size_pair_table(Policies<T...>) {
+  return std::array{one_size_pair_row<T, L>(RollingPolicies{})...};
+}
+constexpr std::array one_size_pair_kernels = {one_size_pair_table<HalfList>(TangentialPolicies{}),
+                                              one_size_pair_table<FullList>(TangentialPolicies{})};
 // The same with the laws in single precision (kernels.pair_precision =
 // "float"; AVX-512 builds only, the scene loader refuses it elsewhere).
 #if SLUGFLOW_FLOAT_PAIR_LAWS
@@ -174,19 +186,19 @@ DemKernels select_kernels(const KernelChoice& k) {
   const std::size_t t = k.tangential_history ? 0 : 1, r = k.rolling_friction ? 0 : 1;
   const std::size_t g = k.gravity ? 0 : 1, f = k.fluid_force ? 0 : 1, l = k.half_list ? 0 : 1;
   if (k.simd) {
-    PairKernelFn pairs = simd_pair_kernels[l][t][r];
+    PairKernelFn pairs = simd_pair_kernels[l][t][r], one_size = one_size_pair_kernels[l][t][r];
 #if SLUGFLOW_FLOAT_PAIR_LAWS
-    if (k.float_laws) pairs = float_pair_kernels[l][t][r];
+    if (k.float_laws) pairs = float_pair_kernels[l][t][r], one_size = nullptr;
 #else
     if (k.float_laws) throw std::invalid_argument("select_kernels: this build has no float pair laws");
 #endif
     const DriftFn drift = k.rebuild_test == RebuildTest::spread ? &drift_simd<PairArch, RebuildTest::spread>
                                                                 : &drift_simd<PairArch, RebuildTest::displacement>;
-    return {pairs, simd_wall_kernels[t][r], kick_table<true>[g][f], drift};
+    return {pairs, one_size, simd_wall_kernels[t][r], kick_table<true>[g][f], drift};
   }
   const DriftFn drift = k.rebuild_test == RebuildTest::spread ? &slugflow::drift<RebuildTest::spread>
                                                               : &slugflow::drift<RebuildTest::displacement>;
-  return {pair_kernels[l][t][r], wall_kernels[t][r], kick_table<false>[g][f], drift};
+  return {pair_kernels[l][t][r], nullptr, wall_kernels[t][r], kick_table<false>[g][f], drift};
 }
 
 const char* simd_architecture() { return PairArch::name(); }
@@ -251,11 +263,26 @@ void DemSystem::rebuild_neighbors() {
   builder_.build(particles_, list_);
   wall_history_ptrs_.clear();
   for (auto& h : particles_.wall_history) wall_history_ptrs_.push_back(h.data());
+  classify_sizes();
 }
 
 void DemSystem::refresh_forces() {
   release_near_list();  // the particles may have been moved
+  classify_sizes();     // or edited
   compute_forces();
+}
+
+// Bitwise equality: OneSize evaluates the per-contact expressions on particle
+// 0's values, which gives the same bits only for the same inputs. A fixed
+// particle (1/m = 0) needs the per-contact m_ij fallback. One pass over three
+// arrays at each build (~10 µs for 11 000 particles, against the build's ms).
+void DemSystem::classify_sizes() {
+  const ParticleStore& p = particles_;
+  const std::size_t n = p.size();
+  bool one = n > 0 && p.inv_mass[0] > 0.0;
+  for (std::size_t i = 1; one && i < n; ++i)
+    one = p.radius[i] == p.radius[0] && p.inv_mass[i] == p.inv_mass[0] && p.inv_inertia[i] == p.inv_inertia[0];
+  one_size_ = one;
 }
 
 void DemSystem::compute_forces() {
@@ -295,7 +322,11 @@ void DemSystem::compute_forces() {
     // other blocks. The order of every sum is fixed by the list and the
     // blocks, so any thread count gives the same bits.
     for_blocks(
-        n, [&](std::size_t b, std::size_t e) { kernels_.pairs(v, nl, box_, params_, b, e, diag); }, thread_runs_);
+        n,
+        [&, pairs = one_size_pairs() ? kernels_.pairs_one_size : kernels_.pairs](std::size_t b, std::size_t e) {
+          pairs(v, nl, box_, params_, b, e, diag);
+        },
+        thread_runs_);
     if (list_.half)
       for_blocks(
           n, [&](std::size_t b, std::size_t e) { add_external_reactions(v, nl, b, e, diag); }, thread_runs_);

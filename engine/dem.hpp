@@ -33,6 +33,10 @@ using DriftFn = Displacements (*)(ParticleView, const DriftReference&, double, s
 // The kernels one scene runs, chosen once at load from the physics switches.
 struct DemKernels {
   PairKernelFn pairs;
+  // the same pair kernel for particles of one size (OneSize, kernels/contact_forces.hpp;
+  // the same bits), which DemSystem takes while its particles qualify; null if
+  // the choice has none (the scalar references, the float laws)
+  PairKernelFn pairs_one_size;
   WallKernelFn walls;
   KickFn kick;
   DriftFn drift;
@@ -114,6 +118,10 @@ class DemSystem {
   std::int64_t near_list_skipped_intervals() const { return near_skipped_intervals_; }
   const NeighborBuilder& neighbor_builder() const { return builder_; }
   std::int64_t neighbor_builds() const { return builder_.stats().builds; }
+  // Whether the pair kernel takes the particles' sizes as constants (OneSize):
+  // every particle has particle 0's radius, 1/m > 0 and 1/I, as of the last
+  // neighbour build or refresh_forces(), and the kernels have such a variant.
+  bool one_size_pairs() const { return one_size_ && kernels_.pairs_one_size != nullptr; }
   // Steps whose loops ran on runs of blocks of equal work (plan_thread_runs in dem.cpp),
   // counted from the loops that used them.
   std::int64_t weighted_run_steps() const { return weighted_run_steps_; }
@@ -165,6 +173,7 @@ class DemSystem {
     ar(phases_);
     wall_history_ptrs_.clear();  // the store's arrays may have been replaced
     for (auto& h : particles_.wall_history) wall_history_ptrs_.push_back(h.data());
+    classify_sizes();
   }
 
  private:
@@ -173,6 +182,8 @@ class DemSystem {
   // Writes the near list's histories back to the Verlet list and marks it for
   // a rebuild before the next evaluation.
   void release_near_list();
+  // Sets one_size_ from the particles (the pair kernel's OneSize condition).
+  void classify_sizes();
   FluidForce fluid_view() const;
   KernelChoice kernel_choice(bool fluid_force) const;
 
@@ -183,6 +194,7 @@ class DemSystem {
   ContactParams params_;
   Gravity gravity_;
   DemKernels kernels_;
+  bool one_size_ = false;               // classify_sizes()
   std::int64_t force_evaluations_ = 0;  // compute_forces calls: the half list's reaction stamps
   // Inside step(): which blocks each thread takes, the same in every loop of the
   // step (dem.cpp, for_blocks and plan_thread_runs); dynamic outside it.

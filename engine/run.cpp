@@ -259,6 +259,7 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
     j["phases"] = phases_json(report.phases, ps);
     j["neighbor_builds"] = dem.neighbor_builds();
     j["morton_sorts"] = dem.neighbor_builder().stats().sorts;
+    j["pair_kernel_sizes"] = dem.one_size_pairs() ? "one" : "per_particle";  // (OneSize, kernels/contact_forces.hpp)
     {  // distinct pairs either way: a full list holds each pair twice
       const NeighborList& l = dem.neighbor_list();
       j["neighbor_list"] = l.half ? "half" : "full";

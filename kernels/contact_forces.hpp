@@ -90,6 +90,21 @@ struct HalfList {
   static constexpr bool half = true;
 };
 
+// What the SIMD pair kernel reads of the particles' sizes. PerParticleSizes:
+// each contact's R_i, R_j, 1/m and 1/I from the store (any mix of sizes and
+// fixed particles). OneSize: every particle has particle 0's radius, 1/m > 0
+// and 1/I (the paper's monodisperse beds; DemSystem checks that at every
+// neighbour build), so R_i + R_j, R*, m_ij, the diameters and 1/I_i + 1/I_j are
+// one constant each: 3 gathers, 2 row loads, 2 divisions and 2 buffer columns
+// fewer per contact. The constants are the per-contact expressions evaluated
+// once on particle 0's values, so the results are the same bits.
+struct PerParticleSizes {
+  static constexpr bool one = false;
+};
+struct OneSize {
+  static constexpr bool one = true;
+};
+
 // An axis-aligned rigid plane; the particles live on the side the normal points to.
 struct Wall {
   int axis = 2;          // 0, 1, 2 for x, y, z

@@ -700,11 +700,13 @@ struct LawLanes<Arch, 2> {
 // contacts of a batch belonging to ~3 consecutive owners), gathers 11
 // (j's v, ω, 1/m, 1/I and the 3 history components: 88 B from up to 11
 // cache lines, L1/L2 for a sorted pile), scatters 3 and stores 7 (80 B).
+// OneSize: R_i, R_j not streamed, 1/m and 1/I neither read for i nor
+// gathered for j, R* and m_ij constants (2 divisions fewer).
 // Arithmetic ~180 flops, of which 8 sqrt (|d|, √(R*δ), c_n, the history
 // rescale, |δt|, √(1 − δt/δt,max), c_t, |ω_ij|) and 9 divisions (n̂, R*, m_ij,
 // the rescale, δt/δt,max, c_t, the spring, the rolling cap and direction),
 // +1 division when a lane slides.
-template <class Arch, class Tangential, class Rolling, class List, std::size_t G>
+template <class Arch, class Tangential, class Rolling, class List, std::size_t G, class Sizes>
 [[gnu::always_inline]] inline void double_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp,
                                                    TouchingContacts<Batch<Arch>::size>& c, RowSums* sums) {
   using B = Batch<Arch>;
@@ -713,6 +715,8 @@ template <class Arch, class Tangential, class Rolling, class List, std::size_t G
   using T = typename L::T;
   constexpr std::size_t W = B::size;
   const std::size_t count = c.count;
+  // OneSize: particle 0's values through the same expressions as below
+  const double r0 = p.radius[0], inv_mass0 = p.inv_mass[0], inv_inertia0 = p.inv_inertia[0];
   for (std::size_t s = 0; s < count; s += G * W) {
     I j[G], k[G];
     OwnerRows<Arch> own[G];
@@ -730,25 +734,31 @@ template <class Arch, class Tangential, class Rolling, class List, std::size_t G
       return L::make([&](std::size_t h) { return gather<Arch>(field, j[h]); });
     };
     const Vec3<T> d{buffered(c.dx), buffered(c.dy), buffered(c.dz)};
-    const T r_i = buffered(c.r_i);
-    const T r_j = buffered(c.r_j);
+    const T r_i = Sizes::one ? T(r0) : buffered(c.r_i);
+    const T r_j = Sizes::one ? T(r0) : buffered(c.r_j);
     // Geometry: the same expressions, in the same order, as the scalar loop.
-    const T rsum = r_i + r_j;
+    const T rsum = Sizes::one ? T(r0 + r0) : r_i + r_j;
     const T dist = sqrt(buffered(c.dist2));
     const T overlap = rsum - dist;
     ContactGeometryT<T> g;
     g.n = (1.0 / dist) * d;
     g.overlap = overlap;
-    g.r_eff = r_i * r_j / rsum;
-    const T inv_mass_sum = of_owner(p.inv_mass) + of_partner(p.inv_mass);
-    const auto both_fixed = !(inv_mass_sum > 0.0);  // then the scalar loop's 1/m_i
-    g.m_eff = 1.0 / (any(both_fixed) ? select(both_fixed, 1.0 / of_owner(p.mass), inv_mass_sum) : inv_mass_sum);
+    if constexpr (Sizes::one) {  // (no fixed particles: 1/m > 0)
+      g.r_eff = T(r0 * r0 / (r0 + r0));
+      g.m_eff = T(1.0 / (inv_mass0 + inv_mass0));
+    } else {
+      g.r_eff = r_i * r_j / rsum;
+      const T inv_mass_sum = of_owner(p.inv_mass) + of_partner(p.inv_mass);
+      const auto both_fixed = !(inv_mass_sum > 0.0);  // then the scalar loop's 1/m_i
+      g.m_eff = 1.0 / (any(both_fixed) ? select(both_fixed, 1.0 / of_owner(p.mass), inv_mass_sum) : inv_mass_sum);
+    }
     g.arm_i = r_i - 0.5 * overlap;
     g.arm_j = r_j - 0.5 * overlap;
     if constexpr (Rolling::needs_spin) {  // only the rolling law reads d_i, d_j and the inertias
-      g.diameter_i = 2.0 * r_i;
-      g.diameter_j = 2.0 * r_j;
-      g.inv_inertia_sum = of_owner(p.inv_inertia) + of_partner(p.inv_inertia);
+      g.diameter_i = Sizes::one ? T(2.0 * r0) : 2.0 * r_i;
+      g.diameter_j = Sizes::one ? T(2.0 * r0) : 2.0 * r_j;
+      g.inv_inertia_sum =
+          Sizes::one ? T(inv_inertia0 + inv_inertia0) : of_owner(p.inv_inertia) + of_partner(p.inv_inertia);
     } else {
       g.diameter_i = g.diameter_j = g.inv_inertia_sum = T(0.0);
     }
@@ -780,8 +790,7 @@ template <class Arch, class Tangential, class Rolling, class List, std::size_t G
 // Law pass and reduction over the buffered contacts, then empties the buffer.
 // `sums`: the range's RowSums (AVX-512 and a range within its capacity), else
 // null: the per-component reduction on the particle arrays.
-template <class Arch, class Tangential, class Rolling, class List, class Laws = double,
-          std::size_t LawBatches = kLawBatches>
+template <class Arch, class Tangential, class Rolling, class List, class Laws, std::size_t LawBatches, class Sizes>
 void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp, ContactDiagnosticsView diag,
                        TouchingContacts<Batch<Arch>::size>& c, std::size_t begin, std::size_t end, RowSums* sums) {
   constexpr std::size_t W = Batch<Arch>::size;
@@ -796,7 +805,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     c.partner[s] = c.partner[l];
     c.owner[s] = c.owner[l];
     c.dx[s] = c.dx[l], c.dy[s] = c.dy[l], c.dz[s] = c.dz[l], c.dist2[s] = c.dist2[l];
-    c.r_i[s] = c.r_i[l], c.r_j[s] = c.r_j[l];
+    if constexpr (!Sizes::one) c.r_i[s] = c.r_i[l], c.r_j[s] = c.r_j[l];
   }
 
 #if SLUGFLOW_FLOAT_PAIR_LAWS
@@ -804,7 +813,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
     float_law_pass<Arch, Tangential, Rolling, List>(p, nl, cp, c, sums);
   else
 #endif
-    double_law_pass<Arch, Tangential, Rolling, List, LawBatches>(p, nl, cp, c, sums);
+    double_law_pass<Arch, Tangential, Rolling, List, LawBatches, Sizes>(p, nl, cp, c, sums);
 
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (has_row_sums<Arch>)
@@ -878,11 +887,14 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
 }  // namespace simd_detail
 
 // LawBatches: the double law pass's batches per step (1 or 2, the same bits;
-// kLawBatches is the faster, the tests compare the two).
+// kLawBatches is the faster, the tests compare the two). Sizes:
+// PerParticleSizes, or OneSize when every particle has particle 0's radius,
+// 1/m > 0 and 1/I (kernels/contact_forces.hpp; the same bits; double laws only).
 template <class Arch, class Tangential, class Rolling, class List = FullList, class Laws = double,
-          std::size_t LawBatches = simd_detail::kLawBatches>
+          std::size_t LawBatches = simd_detail::kLawBatches, class Sizes = PerParticleSizes>
 void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, const ContactParams& cp,
                               std::size_t begin, std::size_t end, ContactDiagnosticsView diag) {
+  static_assert(!(Sizes::one && std::is_same_v<Laws, float>), "the float laws read R_i and R_j from the buffer");
   using B = simd_detail::Batch<Arch>;
   using I = simd_detail::IndexBatch<Arch>;
   constexpr std::size_t W = B::size;
@@ -913,25 +925,26 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
   // flow (walking each particle's ~6.5 half-list entries on their own left
   // most lanes idle and a mispredicted loop exit per particle: the header).
   // Per batch of W entries: 2 index loads, 4 gathers (x, y, z, R of the
-  // partners), i's x, y, z, R as row loads and permutations (OwnerRows), ~12
+  // partners; OneSize: R is a constant, and the buffer takes 2 columns fewer),
+  // i's x, y, z, R as row loads and permutations (OwnerRows), ~12
   // flops; with history a masked store of zeros to the entries that are
   // apart; 9 packed (compress/permute) stores of the touching lanes into the
   // buffer. Branch-free but for the buffer flush and the range's tail.
   const std::size_t k_end = static_cast<std::size_t>(nl.offsets[end]);
   for (std::size_t k0 = static_cast<std::size_t>(nl.offsets[begin]); k0 < k_end; k0 += W) {
     if (c.count + W > c.capacity)
-      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws, LawBatches>(p, nl, cp, diag, c, begin, end,
-                                                                                        sums);
+      simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws, LawBatches, Sizes>(p, nl, cp, diag, c,
+                                                                                               begin, end, sums);
     const simd_detail::LaneRange<Arch> r = simd_detail::lanes_at<Arch>(k0, k_end);
     const unsigned valid = r.valid;
     const I j = r.indices(nl.neighbor);
     const I i = r.indices(nl.owner);
     const simd_detail::OwnerRows<Arch> own(i, nl.owner[k0], nl.owner[k0 + std::popcount(valid) - 1]);
-    const B ri = own.load(p.radius);
+    const B ri = Sizes::one ? B(p.radius[0]) : own.load(p.radius);
     const Vec3<B> d{simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.x, j) - own.load(p.x), 0),
                     simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.y, j) - own.load(p.y), 1),
                     simd_detail::min_image<Arch>(box, simd_detail::gather<Arch>(p.z, j) - own.load(p.z), 2)};
-    const B rj = simd_detail::gather<Arch>(p.radius, j);
+    const B rj = Sizes::one ? ri : simd_detail::gather<Arch>(p.radius, j);
     const B rsum = ri + rj;
     const B dist2 = norm2(d);
     // else apart: the contact, and its history, end
@@ -954,12 +967,14 @@ void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, c
     simd_detail::pack_store<Arch>(c.dy + at, bits, d.y);
     simd_detail::pack_store<Arch>(c.dz + at, bits, d.z);
     simd_detail::pack_store<Arch>(c.dist2 + at, bits, dist2);
-    simd_detail::pack_store<Arch>(c.r_i + at, bits, ri);
-    simd_detail::pack_store<Arch>(c.r_j + at, bits, rj);
+    if constexpr (!Sizes::one) {
+      simd_detail::pack_store<Arch>(c.r_i + at, bits, ri);
+      simd_detail::pack_store<Arch>(c.r_j + at, bits, rj);
+    }
     c.count += static_cast<std::size_t>(std::popcount(bits));
   }
-  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws, LawBatches>(p, nl, cp, diag, c, begin, end,
-                                                                                    sums);
+  simd_detail::evaluate_touching<Arch, Tangential, Rolling, List, Laws, LawBatches, Sizes>(p, nl, cp, diag, c, begin,
+                                                                                           end, sums);
 #if XSIMD_WITH_AVX512F && defined(__AVX512VL__)
   if constexpr (simd_detail::has_row_sums<Arch>)
     if (sums) {  // the rows back to the particle arrays, 8 particles per transposition

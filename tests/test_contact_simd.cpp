@@ -190,21 +190,22 @@ void scalar_forces(KernelData& d, const ContactParams& cp) {
 // A full list over [begin, end) in one call; a half list over all chunks.
 // Laws: the scalar of the law pass (float: kernels.pair_precision = "float").
 // LawBatches: the double law pass's batches per step (kernels/twin_batch.hpp).
+// Sizes: PerParticleSizes, or OneSize (every particle of particle 0's size).
 template <class Arch, class Tangential, class Rolling, class Laws = double,
-          std::size_t LawBatches = simd_detail::kLawBatches>
+          std::size_t LawBatches = simd_detail::kLawBatches, class Sizes = PerParticleSizes>
 void simd_forces(KernelData& d, const ContactParams& cp, std::size_t begin, std::size_t end, bool reverse = false) {
   if constexpr (std::is_same_v<Laws, float>) d.fill_f32();
   if (d.half)
     half_list_forces(
         d,
         [&](std::size_t b, std::size_t e) {
-          pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList, Laws, LawBatches>(d.view(), d.list(), d.box, cp,
-                                                                                          b, e, d.diag());
+          pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList, Laws, LawBatches, Sizes>(
+              d.view(), d.list(), d.box, cp, b, e, d.diag());
         },
         reverse);
   else
-    pair_contact_forces_simd<Arch, Tangential, Rolling, FullList, Laws, LawBatches>(d.view(), d.list(), d.box, cp,
-                                                                                    begin, end, d.diag());
+    pair_contact_forces_simd<Arch, Tangential, Rolling, FullList, Laws, LawBatches, Sizes>(d.view(), d.list(), d.box,
+                                                                                           cp, begin, end, d.diag());
 }
 
 // One particle's contact count, largest overlap (1e-13 relative), force and
@@ -341,10 +342,12 @@ void expect_split_invariant(const KernelData& in, const ContactParams& cp, std::
 // partners mixed with random far ones, in random order, with lengths 0, 1,
 // W−1, W, W+1, 2W±1, 15, ... and one list longer than the SIMD kernel's buffer.
 // A fifth of the particles are at rest (zero relative velocity and spin: the
-// zero-length guards), two are held fixed (m_ij and inertia guards). History:
+// zero-length guards), two are held fixed (m_ij and inertia guards; with
+// `one_size`, every particle has the same radius and none is fixed). History:
 // random directions (off the tangent plane) of length 0 to 2 δt,max (sliding),
 // some exactly along n̂ (nothing left after the rotation).
-KernelData random_configuration(std::size_t width, const ContactParams& cp, std::mt19937_64& rng) {
+KernelData random_configuration(std::size_t width, const ContactParams& cp, std::mt19937_64& rng,
+                                bool one_size = false) {
   std::uniform_real_distribution<double> u(-1.0, 1.0), u01(0.0, 1.0);
   KernelData d;
   const std::size_t n = 160;
@@ -357,7 +360,7 @@ KernelData random_configuration(std::size_t width, const ContactParams& cp, std:
     d.x[i] = lo[0] + len * u01(rng);
     d.y[i] = lo[1] + len * u01(rng);
     d.z[i] = lo[2] + len * u01(rng);
-    d.radius[i] = r0 * (1.0 + 0.1 * u(rng));
+    d.radius[i] = r0 * (1.0 + (one_size ? 0.0 : 0.1) * u(rng));
     d.mass[i] = rho * 4.0 / 3.0 * M_PI * std::pow(d.radius[i], 3);
     d.inv_mass[i] = 1.0 / d.mass[i];
     d.inv_inertia[i] = 1.0 / (0.4 * d.mass[i] * d.radius[i] * d.radius[i]);
@@ -367,6 +370,7 @@ KernelData random_configuration(std::size_t width, const ContactParams& cp, std:
     }
   }
   for (std::size_t i : {7u, 8u}) {  // held fixed
+    if (one_size) break;
     d.inv_mass[i] = d.inv_inertia[i] = 0.0;
     d.vx[i] = d.vy[i] = d.vz[i] = d.wx[i] = d.wy[i] = d.wz[i] = 0.0;
   }
@@ -691,6 +695,20 @@ TYPED_TEST(ContactSimd, SettledHeapNoHistoryNoRolling) {
 // list's reactions are in the forces) on the random configurations (odd
 // contact counts: the padded tail of 2W) and the settled heap (full buffers),
 // full and half lists.
+// Every output of two evaluations the same bits (a half list's reactions are in the forces).
+void expect_outputs_bitwise_equal(const KernelData& one, const KernelData& other) {
+  auto fields = [](const KernelData& d) {
+    return std::array{&d.fx, &d.fy, &d.fz, &d.tx, &d.ty, &d.tz, &d.hist_x, &d.hist_y, &d.hist_z, &d.max_overlap};
+  };
+  constexpr const char* names[] = {"fx", "fy", "fz", "tx", "ty", "tz", "hist_x", "hist_y", "hist_z", "max_overlap"};
+  for (std::size_t q = 0; q < std::size(names); ++q) {
+    const std::vector<double>& a = *fields(one)[q];
+    const std::vector<double>& b = *fields(other)[q];
+    ASSERT_EQ(a.size(), b.size()) << names[q];
+    EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(double))) << names[q];
+  }
+  EXPECT_EQ(one.contacts, other.contacts);
+}
 template <class Arch, class Tangential, class Rolling>
 void expect_law_batches_agree(const KernelData& in, const char* what) {
   SCOPED_TRACE(what);
@@ -699,36 +717,65 @@ void expect_law_batches_agree(const KernelData& in, const char* what) {
   KernelData one = in, twin = in;
   simd_forces<Arch, Tangential, Rolling, double, 1>(one, cp, 0, one.n);
   simd_forces<Arch, Tangential, Rolling, double, 2>(twin, cp, 0, twin.n);
-  auto fields = [](const KernelData& d) {
-    return std::array{&d.fx, &d.fy, &d.fz, &d.tx, &d.ty, &d.tz, &d.hist_x, &d.hist_y, &d.hist_z, &d.max_overlap};
-  };
-  constexpr const char* names[] = {"fx", "fy", "fz", "tx", "ty", "tz", "hist_x", "hist_y", "hist_z", "max_overlap"};
-  for (std::size_t q = 0; q < std::size(names); ++q) {
-    const std::vector<double>& a = *fields(one)[q];
-    const std::vector<double>& b = *fields(twin)[q];
-    ASSERT_EQ(a.size(), b.size()) << names[q];
-    EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(double))) << names[q];
-  }
-  EXPECT_EQ(one.contacts, twin.contacts);
+  expect_outputs_bitwise_equal(one, twin);
 }
-template <class Arch, class Tangential, class Rolling>
-void check_law_batches(std::uint64_t seed, const char* what) {
+// check(d) on 4 random configurations (full list, then half) and the settled heap (full, half).
+template <class Arch, class Check>
+void on_random_and_heap(std::uint64_t seed, bool one_size, Check check) {
   std::mt19937_64 rng(seed);
   const ContactParams cp = paper_params();
   for (int trial = 0; trial < 4; ++trial) {
-    KernelData d = random_configuration(xsimd::batch<double, Arch>::size, cp, rng);
-    expect_law_batches_agree<Arch, Tangential, Rolling>(d, what);
+    KernelData d = random_configuration(xsimd::batch<double, Arch>::size, cp, rng, one_size);
+    check(d);
     d.make_half();
-    expect_law_batches_agree<Arch, Tangential, Rolling>(d, what);
+    check(d);
   }
-  expect_law_batches_agree<Arch, Tangential, Rolling>(settled_heap(), what);
-  expect_law_batches_agree<Arch, Tangential, Rolling>(half_of(settled_heap()), what);
+  check(settled_heap());
+  check(half_of(settled_heap()));
+}
+template <class Arch, class Tangential, class Rolling>
+void check_law_batches(std::uint64_t seed, const char* what) {
+  on_random_and_heap<Arch>(seed, false,
+                           [&](const KernelData& d) { expect_law_batches_agree<Arch, Tangential, Rolling>(d, what); });
 }
 TYPED_TEST(ContactSimd, TwinLawBatchesBitwiseEqualToOne) {
   check_law_batches<TypeParam, MindlinTangential, ConstantTorqueRolling>(21, "Mindlin + rolling");
   check_law_batches<TypeParam, MindlinTangential, NoRolling>(22, "Mindlin, no rolling");
   check_law_batches<TypeParam, NoHistoryTangential, ConstantTorqueRolling>(23, "no history + rolling");
   check_law_batches<TypeParam, NoHistoryTangential, NoRolling>(24, "no history, no rolling");
+}
+
+// OneSize (the particles' sizes as constants, kernels/contact_forces.hpp)
+// against PerParticleSizes: the same bits in every output, on random
+// configurations of one size (partners repeated, odd contact counts, sliding
+// and zero histories, contacts at rest) and the engine's settled heap, full and
+// half lists, all four law combinations. The per-particle kernel is the one
+// tested against the scalar reference above.
+template <class Arch, class Tangential, class Rolling>
+void expect_one_size_agrees(const KernelData& in, const char* what) {
+  SCOPED_TRACE(what);
+  SCOPED_TRACE(in.half ? "half list" : "full list");
+  for (std::size_t i = 1; i < in.n; ++i)
+    ASSERT_TRUE(in.radius[i] == in.radius[0] && in.inv_mass[i] == in.inv_mass[0] && in.inv_mass[i] > 0 &&
+                in.inv_inertia[i] == in.inv_inertia[0])
+        << "particle " << i << " is not of particle 0's size";
+  const ContactParams cp = paper_params();
+  KernelData each = in, one = in;
+  simd_forces<Arch, Tangential, Rolling, double, simd_detail::kLawBatches, PerParticleSizes>(each, cp, 0, each.n);
+  simd_forces<Arch, Tangential, Rolling, double, simd_detail::kLawBatches, OneSize>(one, cp, 0, one.n);
+  EXPECT_GT(std::accumulate(each.contacts.begin(), each.contacts.end(), 0), 0);
+  expect_outputs_bitwise_equal(each, one);
+}
+template <class Arch, class Tangential, class Rolling>
+void check_one_size(std::uint64_t seed, const char* what) {
+  on_random_and_heap<Arch>(seed, true,
+                           [&](const KernelData& d) { expect_one_size_agrees<Arch, Tangential, Rolling>(d, what); });
+}
+TYPED_TEST(ContactSimd, OneSizeBitwiseEqualToPerParticleSizes) {
+  check_one_size<TypeParam, MindlinTangential, ConstantTorqueRolling>(31, "Mindlin + rolling");
+  check_one_size<TypeParam, MindlinTangential, NoRolling>(32, "Mindlin, no rolling");
+  check_one_size<TypeParam, NoHistoryTangential, ConstantTorqueRolling>(33, "no history + rolling");
+  check_one_size<TypeParam, NoHistoryTangential, NoRolling>(34, "no history, no rolling");
 }
 
 #if SLUGFLOW_FLOAT_PAIR_LAWS

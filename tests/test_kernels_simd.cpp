@@ -530,6 +530,45 @@ TEST(DemStepSimd, StateMatchesScalarAfterSteps) {
               dv / vmax, vmax, static_cast<long long>(same), a.size());
 }
 
+// The engine takes the pair kernel's OneSize variant (kernels/contact_forces.hpp)
+// exactly when every particle has particle 0's radius, 1/m > 0 and 1/I: the
+// poured heap (one material) qualifies; one particle held fixed, one radius an
+// ulp larger or the scalar kernels do not. With a fixed particle the per-contact
+// m_ij fallback (m_i) matters: the heap then runs 2000 steps against the scalar
+// reference within StateMatchesScalarAfterSteps' tolerances (OneSize would
+// take m_ij = m/2 for the fixed particle's contacts, a 2x error in their damping).
+TEST(DemStepSimd, OneSizeKernelOnlyWhenEveryParticleHasOneSize) {
+  DemSystem pour(heap_scene("kernels.simd=true"));
+  pour.run_steps(15000);
+  EXPECT_TRUE(pour.one_size_pairs());
+  EXPECT_FALSE(DemSystem(heap_scene("kernels.simd=false"), pour.particles()).one_size_pairs());
+  ParticleStore wider = pour.particles();
+  wider.radius[17] = std::nextafter(wider.radius[17], 1.0);
+  EXPECT_FALSE(DemSystem(heap_scene("kernels.simd=true"), wider).one_size_pairs());
+
+  // the lowest particle, on the wall and under the others, held fixed
+  ParticleStore fixed = pour.particles();
+  const std::size_t lowest =
+      static_cast<std::size_t>(std::min_element(fixed.z.begin(), fixed.z.end()) - fixed.z.begin());
+  fixed.fix(lowest);
+  DemSystem scalar(heap_scene("kernels.simd=false"), fixed), simd(heap_scene("kernels.simd=true"), fixed);
+  EXPECT_FALSE(simd.one_size_pairs());
+  EXPECT_GT(simd.particles().size(), 0u);
+  const int steps = 2000;
+  scalar.run_steps(steps);
+  simd.run_steps(steps);
+  const auto [dx, dv, vmax, same] = state_difference(scalar, simd);
+  EXPECT_LE(dx, 1e-12 * 0.06);
+  EXPECT_LE(dv, 1e-10 * vmax);
+  std::printf("one particle fixed, after %d steps: |dx| <= %.3g m, |dv| <= %.3g of vmax\n", steps, dx, dv / vmax);
+  // and a refresh after an edit reclassifies: all of one size again
+  ParticleStore& q = simd.particles();
+  const std::size_t k = static_cast<std::size_t>(q.index_of_id[static_cast<std::size_t>(fixed.id[lowest])]);
+  q.inv_mass[k] = pour.particles().inv_mass[0], q.inv_inertia[k] = pour.particles().inv_inertia[0];
+  simd.refresh_forces();
+  EXPECT_TRUE(simd.one_size_pairs());
+}
+
 // The same heap and 2000 steps with the pair kernel's laws in single precision
 // (kernels.pair_precision = "float") against double: the accuracy cost of the
 // knob on a DEM state. Float rounds each contact force to ~1e-7 of itself,
