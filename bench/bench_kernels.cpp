@@ -255,6 +255,14 @@ void BM_PairHalfSimd(benchmark::State& state) {
                   std::is_same_v<Tangential, MindlinTangential> && std::is_same_v<Rolling, ConstantTorqueRolling>,
                   true);
 }
+// The same for particles of one size (OneSize, the engine's kernel on the paper's beds; the
+// pile is of one size: the kernel refuses nothing, the check compares with the scalar reference).
+template <class Arch, class Tangential, class Rolling>
+void BM_PairHalfSimdOneSize(benchmark::State& state) {
+  run_pair_kernel(
+      state, &pair_contact_forces_simd<Arch, Tangential, Rolling, HalfList, double, simd_detail::kLawBatches, OneSize>,
+      std::is_same_v<Tangential, MindlinTangential> && std::is_same_v<Rolling, ConstantTorqueRolling>, true);
+}
 // The same with the laws in single precision (kernels.pair_precision = "float").
 template <class Arch, class Tangential, class Rolling>
 void BM_PairHalfSimdFloat(benchmark::State& state) {
@@ -287,6 +295,16 @@ void BM_PairHalfSimdFloat(benchmark::State& state) {
 
 // The paper's combination first, then the other three.
 SLUGFLOW_PAIR_BENCH(MindlinTangential, ConstantTorqueRolling)
+#if XSIMD_WITH_AVX2
+BENCHMARK_TEMPLATE(BM_PairHalfSimdOneSize, xsimd::avx2, MindlinTangential, ConstantTorqueRolling)
+    ->Unit(benchmark::kMicrosecond)
+    ->UseRealTime();
+#endif
+#if XSIMD_WITH_AVX512F
+BENCHMARK_TEMPLATE(BM_PairHalfSimdOneSize, xsimd::avx512f, MindlinTangential, ConstantTorqueRolling)
+    ->Unit(benchmark::kMicrosecond)
+    ->UseRealTime();
+#endif
 SLUGFLOW_PAIR_BENCH(MindlinTangential, NoRolling)
 SLUGFLOW_PAIR_BENCH(NoHistoryTangential, ConstantTorqueRolling)
 SLUGFLOW_PAIR_BENCH(NoHistoryTangential, NoRolling)
