@@ -228,6 +228,12 @@ TEST(Porosity, SpreadForcesAreExactlyConservative) {
     }
     std::vector<double> Fx(g.cells()), Fy(g.cells()), Fz(g.cells());
     spread_particle_forces(f, g, fx, fy, fz, Fx, Fy, Fz);
+    {  // without Fy (a gas without y momentum): x and z the same bits
+      std::vector<double> Gx(g.cells(), 1.0), Gz(g.cells(), 1.0);
+      spread_particle_forces(f, g, fx, fy, fz, Gx, {}, Gz);
+      EXPECT_EQ(Gx, Fx);
+      EXPECT_EQ(Gz, Fz);
+    }
     double tx = 0, ty = 0, tz = 0;
     for (std::size_t c = 0; c < g.cells(); ++c) {
       tx += Fx[c] * g.cell_volume();

@@ -447,7 +447,9 @@ Displacements CoupledSystem::porosity_and_forces(KickDrift kick_drift) {
 // to the part that can run alongside the DEM step.
 void CoupledSystem::solve_gas() {
   spread_begin_ = std::chrono::steady_clock::now();
-  spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy_, Fz_);
+  // (one y cell: the gas has no y momentum, and Fy_ stays zero)
+  const std::span<double> Fy = lattice_.n[1] > 1 ? std::span<double>(Fy_) : std::span<double>();
+  spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy, Fz_);
   gas_begin_ = std::chrono::steady_clock::now();
   gas::ForceField F{Fx_, Fy_, Fz_, {}};
   stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);

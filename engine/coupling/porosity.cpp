@@ -215,14 +215,24 @@ void spread_particle_forces(const PorosityField& field, const CellLattice& g, st
   std::fill(Fy.begin(), Fy.end(), 0.0);
   std::fill(Fz.begin(), Fz.end(), 0.0);
   const double inv_v = 1.0 / g.cell_volume();
-  for (std::size_t q = 0; q + 1 < field.offsets.size(); ++q)
-    for (std::int32_t e = field.offsets[q]; e < field.offsets[q + 1]; ++e) {
-      const std::size_t c = static_cast<std::size_t>(field.cell[e]);
-      const double w = field.weight[e] * inv_v;
-      Fx[c] += w * fx[q];
-      Fy[c] += w * fy[q];
-      Fz[c] += w * fz[q];
-    }
+  // Each entry is a read-modify-write per component of a cell that the
+  // entries before it (the same cells, Morton neighbours) have just written:
+  // ~1.5 ns per entry and component. So a y the gas does not solve is skipped
+  // (Fy empty), a third of the work on the paper's 2D grid.
+  auto spread = [&]<bool with_y>() {
+    for (std::size_t q = 0; q + 1 < field.offsets.size(); ++q)
+      for (std::int32_t e = field.offsets[q]; e < field.offsets[q + 1]; ++e) {
+        const std::size_t c = static_cast<std::size_t>(field.cell[e]);
+        const double w = field.weight[e] * inv_v;
+        Fx[c] += w * fx[q];
+        if constexpr (with_y) Fy[c] += w * fy[q];
+        Fz[c] += w * fz[q];
+      }
+  };
+  if (Fy.empty())
+    spread.template operator()<false>();
+  else
+    spread.template operator()<true>();
 }
 
 }  // namespace slugflow

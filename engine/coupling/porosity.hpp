@@ -117,6 +117,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& grid, const Por
 
 // Spreads per-particle forces onto cells as a volumetric force density
 // F_c = Σ_i w_ic f_i / V_c [N/m³] with the weights of the last compute_porosity.
+// An empty Fy skips the y component (for a gas that does not solve it: one y cell).
 void spread_particle_forces(const PorosityField& field, const CellLattice& grid, std::span<const double> fx,
                             std::span<const double> fy, std::span<const double> fz, std::span<double> Fx,
                             std::span<double> Fy, std::span<double> Fz);
