@@ -556,7 +556,10 @@ Scene read_scene(toml::table& root, const std::string& source) {
     g.momentum_tolerance = r.number("gas.momentum_tolerance", 1e-2, Range{0, 1, true, true});
     g.extrapolate_start = r.boolean("gas.extrapolate_start", true);
     g.factorization = r.choice("gas.factorization", "step", {"step", "iteration"});
-    g.refactor_interval = static_cast<int>(r.integer("gas.refactor_interval", 1, 1, 100000));
+    // 32 by default with "step" (measured: the slug step ~3 % faster on 1 and 2 threads, the pressure drop
+    // within 4e-9 after 12 000 steps; PERFORMANCE.md, "SIP factors kept across steps"); "iteration" keeps none
+    g.refactor_interval =
+        static_cast<int>(r.integer("gas.refactor_interval", g.factorization == "step" ? 32 : 1, 1, 100000));
     if (g.refactor_interval > 1 && g.factorization != "step")
       r.fail(
           fmt::format("gas.refactor_interval = {} keeps a step's SIP factors for later steps, which needs "

@@ -79,7 +79,7 @@ struct GasSpec {
   // "step", at the first iteration of each gas step (the later iterations
   // precondition with those factors), or "iteration", at every iteration.
   std::string factorization = "step";
-  int refactor_interval = 1;  // gas steps one set of SIP factors serves ("step" only; GasParams::refactor_interval)
+  int refactor_interval = 32;  // gas steps one set of SIP factors serves ("step" only; GasParams::refactor_interval)
   // Solve the gas on a task while the DEM step runs (CoupledSystem::step):
   // bitwise the same results; false runs the phases one after another.
   bool concurrent = true;
