@@ -321,9 +321,11 @@ void DemSystem::compute_forces() {
     // after every block, each particle adds the stored ones from owners in
     // other blocks. The order of every sum is fixed by the list and the
     // blocks, so any thread count gives the same bits.
+    const bool one_size = one_size_pairs();
+    one_size_evaluations_ += one_size ? 1 : 0;
     for_blocks(
         n,
-        [&, pairs = one_size_pairs() ? kernels_.pairs_one_size : kernels_.pairs](std::size_t b, std::size_t e) {
+        [&, pairs = one_size ? kernels_.pairs_one_size : kernels_.pairs](std::size_t b, std::size_t e) {
           pairs(v, nl, box_, params_, b, e, diag);
         },
         thread_runs_);

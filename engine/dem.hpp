@@ -120,8 +120,13 @@ class DemSystem {
   std::int64_t neighbor_builds() const { return builder_.stats().builds; }
   // Whether the pair kernel takes the particles' sizes as constants (OneSize):
   // every particle has particle 0's radius, 1/m > 0 and 1/I, as of the last
-  // neighbour build or refresh_forces(), and the kernels have such a variant.
+  // neighbour build, refresh_forces() or checkpoint read, and the kernels have
+  // such a variant. (So a caller that edits radii or masses through
+  // particles() calls refresh_forces() before stepping, as it must for the
+  // neighbour list anyway.)
   bool one_size_pairs() const { return one_size_ && kernels_.pairs_one_size != nullptr; }
+  // Force evaluations that ran the OneSize pair kernel, since construction (a diagnostic; not saved).
+  std::int64_t one_size_evaluations() const { return one_size_evaluations_; }
   // Steps whose loops ran on runs of blocks of equal work (plan_thread_runs in dem.cpp),
   // counted from the loops that used them.
   std::int64_t weighted_run_steps() const { return weighted_run_steps_; }
@@ -195,6 +200,7 @@ class DemSystem {
   Gravity gravity_;
   DemKernels kernels_;
   bool one_size_ = false;               // classify_sizes()
+  std::int64_t one_size_evaluations_ = 0;
   std::int64_t force_evaluations_ = 0;  // compute_forces calls: the half list's reaction stamps
   // Inside step(): which blocks each thread takes, the same in every loop of the
   // step (dem.cpp, for_blocks and plan_thread_runs); dynamic outside it.

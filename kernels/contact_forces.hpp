@@ -95,8 +95,9 @@ struct HalfList {
 // fixed particles). OneSize: every particle has particle 0's radius, 1/m > 0
 // and 1/I (the paper's monodisperse beds; DemSystem checks that at every
 // neighbour build), so R_i + R_j, R*, m_ij, the diameters and 1/I_i + 1/I_j are
-// one constant each: 3 gathers, 2 row loads, 2 divisions and 2 buffer columns
-// fewer per contact. The constants are the per-contact expressions evaluated
+// one constant each. Per contact with rolling: 3 gathers (R_j; 1/m_j, 1/I_j),
+// 3 owner-row loads (R_i; 1/m_i, 1/I_i), 2 divisions (R*, m_ij) and 2 buffer
+// columns fewer (without rolling the laws read no 1/I anyway). The constants are the per-contact expressions evaluated
 // once on particle 0's values, so the results are the same bits.
 struct PerParticleSizes {
   static constexpr bool one = false;

@@ -536,15 +536,22 @@ TEST(DemStepSimd, StateMatchesScalarAfterSteps) {
 // ulp larger or the scalar kernels do not. With a fixed particle the per-contact
 // m_ij fallback (m_i) matters: the heap then runs 2000 steps against the scalar
 // reference within StateMatchesScalarAfterSteps' tolerances (OneSize would
-// take m_ij = m/2 for the fixed particle's contacts, a 2x error in their damping).
+// take m_ij = m/2 for the fixed particle's contacts: their damping √2 too small).
 TEST(DemStepSimd, OneSizeKernelOnlyWhenEveryParticleHasOneSize) {
   DemSystem pour(heap_scene("kernels.simd=true"));
   pour.run_steps(15000);
   EXPECT_TRUE(pour.one_size_pairs());
+  EXPECT_EQ(pour.one_size_evaluations(), pour.step_count() + 1);  // every step's forces, and the first
   EXPECT_FALSE(DemSystem(heap_scene("kernels.simd=false"), pour.particles()).one_size_pairs());
   ParticleStore wider = pour.particles();
   wider.radius[17] = std::nextafter(wider.radius[17], 1.0);
   EXPECT_FALSE(DemSystem(heap_scene("kernels.simd=true"), wider).one_size_pairs());
+  ParticleStore stiffer = pour.particles();  // the same radius and mass, another inertia
+  stiffer.inv_inertia[17] = std::nextafter(stiffer.inv_inertia[17], 0.0);
+  EXPECT_FALSE(DemSystem(heap_scene("kernels.simd=true"), stiffer).one_size_pairs());
+  ParticleStore all_fixed = pour.particles();  // every 1/m equal, but 0: m_ij needs the per-contact fallback
+  for (std::size_t i = 0; i < all_fixed.size(); ++i) all_fixed.fix(i);
+  EXPECT_FALSE(DemSystem(heap_scene("kernels.simd=true"), all_fixed).one_size_pairs());
 
   // the lowest particle, on the wall and under the others, held fixed
   ParticleStore fixed = pour.particles();

@@ -121,6 +121,19 @@ TEST(Scene, SetOverrideChangesValueAndResolvedTable) {
   EXPECT_DOUBLE_EQ(load_scene("").dt, 2.5e-6);
 }
 
+// gas.refactor_interval follows gas.factorization unless given: 32 with "step"
+// (the default; PERFORMANCE.md measures its cost), 1 with "iteration", which keeps
+// no factors (an explicit N > 1 with it is refused: tests/test_hostile_input.cpp).
+TEST(Scene, RefactorIntervalDefaultFollowsTheFactorization) {
+  const Scene step = load_scene("");
+  EXPECT_EQ(step.gas.factorization, "step");
+  EXPECT_EQ(step.gas.refactor_interval, 32);
+  EXPECT_EQ(step.resolved["gas"]["refactor_interval"].value<std::int64_t>(), 32);
+  const Scene iteration = load_scene("", {"gas.factorization=\"iteration\""});
+  EXPECT_EQ(iteration.gas.refactor_interval, 1);
+  EXPECT_EQ(load_scene("", {"gas.refactor_interval=1"}).gas.refactor_interval, 1);
+}
+
 // An override is checked exactly like the file: a bad value is refused.
 TEST(Scene, SetOverrideIsValidated) {
   try {

@@ -13,6 +13,7 @@
 //   I   −∇P    f_d − V_p ∇P          Σ (f_d − V_p ∇P)/ΔV   (the paper's eq. 4)
 //   II  −ε∇P   f_d − V_p ∇P          Σ f_d / ΔV            ("model A")
 //   III −∇P    f_d/ε − ρf V_p g      Σ (f_d/ε) / ΔV         ("model B")
+#include <algorithm>
 #include <chrono>
 #include <memory>
 #include <span>
@@ -115,6 +116,8 @@ class CoupledSystem {
     ar(eps_);
     ar(Fx_);
     ar(Fy_);
+    if constexpr (std::is_same_v<Ar, CheckpointReader>)  // (one y cell: never spread; older checkpoints held y sums)
+      if (lattice_.n[1] == 1) std::fill(Fy_.begin(), Fy_.end(), 0.0);
     ar(Fz_);
     ar(reaction_x_);
     ar(reaction_y_);

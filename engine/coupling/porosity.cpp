@@ -217,7 +217,7 @@ void spread_particle_forces(const PorosityField& field, const CellLattice& g, st
   const double inv_v = 1.0 / g.cell_volume();
   // Each entry is a read-modify-write per component of a cell that the
   // entries before it (the same cells, Morton neighbours) have just written:
-  // ~1.5 ns per entry and component. So a y the gas does not solve is skipped
+  // ~1.5 ns per entry for the three. So a y the gas does not solve is skipped
   // (Fy empty), a third of the work on the paper's 2D grid.
   auto spread = [&]<bool with_y>() {
     for (std::size_t q = 0; q + 1 < field.offsets.size(); ++q)
