@@ -68,42 +68,22 @@ constexpr std::array pair_kernels = {pair_table<HalfList>(TangentialPolicies{}),
 // (AVX-512 on the reference machine, AVX2 otherwise), same semantics as the
 // scalar reference and tested against it lane by lane (tests/test_contact_simd.cpp).
 using PairArch = NativeArch;  // kernels/simd_arch.hpp
-template <class T, class L, class... R>
+// Laws: the law pass's scalar (float: kernels.pair_precision = "float"); Sizes:
+// PerParticleSizes, or OneSize for particles of one size (the same bits, fewer
+// loads and divisions; DemSystem::classify_sizes).
+template <class Laws, class Sizes, class T, class L, class... R>
 constexpr auto simd_pair_row(Policies<R...>) {
-  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces_simd<PairArch, T, R, L>...};
-}
-template <class L, class... T>
-constexpr auto simd_pair_table(Policies<T...>) {
-  return std::array{simd_pair_row<T, L>(RollingPolicies{})...};
-}
-constexpr std::array simd_pair_kernels = {simd_pair_table<HalfList>(TangentialPolicies{}),
-                                          simd_pair_table<FullList>(TangentialPolicies{})};
-// The same for particles of one size (OneSize: the same bits, fewer loads and divisions).
-template <class T, class L, class... R>
-constexpr auto one_size_pair_row(Policies<R...>) {
   return std::array<PairKernelFn, sizeof...(R)>{
-      &pair_contact_forces_simd<PairArch, T, R, L, double, simd_detail::kLawBatches, OneSize>...};
+      &pair_contact_forces_simd<PairArch, T, R, L, Laws, simd_detail::kLawBatches, Sizes>...};
 }
-template <class L, class... T>
-constexpr auto one_size_pair_table(Policies<T...>) {
-  return std::array{one_size_pair_row<T, L>(RollingPolicies{})...};
+template <class Laws, class Sizes, class L, class... T>
+constexpr auto simd_pair_table(Policies<T...>) {
+  return std::array{simd_pair_row<Laws, Sizes, T, L>(RollingPolicies{})...};
 }
-constexpr std::array one_size_pair_kernels = {one_size_pair_table<HalfList>(TangentialPolicies{}),
-                                              one_size_pair_table<FullList>(TangentialPolicies{})};
-// The same with the laws in single precision (kernels.pair_precision =
-// "float"; AVX-512 builds only, the scene loader refuses it elsewhere).
-#if SLUGFLOW_FLOAT_PAIR_LAWS
-template <class T, class L, class... R>
-constexpr auto float_pair_row(Policies<R...>) {
-  return std::array<PairKernelFn, sizeof...(R)>{&pair_contact_forces_simd<PairArch, T, R, L, float>...};
-}
-template <class L, class... T>
-constexpr auto float_pair_table(Policies<T...>) {
-  return std::array{float_pair_row<T, L>(RollingPolicies{})...};
-}
-constexpr std::array float_pair_kernels = {float_pair_table<HalfList>(TangentialPolicies{}),
-                                           float_pair_table<FullList>(TangentialPolicies{})};
-#endif
+// [half/full list][tangential][rolling]
+template <class Laws, class Sizes>
+constexpr auto simd_pair_kernels = std::array{simd_pair_table<Laws, Sizes, HalfList>(TangentialPolicies{}),
+                                              simd_pair_table<Laws, Sizes, FullList>(TangentialPolicies{})};
 constexpr auto wall_kernels = wall_table(TangentialPolicies{});
 // The wall kernel and the integrator over batches of particles, same
 // instruction set (kernels/walls_simd.hpp, kernels/integrate_simd.hpp; tested
@@ -186,9 +166,12 @@ DemKernels select_kernels(const KernelChoice& k) {
   const std::size_t t = k.tangential_history ? 0 : 1, r = k.rolling_friction ? 0 : 1;
   const std::size_t g = k.gravity ? 0 : 1, f = k.fluid_force ? 0 : 1, l = k.half_list ? 0 : 1;
   if (k.simd) {
-    PairKernelFn pairs = simd_pair_kernels[l][t][r], one_size = one_size_pair_kernels[l][t][r];
-#if SLUGFLOW_FLOAT_PAIR_LAWS
-    if (k.float_laws) pairs = float_pair_kernels[l][t][r], one_size = nullptr;
+    PairKernelFn pairs = simd_pair_kernels<double, PerParticleSizes>[l][t][r],
+                 one_size = simd_pair_kernels<double, OneSize>[l][t][r];
+#if SLUGFLOW_FLOAT_PAIR_LAWS  // (AVX-512 builds only, the scene loader refuses it elsewhere)
+    if (k.float_laws)
+      pairs = simd_pair_kernels<float, PerParticleSizes>[l][t][r],
+      one_size = simd_pair_kernels<float, OneSize>[l][t][r];
 #else
     if (k.float_laws) throw std::invalid_argument("select_kernels: this build has no float pair laws");
 #endif

@@ -35,7 +35,7 @@ struct DemKernels {
   PairKernelFn pairs;
   // the same pair kernel for particles of one size (OneSize, kernels/contact_forces.hpp;
   // the same bits), which DemSystem takes while its particles qualify; null if
-  // the choice has none (the scalar references, the float laws)
+  // the choice has none (the scalar references)
   PairKernelFn pairs_one_size;
   WallKernelFn walls;
   KickFn kick;

@@ -587,7 +587,9 @@ inline __m512 gather_f32(const float* field, __m512i index) {
 // laws run on float batches; v, ω, 1/m, 1/I come from the particles' float
 // copies (ParticleView::f32). The results go back to double per half and into
 // the buffer as the double pass's (store_law_results).
-template <class Arch, class Tangential, class Rolling, class List>
+// OneSize (Sizes): particle 0's values through the same expressions, rounded to
+// float as the copies and the buffer's radii are.
+template <class Arch, class Tangential, class Rolling, class List, class Sizes>
 void float_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp, TouchingContacts<8>& c, RowSums* sums) {
   using B = Batch<Arch>;
   using I = IndexBatch<Arch>;
@@ -601,26 +603,31 @@ void float_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp, To
   auto pair = [](const double* src) { return F(to_f32(B::load_aligned(src), B::load_aligned(src + W))); };
   auto lo = [](const Vec3<F>& v) { return Vec3<B>{low_f64(v.x), low_f64(v.y), low_f64(v.z)}; };
   auto hi = [](const Vec3<F>& v) { return Vec3<B>{high_f64(v.x), high_f64(v.y), high_f64(v.z)}; };
+  const double r0 = p.radius[0];
+  const float r0_f = static_cast<float>(r0);
+  const float inv_mass0_f = f_inv_mass[0], inv_inertia0_f = f_inv_inertia[0];
   for (std::size_t s = 0; s < c.count; s += 2 * W) {
     // double: |d| and δn, per half
     const B dist_lo = xsimd::sqrt(B::load_aligned(c.dist2 + s));
     const B dist_hi = xsimd::sqrt(B::load_aligned(c.dist2 + s + W));
-    const B overlap_lo = (B::load_aligned(c.r_i + s) + B::load_aligned(c.r_j + s)) - dist_lo;
-    const B overlap_hi = (B::load_aligned(c.r_i + s + W) + B::load_aligned(c.r_j + s + W)) - dist_hi;
+    const B overlap_lo = (Sizes::one ? B(r0 + r0) : B::load_aligned(c.r_i + s) + B::load_aligned(c.r_j + s)) - dist_lo;
+    const B overlap_hi =
+        (Sizes::one ? B(r0 + r0) : B::load_aligned(c.r_i + s + W) + B::load_aligned(c.r_j + s + W)) - dist_hi;
     const F overlap = to_f32(overlap_lo, overlap_hi);
     const F dist = to_f32(dist_lo, dist_hi);
-    const F r_i = pair(c.r_i + s), r_j = pair(c.r_j + s);
+    const F r_i = Sizes::one ? F(r0_f) : pair(c.r_i + s), r_j = Sizes::one ? F(r0_f) : pair(c.r_j + s);
     const Vec3<F> d{pair(c.dx + s), pair(c.dy + s), pair(c.dz + s)};
     ContactGeometryT<F> g;
     g.n = (1.0f / dist) * d;
     g.overlap = overlap;
-    g.r_eff = r_i * r_j / (r_i + r_j);
+    g.r_eff = Sizes::one ? F(r0_f * r0_f / (r0_f + r0_f)) : r_i * r_j / (r_i + r_j);
     const __m512i j = narrow_16(c.partner + s);
     const OwnerRowsF32 own(narrow_16(c.owner + s), c.owner[s], c.owner[s + 2 * W - 1]);
-    const F inv_mass_sum = F(own.load(f_inv_mass)) + F(gather_f32(f_inv_mass, j));
+    const F inv_mass_sum =
+        Sizes::one ? F(inv_mass0_f + inv_mass0_f) : F(own.load(f_inv_mass)) + F(gather_f32(f_inv_mass, j));
     const auto both_fixed = !(inv_mass_sum > 0.0f);  // then 1/m_i, as the double pass
     F inv_m = inv_mass_sum;
-    if (xsimd::any(both_fixed)) {
+    if (!Sizes::one && xsimd::any(both_fixed)) {
       const OwnerRows<Arch> own_lo(I::load_aligned(c.owner + s), c.owner[s], c.owner[s + W - 1]);
       const OwnerRows<Arch> own_hi(I::load_aligned(c.owner + s + W), c.owner[s + W], c.owner[s + 2 * W - 1]);
       inv_m = xsimd::select(both_fixed, F(to_f32(1.0 / own_lo.load(p.mass), 1.0 / own_hi.load(p.mass))), inv_m);
@@ -631,7 +638,8 @@ void float_law_pass(ParticleView p, NeighborView nl, const ContactParams& cp, To
     if constexpr (Rolling::needs_spin) {
       g.diameter_i = 2.0f * r_i;
       g.diameter_j = 2.0f * r_j;
-      g.inv_inertia_sum = F(own.load(f_inv_inertia)) + F(gather_f32(f_inv_inertia, j));
+      g.inv_inertia_sum = Sizes::one ? F(inv_inertia0_f + inv_inertia0_f)
+                                     : F(own.load(f_inv_inertia)) + F(gather_f32(f_inv_inertia, j));
     } else {
       g.diameter_i = g.diameter_j = g.inv_inertia_sum = F(0.0f);
     }
@@ -810,7 +818,7 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
 
 #if SLUGFLOW_FLOAT_PAIR_LAWS
   if constexpr (std::is_same_v<Laws, float>)
-    float_law_pass<Arch, Tangential, Rolling, List>(p, nl, cp, c, sums);
+    float_law_pass<Arch, Tangential, Rolling, List, Sizes>(p, nl, cp, c, sums);
   else
 #endif
     double_law_pass<Arch, Tangential, Rolling, List, LawBatches, Sizes>(p, nl, cp, c, sums);
@@ -889,12 +897,11 @@ void evaluate_touching(ParticleView p, NeighborView nl, const ContactParams& cp,
 // LawBatches: the double law pass's batches per step (1 or 2, the same bits;
 // kLawBatches is the faster, the tests compare the two). Sizes:
 // PerParticleSizes, or OneSize when every particle has particle 0's radius,
-// 1/m > 0 and 1/I (kernels/contact_forces.hpp; the same bits; double laws only).
+// 1/m > 0 and 1/I (kernels/contact_forces.hpp; the same bits, double and float laws).
 template <class Arch, class Tangential, class Rolling, class List = FullList, class Laws = double,
           std::size_t LawBatches = simd_detail::kLawBatches, class Sizes = PerParticleSizes>
 void pair_contact_forces_simd(ParticleView p, NeighborView nl, const Box& box, const ContactParams& cp,
                               std::size_t begin, std::size_t end, ContactDiagnosticsView diag) {
-  static_assert(!(Sizes::one && std::is_same_v<Laws, float>), "the float laws read R_i and R_j from the buffer");
   using B = simd_detail::Batch<Arch>;
   using I = simd_detail::IndexBatch<Arch>;
   constexpr std::size_t W = B::size;

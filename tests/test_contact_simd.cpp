@@ -751,7 +751,7 @@ TYPED_TEST(ContactSimd, TwinLawBatchesBitwiseEqualToOne) {
 // and zero histories, contacts at rest) and the engine's settled heap, full and
 // half lists, all four law combinations. The per-particle kernel is the one
 // tested against the scalar reference above.
-template <class Arch, class Tangential, class Rolling>
+template <class Arch, class Tangential, class Rolling, class Laws = double>
 void expect_one_size_agrees(const KernelData& in, const char* what) {
   SCOPED_TRACE(what);
   SCOPED_TRACE(in.half ? "half list" : "full list");
@@ -761,15 +761,15 @@ void expect_one_size_agrees(const KernelData& in, const char* what) {
         << "particle " << i << " is not of particle 0's size";
   const ContactParams cp = paper_params();
   KernelData each = in, one = in;
-  simd_forces<Arch, Tangential, Rolling, double, simd_detail::kLawBatches, PerParticleSizes>(each, cp, 0, each.n);
-  simd_forces<Arch, Tangential, Rolling, double, simd_detail::kLawBatches, OneSize>(one, cp, 0, one.n);
+  simd_forces<Arch, Tangential, Rolling, Laws, simd_detail::kLawBatches, PerParticleSizes>(each, cp, 0, each.n);
+  simd_forces<Arch, Tangential, Rolling, Laws, simd_detail::kLawBatches, OneSize>(one, cp, 0, one.n);
   EXPECT_GT(std::accumulate(each.contacts.begin(), each.contacts.end(), 0), 0);
   expect_outputs_bitwise_equal(each, one);
 }
-template <class Arch, class Tangential, class Rolling>
+template <class Arch, class Tangential, class Rolling, class Laws = double>
 void check_one_size(std::uint64_t seed, const char* what) {
-  on_random_and_heap<Arch>(seed, true,
-                           [&](const KernelData& d) { expect_one_size_agrees<Arch, Tangential, Rolling>(d, what); });
+  on_random_and_heap<Arch>(
+      seed, true, [&](const KernelData& d) { expect_one_size_agrees<Arch, Tangential, Rolling, Laws>(d, what); });
 }
 TYPED_TEST(ContactSimd, OneSizeBitwiseEqualToPerParticleSizes) {
   check_one_size<TypeParam, MindlinTangential, ConstantTorqueRolling>(31, "Mindlin + rolling");
@@ -818,6 +818,14 @@ TEST_F(ContactSimdFloatLaws, SettledHeapMindlinRolling) {
 }
 TEST_F(ContactSimdFloatLaws, SettledHeapNoHistoryNoRolling) {
   check_heap<xsimd::avx512f, NoHistoryTangential, NoRolling, float>("no history, no rolling", kFloatLaws);
+}
+// OneSize with the float laws: the same bits as their per-particle path (the
+// constants rounded to float as the copies and the buffer's radii are).
+TEST_F(ContactSimdFloatLaws, OneSizeBitwiseEqualToPerParticleSizes) {
+  check_one_size<xsimd::avx512f, MindlinTangential, ConstantTorqueRolling, float>(41, "Mindlin + rolling");
+  check_one_size<xsimd::avx512f, MindlinTangential, NoRolling, float>(42, "Mindlin, no rolling");
+  check_one_size<xsimd::avx512f, NoHistoryTangential, ConstantTorqueRolling, float>(43, "no history + rolling");
+  check_one_size<xsimd::avx512f, NoHistoryTangential, NoRolling, float>(44, "no history, no rolling");
 }
 #endif
 
