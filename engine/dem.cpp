@@ -258,7 +258,8 @@ void DemSystem::refresh_forces() {
 // Bitwise equality: OneSize evaluates the per-contact expressions on particle
 // 0's values, which gives the same bits only for the same inputs. A fixed
 // particle (1/m = 0) needs the per-contact m_ij fallback. One pass over three
-// arrays at each build (~10 µs for 11 000 particles, against the build's ms).
+// arrays at each build (not timed on its own; the build makes several such
+// passes over the store).
 void DemSystem::classify_sizes() {
   const ParticleStore& p = particles_;
   const std::size_t n = p.size();

@@ -97,8 +97,9 @@ struct HalfList {
 // neighbour build), so R_i + R_j, R*, m_ij, the diameters and 1/I_i + 1/I_j are
 // one constant each. Per contact with rolling: 3 gathers (R_j; 1/m_j, 1/I_j),
 // 3 owner-row loads (R_i; 1/m_i, 1/I_i), 2 divisions (R*, m_ij) and 2 buffer
-// columns fewer (without rolling the laws read no 1/I anyway). The constants are the per-contact expressions evaluated
-// once on particle 0's values, so the results are the same bits.
+// columns fewer (without rolling the laws read no 1/I anyway). The constants
+// are the per-contact expressions evaluated once on particle 0's values, so the
+// results are the same bits (double and float laws).
 struct PerParticleSizes {
   static constexpr bool one = false;
 };

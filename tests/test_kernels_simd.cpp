@@ -532,11 +532,12 @@ TEST(DemStepSimd, StateMatchesScalarAfterSteps) {
 
 // The engine takes the pair kernel's OneSize variant (kernels/contact_forces.hpp)
 // exactly when every particle has particle 0's radius, 1/m > 0 and 1/I: the
-// poured heap (one material) qualifies; one particle held fixed, one radius an
-// ulp larger or the scalar kernels do not. With a fixed particle the per-contact
-// m_ij fallback (m_i) matters: the heap then runs 2000 steps against the scalar
-// reference within StateMatchesScalarAfterSteps' tolerances (OneSize would
-// take m_ij = m/2 for the fixed particle's contacts: their damping √2 too small).
+// poured heap (one material) qualifies; the scalar kernels, one radius or one
+// inertia an ulp off, an all-fixed bed or one fixed particle do not. With a
+// fixed particle the per-contact m_ij fallback (m_i) matters: the heap then runs
+// 2000 steps against the scalar reference within StateMatchesScalarAfterSteps'
+// tolerances (OneSize would take m_ij = m/2 for the fixed particle's contacts:
+// their damping √2 too small).
 TEST(DemStepSimd, OneSizeKernelOnlyWhenEveryParticleHasOneSize) {
   DemSystem pour(heap_scene("kernels.simd=true"));
   pour.run_steps(15000);
@@ -560,7 +561,6 @@ TEST(DemStepSimd, OneSizeKernelOnlyWhenEveryParticleHasOneSize) {
   fixed.fix(lowest);
   DemSystem scalar(heap_scene("kernels.simd=false"), fixed), simd(heap_scene("kernels.simd=true"), fixed);
   EXPECT_FALSE(simd.one_size_pairs());
-  EXPECT_GT(simd.particles().size(), 0u);
   const int steps = 2000;
   scalar.run_steps(steps);
   simd.run_steps(steps);

@@ -239,7 +239,7 @@ void CoupledSystem::gas_gradients() {
   // least-squares gradients once per cell and gas step (a few thousand cells)
   // instead of once per particle and field.
   const gas::GasState& s = gas_->state();
-  const bool has_v = lattice_.n[1] > 1;
+  const bool has_v = gas_has_y();
   const bool lsq = interpolation_ == InterpolationModel::least_squares;
   for_cell_ranges(lattice_.cells(), [&](std::size_t b, std::size_t e) {
     gradient_.gradients(s.p, grad_p_.data(), b, e);  // the pressure-gradient force needs it in either model
@@ -264,7 +264,7 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   fluid.gas_density = scene_.gas.density;
   for (int a = 0; a < 3; ++a) fluid.gravity[a] = scene_.gravity ? scene_.gravity_vector[a] : 0.0;
   fluid.mean_gradient = s.mean_pressure_gradient;  // P = p* + ρ g·r − G x
-  const bool has_v = lattice_.n[1] > 1;
+  const bool has_v = gas_has_y();
   const double eps_min = scene_.gas.min_porosity;
   const CellLattice& g = lattice_;
   // Each particle reads the gas fields and writes only its own entries: parallel
@@ -448,7 +448,7 @@ Displacements CoupledSystem::porosity_and_forces(KickDrift kick_drift) {
 void CoupledSystem::solve_gas() {
   spread_begin_ = std::chrono::steady_clock::now();
   // (one y cell: the gas has no y momentum, and Fy_ stays zero)
-  const std::span<double> Fy = lattice_.n[1] > 1 ? std::span<double>(Fy_) : std::span<double>();
+  const std::span<double> Fy = gas_has_y() ? std::span<double>(Fy_) : std::span<double>();
   spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy, Fz_);
   gas_begin_ = std::chrono::steady_clock::now();
   gas::ForceField F{Fx_, Fy_, Fz_, {}};

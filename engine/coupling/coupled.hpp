@@ -117,7 +117,7 @@ class CoupledSystem {
     ar(Fx_);
     ar(Fy_);
     if constexpr (std::is_same_v<Ar, CheckpointReader>)  // (one y cell: never spread; older checkpoints held y sums)
-      if (lattice_.n[1] == 1) std::fill(Fy_.begin(), Fy_.end(), 0.0);
+      if (!gas_has_y()) std::fill(Fy_.begin(), Fy_.end(), 0.0);
     ar(Fz_);
     ar(reaction_x_);
     ar(reaction_y_);
@@ -221,6 +221,8 @@ class CoupledSystem {
   // readers (the porosity ahead and the sampling): only when the next step
   // couples too, which is every step only with the gas every step.
   bool copies_for_next_step() const { return copies_this_step_ && scene_.gas.coupling_interval == 1; }
+  // Whether the gas has a y velocity (more than one y cell; else it solves no y momentum, Grid::has_y).
+  bool gas_has_y() const { return lattice_.n[1] > 1; }
   // the step whose drift the drifted positions' copies hold (all blocks), and
   // the neighbour builds before that step's rebuild test (-1: none current)
   std::int64_t drifted_copy_step_ = -1, drifted_copy_builds_ = -1;
