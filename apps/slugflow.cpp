@@ -92,11 +92,30 @@ int main(int argc, char** argv) {
   run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   run->add_option("--set", overrides, "override a scene key, e.g. --set time.dt=1e-5")->take_all();
   std::string resume_dir;
-  run->add_option("--resume", resume_dir,
-                  "continue the run in DIR from its newest usable checkpoint (scene from DIR/scene.resolved.toml)")
-      ->excludes("scene")
-      ->excludes("--out")
-      ->excludes("--set");
+  auto* resume_option =
+      run->add_option("--resume", resume_dir,
+                      "continue the run in DIR from its newest usable checkpoint (scene from DIR/scene.resolved.toml)")
+          ->excludes("scene")
+          ->excludes("--out")
+          ->excludes("--set");
+  double until = 0;
+  run->add_option("--until", until,
+                  "with --resume: continue to this simulated time [s] instead of the scene's time.end (a completed run "
+                  "goes on; DIR/scene.resolved.toml takes the new end)")
+      ->needs(resume_option)
+      ->check(CLI::Validator(
+          [](std::string& text) {
+            double t = 0;
+            try {
+              std::size_t used = 0;
+              t = std::stod(text, &used);
+              if (used != text.size()) t = 0;
+            } catch (const std::exception&) {
+            }
+            return t > 0 && std::isfinite(t) ? std::string()
+                                             : fmt::format("{} is not a positive time; allowed (0, inf) s", text);
+          },
+          "SECONDS"));
   run->add_option("--trace", trace_path, "write a per-step phase trace (Chrome trace-event JSON, ui.perfetto.dev)");
   run->add_option("--trace-steps", trace_steps, "steps the trace covers, from the start (default 2000)")
       ->check(CLI::Range(std::int64_t{1}, std::int64_t{1000000}));
@@ -122,16 +141,19 @@ int main(int argc, char** argv) {
     // file is gone, from the newest checkpoint, which embeds it).
     const bool resume = !resume_dir.empty();
     const std::filesystem::path resolved_file = std::filesystem::path(resume_dir) / "scene.resolved.toml";
+    // --until moves time.end (the checkpoints of the scene with its old end still resume)
+    const std::vector<std::string> end_moved =
+        until > 0 ? std::vector<std::string>{fmt::format("time.end={}", until)} : std::vector<std::string>{};
     const Scene scene = !resume ? load_scene(scene_path, overrides)
                         : std::filesystem::exists(resolved_file)
-                            ? load_scene(resolved_file.string())
+                            ? load_scene(resolved_file.string(), end_moved)
                             : [&] {
                                 const auto all = list_checkpoints(resume_dir);
                                 if (all.empty())
                                   throw CheckpointError(fmt::format("{}: no scene.resolved.toml and no checkpoint to "
                                                                     "resume from", resume_dir));
-                                return load_scene_from_string(checkpoint_scene_text(all.front()),
-                                                              all.front().string());
+                                return load_scene_from_string(checkpoint_scene_text(all.front()), all.front().string(),
+                                                              end_moved);
                               }();
     if (*check) {
       print_check(scene);
@@ -142,6 +164,7 @@ int main(int argc, char** argv) {
                   : out_dir.empty() ? std::filesystem::path("out") / scene.name
                                     : std::filesystem::path(out_dir);
     opt.resume = resume;
+    opt.end_moved = until > 0;
     opt.threads = threads;
     opt.trace_path = trace_path;
     opt.trace_steps = trace_steps;

@@ -13,6 +13,7 @@
 #include "engine/dem.hpp"
 #include "engine/output.hpp"
 #include "engine/particles.hpp"
+#include "engine/scene.hpp"
 #include "engine/slug_diagnostics.hpp"
 
 namespace slugflow {
@@ -142,14 +143,18 @@ CheckpointReader scene_checked_reader(std::string_view bytes, const std::filesys
                                       const std::string& scene_text) {
   Header h;
   const std::string_view payload = checked_payload(bytes, path, h);
-  if (h.scene_hash != fnv1a64(scene_text))
-    throw CheckpointError(fmt::format("{}: checkpoint of another scene (scene hash {:016x}, this scene {:016x})",
-                                      path.string(), h.scene_hash, fnv1a64(scene_text)));
   CheckpointReader r(payload, path.string());
   std::string text;
   r(text);
-  if (text != scene_text)
-    throw CheckpointError(fmt::format("{}: checkpoint of another scene (same hash, different text)", path.string()));
+  // The same scene, or the same but for its end time (a run continued past
+  // its end: --until); the hash is a quick first check of the exact text.
+  const bool same_hash = h.scene_hash == fnv1a64(scene_text);
+  if (!(same_hash && text == scene_text) && !same_scene_but_end_time(text, scene_text))
+    throw CheckpointError(
+        same_hash ? fmt::format("{}: checkpoint of another scene (same hash, different text)", path.string())
+                  : fmt::format("{}: checkpoint of another scene (scene hash {:016x}, this scene {:016x}; only "
+                                "time.end may differ)",
+                                path.string(), h.scene_hash, fnv1a64(scene_text)));
   return r;
 }
 }  // namespace

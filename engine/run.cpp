@@ -137,6 +137,19 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   if (opt.resume) {
     const auto path = load_latest_checkpoint(opt.out_dir, scene_text, parts, &report.warnings);
     report.resumed_from = path.string();
+    if (opt.end_moved) {
+      if (dem.step_count() >= total_steps)
+        throw SceneError(
+            fmt::format("--until {:g} s: the run in {} is already at t = {:g} s (step {}, {}); allowed: "
+                        "a later time",
+                        scene.end_time, opt.out_dir.string(), dem.time(), dem.step_count(), path.filename().string()));
+      std::ostringstream os;
+      os << "# Resolved scene: the input with --set applied and every default filled in.\n"
+         << "# Source: " << scene.source << ", with time.end moved to " << fmt::format("{:g}", scene.end_time)
+         << " s by --until\n"
+         << scene.resolved << "\n";
+      write_atomic(opt.out_dir / "scene.resolved.toml", os.str());
+    }
     frames_written = run_progress.frames_written;
     if (run_progress.threads != threads)
       report.warnings.push_back(fmt::format("{} was written with {} threads, resuming with {}: the continuation is "

@@ -20,6 +20,10 @@ struct RunOptions {
   // Continue from the newest usable checkpoint in out_dir (engine/checkpoint.hpp)
   // instead of starting afresh; the scene must be the one that wrote it.
   bool resume = false;
+  // With resume: the scene's time.end was moved (slugflow run --until) to
+  // continue the run past the end it was written with. It must lie past the
+  // checkpoint resumed; the run directory's scene.resolved.toml then takes it.
+  bool end_moved = false;
   // Tests: behave as if interrupted (SIGINT) right after this step (-1: never).
   std::int64_t stop_at_step = -1;
 };

@@ -886,6 +886,19 @@ Scene load_scene_from_string(const std::string& text, const std::string& source,
   return read_scene(root, source);
 }
 
+bool same_scene_but_end_time(const std::string& a, const std::string& b) {
+  toml::table ta, tb;
+  try {
+    ta = toml::parse(a);
+    tb = toml::parse(b);
+  } catch (const toml::parse_error&) {
+    return false;
+  }
+  for (toml::table* t : {&ta, &tb})
+    if (toml::table* time = (*t)["time"].as_table()) time->erase("end");
+  return ta == tb;
+}
+
 Scene load_scene(const std::string& path, const std::vector<std::string>& overrides) {
   if (path.empty() || path.rfind("builtin:", 0) == 0) {
     const std::string name = path.empty() ? std::string(builtin_scenes[0].name) : path.substr(8);

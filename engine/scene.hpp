@@ -194,4 +194,10 @@ Scene load_scene(const std::string& path, const std::vector<std::string>& overri
 Scene load_scene_from_string(const std::string& toml_text, const std::string& source,
                              const std::vector<std::string>& overrides = {});
 
+// Whether two resolved scene texts (Scene::resolved, printed) describe the same
+// run but for time.end: a run continued past its end (slugflow run --resume DIR
+// --until T) may resume a checkpoint of the same scene with another end time,
+// which no state depends on. False for text that does not parse.
+bool same_scene_but_end_time(const std::string& a, const std::string& b);
+
 }  // namespace slugflow

@@ -105,6 +105,54 @@ void straight_vs_resumed(const Scene& scene, std::int64_t stop, bool dem_only = 
 
 TEST(Checkpoint, DemOnlyResumeIsBitwiseIdentical) { straight_vs_resumed(dem_scene(), 300, true); }
 
+// A completed run continued past its end (slugflow run --resume DIR --until T):
+// the scene with a later time.end resumes the first run's final checkpoint
+// (RunOptions::end_moved) and ends bitwise where a straight run to T ends, with
+// the same frames, .pvd and series. The first end, 0.00075 s = 300 steps, is on
+// the series, frame and checkpoint grids, so the first run's rows at its end
+// are rows the straight run writes too.
+TEST(Checkpoint, RunContinuedPastItsEndIsBitwiseTheLongerRun) {
+  test::TempDir a("slugflow_until_a"), b("slugflow_until_b");
+  const Scene longer = dem_scene();  // to 0.0015 s
+  auto shorter_overrides = dem_overrides();
+  shorter_overrides.emplace_back("time.end=0.00075");
+  const Scene shorter = load_scene("builtin:slug", shorter_overrides);
+  ASSERT_EQ(run(longer, a.path()).status, "completed");
+  const RunReport first = run(shorter, b.path());
+  ASSERT_EQ(first.status, "completed") << first.error;
+  EXPECT_EQ(first.steps, 300);
+  RunOptions o;
+  o.out_dir = b.path();
+  o.threads = 2;
+  o.resume = true;
+  o.end_moved = true;
+  const RunReport continued = run_scene(longer, o);
+  ASSERT_EQ(continued.status, "completed") << continued.error;
+  EXPECT_EQ(fs::path(continued.resumed_from).filename(), fmt::format("ckpt_{:012d}.bin", 300));
+  EXPECT_EQ(continued.steps, 600);
+  test::RestoredRun sa(longer, final_checkpoint(a.path())), sb(longer, final_checkpoint(b.path()));
+  EXPECT_EQ(sb.dem->step_count(), 600);
+  test::expect_same_state(sa, sb);
+  test::expect_same_outputs(a.path(), b.path());
+  // the directory's scene now ends at the new end: a plain resume takes it
+  EXPECT_EQ(load_scene((b.path() / "scene.resolved.toml").string()).end_time, 0.0015);
+  EXPECT_CONTAINS(slurp(b.path() / "scene.resolved.toml"), "by --until");
+  // an end at or before the run's time is refused, naming it, and leaves the directory's scene alone
+  try {
+    run_scene(shorter, o);
+    ADD_FAILURE() << "continued to an earlier end";
+  } catch (const SceneError& e) {
+    EXPECT_CONTAINS(e.what(), "--until 0.00075 s");
+    EXPECT_CONTAINS(e.what(), "already at t = 0.0015 s (step 600");
+  }
+  EXPECT_EQ(load_scene((b.path() / "scene.resolved.toml").string()).end_time, 0.0015);
+  // without end_moved, another end time is still the same scene to resume
+  o.end_moved = false;
+  auto later = dem_overrides();
+  later.emplace_back("time.end=0.00175");
+  EXPECT_EQ(run_scene(load_scene("builtin:slug", later), o).steps, 700);
+}
+
 // Stopped between two periodic checkpoints (the stop writes its own).
 TEST(Checkpoint, DemOnlyResumeBetweenCheckpoints) { straight_vs_resumed(dem_scene(), 137, true); }
 
@@ -244,8 +292,9 @@ TEST(Checkpoint, ProbedParticlesAreTheRestoredOnes) {
   EXPECT_EQ(probed.wy, restored.wy);
   EXPECT_EQ(probed.radius, restored.radius);
   EXPECT_EQ(probed.wall_history, restored.wall_history);
-  ParticleStore none;  // another scene's checkpoints are not read
-  EXPECT_FALSE(latest_checkpoint_particles(d.path(), test::scene_text(scene) + "#", none));
+  ParticleStore none;  // another scene's checkpoints are not read (another end time alone is the same scene)
+  EXPECT_FALSE(
+      latest_checkpoint_particles(d.path(), test::scene_text(load_scene("builtin:slug", dem_overrides("599"))), none));
   EXPECT_EQ(none.size(), 0u);
 }
 
@@ -310,6 +359,11 @@ TEST_F(Damaged, OtherVersionAndBadMagicAreRefused) {
 TEST_F(Damaged, CheckpointOfAnotherSceneIsRefused) {
   const Scene other = load_scene("builtin:slug", dem_overrides("599"));
   EXPECT_CONTAINS(refusal(bytes_, test::scene_text(other)), "another scene");
+  // another end time too does not make it the same scene
+  auto other_and_later = dem_overrides("599");
+  other_and_later.emplace_back("time.end=0.002");
+  EXPECT_CONTAINS(refusal(bytes_, test::scene_text(load_scene("builtin:slug", other_and_later))),
+                  "only time.end may differ");
   // and through the run: a resume with another scene refuses every candidate
   RunOptions o;
   o.out_dir = dir_.path();

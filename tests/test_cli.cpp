@@ -267,6 +267,36 @@ TEST(Cli, ThreadsZeroIsRejected) {
   EXPECT_FALSE(fs::exists(out)) << "a refused command line must not start a run";
 }
 
+// --until continues a completed run (README, "Checkpoints"): it needs
+// --resume, a positive time and one past the run's; the continuation then
+// ends where a run to that time ends (test_checkpoint checks the bits).
+TEST(Cli, UntilContinuesACompletedRun) {
+  TempDir d;
+  const fs::path out = d.path() / "out";
+  const Result first = slugflow(
+      "run builtin:pile --out " + quote(out) + " --threads 2 --set 'insert[0].count=200' --set time.end=0.0005",
+      d.path());
+  ASSERT_EQ(first.code, 0) << first.err;
+  EXPECT_CONTAINS(first.out, "completed: 200 steps");
+  const Result no_resume = slugflow("run builtin:pile --until 1", d.path());
+  EXPECT_EQ(no_resume.code, 1);
+  EXPECT_CONTAINS(no_resume.err, "--until requires --resume");
+  for (const char* t : {"0", "-1", "soon"}) {
+    const Result r = slugflow("run --resume " + quote(out) + " --until " + t, d.path());
+    EXPECT_EQ(r.code, 1) << t;
+    EXPECT_CONTAINS(r.err, std::string("--until: ") + t + " is not a positive time; allowed (0, inf) s");
+  }
+  const Result early = slugflow("run --resume " + quote(out) + " --until 0.0004", d.path());
+  EXPECT_EQ(early.code, 1);
+  EXPECT_CONTAINS(early.err, "--until 0.0004 s: the run in ");
+  EXPECT_CONTAINS(early.err, "is already at t = 0.0005 s (step 200");
+  const Result more = slugflow("run --resume " + quote(out) + " --threads 2 --until 0.001", d.path());
+  ASSERT_EQ(more.code, 0) << more.err;
+  EXPECT_CONTAINS(more.out, "resumed from");
+  EXPECT_CONTAINS(more.out, "completed: 400 steps, 0.001 s simulated");
+  EXPECT_EQ(load_scene((out / "scene.resolved.toml").string()).end_time, 0.001);
+}
+
 TEST(Cli, NoSubcommandOrUnknownOptionExits1) {
   TempDir d;
   EXPECT_EQ(slugflow("", d.path()).code, 1);
