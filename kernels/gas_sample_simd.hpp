@@ -39,7 +39,8 @@ template <class Arch>
 inline void store_as_i32(std::int32_t* dst, const Batch<Arch>& v) {
 #if XSIMD_WITH_AVX512F
   if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst), _mm512_cvttpd_epi32(v));
+    // (the masked form: GCC 12 warns of _mm512_cvttpd_epi32's undefined pass-through when inlined)
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst), _mm512_maskz_cvttpd_epi32(0xFF, v));
     return;
   }
 #endif

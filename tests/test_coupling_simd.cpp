@@ -14,10 +14,12 @@
 // lane mix-up is off by orders of magnitude more.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <string>
 #include <vector>
@@ -505,6 +507,18 @@ TEST(StreamCopy, EqualsAPlainCopyOfTheRange) {
     }
 }
 
+// The paper's gas cells (20 along the section's x, 1, 7) over a scene's domain.
+CellLattice paper_cells_over(const Scene& scene) {
+  CellLattice g;
+  for (int a = 0; a < 3; ++a) {
+    g.n[a] = a == 0 ? 20 : a == 1 ? 1 : 7;
+    g.lo[a] = scene.domain_lo[a];
+    g.h[a] = scene.domain_length[a] / g.n[a];
+    g.periodic[a] = scene.periodic[a];
+  }
+  return g;
+}
+
 // compute_porosity with kernels.simd on and off, on a random dense block in a
 // periodic channel section with the paper's gas cells: the same cells per
 // particle (the SIMD lanes keep the vol > 0 filter), and porosities and
@@ -513,13 +527,7 @@ TEST(StreamCopy, EqualsAPlainCopyOfTheRange) {
 TEST(PorositySimd, MatchesScalarReference) {
   const Scene scene = channel_section_with_block(0.05, 1201, 9);  // not a multiple of a batch: a tail
   DemSystem dem(scene);
-  CellLattice g;
-  for (int a = 0; a < 3; ++a) {
-    g.n[a] = a == 0 ? 20 : a == 1 ? 1 : 7;
-    g.lo[a] = scene.domain_lo[a];
-    g.h[a] = scene.domain_length[a] / g.n[a];
-    g.periodic[a] = scene.periodic[a];
-  }
+  const CellLattice g = paper_cells_over(scene);
   PorosityField scalar, simd;
   compute_porosity(dem.particles(), g, {PorosityModel::spherical_cell, 0.012, false}, scalar);
   compute_porosity(dem.particles(), g, {PorosityModel::spherical_cell, 0.012, true}, simd);
@@ -532,6 +540,29 @@ TEST(PorositySimd, MatchesScalarReference) {
   }
   EXPECT_LT(min_eps, 0.8);  // the block is dense enough for the lenses to matter
   for (std::size_t e = 0; e < scalar.weight.size(); ++e) EXPECT_NEAR(simd.weight[e], scalar.weight[e], 1e-14) << e;
+}
+
+// The porosity ahead runs its blocks on the gas task's thread alone
+// (PorosityThreads::this_one), the porosity in turn on every thread: the
+// fixed blocks give the same bits either way (CoupledSystem::porosity_ahead).
+TEST(PorositySimd, OneThreadIsBitwiseEveryThread) {
+  const Scene scene = channel_section_with_block(0.05, 1201, 9);
+  DemSystem dem(scene);
+  const CellLattice g = paper_cells_over(scene);
+  tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+  for (const bool simd : {false, true}) {
+    PorosityField every, one;
+    const PorosityOptions opt{PorosityModel::spherical_cell, 0.012, simd};
+    compute_porosity(dem.particles(), g, opt, every, nullptr, PorosityThreads::all);
+    compute_porosity(dem.particles(), g, opt, one, nullptr, PorosityThreads::this_one);
+    ASSERT_GT(every.cell.size(), dem.particles().size()) << "particles share cells: several blocks' runs";
+    EXPECT_EQ(one.offsets, every.offsets) << simd;
+    EXPECT_EQ(one.cell, every.cell) << simd;
+    EXPECT_EQ(std::memcmp(one.weight.data(), every.weight.data(), every.weight.size() * sizeof(double)), 0) << simd;
+    EXPECT_EQ(std::memcmp(one.lens.data(), every.lens.data(), every.lens.size() * sizeof(double)), 0) << simd;
+    EXPECT_EQ(std::memcmp(one.porosity.data(), every.porosity.data(), every.porosity.size() * sizeof(double)), 0)
+        << simd;
+  }
 }
 
 // The coupling's block-wise forces (interpolation from per-cell gradients,

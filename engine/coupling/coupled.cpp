@@ -210,8 +210,8 @@ void CoupledSystem::step() {
     decide(scene_.gas.coupling_interval == 1 && !dem_.rebuild_due(moved) ? 1 : 0);
     dem_.step_after_drift(moved);
     // v for the next step's sampling, copied now rather than at that step's
-    // start: now this thread would otherwise join the porosity ahead (which
-    // the gas task's thread goes on with), then the other thread would wait
+    // start: now this thread would otherwise wait for the gas task, then the
+    // other thread would wait
     velocity_copy_step_ = -1;
     if (copies_for_next_step()) {
       const ParticleStore& p = dem_.particles();
@@ -496,7 +496,16 @@ void CoupledSystem::porosity_ahead(std::int64_t step, std::int64_t builds) {
   } lent(porosity_, porosity_ahead_);
   const double* positions[3] = {drifted_positions_[0].data(), drifted_positions_[1].data(),
                                 drifted_positions_[2].data()};
-  ahead_update_ = porosity_into(porosity_ahead_, eps_ahead_, copies_this_step_ ? positions : nullptr);
+  // On this thread alone. The other (the DEM step's) used to join the blocks
+  // once its step was done, at solving.wait(); but then it writes part of the
+  // slot arrays and the CSR that this core reads next (the CSR copy, the solid
+  // sums, the next step's spreading), and every such line crosses the cores.
+  // Developed slug (the base case's 1.0 s checkpoint, continued 2000 steps,
+  // 2 threads), median step, 4 rounds alternating: 598 / 614 / 591 / 596 µs
+  // alone against 632 / 630 / 645 / 623 µs joined; the porosity ahead itself
+  // 133 µs alone against 161 µs joined (PERFORMANCE.md).
+  ahead_update_ =
+      porosity_into(porosity_ahead_, eps_ahead_, copies_this_step_ ? positions : nullptr, PorosityThreads::this_one);
   ahead_step_ = step;
   ahead_builds_ = builds;
   ahead_end_ = std::chrono::steady_clock::now();
@@ -545,8 +554,8 @@ void CoupledSystem::update_porosity() {
 }
 
 CoupledSystem::PorosityUpdate CoupledSystem::porosity_into(PorosityField& field, std::vector<double>& eps,
-                                                           const double* const* positions) {
-  compute_porosity(dem_.particles(), lattice_, porosity_options_, field, positions);
+                                                           const double* const* positions, PorosityThreads threads) {
+  compute_porosity(dem_.particles(), lattice_, porosity_options_, field, positions, threads);
   // The gas is incompressible and the periodic channel is closed, so its
   // volume Σ ε_c V_c must not change. The particles' solid volume does not, but
   // the spherical-cell estimate of it drifts a little as particles move (the

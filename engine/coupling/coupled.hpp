@@ -155,8 +155,8 @@ class CoupledSystem {
   struct PorosityUpdate {
     double shift = 0, min_porosity = 1;
   };
-  PorosityUpdate porosity_into(PorosityField& field, std::vector<double>& eps,
-                               const double* const* positions = nullptr);
+  PorosityUpdate porosity_into(PorosityField& field, std::vector<double>& eps, const double* const* positions = nullptr,
+                               PorosityThreads threads = PorosityThreads::all);
   // porosity_ and eps_ for this coupling step (taken from porosity_ahead_ when
   // it holds these positions), the ε bound's check and, at the first
   // coupling, the initial gas.

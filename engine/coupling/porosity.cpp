@@ -58,7 +58,7 @@ double largest_radius(const aligned_vector<double>& radius) {
 }  // namespace
 
 void compute_porosity(const ParticleStore& p, const CellLattice& g, const PorosityOptions& opt, PorosityField& out,
-                      const double* const* positions) {
+                      const double* const* positions, PorosityThreads threads) {
   const double* px = positions ? positions[0] : p.x.data();
   const double* py = positions ? positions[1] : p.y.data();
   const double* pz = positions ? positions[2] : p.z.data();
@@ -122,7 +122,14 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     for (auto* v : {&out.slot_lens, &out.slot_weight}) v->resize(blocks * block * slots);
     out.slot_cell.resize(blocks * block * slots);
     out.block_entries.resize(blocks);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+    const tbb::blocked_range<std::size_t> all_blocks(0, blocks);
+    auto over_blocks = [&](auto&& body) {
+      if (threads == PorosityThreads::all)
+        tbb::parallel_for(all_blocks, body);
+      else
+        body(all_blocks);
+    };
+    over_blocks([&](const tbb::blocked_range<std::size_t>& r) {
       alignas(64) double block_cell[kBlockEntries], block_lens[kBlockEntries];
       for (std::size_t b = r.begin(); b != r.end(); ++b) {
         const std::size_t b0 = b * block, m = std::min(block, n - b0);
@@ -169,7 +176,7 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     out.weight.resize(entries);
     out.lens.resize(entries);
     // Each block's offsets made global, and its run copied to its place in the CSR.
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+    over_blocks([&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t b = r.begin(); b != r.end(); ++b) {
         const std::size_t b0 = b * block, from = b0 * slots;
         const std::int32_t first = out.block_entries[b];

@@ -108,12 +108,17 @@ struct PorosityOptions {
   bool simd = true;  // the stencil search and its lens volumes with xsimd (kernels.simd; false: the scalar reference)
 };
 
-// Fills `out` (reusing its storage). Parallel; the result is thread-count
-// independent. `positions`, if given, holds x, y, z arrays of p.size() to read
-// in place of p's (the same values, copied for a reader on another core; see
-// CoupledSystem::step).
+// Where compute_porosity runs its blocks of particles: on every thread (TBB),
+// or all on the calling one (the porosity ahead on the gas task, whose data
+// then stays in one core's cache: CoupledSystem::porosity_ahead).
+enum class PorosityThreads { all, this_one };
+
+// Fills `out` (reusing its storage). The blocks are fixed, so the result is
+// the same bits on any thread count and either PorosityThreads. `positions`,
+// if given, holds x, y, z arrays of p.size() to read in place of p's (the same
+// values, copied for a reader on another core; see CoupledSystem::step).
 void compute_porosity(const ParticleStore& p, const CellLattice& grid, const PorosityOptions& opt, PorosityField& out,
-                      const double* const* positions = nullptr);
+                      const double* const* positions = nullptr, PorosityThreads threads = PorosityThreads::all);
 
 // Spreads per-particle forces onto cells as a volumetric force density
 // F_c = Σ_i w_ic f_i / V_c [N/m³] with the weights of the last compute_porosity.
