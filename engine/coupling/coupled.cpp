@@ -526,7 +526,9 @@ void CoupledSystem::update_porosity() {
   } else {
     porosity_taken_ahead_ = false;
     ScopedPhase t(dem_.phase_times().porosity);
-    u = porosity_into(porosity_, eps_);
+    // one thread: the serial path, which packs straight into the CSR (no slot region, no copy)
+    const bool one_thread = tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism) == 1;
+    u = porosity_into(porosity_, eps_, nullptr, one_thread ? PorosityThreads::this_one : PorosityThreads::all);
   }
   ahead_step_ = -1;
   stats_.porosity_shift = u.shift;

@@ -119,76 +119,94 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     // contiguous run of its slot region, and the CSR is one copy per block.
     const std::size_t block = std::clamp<std::size_t>(kBlockEntries / slots / 8 * 8, 8, 256);
     const std::size_t blocks = (n + block - 1) / block;
-    for (auto* v : {&out.slot_lens, &out.slot_weight}) v->resize(blocks * block * slots);
-    out.slot_cell.resize(blocks * block * slots);
-    out.block_entries.resize(blocks);
-    const tbb::blocked_range<std::size_t> all_blocks(0, blocks);
-    auto over_blocks = [&](auto&& body) {
-      if (threads == PorosityThreads::all)
-        tbb::parallel_for(all_blocks, body);
-      else
-        body(all_blocks);
-    };
-    over_blocks([&](const tbb::blocked_range<std::size_t>& r) {
-      alignas(64) double block_cell[kBlockEntries], block_lens[kBlockEntries];
-      for (std::size_t b = r.begin(); b != r.end(); ++b) {
-        const std::size_t b0 = b * block, m = std::min(block, n - b0);
-        // The stencils' lenses, then the hits with their force weights packed
-        // into the block's run of its slot region; a particle that misses every
-        // measuring sphere goes whole to the cell holding its centre
-        // (kernels/measuring_stencil.hpp).
-        auto centre_cell = [&](std::size_t l) {
-          const double pos[3] = {px[b0 + l], py[b0 + l], pz[b0 + l]};
-          int idx[3];
-          return static_cast<std::int32_t>(g.cell_of(pos, idx));
-        };
-        const std::size_t at = b0 * slots;
-        std::int32_t* entries = out.offsets.data() + b0 + 1;
-        std::int32_t* run_cell = out.slot_cell.data() + at;
-        double* run_lens = out.slot_lens.data() + at;
-        double* run_weight = out.slot_weight.data() + at;
-        if (opt.simd) {
-          measuring_lenses_batch<NativeArch>(stencil, px + b0, py + b0, pz + b0, p.radius.data() + b0, m, block_cell,
-                                             block_lens, block);
-          compact_lenses_batch<NativeArch>(block_cell, block_lens, block, slots, m, centre_cell, run_cell, run_lens,
-                                           run_weight, entries);
-        } else {
-          for (std::size_t l = 0; l < m; ++l)
-            measuring_lenses(stencil, px[b0 + l], py[b0 + l], pz[b0 + l], p.radius[b0 + l], block_cell + l,
-                             block_lens + l, block);
-          compact_lenses(block_cell, block_lens, block, slots, m, centre_cell, run_cell, run_lens, run_weight, entries);
-        }
-        // the counts to offsets within the block; the block's base follows
-        std::partial_sum(entries, entries + m, entries);
-        out.block_entries[b] = entries[m - 1];
+    // Block b's lenses, then the hits with their force weights packed into
+    // the run at run_cell, run_lens, run_weight (room for m · slots entries),
+    // and its particles' offsets within the run; a particle that misses every
+    // measuring sphere goes whole to the cell holding its centre
+    // (kernels/measuring_stencil.hpp). Returns the run's entry count.
+    auto fill_block = [&](std::size_t b, double* block_cell, double* block_lens, std::int32_t* run_cell,
+                          double* run_lens, double* run_weight) {
+      const std::size_t b0 = b * block, m = std::min(block, n - b0);
+      auto centre_cell = [&](std::size_t l) {
+        const double pos[3] = {px[b0 + l], py[b0 + l], pz[b0 + l]};
+        int idx[3];
+        return static_cast<std::int32_t>(g.cell_of(pos, idx));
+      };
+      std::int32_t* counts = out.offsets.data() + b0 + 1;
+      if (opt.simd) {
+        measuring_lenses_batch<NativeArch>(stencil, px + b0, py + b0, pz + b0, p.radius.data() + b0, m, block_cell,
+                                           block_lens, block);
+        compact_lenses_batch<NativeArch>(block_cell, block_lens, block, slots, m, centre_cell, run_cell, run_lens,
+                                         run_weight, counts);
+      } else {
+        for (std::size_t l = 0; l < m; ++l)
+          measuring_lenses(stencil, px[b0 + l], py[b0 + l], pz[b0 + l], p.radius[b0 + l], block_cell + l,
+                           block_lens + l, block);
+        compact_lenses(block_cell, block_lens, block, slots, m, centre_cell, run_cell, run_lens, run_weight, counts);
       }
-    });
-    // Each block's base: its place in the CSR (a few hundred blocks, serial).
-    std::int32_t base = 0;
-    for (std::size_t b = 0; b < blocks; ++b) base += std::exchange(out.block_entries[b], base);
+      std::partial_sum(counts, counts + m, counts);  // the counts to offsets within the run
+      return counts[m - 1];
+    };
     // The entry count moves with the particles: grow with 1/8 slack, so a new
     // maximum by a few entries does not reallocate in the time loop.
-    const std::size_t entries = static_cast<std::size_t>(base);
-    for (auto* v : {&out.weight, &out.lens})
-      if (entries > v->capacity()) v->reserve(entries + entries / 8);
-    if (entries > out.cell.capacity()) out.cell.reserve(entries + entries / 8);
-    out.cell.resize(entries);
-    out.weight.resize(entries);
-    out.lens.resize(entries);
-    // Each block's offsets made global, and its run copied to its place in the CSR.
-    over_blocks([&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t b = r.begin(); b != r.end(); ++b) {
-        const std::size_t b0 = b * block, from = b0 * slots;
-        const std::int32_t first = out.block_entries[b];
-        const std::size_t count = static_cast<std::size_t>(b + 1 < blocks ? out.block_entries[b + 1] : base) -
-                                  static_cast<std::size_t>(first);
-        for (std::size_t q = b0 + 1, q_end = std::min(b0 + block, n) + 1; q < q_end; ++q) out.offsets[q] += first;
-        const std::size_t dst = static_cast<std::size_t>(first);
-        std::copy_n(out.slot_cell.data() + from, count, out.cell.data() + dst);
-        std::copy_n(out.slot_lens.data() + from, count, out.lens.data() + dst);
-        std::copy_n(out.slot_weight.data() + from, count, out.weight.data() + dst);
+    auto size_csr = [&](std::size_t entries) {
+      for (auto* v : {&out.weight, &out.lens})
+        if (entries > v->capacity()) v->reserve(entries + entries / 8);
+      if (entries > out.cell.capacity()) out.cell.reserve(entries + entries / 8);
+      out.cell.resize(entries);
+      out.weight.resize(entries);
+      out.lens.resize(entries);
+    };
+    std::size_t entries = 0;
+    if (threads == PorosityThreads::this_one) {
+      // In block order the run of block b starts where the runs before it end:
+      // each block packs straight into the CSR, with no slot region and no copy
+      // (the CSR holds room for the block's m · slots entries beyond that point).
+      alignas(64) double block_cell[kBlockEntries], block_lens[kBlockEntries];
+      for (std::size_t b = 0; b < blocks; ++b) {
+        const std::size_t b0 = b * block, m = std::min(block, n - b0);
+        if (entries + m * slots > out.cell.size()) size_csr(entries + m * slots);
+        const std::int32_t count = fill_block(b, block_cell, block_lens, out.cell.data() + entries,
+                                              out.lens.data() + entries, out.weight.data() + entries);
+        const std::int32_t first = static_cast<std::int32_t>(entries);
+        for (std::size_t q = b0 + 1, q_end = b0 + m + 1; q < q_end; ++q) out.offsets[q] += first;
+        entries += static_cast<std::size_t>(count);
       }
-    });
+      size_csr(entries);
+    } else {
+      // Each block into its slot region, on any thread; then each run copied
+      // to its place in the CSR.
+      for (auto* v : {&out.slot_lens, &out.slot_weight}) v->resize(blocks * block * slots);
+      out.slot_cell.resize(blocks * block * slots);
+      out.block_entries.resize(blocks);
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+        alignas(64) double block_cell[kBlockEntries], block_lens[kBlockEntries];
+        for (std::size_t b = r.begin(); b != r.end(); ++b) {
+          const std::size_t at = b * block * slots;
+          out.block_entries[b] = fill_block(b, block_cell, block_lens, out.slot_cell.data() + at,
+                                            out.slot_lens.data() + at, out.slot_weight.data() + at);
+        }
+      });
+      // Each block's base: its place in the CSR (a few hundred blocks, serial).
+      std::int32_t base = 0;
+      for (std::size_t b = 0; b < blocks; ++b) base += std::exchange(out.block_entries[b], base);
+      entries = static_cast<std::size_t>(base);
+      size_csr(entries);
+      // Each block's offsets made global, and its run copied to its place in the CSR.
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+        for (std::size_t b = r.begin(); b != r.end(); ++b) {
+          const std::size_t b0 = b * block, from = b0 * slots;
+          const std::int32_t first = out.block_entries[b];
+          const std::size_t count = static_cast<std::size_t>(b + 1 < blocks ? out.block_entries[b + 1] : base) -
+                                    static_cast<std::size_t>(first);
+          for (std::size_t q = b0 + 1, q_end = std::min(b0 + block, n) + 1; q < q_end; ++q) out.offsets[q] += first;
+          const std::size_t dst = static_cast<std::size_t>(first);
+          std::copy_n(out.slot_cell.data() + from, count, out.cell.data() + dst);
+          std::copy_n(out.slot_lens.data() + from, count, out.lens.data() + dst);
+          std::copy_n(out.slot_weight.data() + from, count, out.weight.data() + dst);
+        }
+      });
+    }
     // Solid volumes: Σ of the lenses per cell. In entry order this is a chain
     // of adds through memory (the particles that follow one another share
     // their cells: ~3 cycles per entry, ~20 µs on the slug scene, serial).
