@@ -858,7 +858,8 @@ MemoryEstimate estimate_memory(const Scene& s) {
   // velocity, pressure, porosity, old values, face fluxes, 7-point coefficients, and
   // SIP factors (7 arrays and 2 work vectors each) for the pressure correction and
   // each of the 3 momentum components (gas.factorization = "step" keeps them apart),
-  // and the momentum assembly's two per-cell sums and its zero source
+  // the momentum assembly's two per-cell sums and its zero source, and on a grid of
+  // one y cell the SIP lane sweeps' copies of the factors
   // The coupling's per-cell fields: ε, porosity, solid and measuring volumes
   // (twice: also those computed ahead), the solid volumes' four partial sums,
   // the spread force (3), the five gradients (15), and the least-squares
@@ -867,6 +868,11 @@ MemoryEstimate estimate_memory(const Scene& s) {
   if (s.gas.enabled) {
     const double cells = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2];
     e.gas_bytes = cells * 85 * sizeof(double);
+    if (s.gas.cells[1] == 1) {  // the SIP lane sweeps' layout (engine/gas/sip.cpp): 5 factors and δ per
+      // slot of (nx + 7) steps × the z lines rounded up to groups of 8, for the pressure and each momentum solver
+      const double slots = (s.gas.cells[0] + 7.0) * std::ceil(s.gas.cells[2] / 8.0) * 8.0;
+      e.gas_bytes += 4 * 6 * slots * sizeof(double);
+    }
     e.coupling_grid_bytes =
         cells * (46 * sizeof(double) + sizeof(std::int32_t) + 6 * (sizeof(std::int32_t) + 3 * sizeof(double)));
   }

@@ -394,7 +394,7 @@ namespace {
 // factors of the pressure correction and of each momentum component, the
 // SIMPLE arrays), and the scene loader's estimate, which refuses scenes above
 // memory.limit, stays an upper bound for it without overstating it by more
-// than a quarter (measured on this 12 x 1 x 12 grid: 0.895 of the estimate).
+// than a quarter (measured on this 12 x 1 x 12 grid: 0.840 of the estimate).
 TEST(MemoryReport, GasBytesCountTheSolverWithinTheLoadersEstimate) {
   const double a = kBedSpacing;
   const Scene scene = bed_scene({"gas.cells=[12, 1, 12]"});

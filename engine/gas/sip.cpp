@@ -4,6 +4,11 @@
 #include <cassert>
 #include <cmath>
 #include <stdexcept>
+#include <type_traits>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 #include "engine/aligned.hpp"
 
@@ -22,6 +27,11 @@ namespace {
 // expression from the same inputs, so results are bitwise those of the
 // natural order. Lines stay contiguous streams.
 constexpr std::size_t kLineGroup = 8;
+
+// The lane sweeps (below): lines per group, one per lane of an AVX-512
+// register of doubles, and the factors per wavefront step.
+constexpr std::size_t kLanes = 8;
+constexpr std::size_t kLaneFactors = 5;  // lb, lw, bp, ue, ut
 
 // visit(line, i) for every cell, each after its W, S and B neighbours.
 template <class Visit>
@@ -85,6 +95,8 @@ void SipSolver::factorize_impl() {
   const std::size_t nz = static_cast<std::size_t>(g.nz);
   const std::size_t sy = g.stride(1), sz = g.stride(2);
   bool zero_pivot = false;
+  double* lanes = lane_factors_.empty() ? nullptr : lane_factors_.data();
+  const std::size_t lane_steps = nx + kLanes - 1;
   skewed_forward(nx, ny * nz, [&](std::size_t line, std::size_t i) {
     const std::size_t c = line * nx + i;
     const std::size_t j = HasY ? line % ny : 0, k = HasY ? line / ny : line;
@@ -127,6 +139,13 @@ void SipSolver::factorize_impl() {
     if constexpr (HasY) {
       ls_[c] = LS;
       un_[c] = (j < ny - 1) ? (-A.aN[c] - P2) * bp : 0.0;
+    } else if (lanes != nullptr) {  // the same factors in the lane sweeps' layout (the pads stay 0)
+      double* slot = lanes + ((line / kLanes * lane_steps + i + line % kLanes) * kLaneFactors) * kLanes + line % kLanes;
+      slot[0 * kLanes] = LB;
+      slot[1 * kLanes] = LW;
+      slot[2 * kLanes] = bp;
+      slot[3 * kLanes] = ue_[c];
+      slot[4 * kLanes] = ut_[c];
     }
   });
   if (zero_pivot) throw std::runtime_error("SipSolver::factorize: zero pivot");
@@ -144,6 +163,7 @@ void SipSolver::factorize(const StencilMatrix& A) {
   ls_.resize(hy ? n_ : 0);
   un_.resize(hy ? n_ : 0);
   if (work_.size() != n_ + 2 * pad_) work_.assign(n_ + 2 * pad_, 0.0);
+  prepare_lane_layout();  // factorize_impl<false> fills its factors
   if (hy)
     factorize_impl<true>();
   else
@@ -212,7 +232,142 @@ void SipSolver::sweep_impl(double* R) {
   skewed_backward(nx, nl, [&](std::size_t line, std::size_t i) { bwd(line * nx + i); });
 }
 
+// ---- Lane sweeps ------------------------------------------------------------
+//
+// On a grid of one y cell the lines are the z-rows k, and cell (k, i) depends
+// in the forward sweep on (k, i − 1) and (k − 1, i). In the skewed order a
+// group of 8 lines, line k0 + g running g cells behind, visits at step t the
+// cells (k0 + g, t − g), g = 0…7: eight independent cells, one per lane. Stored
+// by step, lane g of step t holding cell (k0 + g, t − g) (t = 0 … nx + 6; the
+// steps' other lanes are pads of zero factors), W of lane g is lane g of step
+// t − 1 and B is lane g − 1 of step t − 1 (lane 0: line k0 − 1, the group
+// before, whose lane 7 held it at step t + 7). So a step is
+//   δ_t = (r_t − lb_t · up(δ_{t−1}) − lw_t · δ_{t−1}) · bp_t,
+// up() shifting the lanes by one (valignq) with line k0 − 1 coming in: the
+// scalar sweep's expression, fused in its order (fnmadd for B, then for W),
+// lane by lane, so the same bits (SipLanes tests). The chain per step is the
+// shift, two fused operations and a multiply for 8 cells, against a chain of
+// two fused operations and a multiply through memory per cell that the scalar
+// skewed sweep overlaps 7 ways on the paper's 7 rows. The backward sweep runs
+// the steps down: E is lane g of step t + 1, T lane g + 1 (lane 7: line k0 + 8,
+// the next group's lane 0 at step t − 7).
+// Sizes the lane layout (zero: the pads' factors and δ) when the lane sweeps
+// apply to the matrix's grid, frees it otherwise; returns whether they apply.
+bool SipSolver::prepare_lane_layout() {
+  const Grid& g = A_->grid;
+#if defined(__AVX512F__)
+  const bool on = opt_.skewed_sweeps && opt_.lane_sweeps && !g.has_y();
+#else
+  const bool on = false;
+#endif
+  if (!on) {
+    lane_factors_ = {};
+    lane_delta_ = {};
+    return false;
+  }
+  const std::size_t nx = static_cast<std::size_t>(g.nx), lines = n_ / nx;
+  const std::size_t slots = (lines + kLanes - 1) / kLanes * (nx + kLanes - 1) * kLanes;
+  if (lane_delta_.size() != slots) {  // (a grid of the same size has the same pads)
+    lane_factors_.assign(slots * kLaneFactors, 0.0);
+    lane_delta_.assign(slots, 0.0);
+  }
+  return true;
+}
+
+void SipSolver::lane_factors_from_arrays() {
+  const std::size_t nx = static_cast<std::size_t>(A_->grid.nx), lines = n_ / nx, steps = nx + kLanes - 1;
+  const std::vector<double>* from[kLaneFactors] = {&lb_, &lw_, &bp_, &ue_, &ut_};
+  for (std::size_t line = 0; line < lines; ++line)
+    for (std::size_t i = 0; i < nx; ++i)
+      for (std::size_t f = 0; f < kLaneFactors; ++f)
+        lane_factors_[((line / kLanes * steps + i + line % kLanes) * kLaneFactors + f) * kLanes + line % kLanes] =
+            (*from[f])[line * nx + i];
+}
+
+// δ into the lane layout: every slot written, the pads with 0 (so that no
+// earlier solve's values, finite or not, reach a real cell through a pad).
+void SipSolver::lanes_from(const double* r) {
+  const std::size_t nx = static_cast<std::size_t>(A_->grid.nx), lines = n_ / nx;
+  const std::size_t groups = (lines + kLanes - 1) / kLanes, steps = nx + kLanes - 1;
+  double* D = lane_delta_.data();
+  for (std::size_t q = 0; q < groups; ++q)
+    for (std::size_t t = 0; t < steps; ++t)
+      for (std::size_t l = 0; l < kLanes; ++l) {
+        const std::size_t line = q * kLanes + l;
+        const bool cell = line < lines && t >= l && t - l < nx;
+        D[(q * steps + t) * kLanes + l] = cell ? r[line * nx + (t - l)] : 0.0;
+      }
+}
+
+// δ back to the cells: out[c] = δ_c, or out[c] += δ_c (x ← x + δ, as the scalar sweeps' loop adds).
+void SipSolver::lanes_to(double* out, bool add) const {
+  const std::size_t nx = static_cast<std::size_t>(A_->grid.nx), lines = n_ / nx;
+  const std::size_t steps = nx + kLanes - 1;
+  const double* D = lane_delta_.data();
+  for (std::size_t line = 0; line < lines; ++line) {
+    const std::size_t q = line / kLanes, l = line % kLanes;
+    const double* from = D + (q * steps + l) * kLanes + l;  // cell i at step i + l
+    double* to = out + line * nx;
+    if (add)
+      for (std::size_t i = 0; i < nx; ++i) to[i] += from[i * kLanes];
+    else
+      for (std::size_t i = 0; i < nx; ++i) to[i] = from[i * kLanes];
+  }
+}
+
+void SipSolver::lane_sweeps() {
+#if defined(__AVX512F__)
+  const std::size_t nx = static_cast<std::size_t>(A_->grid.nx), lines = n_ / nx;
+  const std::size_t groups = (lines + kLanes - 1) / kLanes, steps = nx + kLanes - 1;
+  const double* F = lane_factors_.data();
+  double* D = lane_delta_.data();
+  auto factor = [&](std::size_t q, std::size_t t, std::size_t f) {
+    return _mm512_load_pd(F + ((q * steps + t) * kLaneFactors + f) * kLanes);
+  };
+  auto delta = [&](std::size_t q, std::size_t t) { return D + (q * steps + t) * kLanes; };
+  const __m512d zero = _mm512_setzero_pd();
+  // valignq on doubles: the lanes of (hi : lo) from lane `shift` of lo on (the
+  // masked form: GCC 12 warns of the unmasked one's undefined pass-through)
+  auto align = [](__m512d hi, __m512d lo, auto shift) {
+    return _mm512_castsi512_pd(
+        _mm512_maskz_alignr_epi64(0xFF, _mm512_castpd_si512(hi), _mm512_castpd_si512(lo), shift()));
+  };
+  for (std::size_t q = 0; q < groups; ++q) {
+    __m512d d = zero;  // δ of step t − 1 (none before step 0: W of i = 0 has lw = 0)
+    for (std::size_t t = 0; t < steps; ++t) {
+      // line k0 − 1 at cell i = t: the group before, lane 7 at step t + 7
+      const __m512d before = q > 0 && t < nx ? _mm512_load_pd(delta(q - 1, t + kLanes - 1)) : zero;
+      const __m512d b =
+          align(d, before, std::integral_constant<int, 7>{});  // lane 0: before's lane 7; lane g: d's lane g − 1
+      const __m512d v =
+          _mm512_fnmadd_pd(factor(q, t, 1), d, _mm512_fnmadd_pd(factor(q, t, 0), b, _mm512_load_pd(delta(q, t))));
+      d = _mm512_mul_pd(v, factor(q, t, 2));
+      _mm512_store_pd(delta(q, t), d);
+    }
+  }
+  for (std::size_t q = groups; q-- > 0;) {
+    __m512d d = zero;  // δ of step t + 1
+    for (std::size_t t = steps; t-- > 0;) {
+      // line k0 + 8 at cell i = t − 7: the next group, lane 0 at step t − 7
+      const __m512d after = q + 1 < groups && t >= kLanes - 1 && t - (kLanes - 1) < nx
+                                ? _mm512_load_pd(delta(q + 1, t - (kLanes - 1)))
+                                : zero;
+      const __m512d top =
+          align(after, d, std::integral_constant<int, 1>{});  // lane g: d's lane g + 1; lane 7: after's lane 0
+      d = _mm512_fnmadd_pd(factor(q, t, 4), top, _mm512_fnmadd_pd(factor(q, t, 3), d, _mm512_load_pd(delta(q, t))));
+      _mm512_store_pd(delta(q, t), d);
+    }
+  }
+#endif
+}
+
 void SipSolver::apply_preconditioner(std::span<double> r) {
+  if (lane_sweeps_active()) {
+    lanes_from(r.data());
+    lane_sweeps();
+    lanes_to(r.data(), false);
+    return;
+  }
   double* R = work_.data() + pad_;
   std::copy(r.begin(), r.end(), R);
   if (A_->has_y())
@@ -237,10 +392,13 @@ void SipSolver::relink(const StencilMatrix& A) {
   if (r_.size() != n_) r_.resize(n_);
   if (work_.size() != n_ + 2 * pad_) work_.assign(n_ + 2 * pad_, 0.0);
   if (use_block_) block_.relink(A);
+  // the lane layout's factors are derived, not in checkpoints: copied from the arrays
+  if (prepare_lane_layout()) lane_factors_from_arrays();
 }
 
 std::size_t SipSolver::memory_bytes() const {
-  return block_.memory_bytes() + capacity_bytes(lw_, ls_, lb_, ue_, un_, ut_, bp_, work_, r_);
+  return block_.memory_bytes() +
+         capacity_bytes(lw_, ls_, lb_, ue_, un_, ut_, bp_, work_, r_, lane_factors_, lane_delta_);
 }
 
 SolveStats SipSolver::solve(std::span<const double> b, std::span<double> x, const SolveControl& ctl) {
@@ -265,12 +423,18 @@ SolveStats SipSolver::solve(std::span<const double> b, std::span<double> x, cons
     }
     if (st.iterations >= ctl.max_iterations) break;
     if (use_block_) block_.apply(r_, x);  // also updates r_ = b − A x
-    std::copy(r_.begin(), r_.end(), R);
-    if (hy)
-      sweep_impl<true>(R);
-    else
-      sweep_impl<false>(R);
-    for (std::size_t c = 0; c < n_; ++c) x[c] += R[c];
+    if (lane_sweeps_active()) {
+      lanes_from(r_.data());
+      lane_sweeps();
+      lanes_to(x.data(), true);
+    } else {
+      std::copy(r_.begin(), r_.end(), R);
+      if (hy)
+        sweep_impl<true>(R);
+      else
+        sweep_impl<false>(R);
+      for (std::size_t c = 0; c < n_; ++c) x[c] += R[c];
+    }
     ++st.iterations;
     res = resid(r_);
     if (ctl.max_growth > 0 && !(res <= ctl.max_growth * st.initial_residual)) break;  // (NaN too)

@@ -36,6 +36,7 @@
 #include <span>
 #include <vector>
 
+#include "engine/aligned.hpp"
 #include "engine/gas/block_correction.hpp"
 #include "engine/gas/stencil_matrix.hpp"
 
@@ -50,6 +51,10 @@ struct SipOptions {
   // Sweep x-lines in skewed groups of 8 (see sip.cpp); false = plain natural
   // order, kept for the benchmark comparison. Both give bitwise equal results.
   bool skewed_sweeps = true;
+  // With skewed_sweeps, on a grid of one y cell and with AVX-512: each group's
+  // 8 lines in the 8 lanes of one register, the cells of a wavefront step in
+  // one vector operation (sip.cpp, "Lane sweeps"). Bitwise the skewed sweeps.
+  bool lane_sweeps = true;
 };
 
 class SipSolver {
@@ -92,6 +97,13 @@ class SipSolver {
   void factorize_impl();
   template <bool HasY>
   void sweep_impl(double* R);
+  // Lane sweeps (sip.cpp): whether they run, the factors and δ in their layout.
+  [[nodiscard]] bool lane_sweeps_active() const { return !lane_factors_.empty(); }
+  bool prepare_lane_layout();
+  void lane_factors_from_arrays();
+  void lanes_from(const double* r);
+  void lane_sweeps();
+  void lanes_to(double* out, bool add) const;
 
   SipOptions opt_;
   const StencilMatrix* A_ = nullptr;
@@ -99,6 +111,9 @@ class SipSolver {
   std::vector<double> lw_, ls_, lb_, ue_, un_, ut_, bp_;
   std::vector<double> work_;  // padded δ, [pad | n | pad]
   std::vector<double> r_;
+  // Lane sweeps: per line group and wavefront step t, the 8-lane vectors of
+  // lb, lw, bp, ue, ut (lane_factors_) and of δ (lane_delta_); empty when off.
+  aligned_vector<double> lane_factors_, lane_delta_;
   bool use_block_ = false;
   XBlockCorrection block_;
 };

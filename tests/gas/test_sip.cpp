@@ -8,18 +8,18 @@
 // for ‖x_SIP − x_LU‖ / ‖x_LU‖ ≤ 1e-8 (a margin of ~100 over that bound).
 #include <gtest/gtest.h>
 
-#include <cstdio>
-#include <string>
-
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <numeric>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "engine/gas/gas_solver.hpp"
-#include "gas_test_util.hpp"
 #include "engine/gas/reference_solvers.hpp"
 #include "engine/gas/sip.hpp"
+#include "gas_test_util.hpp"
 
 using namespace slugflow::gas;
 
@@ -254,6 +254,53 @@ TEST(Sip, FactorisationReuse) {
   fresh.factorize(A);
   ASSERT_TRUE(fresh.solve(b2, x3, {1e-12, 0.0, 2000}).converged);
   EXPECT_LT(rel_diff(x2, x3), 1e-12);
+}
+
+// The three sweep orders (SipOptions: natural, skewed line groups, the lane
+// sweeps with a line group in the lanes of one register) compute every cell
+// from the same inputs in the same fused order, so their δ and their solves
+// are the same bits: the paper's grid (7 lines: one group, a lane of pads),
+// 20 lines (groups of 8, 8 and 4: a line's B and T neighbours in the next
+// group), a line of one cell, the periodic coupling (through the residual
+// and the x-block correction), and a 3D grid (the lane sweeps do not apply).
+// And after relink(), which rebuilds the lane layout from the factor arrays
+// (a checkpoint's write and read both relink).
+TEST(Sip, SweepOrdersAreBitwiseEqual) {
+  struct Order {
+    bool skewed, lanes;
+  };
+  for (const Case cs : {Case{180, 1, 7, true}, Case{37, 1, 20, false}, Case{1, 1, 9, false}, Case{24, 10, 8, true}}) {
+    const Grid g{cs.nx, cs.ny, cs.nz, 1.0, 1.0, 1.0};
+    const StencilMatrix A = random_matrix(g, cs.periodic, 0.01, 7);
+    std::vector<std::vector<double>> deltas, solutions;
+    for (const Order o : {Order{false, false}, Order{true, false}, Order{true, true}}) {
+      SipOptions opt;
+      opt.skewed_sweeps = o.skewed;
+      opt.lane_sweeps = o.lanes;
+      SipSolver sip(opt);
+      sip.factorize(A);
+      std::vector<double> d(A.b);
+      sip.apply_preconditioner(d);
+      deltas.push_back(d);
+      std::vector<double> x(A.size(), 0.0);
+      sip.solve(x, {1e-10, 0.0, 40});
+      solutions.push_back(x);
+    }
+    // relink() (a checkpoint's read and write) rebuilds the lane layout from the factor arrays
+    SipSolver relinked;
+    relinked.factorize(A);
+    relinked.relink(A);
+    deltas.emplace_back(A.b);
+    relinked.apply_preconditioner(deltas.back());
+    for (std::size_t o = 1; o < deltas.size(); ++o) {
+      EXPECT_EQ(std::memcmp(deltas[o].data(), deltas[0].data(), A.size() * sizeof(double)), 0)
+          << cs.nx << "x" << cs.ny << "x" << cs.nz << ", order " << o;
+      if (o < solutions.size()) {
+        EXPECT_EQ(std::memcmp(solutions[o].data(), solutions[0].data(), A.size() * sizeof(double)), 0)
+            << cs.nx << "x" << cs.ny << "x" << cs.nz << ", order " << o;
+      }
+    }
+  }
 }
 
 // BiCGSTAB (the benchmark's reference) on a non-singular matrix agrees too.
