@@ -498,8 +498,10 @@ void BM_Sweep_Spread(benchmark::State& state, SweepConfig c) {
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
   SweepData& d = sweep_data(c);
   compute_porosity(d.dem->particles(), d.lattice, {PorosityModel::spherical_cell, 0.012}, d.porosity);
+  // as the coupling spreads: without y on a gas of one y cell (CoupledSystem::solve_gas)
+  const std::span<double> Fy = d.lattice.n[1] > 1 ? std::span<double>(d.Fy) : std::span<double>();
   for (auto _ : state) {
-    spread_particle_forces(d.porosity, d.lattice, d.dfx, d.dfy, d.dfz, d.Fx, d.Fy, d.Fz);
+    spread_particle_forces(d.porosity, d.lattice, d.dfx, d.dfy, d.dfz, d.Fx, Fy, d.Fz);
     benchmark::ClobberMemory();
   }
   set_rates(state, static_cast<double>(c.n));
