@@ -10,6 +10,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -137,15 +138,29 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   if (opt.resume) {
     const auto path = load_latest_checkpoint(opt.out_dir, scene_text, parts, &report.warnings);
     report.resumed_from = path.string();
+    // A resume may move time.end (same_scene_but_end_time), but not to before
+    // the checkpoint; --until must move it past the checkpoint, by a step at least.
+    const std::int64_t at = dem.step_count();
+    if (at > total_steps || (opt.end_moved && at == total_steps))
+      throw SceneError(
+          fmt::format("{} {} s: the run in {} is already at t = {:.9g} s (step {}, {}); allowed: {:.9g} s or later",
+                      opt.end_moved ? "--until" : "time.end =", scene.end_time, opt.out_dir.string(), dem.time(), at,
+                      path.filename().string(), static_cast<double>(at + (opt.end_moved ? 1 : 0)) * dt));
     if (opt.end_moved) {
-      if (dem.step_count() >= total_steps)
-        throw SceneError(
-            fmt::format("--until {:g} s: the run in {} is already at t = {:g} s (step {}, {}); allowed: "
-                        "a later time",
-                        scene.end_time, opt.out_dir.string(), dem.time(), dem.step_count(), path.filename().string()));
+      // the directory's scene takes the new end; its Source line keeps the run's first input
+      std::string source = scene.source;
+      {
+        std::ifstream old(opt.out_dir / "scene.resolved.toml");
+        std::string line;
+        while (std::getline(old, line))
+          if (line.rfind("# Source: ", 0) == 0) {
+            source = line.substr(10, line.find(", with time.end moved") - 10);
+            break;
+          }
+      }
       std::ostringstream os;
       os << "# Resolved scene: the input with --set applied and every default filled in.\n"
-         << "# Source: " << scene.source << ", with time.end moved to " << fmt::format("{:g}", scene.end_time)
+         << "# Source: " << source << ", with time.end moved to " << fmt::format("{}", scene.end_time)
          << " s by --until\n"
          << scene.resolved << "\n";
       write_atomic(opt.out_dir / "scene.resolved.toml", os.str());

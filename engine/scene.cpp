@@ -869,9 +869,10 @@ MemoryEstimate estimate_memory(const Scene& s) {
     const double cells = static_cast<double>(s.gas.cells[0]) * s.gas.cells[1] * s.gas.cells[2];
     e.gas_bytes = cells * 85 * sizeof(double);
     if (s.gas.cells[1] == 1) {  // the SIP lane sweeps' layout (engine/gas/sip.cpp): 5 factors and δ per
-      // slot of (nx + 7) steps × the z lines rounded up to groups of 8, for the pressure and each momentum solver
+      // slot of (nx + 7) steps × the z lines rounded up to groups of 8, for the pressure and the two
+      // momentum components a grid of one y cell solves (u, w)
       const double slots = (s.gas.cells[0] + 7.0) * std::ceil(s.gas.cells[2] / 8.0) * 8.0;
-      e.gas_bytes += 4 * 6 * slots * sizeof(double);
+      e.gas_bytes += 3 * 6 * slots * sizeof(double);
     }
     e.coupling_grid_bytes =
         cells * (46 * sizeof(double) + sizeof(std::int32_t) + 6 * (sizeof(std::int32_t) + 3 * sizeof(double)));
@@ -894,10 +895,10 @@ Scene load_scene_from_string(const std::string& text, const std::string& source,
 
 bool same_scene_but_end_time(const std::string& a, const std::string& b) {
   toml::table ta, tb;
-  try {
-    ta = toml::parse(a);
-    tb = toml::parse(b);
-  } catch (const toml::parse_error&) {
+  try {  // (parse_or_throw refuses non-ASCII text, which toml++ 3.3 does not handle safely)
+    ta = parse_or_throw(a, "a checkpoint's scene");
+    tb = parse_or_throw(b, "the scene");
+  } catch (const SceneError&) {
     return false;
   }
   for (toml::table* t : {&ta, &tb})

@@ -144,8 +144,18 @@ TEST(Checkpoint, RunContinuedPastItsEndIsBitwiseTheLongerRun) {
   } catch (const SceneError& e) {
     EXPECT_CONTAINS(e.what(), "--until 0.00075 s");
     EXPECT_CONTAINS(e.what(), "already at t = 0.0015 s (step 600");
+    EXPECT_CONTAINS(e.what(), "allowed: 0.0015025 s or later");
   }
   EXPECT_EQ(load_scene((b.path() / "scene.resolved.toml").string()).end_time, 0.0015);
+  // nor does a plain resume take an end before the checkpoint (a hand-edited scene.resolved.toml)
+  o.end_moved = false;
+  try {
+    run_scene(shorter, o);
+    ADD_FAILURE() << "resumed to an end before the checkpoint";
+  } catch (const SceneError& e) {
+    EXPECT_CONTAINS(e.what(), "time.end = 0.00075 s");
+    EXPECT_CONTAINS(e.what(), "allowed: 0.0015 s or later");
+  }
   // without end_moved, another end time is still the same scene to resume
   o.end_moved = false;
   auto later = dem_overrides();

@@ -295,6 +295,9 @@ TEST(Cli, UntilContinuesACompletedRun) {
   EXPECT_CONTAINS(more.out, "resumed from");
   EXPECT_CONTAINS(more.out, "completed: 400 steps, 0.001 s simulated");
   EXPECT_EQ(load_scene((out / "scene.resolved.toml").string()).end_time, 0.001);
+  std::ifstream resolved(out / "scene.resolved.toml");
+  const std::string text((std::istreambuf_iterator<char>(resolved)), std::istreambuf_iterator<char>());
+  EXPECT_CONTAINS(text, "# Source: <built-in pile>, with time.end moved to 0.001 s by --until\n");
 }
 
 TEST(Cli, NoSubcommandOrUnknownOptionExits1) {

@@ -554,8 +554,18 @@ TEST(PorositySimd, OneThreadIsBitwiseEveryThread) {
     PorosityField every, one;
     const PorosityOptions opt{PorosityModel::spherical_cell, 0.012, simd};
     compute_porosity(dem.particles(), g, opt, every, nullptr, PorosityThreads::all);
+    // `one` reused as the time loop reuses its fields: first fewer entries (a
+    // smaller sphere), then the other path, then this one with more entries
+    compute_porosity(dem.particles(), g, {PorosityModel::spherical_cell, 0.006, simd}, one, nullptr,
+                     PorosityThreads::this_one);
+    const std::size_t fewer = one.cell.size();
+    compute_porosity(dem.particles(), g, opt, one, nullptr, PorosityThreads::all);
     compute_porosity(dem.particles(), g, opt, one, nullptr, PorosityThreads::this_one);
     ASSERT_GT(every.cell.size(), dem.particles().size()) << "particles share cells: several blocks' runs";
+    ASSERT_LT(fewer, every.cell.size());
+    ASSERT_EQ(one.cell.size(), every.cell.size()) << simd;
+    ASSERT_EQ(one.weight.size(), every.weight.size()) << simd;
+    ASSERT_EQ(one.lens.size(), every.lens.size()) << simd;
     EXPECT_EQ(one.offsets, every.offsets) << simd;
     EXPECT_EQ(one.cell, every.cell) << simd;
     EXPECT_EQ(std::memcmp(one.weight.data(), every.weight.data(), every.weight.size() * sizeof(double)), 0) << simd;

@@ -399,8 +399,8 @@ TEST(HostileInput, EstimateFollowsItsStatedParts) {
   EXPECT_DOUBLE_EQ(e.insertion_grid_bytes, 450.0 * 3 * 12 * 24);
   EXPECT_DOUBLE_EQ(e.neighbor_grid_bytes, 300.0 * 2 * 8 * 136);
   const MemoryEstimate g = estimate_memory(load_scene("builtin:slug"));
-  // 85 doubles per cell, and the SIP lane sweeps' 6 per slot, (180 + 7) steps x 8 lanes, in 4 solvers
-  EXPECT_DOUBLE_EQ(g.gas_bytes, 180.0 * 1 * 7 * 85 * 8 + 4 * 6 * (180.0 + 7) * 8 * 8);
+  // 85 doubles per cell, and the SIP lane sweeps' 6 per slot, (180 + 7) steps x 8 lanes, in 3 solvers
+  EXPECT_DOUBLE_EQ(g.gas_bytes, 180.0 * 1 * 7 * 85 * 8 + 3 * 6 * (180.0 + 7) * 8 * 8);
   EXPECT_DOUBLE_EQ(g.coupling_grid_bytes, 180.0 * 1 * 7 * (46 * 8 + 4 + 6 * 28));
   EXPECT_EQ(e.coupling_grid_bytes, 0.0);  // no gas: no coupling cells
 }
@@ -431,7 +431,7 @@ TEST(HostileInput, HugeCountsAreRefusedBeforeAllocating) {
       {"a gas grid in a long channel",
        slug_text(),
        {"domain.length=[1000.0, 0.013, 0.05]", "gas.cells=[4096, 1, 7]", "memory.limit=1e7"},
-       {"the scene needs an estimated", "gas 2.58e+07 B", "memory.limit = 1e+07 bytes"}},
+       {"the scene needs an estimated", "gas 2.42e+07 B", "memory.limit = 1e+07 bytes"}},
   };
   EXPECT_ALL_REFUSED(cases);
   // the limit is the boundary: just above the estimate loads, just below is refused

@@ -56,9 +56,6 @@ void expect_refused(const std::vector<std::string>& overrides, std::initializer_
 
 // ---- the built-in default ----------------------------------------------------
 
-// SPEC §1 "Derived numbers": particle mass 3.09e-5 kg, Rayleigh step ≈ 1.06e-4 s,
-// so the paper's 2.5e-6 s is 2.4 % of it. Tolerances: 0.5 % for the mass and 1 %
-// for the Rayleigh step (the brief; SPEC prints 3 significant figures).
 // A run continued past its end resumes checkpoints of the same scene with
 // another time.end (engine/checkpoint.cpp): only that key may differ.
 TEST(Scene, SameSceneButEndTimeComparesEverythingElse) {
@@ -75,6 +72,9 @@ TEST(Scene, SameSceneButEndTimeComparesEverythingElse) {
   EXPECT_FALSE(same_scene_but_end_time(base, "[time\nend = "));  // not TOML
 }
 
+// SPEC §1 "Derived numbers": particle mass 3.09e-5 kg, Rayleigh step ≈ 1.06e-4 s,
+// so the paper's 2.5e-6 s is 2.4 % of it. Tolerances: 0.5 % for the mass and 1 %
+// for the Rayleigh step (the brief; SPEC prints 3 significant figures).
 TEST(Scene, BuiltinDefaultDerivesSpecNumbers) {
   const Scene s = load_scene("");
   EXPECT_EQ(s.name, "slug");

@@ -68,11 +68,11 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
   out.measuring_volume.resize(nc);
   out.offsets.resize(p.size() + 1);  // both models write every offset past the first
   out.offsets[0] = 0;
-  out.cell.clear();
-  out.weight.clear();
   const double rm = 0.5 * opt.sphere_diameter;
 
   if (opt.model == PorosityModel::centroid) {
+    out.cell.clear();
+    out.weight.clear();
     for (int k = 0; k < g.n[2]; ++k)
       for (int j = 0; j < g.n[1]; ++j)
         for (int i = 0; i < g.n[0]; ++i) out.measuring_volume[g.index(i, j, k)] = g.cell_volume();

@@ -245,7 +245,11 @@ void SipSolver::sweep_impl(double* R) {
 //   δ_t = (r_t − lb_t · up(δ_{t−1}) − lw_t · δ_{t−1}) · bp_t,
 // up() shifting the lanes by one (valignq) with line k0 − 1 coming in: the
 // scalar sweep's expression, fused in its order (fnmadd for B, then for W),
-// lane by lane, so the same bits (SipLanes tests). The chain per step is the
+// lane by lane, so the same bits (Sip.SweepOrdersAreBitwiseEqual) for finite
+// values, up to the sign of a zero: at i = 0 the scalar sweep multiplies lw = 0
+// by the previous line's last δ, the lanes by a zero pad, and 0 − (+0) and
+// 0 − (−0) differ in sign (likewise ue at i = nx − 1); a non-finite δ spreads
+// differently too (0 · inf). The chain per step is the
 // shift, two fused operations and a multiply for 8 cells, against a chain of
 // two fused operations and a multiply through memory per cell that the scalar
 // skewed sweep overlaps 7 ways on the paper's 7 rows. The backward sweep runs
@@ -261,15 +265,18 @@ bool SipSolver::prepare_lane_layout() {
   const bool on = false;
 #endif
   if (!on) {
-    lane_factors_ = {};
-    lane_delta_ = {};
+    aligned_vector<double>().swap(lane_factors_);
+    aligned_vector<double>().swap(lane_delta_);
+    lane_shape_[0] = lane_shape_[1] = 0;
     return false;
   }
   const std::size_t nx = static_cast<std::size_t>(g.nx), lines = n_ / nx;
-  const std::size_t slots = (lines + kLanes - 1) / kLanes * (nx + kLanes - 1) * kLanes;
-  if (lane_delta_.size() != slots) {  // (a grid of the same size has the same pads)
+  if (lane_shape_[0] != nx || lane_shape_[1] != lines) {  // (the same nx and lines: the same pads)
+    const std::size_t slots = (lines + kLanes - 1) / kLanes * (nx + kLanes - 1) * kLanes;
     lane_factors_.assign(slots * kLaneFactors, 0.0);
     lane_delta_.assign(slots, 0.0);
+    lane_shape_[0] = nx;
+    lane_shape_[1] = lines;
   }
   return true;
 }

@@ -53,7 +53,8 @@ struct SipOptions {
   bool skewed_sweeps = true;
   // With skewed_sweeps, on a grid of one y cell and with AVX-512: each group's
   // 8 lines in the 8 lanes of one register, the cells of a wavefront step in
-  // one vector operation (sip.cpp, "Lane sweeps"). Bitwise the skewed sweeps.
+  // one vector operation (sip.cpp, "Lane sweeps"). Bitwise the skewed sweeps
+  // for finite values, up to the sign of zero (sip.cpp).
   bool lane_sweeps = true;
 };
 
@@ -114,6 +115,7 @@ class SipSolver {
   // Lane sweeps: per line group and wavefront step t, the 8-lane vectors of
   // lb, lw, bp, ue, ut (lane_factors_) and of δ (lane_delta_); empty when off.
   aligned_vector<double> lane_factors_, lane_delta_;
+  std::size_t lane_shape_[2] = {0, 0};  // the nx and line count the layout's pads are for
   bool use_block_ = false;
   XBlockCorrection block_;
 };

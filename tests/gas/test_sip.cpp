@@ -256,15 +256,49 @@ TEST(Sip, FactorisationReuse) {
   EXPECT_LT(rel_diff(x2, x3), 1e-12);
 }
 
+// Bytes in and out for SipSolver::serialize, as the checkpoint's reader and
+// writer (engine/checkpoint.hpp, not in this library) move them.
+struct ByteArchive {
+  std::string bytes;
+  std::size_t pos = 0;
+  bool reading = false;
+  template <class T>
+  void operator()(T& v) {
+    if constexpr (requires { v.serialize(*this); }) {
+      v.serialize(*this);
+    } else if constexpr (requires {
+                           v.data();
+                           v.resize(std::size_t{0});
+                         }) {
+      std::size_t n = v.size();
+      (*this)(n);
+      if (reading) v.resize(n);
+      raw(v.data(), n * sizeof(*v.data()));
+    } else {
+      raw(&v, sizeof v);
+    }
+  }
+  void raw(void* p, std::size_t n) {
+    if (reading) {
+      ASSERT_LE(pos + n, bytes.size());
+      std::memcpy(p, bytes.data() + pos, n);
+      pos += n;
+    } else {
+      bytes.append(static_cast<const char*>(p), n);
+    }
+  }
+};
+
 // The three sweep orders (SipOptions: natural, skewed line groups, the lane
 // sweeps with a line group in the lanes of one register) compute every cell
 // from the same inputs in the same fused order, so their δ and their solves
-// are the same bits: the paper's grid (7 lines: one group, a lane of pads),
+// are the same bits (for finite values; a zero's sign may differ at the line
+// ends, which random right-hand sides do not produce): the paper's grid (7 lines: one group, a lane of pads),
 // 20 lines (groups of 8, 8 and 4: a line's B and T neighbours in the next
 // group), a line of one cell, the periodic coupling (through the residual
 // and the x-block correction), and a 3D grid (the lane sweeps do not apply).
-// And after relink(), which rebuilds the lane layout from the factor arrays
-// (a checkpoint's write and read both relink).
+// And for factors read back through serialize() and relink(), which rebuilds
+// the lane layout from the factor arrays (a checkpoint's write and read).
 TEST(Sip, SweepOrdersAreBitwiseEqual) {
   struct Order {
     bool skewed, lanes;
@@ -286,12 +320,28 @@ TEST(Sip, SweepOrdersAreBitwiseEqual) {
       sip.solve(x, {1e-10, 0.0, 40});
       solutions.push_back(x);
     }
-    // relink() (a checkpoint's read and write) rebuilds the lane layout from the factor arrays
-    SipSolver relinked;
-    relinked.factorize(A);
-    relinked.relink(A);
+    // factors read back as a checkpoint reads them (serialize, then relink(), which
+    // rebuilds the lane layout from the factor arrays) into a solver that never factorised
+    SipSolver original;
+    original.factorize(A);
+    ByteArchive archive;
+    original.serialize(archive);
+    archive.reading = true;
+    SipSolver restored;
+    restored.serialize(archive);
+    restored.relink(A);
     deltas.emplace_back(A.b);
-    relinked.apply_preconditioner(deltas.back());
+    restored.apply_preconditioner(deltas.back());
+#if defined(__AVX512F__)
+    // (the lane layout is there on a grid of one y cell: the comparison above covers it)
+    SipOptions scalar;
+    scalar.lane_sweeps = false;
+    SipSolver without(scalar);
+    without.factorize(A);
+    if (!g.has_y()) {
+      EXPECT_GT(restored.memory_bytes(), without.memory_bytes()) << "no lane layout";
+    }
+#endif
     for (std::size_t o = 1; o < deltas.size(); ++o) {
       EXPECT_EQ(std::memcmp(deltas[o].data(), deltas[0].data(), A.size() * sizeof(double)), 0)
           << cs.nx << "x" << cs.ny << "x" << cs.nz << ", order " << o;
