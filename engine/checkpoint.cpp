@@ -149,12 +149,12 @@ CheckpointReader scene_checked_reader(std::string_view bytes, const std::filesys
   // The same scene, or the same but for its end time (a run continued past
   // its end: --until); the hash is a quick first check of the exact text.
   const bool same_hash = h.scene_hash == fnv1a64(scene_text);
-  if (!(same_hash && text == scene_text) && !same_scene_but_end_time(text, scene_text))
-    throw CheckpointError(
-        same_hash ? fmt::format("{}: checkpoint of another scene (same hash, different text)", path.string())
-                  : fmt::format("{}: checkpoint of another scene (scene hash {:016x}, this scene {:016x}; only "
-                                "time.end may differ)",
-                                path.string(), h.scene_hash, fnv1a64(scene_text)));
+  if (!(same_hash && text == scene_text)) {
+    const std::string difference = scene_difference_but_end_time(text, scene_text, "the checkpoint", "this scene");
+    if (!difference.empty())
+      throw CheckpointError(
+          fmt::format("{}: checkpoint of another scene ({}; only time.end may differ)", path.string(), difference));
+  }
   return r;
 }
 }  // namespace

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -893,17 +894,65 @@ Scene load_scene_from_string(const std::string& text, const std::string& source,
   return read_scene(root, source);
 }
 
-bool same_scene_but_end_time(const std::string& a, const std::string& b) {
+namespace {
+// The first key, in a's order, at which two parsed scenes differ ("" if none):
+// tables key by key, arrays entry by entry, values by type and value, floats
+// bit for bit (so 0.0 and -0.0 differ, as the runs they set up may).
+struct SceneLabels {
+  const std::string &a, &b;
+};
+std::string first_difference(const toml::node& a, const toml::node& b, const std::string& path, const SceneLabels& in) {
+  const auto at = [&path](std::string_view key) {
+    return path.empty() ? std::string(key) : path + "." + std::string(key);
+  };
+  if (a.is_table() && b.is_table()) {
+    const toml::table &ta = *a.as_table(), &tb = *b.as_table();
+    for (auto&& [key, value] : ta) {
+      const toml::node* other = tb.get(key.str());
+      if (other == nullptr) return at(key.str()) + " only in " + in.a;
+      if (std::string d = first_difference(value, *other, at(key.str()), in); !d.empty()) return d;
+    }
+    for (auto&& [key, value] : tb)
+      if (!ta.contains(key.str())) return at(key.str()) + " only in " + in.b;
+    return "";
+  }
+  if (a.is_array() && b.is_array()) {
+    const toml::array &xa = *a.as_array(), &xb = *b.as_array();
+    for (std::size_t i = 0; i < std::min(xa.size(), xb.size()); ++i)
+      if (std::string d = first_difference(xa[i], xb[i], fmt::format("{}[{}]", path, i), in); !d.empty()) return d;
+    if (xa.size() != xb.size())
+      return fmt::format("{} has {} entries in {}, {} in {}", path, xa.size(), in.a, xb.size(), in.b);
+    return "";
+  }
+  bool same = a.type() == b.type();
+  if (same && a.is_floating_point())
+    same = std::bit_cast<std::uint64_t>(*a.value<double>()) == std::bit_cast<std::uint64_t>(*b.value<double>());
+  else if (same && !a.is_table() && !a.is_array())
+    same = describe(a) == describe(b);
+  // (floats in their shortest exact form: 1e-06, not toml++'s 17 digits)
+  auto shown = [](const toml::node& n) {
+    return n.is_floating_point() ? fmt::format("{}", *n.value<double>()) : describe(n);
+  };
+  return same ? "" : fmt::format("{} = {} in {}, {} in {}", path, shown(a), in.a, shown(b), in.b);
+}
+}  // namespace
+
+std::string scene_difference_but_end_time(const std::string& a, const std::string& b, const std::string& a_name,
+                                          const std::string& b_name) {
   toml::table ta, tb;
   try {  // (parse_or_throw refuses non-ASCII text, which toml++ 3.3 does not handle safely)
-    ta = parse_or_throw(a, "a checkpoint's scene");
-    tb = parse_or_throw(b, "the scene");
-  } catch (const SceneError&) {
-    return false;
+    ta = parse_or_throw(a, a_name);
+    tb = parse_or_throw(b, b_name);
+  } catch (const SceneError& e) {
+    return std::string("(") + e.what() + ")";
   }
   for (toml::table* t : {&ta, &tb})
     if (toml::table* time = (*t)["time"].as_table()) time->erase("end");
-  return ta == tb;
+  return first_difference(ta, tb, "", SceneLabels{a_name, b_name});
+}
+
+bool same_scene_but_end_time(const std::string& a, const std::string& b) {
+  return scene_difference_but_end_time(a, b, "the first", "the second").empty();
 }
 
 Scene load_scene(const std::string& path, const std::vector<std::string>& overrides) {

@@ -199,5 +199,10 @@ Scene load_scene_from_string(const std::string& toml_text, const std::string& so
 // --until T) may resume a checkpoint of the same scene with another end time,
 // which no state depends on. False for text that does not parse.
 bool same_scene_but_end_time(const std::string& a, const std::string& b);
+// Where they differ, for a refusal's message: the first key and both values
+// ("insert[0].count = 600 in <a_name>, 599 in <b_name>"), "" if only time.end
+// (or nothing) does.
+std::string scene_difference_but_end_time(const std::string& a, const std::string& b, const std::string& a_name,
+                                          const std::string& b_name);
 
 }  // namespace slugflow

@@ -369,6 +369,8 @@ TEST_F(Damaged, OtherVersionAndBadMagicAreRefused) {
 TEST_F(Damaged, CheckpointOfAnotherSceneIsRefused) {
   const Scene other = load_scene("builtin:slug", dem_overrides("599"));
   EXPECT_CONTAINS(refusal(bytes_, test::scene_text(other)), "another scene");
+  EXPECT_CONTAINS(refusal(bytes_, test::scene_text(other)),
+                  "insert[0].count = 600 in the checkpoint, 599 in this scene");
   // another end time too does not make it the same scene
   auto other_and_later = dem_overrides("599");
   other_and_later.emplace_back("time.end=0.002");

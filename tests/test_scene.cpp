@@ -70,6 +70,14 @@ TEST(Scene, SameSceneButEndTimeComparesEverythingElse) {
   EXPECT_FALSE(same_scene_but_end_time(base, text({"time.dt=2e-6"})));
   EXPECT_FALSE(same_scene_but_end_time(base, text({"time.end=2.5", "gas.tolerance=1e-5"})));
   EXPECT_FALSE(same_scene_but_end_time(base, "[time\nend = "));  // not TOML
+  // the refusal names the first difference, and a float's sign of zero is one
+  EXPECT_EQ(scene_difference_but_end_time(base, text({"time.end=2.5", "gas.tolerance=1e-5"}), "A", "B"),
+            "gas.tolerance = 1e-06 in A, 1e-05 in B");
+  EXPECT_EQ(scene_difference_but_end_time("[a]\nx = 0.0\n", "[a]\nx = -0.0\n", "A", "B"), "a.x = 0 in A, -0 in B");
+  EXPECT_EQ(scene_difference_but_end_time("[a]\nx = [1, 2]\n", "[a]\nx = [1]\n", "A", "B"),
+            "a.x has 2 entries in A, 1 in B");
+  EXPECT_EQ(scene_difference_but_end_time("[a]\nx = 1\n", "[a]\nx = 1\ny = 2\n", "A", "B"), "a.y only in B");
+  EXPECT_EQ(scene_difference_but_end_time("[a]\nx = 1\n", "[a]\nx = \"1\"\n", "A", "B"), "a.x = 1 in A, \"1\" in B");
 }
 
 // SPEC §1 "Derived numbers": particle mass 3.09e-5 kg, Rayleigh step ≈ 1.06e-4 s,
