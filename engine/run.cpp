@@ -63,13 +63,15 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   std::error_code ec;
   std::filesystem::create_directories(opt.out_dir, ec);
   if (ec) throw IoError(fmt::format("cannot create output directory {}: {}", opt.out_dir.string(), ec.message()));
-  if (!opt.resume) {  // a resumed run's scene was read from this file
+  // DIR/scene.resolved.toml: the scene as resolved, under a line naming its source
+  auto write_resolved_scene = [&](const std::string& source) {
     std::ostringstream os;
     os << "# Resolved scene: the input with --set applied and every default filled in.\n"
-       << "# Source: " << scene.source << "\n"
+       << "# Source: " << source << "\n"
        << scene.resolved << "\n";
     write_atomic(opt.out_dir / "scene.resolved.toml", os.str());
-  }
+  };
+  if (!opt.resume) write_resolved_scene(scene.source);  // (a resumed run's scene was read from this file)
 
   // Checkpoints: the resolved scene text is embedded and its hash checked on resume.
   const std::string scene_text = [&] {
@@ -158,12 +160,7 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
             break;
           }
       }
-      std::ostringstream os;
-      os << "# Resolved scene: the input with --set applied and every default filled in.\n"
-         << "# Source: " << source << ", with time.end moved to " << fmt::format("{}", scene.end_time)
-         << " s by --until\n"
-         << scene.resolved << "\n";
-      write_atomic(opt.out_dir / "scene.resolved.toml", os.str());
+      write_resolved_scene(fmt::format("{}, with time.end moved to {} s by --until", source, scene.end_time));
     }
     frames_written = run_progress.frames_written;
     if (run_progress.threads != threads)

@@ -927,7 +927,7 @@ std::string first_difference(const toml::node& a, const toml::node& b, const std
   bool same = a.type() == b.type();
   if (same && a.is_floating_point())
     same = std::bit_cast<std::uint64_t>(*a.value<double>()) == std::bit_cast<std::uint64_t>(*b.value<double>());
-  else if (same && !a.is_table() && !a.is_array())
+  else if (same)  // (two tables or two arrays were compared above)
     same = describe(a) == describe(b);
   // (floats in their shortest exact form: 1e-06, not toml++'s 17 digits)
   auto shown = [](const toml::node& n) {

@@ -137,27 +137,28 @@ TEST(Checkpoint, RunContinuedPastItsEndIsBitwiseTheLongerRun) {
   // the directory's scene now ends at the new end: a plain resume takes it
   EXPECT_EQ(load_scene((b.path() / "scene.resolved.toml").string()).end_time, 0.0015);
   EXPECT_CONTAINS(slurp(b.path() / "scene.resolved.toml"), "by --until");
+  // the refusal of resuming `shorter` with these options ("" and a failure if it resumed)
+  auto refusal = [&](const char* what) {
+    try {
+      run_scene(shorter, o);
+    } catch (const SceneError& e) {
+      return std::string(e.what());
+    }
+    ADD_FAILURE() << what;
+    return std::string();
+  };
   // an end at or before the run's time is refused, naming it, and leaves the directory's scene alone
-  try {
-    run_scene(shorter, o);
-    ADD_FAILURE() << "continued to an earlier end";
-  } catch (const SceneError& e) {
-    EXPECT_CONTAINS(e.what(), "--until 0.00075 s");
-    EXPECT_CONTAINS(e.what(), "already at t = 0.0015 s (step 600");
-    EXPECT_CONTAINS(e.what(), "allowed: 0.0015025 s or later");
-  }
+  const std::string until_earlier = refusal("continued to an earlier end");
+  EXPECT_CONTAINS(until_earlier, "--until 0.00075 s");
+  EXPECT_CONTAINS(until_earlier, "already at t = 0.0015 s (step 600");
+  EXPECT_CONTAINS(until_earlier, "allowed: 0.0015025 s or later");
   EXPECT_EQ(load_scene((b.path() / "scene.resolved.toml").string()).end_time, 0.0015);
   // nor does a plain resume take an end before the checkpoint (a hand-edited scene.resolved.toml)
   o.end_moved = false;
-  try {
-    run_scene(shorter, o);
-    ADD_FAILURE() << "resumed to an end before the checkpoint";
-  } catch (const SceneError& e) {
-    EXPECT_CONTAINS(e.what(), "time.end = 0.00075 s");
-    EXPECT_CONTAINS(e.what(), "allowed: 0.0015 s or later");
-  }
+  const std::string earlier = refusal("resumed to an end before the checkpoint");
+  EXPECT_CONTAINS(earlier, "time.end = 0.00075 s");
+  EXPECT_CONTAINS(earlier, "allowed: 0.0015 s or later");
   // without end_moved, another end time is still the same scene to resume
-  o.end_moved = false;
   auto later = dem_overrides();
   later.emplace_back("time.end=0.00175");
   EXPECT_EQ(run_scene(load_scene("builtin:slug", later), o).steps, 700);

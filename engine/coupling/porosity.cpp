@@ -116,7 +116,8 @@ void compute_porosity(const ParticleStore& p, const CellLattice& g, const Porosi
     // Particles per kernel call: as many as kBlockEntries slots hold (256 on
     // the paper's grid, 6 slots), a multiple of every batch width. The blocks
     // are fixed (not TBB's pieces), so each block compacts its entries into one
-    // contiguous run of its slot region, and the CSR is one copy per block.
+    // contiguous run: of its slot region, the CSR then one copy per block
+    // (PorosityThreads::all), or straight into the CSR in block order (this_one).
     const std::size_t block = std::clamp<std::size_t>(kBlockEntries / slots / 8 * 8, 8, 256);
     const std::size_t blocks = (n + block - 1) / block;
     // Block b's lenses, then the hits with their force weights packed into

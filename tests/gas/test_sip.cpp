@@ -293,8 +293,8 @@ struct ByteArchive {
 // sweeps with a line group in the lanes of one register) compute every cell
 // from the same inputs in the same fused order, so their δ and their solves
 // are the same bits (for finite values; a zero's sign may differ at the line
-// ends, which random right-hand sides do not produce): the paper's grid (7 lines: one group, a lane of pads),
-// 20 lines (groups of 8, 8 and 4: a line's B and T neighbours in the next
+// ends, which random right-hand sides do not produce): the paper's grid (7
+// lines: one group, a lane of pads), 20 lines (groups of 8, 8 and 4: a line's B and T neighbours in the next
 // group), a line of one cell, the periodic coupling (through the residual
 // and the x-block correction), and a 3D grid (the lane sweeps do not apply).
 // And for factors read back through serialize() and relink(), which rebuilds
