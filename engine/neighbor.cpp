@@ -5,6 +5,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <numeric>
 #include <stdexcept>
@@ -275,8 +276,14 @@ void NeighborList::index_partners(std::size_t n) {
   // Counting sort of the crossing entries by partner, walking the entries in
   // order: each partner's come out in the order of their owners (deterministic).
   const std::size_t pairs = neighbor.size();
+  // i and j in different chunks. For the engine's chunk (a power of two) by
+  // the bits above the chunk's: two integer divisions per entry and pass were
+  // ~1/5 of a Verlet build (BM_NeighborBuild, perf, 1 thread).
+  const bool power_of_two = std::has_single_bit(chunk);
+  const int shift = std::countr_zero(chunk);
   auto crosses = [&](std::size_t k) {
-    return static_cast<std::size_t>(owner[k]) / chunk != static_cast<std::size_t>(neighbor[k]) / chunk;
+    const auto i = static_cast<std::size_t>(owner[k]), j = static_cast<std::size_t>(neighbor[k]);
+    return power_of_two ? ((i ^ j) >> shift) != 0 : i / chunk != j / chunk;
   };
   crossing_offsets.assign(n + 1, 0);
   for (std::size_t k = 0; k < pairs; ++k)
