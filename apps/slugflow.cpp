@@ -167,6 +167,15 @@ int main(int argc, char** argv) {
     opt.end_moved = until > 0;
     opt.threads = threads;
     opt.trace_path = trace_path;
+    if (!trace_path.empty()) {  // refused now, not after the run it would have traced
+      const std::filesystem::path parent = std::filesystem::path(trace_path).parent_path();
+      std::error_code ec;
+      if (!parent.empty() && !std::filesystem::is_directory(parent, ec)) {
+        std::fprintf(stderr, "slugflow: --trace %s: the directory %s does not exist\n", trace_path.c_str(),
+                     parent.string().c_str());
+        return exit_bad_input;
+      }
+    }
     opt.trace_steps = trace_steps;
     opt.progress = true;
     const bool tty = ::isatty(STDOUT_FILENO);
@@ -219,6 +228,12 @@ int main(int argc, char** argv) {
     return exit_bad_input;
   } catch (const IoError& e) {
     std::fprintf(stderr, "slugflow: %s\n", e.what());
+    return exit_io;
+  } catch (const std::filesystem::filesystem_error& e) {  // e.g. a path too long for the file system
+    std::fprintf(stderr, "slugflow: %s\n", e.what());
+    return exit_io;
+  } catch (const std::exception& e) {  // a message and an exit status rather than std::terminate's abort
+    std::fprintf(stderr, "slugflow: error: %s\n", e.what());
     return exit_io;
   }
 }

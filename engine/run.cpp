@@ -301,14 +301,15 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
     }
     j["memory"] = memory_json(report.memory);
     if (report.status == "failed") {  // the state in memory failed its checks: do not report it
-      write_atomic(opt.out_dir / "summary.json", j.dump(2) + "\n");
+      write_atomic(opt.out_dir / "summary.json",
+                   j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
       return;
     }
     const DemSnapshot s = dem.snapshot();
     j["final"] = {{"kinetic_energy", s.kinetic_energy},     {"rotational_energy", s.rotational_energy},
                   {"pair_contacts", s.pair_contacts},       {"wall_contacts", s.wall_contacts},
                   {"max_overlap_over_d", s.max_overlap_over_d}, {"max_speed", s.max_speed}};
-    write_atomic(opt.out_dir / "summary.json", j.dump(2) + "\n");
+    write_atomic(opt.out_dir / "summary.json", j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   };
   auto finish = [&](const char* status) {
     report.status = status;
@@ -319,9 +320,10 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
     const double ps = static_cast<double>(report.steps) * static_cast<double>(report.particles);
     report.ns_per_particle_step = ps > 0 ? 1e9 * report.wall_time / ps : 0.0;
     report.memory = measure_memory(dem, coupled.get());
-    if (trace) write_atomic(opt.trace_path, trace->json());
+    // the series and the summary first: a trace that cannot be written must not cost them
     series.flush();
     write_summary();
+    if (trace) write_atomic(opt.trace_path, trace->json());
   };
 
   // Of a state that passed the stability checks only (the caller checks).

@@ -622,7 +622,8 @@ Scene read_scene(toml::table& root, const std::string& source) {
   // is far beyond any run and well inside their range.
   constexpr double max_steps = 1e15;
   for (const auto& [key, t] : {std::pair{"time.end", s.end_time}, std::pair{"output.frame_interval", s.frame_interval},
-                               std::pair{"output.series_interval", s.series_interval}})
+                               std::pair{"output.series_interval", s.series_interval},
+                               std::pair{"checkpoint.interval", s.checkpoint.interval}})
     if (t / s.dt > max_steps)
       r.fail(fmt::format("{} = {:g} s is {:.3g} steps of time.dt = {:g} s; allowed up to {:g} steps", key, t,
                          t / s.dt, s.dt, max_steps));

@@ -447,6 +447,36 @@ TEST_F(CliRun, QuietWhenNotATerminal) {
   EXPECT_EQ(result_->out.find("slugflow: running"), std::string::npos);
 }
 
+// A --trace into a directory that does not exist is refused before the run
+// (it used to run to the end, then exit 2 without summary.json: the trace was
+// written before it). And a scene path with a byte that is not UTF-8 (Linux
+// allows any) used to abort the summary's JSON dump (std::terminate, exit 134).
+TEST(Cli, TraceIntoAMissingDirectoryIsRefusedBeforeTheRun) {
+  TempDir d;
+  const fs::path out = d.path() / "out", trace = d.path() / "no_such_dir" / "t.json";
+  const Result r = slugflow("run builtin:pile --out " + quote(out) +
+                                " --set 'insert[0].count=10' --set time.end=0.0001" + " --trace " + quote(trace),
+                            d.path());
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_CONTAINS(r.err,
+                  "--trace " + trace.string() + ": the directory " + trace.parent_path().string() + " does not exist");
+  EXPECT_FALSE(fs::exists(out)) << "a refused command line must not start a run";
+}
+
+TEST(Cli, SummaryOfASceneWhosePathIsNotUtf8) {
+  TempDir d;
+  const fs::path scene = d.path() / "p\xe9.toml", out = d.path() / "out";
+  fs::copy_file(fs::path(SLUGFLOW_SOURCE_DIR) / "scenes" / "pile.toml", scene);
+  const Result shown = slugflow("check " + quote(scene), d.path());
+  ASSERT_EQ(shown.code, 0) << "the test's scene must load: " << shown.err;
+  const Result r = slugflow(
+      "run " + quote(scene) + " --out " + quote(out) + " --set 'insert[0].count=10' --set time.end=0.0001", d.path());
+  EXPECT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(slurp(out / "summary.json"));
+  EXPECT_EQ(j["status"], "completed");
+  EXPECT_CONTAINS(j["source"].get<std::string>(), "p\xef\xbf\xbd.toml");  // the byte as U+FFFD
+}
+
 TEST(Cli, UncreatableOutputDirectoryExits2NamingThePath) {
   TempDir d;
   const fs::path file = d.path() / "plain_file";

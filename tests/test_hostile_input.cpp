@@ -303,6 +303,9 @@ TEST(HostileInput, TimeStepBeyondTheStableLimitAndStepCounts) {
       {"frame interval of 1e300 s", kBase, {"output.frame_interval=1e300"},
        {"output.frame_interval = 1e+300 s", "allowed up to 1e+15 steps"}},
       {"series interval of 1e300 s", kBase, {"output.series_interval=1e300"}, {"output.series_interval = 1e+300 s"}},
+      // (its llround overflowed to LLONG_MIN, which max(1, ...) turned into a checkpoint every step)
+      {"checkpoint interval of 1e300 s", kBase, {"checkpoint.interval=1e300"},
+       {"checkpoint.interval = 1e+300 s", "allowed up to 1e+15 steps"}},
   };
   EXPECT_ALL_REFUSED(cases);
 }
