@@ -452,8 +452,15 @@ void DemSystem::step_after_drift(const Displacements& moved) {
   {
     ScopedPhase t(phases_.integration);
     ParticleView v2 = particles_.view();  // the rebuild may have permuted the store
+    if (overlap_excess_.size() != (n + grain - 1) / grain)  // (n changes only at insertion)
+      overlap_excess_.assign((n + grain - 1) / grain, OverlapExcess{});
     for_blocks(
-        n, [&](std::size_t b, std::size_t e) { kernels_.kick(v2, half, gravity_, fluid_view(), b, e); }, thread_runs_);
+        n,
+        [&](std::size_t b, std::size_t e) {
+          kernels_.kick(v2, half, gravity_, fluid_view(), b, e);
+          watch_overlaps(b, e);
+        },
+        thread_runs_);
   }
   ++steps_;
   time_ = static_cast<double>(steps_) * dt;
@@ -463,8 +470,36 @@ void DemSystem::step_after_drift(const Displacements& moved) {
   }
 }
 
+// Every step's overlaps against stability.max_overlap, not only the checked
+// steps': an impact near the critical time step can pass through a heavy overlap
+// and out again within the check interval (a particle dropped 55 m on the floor
+// at dt = 18.9 % of the Rayleigh step reached 0.66 r in a contact of ~8 steps,
+// and a run checking every 50 steps completed without a word). The test is a
+// vectorisable OR over the block, just written by the force kernels (~15 ns per
+// block of 256); the rare block that has one is scanned for its worst.
+void DemSystem::watch_overlaps(std::size_t begin, std::size_t end) {
+  const double limit = scene_.max_overlap_over_radius;
+  const double* radius = particles_.radius.data();
+  const double *pair = pair_overlap_.data(), *wall = wall_overlap_.data();
+  int any = 0;
+  for (std::size_t i = begin; i < end; ++i) any |= std::max(pair[i], wall[i]) > limit * radius[i];
+  if (any == 0) return;
+  OverlapExcess& worst = overlap_excess_[begin / grain];
+  for (std::size_t i = begin; i < end; ++i) {
+    const double ratio = std::max(pair[i], wall[i]) / radius[i];
+    if (ratio > limit && ratio > worst.ratio) worst = {ratio, steps_ + 1, particles_.id[i]};
+  }
+}
+
 void DemSystem::check_stability() const {
   const ParticleStore& p = particles_;
+  for (const OverlapExcess& e : overlap_excess_)
+    if (e.ratio > 0)
+      throw StabilityError(
+          fmt::format("overlap {:.4g} r at step {} (t = {:.6g} s), particle id {}, exceeded "
+                      "stability.max_overlap = {:g} r between the checks (time step too large for "
+                      "the impact speeds)",
+                      e.ratio, e.step, static_cast<double>(e.step) * scene_.dt, e.id, scene_.max_overlap_over_radius));
   const double vmax2 = scene_.max_speed * scene_.max_speed;
   for (std::size_t i = 0; i < p.size(); ++i) {
     const double pos[3] = {p.x[i], p.y[i], p.z[i]};

@@ -216,6 +216,17 @@ class DemSystem {
   std::int64_t near_skipped_intervals_ = 0;
   std::vector<std::int32_t> pair_contacts_, wall_contacts_;
   std::vector<double> pair_overlap_, wall_overlap_, wall_force_x_;
+  // Overlaps past stability.max_overlap in the steps between two checks: each
+  // step's kick scans its block (watch_overlaps in dem.cpp) and records the
+  // block's worst, which the next check_stability reports. Only excesses are
+  // recorded, and the first check after one stops the run, so nothing resets them.
+  struct OverlapExcess {
+    double ratio = 0;       // δn / R, above the limit (0: none recorded)
+    std::int64_t step = 0;  // the step whose forces had it
+    std::int64_t id = -1;   // the particle's global id
+  };
+  std::vector<OverlapExcess> overlap_excess_;  // one per block of the step's loops
+  void watch_overlaps(std::size_t begin, std::size_t end);
   std::vector<double*> wall_history_ptrs_;
   // float laws: v, ω, 1/m, 1/I in single precision, 8 rows of n (ParticleView::f32),
   // refreshed before each force evaluation; empty otherwise

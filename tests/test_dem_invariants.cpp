@@ -183,6 +183,33 @@ TEST(DemInvariants, HeavyOverlapStopsWithAClearError) {
   }
 }
 
+// An impact near the critical time step passes through a heavy overlap and out
+// again within the check interval: dt = 2e-5 s (18.9 % of the Rayleigh step,
+// which the loader accepts), one particle onto the floor at 32.8 m/s (a 55 m
+// drop; below stability.max_speed = 50 m/s): δn peaks at ~0.76 r in a contact
+// of ~8 steps (review reproduction: the run completed with the default check
+// every 50 steps, and stopped at 0.66 r with a check every step). Every step's
+// overlap must count, whichever step the checks fall on.
+TEST(DemInvariants, OverlapBetweenTheChecksStopsTheRun) {
+  const Scene scene = test_scene({"domain.periodic=[true, true, false]", "time.dt=2e-5", "physics.gravity=true"},
+                                 "[[walls]]\naxis = \"z\"\nposition = 0.0\nnormal = 1\n");
+  ASSERT_EQ(scene.check_interval, 50);
+  for (const int offset : {0, 7, 23}) {  // where the contact falls between the checks
+    ParticleStore p;
+    p.add(0.05, 0.05, 0.0021 + offset * 2e-5 * 32.8, 0.002, 922.0);
+    DemSystem dem(scene, std::move(p));
+    dem.particles().vz[0] = -32.8;
+    try {
+      dem.run_steps(100);
+      FAIL() << "no StabilityError, offset " << offset;
+    } catch (const StabilityError& e) {
+      EXPECT_NE(std::string(e.what()).find("exceeded stability.max_overlap = 0.5 r between the checks"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+}
+
 TEST(DemInvariants, NonFiniteStateStopsTheRun) {
   const Scene scene = test_scene();
   ParticleStore p;
