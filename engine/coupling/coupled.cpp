@@ -366,7 +366,10 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
       // (2) |u − v| in a loop of its own, so that GCC vectorises the square roots, and β
       for (std::size_t l = 0; l < m; ++l) slip_speed[l] = std::sqrt(sx[l] * sx[l] + sy[l] * sy[l] + sz[l] * sz[l]);
       const double* radius = p.radius.data() + b0;
-      di_felice_beta_batch<DragArch>(drag_, radius, eps, slip_speed, beta, m);
+      if (simd)
+        di_felice_beta_batch<DragArch>(drag_, radius, eps, slip_speed, beta, m);
+      else  // kernels.simd = false: every scalar reference, the drag's too
+        for (std::size_t l = 0; l < m; ++l) beta[l] = di_felice_beta(drag_, radius[l], eps[l], slip_speed[l]);
       // (3) the forces and their reactions. Overlapped, what the other thread
       // reads next goes through streamed copies (see step()): from this
       // thread the reactions (the gas task spreads them), from the other the
