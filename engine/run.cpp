@@ -1,15 +1,19 @@
 #include "engine/run.hpp"
 
+#include <fcntl.h>
 #include <fmt/format.h>
+#include <sys/file.h>
 #include <tbb/global_control.h>
 #include <tbb/info.h>
 #include <tbb/task_arena.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -63,6 +67,25 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   std::error_code ec;
   std::filesystem::create_directories(opt.out_dir, ec);
   if (ec) throw IoError(fmt::format("cannot create output directory {}: {}", opt.out_dir.string(), ec.message()));
+  // One run per directory: a second one into the same DIR (two `slugflow run`
+  // of one scene share out/NAME by default) would mix their outputs, both
+  // exiting 0. DIR/.lock is held (flock) for the run; the kernel drops it when
+  // the process ends, however it ends.
+  struct DirectoryLock {
+    int fd = -1;
+    ~DirectoryLock() {
+      if (fd >= 0) ::close(fd);
+    }
+  } lock;
+  const std::filesystem::path lock_path = opt.out_dir / ".lock";
+  lock.fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock.fd < 0) throw IoError(fmt::format("cannot open {}: {}", lock_path.string(), std::strerror(errno)));
+  if (::flock(lock.fd, LOCK_EX | LOCK_NB) != 0)
+    throw IoError(errno == EWOULDBLOCK
+                      ? fmt::format("{}: another slugflow run is writing into this directory ({} is locked); "
+                                    "wait for it, or give this run another --out",
+                                    opt.out_dir.string(), lock_path.string())
+                      : fmt::format("cannot lock {}: {}", lock_path.string(), std::strerror(errno)));
   // DIR/scene.resolved.toml: the scene as resolved, under a line naming its source
   auto write_resolved_scene = [&](const std::string& source) {
     std::ostringstream os;
@@ -71,7 +94,6 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
        << scene.resolved << "\n";
     write_atomic(opt.out_dir / "scene.resolved.toml", os.str());
   };
-  if (!opt.resume) write_resolved_scene(scene.source);  // (a resumed run's scene was read from this file)
 
   // Checkpoints: the resolved scene text is embedded and its hash checked on resume.
   const std::string scene_text = [&] {
@@ -132,6 +154,14 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
         std::filesystem::remove(entry.path(), ec);
     }
     for (const auto& old : list_checkpoints(opt.out_dir)) std::filesystem::remove(old, ec);
+    // and its summary and .pvd, which would describe that run beside this one's files until
+    // this one writes its own (a run without frames writes no .pvd at all)
+    std::filesystem::remove(opt.out_dir / "summary.json", ec);
+    std::filesystem::remove(opt.out_dir / "particles.pvd", ec);
+    // The scene goes in once the set-up above has succeeded: a run that fails
+    // there (an insertion that cannot place its particles) leaves an earlier
+    // run in DIR as it was, resumable. (A resumed run's scene was read from this file.)
+    write_resolved_scene(scene.source);
   }
 
   RunProgress run_progress;

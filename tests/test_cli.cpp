@@ -3,8 +3,10 @@
 // terminal). Exit status contract (apps/slugflow.cpp, README): 0 success,
 // 1 bad input, 2 an output could not be written, 3 a stability check stopped
 // the run.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <stdlib.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -475,6 +477,57 @@ TEST(Cli, SummaryOfASceneWhosePathIsNotUtf8) {
   const nlohmann::json j = nlohmann::json::parse(slurp(out / "summary.json"));
   EXPECT_EQ(j["status"], "completed");
   EXPECT_CONTAINS(j["source"].get<std::string>(), "p\xef\xbf\xbd.toml");  // the byte as U+FFFD
+}
+
+// One run per directory (review finding: two runs into one DIR mixed their
+// outputs, both exiting 0): a run refuses a DIR whose .lock another process
+// holds, and runs once it is free.
+TEST(Cli, ADirectoryAnotherRunHoldsIsRefused) {
+  TempDir d;
+  const fs::path out = d.path() / "out";
+  fs::create_directories(out);
+  const int fd = ::open((out / ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);
+  const std::string args = "run builtin:pile --out " + quote(out) + " --set 'insert[0].count=10' --set time.end=0.0001";
+  const Result held = slugflow(args, d.path());
+  EXPECT_EQ(held.code, 2) << held.err;
+  EXPECT_CONTAINS(held.err, "another slugflow run is writing into this directory");
+  EXPECT_FALSE(fs::exists(out / "scene.resolved.toml")) << "a refused run must write nothing";
+  ::close(fd);
+  const Result free = slugflow(args, d.path());
+  EXPECT_EQ(free.code, 0) << free.err;
+}
+
+// A new run into a DIR that holds a completed one: if its set-up fails (an
+// insertion that cannot place its particles), the earlier run stays as it was
+// and resumable (its scene.resolved.toml was overwritten first); if it runs,
+// nothing of the earlier run's summary or .pvd is left beside its own.
+TEST(Cli, ANewRunReplacesAnEarlierOneOnlyOnceItsSetUpSucceeds) {
+  TempDir d;
+  const fs::path out = d.path() / "out";
+  const Result first =
+      slugflow("run builtin:pile --out " + quote(out) +
+                   " --set 'insert[0].count=200' --set time.end=0.0005 --set output.frame_interval=0.00025",
+               d.path());
+  ASSERT_EQ(first.code, 0) << first.err;
+  ASSERT_TRUE(fs::exists(out / "particles.pvd"));
+  const std::string scene_before = slurp(out / "scene.resolved.toml");
+  const Result failed = slugflow(
+      "run builtin:pile --out " + quote(out) + " --set time.end=0.001 --set 'insert[0].max_attempts_per_particle=1'",
+      d.path());
+  EXPECT_EQ(failed.code, 1) << failed.err;
+  EXPECT_CONTAINS(failed.err, "placed only");
+  EXPECT_EQ(slurp(out / "scene.resolved.toml"), scene_before);
+  const Result resumed = slugflow("run --resume " + quote(out) + " --until 0.00075", d.path());
+  EXPECT_EQ(resumed.code, 0) << resumed.err;
+  EXPECT_CONTAINS(resumed.out, "completed: 300 steps");
+  const Result no_frames = slugflow("run builtin:pile --out " + quote(out) +
+                                        " --set 'insert[0].count=200' --set time.end=0.0005 --set output.frames=false",
+                                    d.path());
+  ASSERT_EQ(no_frames.code, 0) << no_frames.err;
+  EXPECT_FALSE(fs::exists(out / "particles.pvd")) << "the earlier run's .pvd lists frames this run removed";
+  EXPECT_EQ(nlohmann::json::parse(slurp(out / "summary.json"))["steps"], 200);
 }
 
 TEST(Cli, UncreatableOutputDirectoryExits2NamingThePath) {

@@ -135,6 +135,10 @@ void expect_no_half_written_file(const fs::path& dir) {
     const fs::path& p = e.path();
     const std::string ext = p.extension().string(), name = p.string();
     if (ext == ".tmp") continue;  // a write the kill interrupted: never renamed into place
+    if (p.filename() == ".lock") {  // the run's directory lock (run.cpp): empty, held by flock only
+      EXPECT_EQ(fs::file_size(p), 0u) << name;
+      continue;
+    }
     const std::string b = slurp(p);
     if (ext == ".json") {
       EXPECT_FALSE(nlohmann::json::parse(b, nullptr, false).is_discarded()) << name;  // parse without throwing
