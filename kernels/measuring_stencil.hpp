@@ -17,7 +17,14 @@
 // reach, at (lo + m − t) h; positions are wrapped at every neighbour build and
 // drift less than a skin, so it lies within one period of [0, n) and one shift
 // wraps it. An axis whose reach can span the whole period ("whole") lists
-// every cell once, at its nearest image.
+// every cell once, at its nearest image, and when the reach exceeds half the
+// period also at the image beyond (SPEC §4: periodic images count): the
+// paper's one y cell of 13 mm with r_m + R = 8 mm sees a particle near y = 0
+// through both of its images (review finding: the nearest alone lost ~0.5 %
+// of the solid volume, a bias of ~0.003 in ε at a solid fraction of 0.55).
+// A lens is summed over the images in the slot of its cell, nearest first.
+// (Two images at most: the far one is ≥ period/2 away and a third ≥ period,
+// beyond any reach the scene loader allows, r_m ≤ period/2 and R < period/2.)
 //
 // Slot s = i + span_x (j + span_y k) of the output holds stencil cell (i, j, k):
 // its lattice index (x-fastest) and the lens volume, 0 for a miss. Outputs are
@@ -47,6 +54,8 @@ inline int reach_span(double reach, double cell_size, int cells) {
 struct StencilAxis : LatticeAxis {
   int span = 1;        // stencil length, ≤ kMaxReachSpan
   bool whole = false;  // periodic and span == n: every cell once, at its nearest image
+  bool far_image = false;  // whole, and a reach can exceed half the period: the image beyond too
+  int images() const { return far_image ? 2 : 1; }
 };
 
 // The stencil axis of a lattice axis for reaches up to reach_max.
@@ -55,6 +64,7 @@ inline StencilAxis make_stencil_axis(const LatticeAxis& lattice, double reach_ma
   static_cast<LatticeAxis&>(ax) = lattice;
   ax.span = reach_span(reach_max, lattice.h, lattice.n);
   ax.whole = lattice.periodic && ax.span == lattice.n;
+  ax.far_image = ax.whole && reach_max > 0.5 * lattice.period;
   return ax;
 }
 
@@ -65,13 +75,18 @@ struct MeasuringStencil {
 };
 
 // One axis of the stencil: the wrapped cell index and the squared distance of
-// its centre to the particle for m < span (+1e300 for a cell out of range).
-inline void stencil_axis(const StencilAxis& ax, double x, double reach, int* cell, double* dist2) {
+// its centre to the particle for m < span (+1e300 for a cell out of range);
+// with far_image, dist2_far[m] that of the image beyond, period − |d|.
+inline void stencil_axis(const StencilAxis& ax, double x, double reach, int* cell, double* dist2, double* dist2_far) {
   if (ax.whole) {
     for (int c = 0; c < ax.n; ++c) {
       const double d = ax.min_image(ax.centre(c) - x);
       cell[c] = c;
       dist2[c] = d * d;
+      if (ax.far_image) {
+        const double far = ax.period - std::abs(d);
+        dist2_far[c] = far * far;
+      }
     }
     return;
   }
@@ -103,19 +118,26 @@ inline void measuring_lenses(const MeasuringStencil& st, double x, double y, dou
                              double* volume, std::size_t stride) {
   const double reach = st.measuring_radius + radius, reach2 = reach * reach;
   int cells[3][kMaxReachSpan];
-  double dist2[3][kMaxReachSpan];
+  double dist2[3][2][kMaxReachSpan];  // [axis][image: nearest, beyond][m]
   const double pos[3] = {x, y, z};
-  for (int a = 0; a < 3; ++a) stencil_axis(st.axis[a], pos[a], reach, cells[a], dist2[a]);
+  for (int a = 0; a < 3; ++a) stencil_axis(st.axis[a], pos[a], reach, cells[a], dist2[a][0], dist2[a][1]);
   const StencilAxis* ax = st.axis;
   std::size_t s = 0;
   for (int k = 0; k < ax[2].span; ++k)
     for (int j = 0; j < ax[1].span; ++j) {
       const int row = ax[0].n * (cells[1][j] + ax[1].n * cells[2][k]);
-      const double d2_jk = dist2[1][j] + dist2[2][k];
       for (int i = 0; i < ax[0].span; ++i, ++s) {
-        const double d2 = dist2[0][i] + d2_jk;
         cell[s * stride] = row + cells[0][i];
-        volume[s * stride] = d2 < reach2 ? sphere_intersection_volume(st.measuring_radius, radius, std::sqrt(d2)) : 0.0;
+        double vol = 0.0;  // (+0 and the nearest image's lens: that lens's bits)
+        for (int kz = 0; kz < ax[2].images(); ++kz)
+          for (int jy = 0; jy < ax[1].images(); ++jy) {
+            const double d2_jk = dist2[1][jy][j] + dist2[2][kz][k];
+            for (int ix = 0; ix < ax[0].images(); ++ix) {
+              const double d2 = dist2[0][ix][i] + d2_jk;
+              vol += d2 < reach2 ? sphere_intersection_volume(st.measuring_radius, radius, std::sqrt(d2)) : 0.0;
+            }
+          }
+        volume[s * stride] = vol;
       }
     }
 }

@@ -40,7 +40,7 @@ namespace simd_detail {
 
 template <class Arch>
 inline void stencil_axis(const StencilAxis& ax, const Batch<Arch>& x, const Batch<Arch>& reach, Batch<Arch>* cell,
-                         Batch<Arch>* dist2) {
+                         Batch<Arch>* dist2, Batch<Arch>* dist2_far) {
   using B = Batch<Arch>;
   if (ax.whole) {
     const B period(ax.period), half(0.5 * ax.period);
@@ -49,6 +49,10 @@ inline void stencil_axis(const StencilAxis& ax, const Batch<Arch>& x, const Batc
       d = xsimd::select(d > half, d - period, xsimd::select(d < -half, d + period, d));
       cell[c] = B(static_cast<double>(c));
       dist2[c] = d * d;
+      if (ax.far_image) {
+        const B far = period - xsimd::abs(d);
+        dist2_far[c] = far * far;
+      }
     }
     return;
   }
@@ -93,21 +97,33 @@ void measuring_lenses_batch(const MeasuringStencil& st, const double* x, const d
     };
     const B rb = load(radius);
     const B reach = B(rm) + rb, reach2 = reach * reach;
-    B cells[3][kMaxReachSpan], dist2[3][kMaxReachSpan];
-    simd_detail::stencil_axis<Arch>(ax[0], load(x), reach, cells[0], dist2[0]);
-    simd_detail::stencil_axis<Arch>(ax[1], load(y), reach, cells[1], dist2[1]);
-    simd_detail::stencil_axis<Arch>(ax[2], load(z), reach, cells[2], dist2[2]);
+    B cells[3][kMaxReachSpan], dist2[3][2][kMaxReachSpan];  // [axis][image: nearest, beyond][m]
+    simd_detail::stencil_axis<Arch>(ax[0], load(x), reach, cells[0], dist2[0][0], dist2[0][1]);
+    simd_detail::stencil_axis<Arch>(ax[1], load(y), reach, cells[1], dist2[1][0], dist2[1][1]);
+    simd_detail::stencil_axis<Arch>(ax[2], load(z), reach, cells[2], dist2[2][0], dist2[2][1]);
     const B nx(static_cast<double>(ax[0].n)), ny(static_cast<double>(ax[1].n));
     std::size_t s = 0;
     for (int k = 0; k < ax[2].span; ++k)
       for (int j = 0; j < ax[1].span; ++j) {
         const B row = nx * (cells[1][j] + ny * cells[2][k]);  // integers: exact whatever the contraction
-        const B d2_jk = dist2[1][j] + dist2[2][k];
         for (int i = 0; i < ax[0].span; ++i, ++s) {
-          const B d2 = dist2[0][i] + d2_jk;
           (row + cells[0][i]).store_unaligned(cell + s * stride + l);
-          const B lens = sphere_intersection_volume<Arch>(rm, rb, xsimd::sqrt(d2));
-          xsimd::select(d2 < reach2, lens, B(0.0)).store_unaligned(volume + s * stride + l);
+          B vol(0.0);  // summed over the images as the reference does, nearest first
+          for (int kz = 0; kz < ax[2].images(); ++kz)
+            for (int jy = 0; jy < ax[1].images(); ++jy) {
+              const B d2_jk = dist2[1][jy][j] + dist2[2][kz][k];
+              for (int ix = 0; ix < ax[0].images(); ++ix) {
+                const B d2 = dist2[0][ix][i] + d2_jk;
+                const auto reached = d2 < reach2;
+                // an image beyond the nearest reaches a slot for few particles
+                // (those within r_m + R − period/2 of the period's ends): skip
+                // the lens where no lane's does (adding its 0s changes no bit)
+                if ((ix | jy | kz) != 0 && !xsimd::any(reached)) continue;
+                const B lens = sphere_intersection_volume<Arch>(rm, rb, xsimd::sqrt(d2));
+                vol += xsimd::select(reached, lens, B(0.0));
+              }
+            }
+          vol.store_unaligned(volume + s * stride + l);
         }
       }
   }

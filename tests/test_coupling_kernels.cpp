@@ -137,8 +137,12 @@ TEST(Porosity, RegularPackingMatchesMonteCarlo) {
 }
 
 // The cell search against a brute-force sum: every cell's solid volume is Σ over
-// all particles of the exact lens with the cell's measuring sphere at the
-// minimum image, no cell search at all. Particles are placed anywhere in the
+// all particles and all their periodic images (−1, 0, +1 periods per periodic
+// axis: SPEC §4, "periodic images count") of the exact lens with the cell's
+// measuring sphere, no cell search at all. On the paper's lattice and `thin`
+// (one 13 mm y cell, reach 7.5 mm) a particle near y = 0 or 13 mm reaches a
+// centre through both of its y images (a review found the search took the
+// nearest only). Particles are placed anywhere in the
 // box, on cell faces and centres, on the reach boundary, and a little outside
 // the periodic extent (positions drift up to skin/2 past it between neighbour
 // builds). Lattices: the paper's (x periodic, one periodic y cell, z bounded),
@@ -192,13 +196,19 @@ TEST(Porosity, CellSearchFindsEveryLensOfABruteForceSum) {
           double solid = 0;
           for (std::size_t q = 0; q < p.size(); ++q) {
             const double x[3] = {p.x[q], p.y[q], p.z[q]};
-            double d2 = 0;
-            for (int a = 0; a < 3; ++a) {
-              double d = x[a] - c[a];
-              if (g.periodic[a]) d -= len[a] * std::round(d / len[a]);
-              d2 += d * d;
-            }
-            solid += sphere_intersection_volume(rm, r, std::sqrt(d2));
+            for (int ix = -1; ix <= 1; ++ix)
+              for (int iy = -1; iy <= 1; ++iy)
+                for (int iz = -1; iz <= 1; ++iz) {
+                  const int shift[3] = {ix, iy, iz};
+                  double d2 = 0;
+                  bool image = true;
+                  for (int a = 0; a < 3; ++a) {
+                    image = image && (g.periodic[a] || shift[a] == 0);
+                    const double d = x[a] + shift[a] * len[a] - c[a];
+                    d2 += d * d;
+                  }
+                  if (image) solid += sphere_intersection_volume(rm, r, std::sqrt(d2));
+                }
           }
           EXPECT_NEAR(f.solid_volume[g.index(i, j, k)], solid, 1e-11 * vp) << "cell " << i << " " << j << " " << k;
         }

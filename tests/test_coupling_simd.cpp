@@ -173,7 +173,8 @@ double lane_test_coordinate(const LatticeAxis& ax, std::mt19937_64& rng, double 
 // The measuring-sphere stencil and its lenses (kernels/measuring_stencil_simd.hpp)
 // against the scalar reference measuring_lenses, lane by lane, for every tail
 // length, on three lattices: the paper's (x periodic, y periodic with one cell,
-// the reach spanning it: a "whole" axis; z bounded), a fully periodic one with
+// the reach spanning it: a "whole" axis, and more than half of it, so both
+// y images of a particle near its ends count; z bounded), a fully periodic one with
 // two cells along y (whole, nearest images), and one with a bounded axis of 3
 // cells that the reach over-spans (its stencil starts at cell 0). Positions:
 // on faces, on centres, just inside a centre's reach, just outside the extent
@@ -201,6 +202,9 @@ void check_stencil_against_scalar() {
       st.axis[a] = make_stencil_axis(lattice_axis(a == 0 ? 0.0037 : a == 1 ? -0.001 : 0.0, cs.h[a], cs.n[a], cs.periodic[a]),
                                      rm + r_max);
     ASSERT_TRUE(st.axis[1].whole);  // each case has a whole axis
+    // and the reach (8.5 mm) exceeds half its period (13, 16 and 13 mm), so the
+    // lenses sum both y images of a particle near the period's ends
+    ASSERT_TRUE(st.axis[1].far_image);
     const std::size_t slots = static_cast<std::size_t>(st.slots());
     std::mt19937_64 rng(23);
     std::uniform_real_distribution<double> radius(0.001, r_max);
