@@ -152,8 +152,20 @@ int main(int argc, char** argv) {
                                 if (all.empty())
                                   throw CheckpointError(fmt::format("{}: no scene.resolved.toml and no checkpoint to "
                                                                     "resume from", resume_dir));
-                                return load_scene_from_string(checkpoint_scene_text(all.front()), all.front().string(),
-                                                              end_moved);
+                                // the newest whose embedded scene reads, as the resume itself falls
+                                // back to older checkpoints (a corrupt newest one must not end it here)
+                                std::string refused;
+                                for (const auto& c : all) {
+                                  try {
+                                    return load_scene_from_string(checkpoint_scene_text(c), c.string(), end_moved);
+                                  } catch (const CheckpointError& e) {
+                                    std::fprintf(stderr, "slugflow: warning: %s\n", e.what());
+                                    refused += fmt::format("\n  {}", e.what());
+                                  }
+                                }
+                                throw CheckpointError(fmt::format(
+                                    "{}: no scene.resolved.toml, and no checkpoint's scene could be read:{}",
+                                    resume_dir, refused));
                               }();
     if (*check) {
       print_check(scene);

@@ -530,6 +530,33 @@ TEST(Cli, ANewRunReplacesAnEarlierOneOnlyOnceItsSetUpSucceeds) {
   EXPECT_EQ(nlohmann::json::parse(slurp(out / "summary.json"))["steps"], 200);
 }
 
+// With DIR/scene.resolved.toml gone the resume reads its scene from a
+// checkpoint: from the newest whose embedded scene reads, not only the newest
+// (review finding: a corrupt newest checkpoint ended the resume there, though
+// the resume itself falls back to the previous one).
+TEST(Cli, ResumeWithoutTheSceneFileSkipsACorruptNewestCheckpoint) {
+  TempDir d;
+  const fs::path out = d.path() / "out";
+  const Result first =
+      slugflow("run builtin:pile --out " + quote(out) +
+                   " --set 'insert[0].count=50' --set time.end=0.0005 --set checkpoint.interval=0.00025",
+               d.path());
+  ASSERT_EQ(first.code, 0) << first.err;
+  const fs::path newest = out / "checkpoints" / "ckpt_000000000200.bin";
+  ASSERT_TRUE(fs::exists(newest));
+  ASSERT_TRUE(fs::exists(out / "checkpoints" / "ckpt_000000000100.bin"));
+  std::string bytes = slurp(newest);
+  bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x5a);
+  std::ofstream(newest, std::ios::binary | std::ios::trunc) << bytes;
+  fs::remove(out / "scene.resolved.toml");
+  const Result resumed = slugflow("run --resume " + quote(out) + " --until 0.00075", d.path());
+  EXPECT_EQ(resumed.code, 0) << resumed.err;
+  EXPECT_CONTAINS(resumed.err, "ckpt_000000000200.bin");
+  EXPECT_CONTAINS(resumed.out, "resumed from");
+  EXPECT_CONTAINS(resumed.out, "ckpt_000000000100.bin");
+  EXPECT_CONTAINS(resumed.out, "completed: 300 steps");
+}
+
 TEST(Cli, UncreatableOutputDirectoryExits2NamingThePath) {
   TempDir d;
   const fs::path file = d.path() / "plain_file";
