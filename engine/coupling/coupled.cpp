@@ -455,7 +455,12 @@ void CoupledSystem::solve_gas() {
   spread_particle_forces(porosity_, lattice_, reaction_x_, reaction_y_, reaction_z_, Fx_, Fy, Fz_);
   gas_begin_ = std::chrono::steady_clock::now();
   gas::ForceField F{Fx_, Fy_, Fz_, {}};
-  stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
+  try {
+    stats_.last = gas_->step(scene_.dt * scene_.gas.coupling_interval, eps_, F);
+  } catch (const std::invalid_argument& e) {  // inputs gone bad mid-run: the run stops on it, as on any check
+    // (on the gas task's thread: the DEM step's counters are not this thread's to read)
+    throw StabilityError(fmt::format("the gas step refused its input: {}", e.what()));
+  }
   ++stats_.gas_steps;
   gas_gradients();  // for the next coupling step's drag (here, they overlap the DEM step too)
   gas_end_ = std::chrono::steady_clock::now();

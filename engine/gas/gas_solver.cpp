@@ -807,6 +807,16 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
     if (!f.empty() && f.size() != n) fail(name, static_cast<double>(f.size()), "{0, nx*ny*nz}");
   for (std::size_t c = 0; c < n; ++c)
     if (!(eps[c] > 0.0 && eps[c] <= 1.0)) fail("gas.eps[" + std::to_string(c) + "]", eps[c], "(0, 1]");
+  // A non-finite particle–fluid force (a particle's state gone bad between the
+  // DEM checks) would otherwise run SIMPLE to max_iterations and stop with "did
+  // not converge, residual nan", blaming the gas.
+  for (const auto& [name, f] :
+       {std::pair{"gas.fpf.x", fpf.x}, std::pair{"gas.fpf.y", fpf.y}, std::pair{"gas.fpf.z", fpf.z},
+        std::pair{"gas.fpf.drag_coefficient", fpf.drag_coefficient}})
+    for (std::size_t c = 0; c < f.size(); ++c)
+      if (!std::isfinite(f[c]))
+        fail(std::string(name) + "[" + std::to_string(c) + "]", f[c],
+             "finite (the particle-fluid force on the cell is not: a particle's velocity or position is)");
   dt_ = dt;
   s_.u_old = s_.u;
   s_.v_old = s_.v;

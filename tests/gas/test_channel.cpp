@@ -3,11 +3,11 @@
 // with a non-uniform porosity, and mass conservation in every cell.
 #include <gtest/gtest.h>
 
-#include <cstdio>
-#include <string>
-
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
+#include <string>
 #include <vector>
 
 #include "engine/gas/gas_solver.hpp"
@@ -296,6 +296,27 @@ TEST(PeriodicChannel, MassConservedInEveryCell) {
     EXPECT_EQ(s.flow_through_x_plane(0), s.flow_through_x_plane(g.nx));  // the wrap face is one face
   }
   RecordProperty("max_cell_imbalance_over_mdot", sci(worst_all));
+}
+
+// A non-finite particle–fluid force is refused naming the field and cell
+// (review finding: it ran SIMPLE to max_iterations and stopped with "did not
+// converge, residual nan", blaming the gas for a particle's state).
+TEST(PeriodicChannel, NonFiniteForceIsRefusedNamingTheCell) {
+  const Grid g = paper_grid();
+  GasSolver s(g, Boundaries::periodic_channel(), slug_params());
+  std::vector<double> e(g.cells()), b(g.cells()), fx(g.cells(), 0.0);
+  slug_field(g, 1.0, kLa, e, b);
+  s.state().eps = e;
+  fx[37] = std::nan("");
+  try {
+    (void)s.step(1e-3, e, ForceField{fx, {}, {}, b});
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("gas.fpf.x[37] = nan is outside finite", 0), 0u) << e.what();
+  }
+  b[5] = std::numeric_limits<double>::infinity();
+  fx[37] = 0.0;
+  EXPECT_THROW((void)s.step(1e-3, e, ForceField{fx, {}, {}, b}), std::invalid_argument);
 }
 
 TEST(GasParams, ErrorsNameKeyValueRange) {
