@@ -209,8 +209,17 @@ std::filesystem::path write_checkpoint(const std::filesystem::path& dir, std::in
     ::close(fd);
     if (rc != 0) throw IoError(fmt::format("cannot sync directory {}: {}", cdir.string(), std::strerror(err)));
   }
-  // Only after the new one is durable: drop the oldest beyond `keep`.
-  const auto all = list_checkpoints(dir);
+  // Only after the new one is durable: drop the checkpoints of later steps
+  // (left by a trajectory this run abandoned: a resume that fell back past a
+  // corrupt newest one; kept, they would count towards `keep` and push out the
+  // good older ones, and be refused again at every resume), then the oldest
+  // beyond `keep`. (list_checkpoints: newest first.)
+  std::vector<std::filesystem::path> all = list_checkpoints(dir);
+  std::erase_if(all, [&](const std::filesystem::path& p) {
+    if (p.filename().string() <= path.filename().string()) return false;  // (fixed-width step numbers)
+    std::filesystem::remove(p, ec);
+    return true;
+  });
   for (std::size_t i = static_cast<std::size_t>(std::max(keep, 1)); i < all.size(); ++i)
     std::filesystem::remove(all[i], ec);
   return path;

@@ -413,6 +413,23 @@ TEST_F(Damaged, CorruptLatestFallsBackToThePrevious) {
   test::expect_same_outputs(a.path(), dir_.path());
 }
 
+// After that fallback, the corrupt checkpoint of a later step belongs to the
+// abandoned trajectory: the resumed run's first checkpoint removes it (review
+// finding: it counted towards checkpoint.keep, so the good 100 went and the
+// corrupt 150 stayed, refused again at every resume).
+TEST_F(Damaged, ALaterCheckpointOfTheAbandonedTrajectoryIsRemoved) {
+  std::string b = bytes_;
+  b[b.size() / 2] ^= 0x01;
+  spit(latest_, b);
+  const RunReport rep = run(scene_, dir_.path(), true, 120);  // stopped at 120: a checkpoint there
+  ASSERT_EQ(rep.status, "interrupted") << rep.error;
+  EXPECT_EQ(fs::path(rep.resumed_from), all_[1]);
+  const auto now = list_checkpoints(dir_.path());
+  ASSERT_EQ(now.size(), 2u);
+  EXPECT_EQ(now[0].filename().string(), "ckpt_000000000120.bin");
+  EXPECT_EQ(now[1], all_[1]) << "checkpoint.keep = 2: the good older one stays";
+}
+
 TEST_F(Damaged, NoUsableCheckpointIsRefused) {
   for (const auto& p : all_) spit(p, slurp(p).substr(0, 100));
   RunOptions o;
