@@ -193,6 +193,24 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
       write_resolved_scene(fmt::format("{}, with time.end moved to {} s by --until", source, scene.end_time));
     }
     frames_written = run_progress.frames_written;
+    // DIR becomes this trajectory's at once: a run killed after this checkpoint
+    // left later frames, .pvd entries and series rows on disk, which the .pvd
+    // and series would otherwise list until the next frame and flush (and
+    // forever, for a resume stopped before them). Frames are numbered in order:
+    // those from frames_written on are the abandoned trajectory's.
+    for (const auto& entry : std::filesystem::directory_iterator(opt.out_dir / "frames", ec)) {
+      const std::string name = entry.path().filename().string();
+      for (const char* prefix : {"particles_", "gas_"}) {
+        const std::size_t len = std::strlen(prefix);
+        if (name.rfind(prefix, 0) != 0 || name.size() < len + 6) continue;
+        const std::string digits = name.substr(len, 6);
+        if (digits.find_first_not_of("0123456789") == std::string::npos &&
+            std::stoull(digits) >= static_cast<unsigned long long>(frames_written))
+          std::filesystem::remove(entry.path(), ec);
+      }
+    }
+    if (pvd.size() > 0 || std::filesystem::exists(opt.out_dir / "particles.pvd", ec)) pvd.write();
+    series.flush();
     if (run_progress.threads != threads)
       report.warnings.push_back(fmt::format("{} was written with {} threads, resuming with {}: the continuation is "
                                             "bitwise identical only at the same thread count",

@@ -430,6 +430,28 @@ TEST_F(Damaged, ALaterCheckpointOfTheAbandonedTrajectoryIsRemoved) {
   EXPECT_EQ(now[1], all_[1]) << "checkpoint.keep = 2: the good older one stays";
 }
 
+// A run killed after a checkpoint leaves later frames, .pvd entries and
+// series rows on disk. The resume makes DIR its own trajectory's at once, also
+// when it stops before its next frame (review finding: the .pvd kept listing
+// the killed run's later frames, and they stayed in frames/).
+TEST(Checkpoint, AResumeDropsTheKilledRunsLaterFrames) {
+  test::TempDir d("slugflow_ckpt_frames");
+  const Scene s = dem_scene();  // a frame and a checkpoint every 100 steps, 600 steps
+  ASSERT_EQ(run(s, d.path()).status, "completed");
+  ASSERT_TRUE(fs::exists(d.path() / "frames" / "particles_000006.vtp"));
+  fs::remove(d.path() / "checkpoints" / "ckpt_000000000600.bin");  // as if killed before it: 500 is the last
+  const RunReport rep = run(s, d.path(), true, 520);               // and stopped before the next frame
+  ASSERT_EQ(rep.status, "interrupted") << rep.error;
+  EXPECT_FALSE(fs::exists(d.path() / "frames" / "particles_000006.vtp"));
+  EXPECT_TRUE(fs::exists(d.path() / "frames" / "particles_000005.vtp"));
+  const std::string pvd = slurp(d.path() / "particles.pvd");
+  EXPECT_EQ(pvd.find("particles_000006.vtp"), std::string::npos) << pvd;
+  EXPECT_NE(pvd.find("particles_000005.vtp"), std::string::npos) << pvd;
+  const std::string series = slurp(d.path() / "series.csv");
+  const std::string last = series.substr(series.rfind('\n', series.size() - 2) + 1);
+  EXPECT_EQ(last.rfind("0.0013,520,", 0), 0u) << last;
+}
+
 TEST_F(Damaged, NoUsableCheckpointIsRefused) {
   for (const auto& p : all_) spit(p, slurp(p).substr(0, 100));
   RunOptions o;
