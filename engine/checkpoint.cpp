@@ -243,8 +243,11 @@ std::filesystem::path load_latest_checkpoint(const std::filesystem::path& dir, c
   throw CheckpointError(fmt::format("{}: no usable checkpoint:{}", dir.string(), why));
 }
 
-bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::string& scene_text, ParticleStore& out) {
-  for (const auto& p : list_checkpoints(dir)) {
+bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::string& scene_text, ParticleStore& out,
+                                 std::string* refusal) {
+  const auto all = list_checkpoints(dir);
+  std::string why;
+  for (const auto& p : all) {
     try {
       const std::string bytes = read_file(p);
       CheckpointReader r = scene_checked_reader(bytes, p, scene_text);
@@ -252,9 +255,13 @@ bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::st
       r(progress);
       r(out);
       return true;
-    } catch (const CheckpointError&) {  // load_latest_checkpoint reports it
+    } catch (const CheckpointError& e) {
+      why += fmt::format("\n  {}", e.what());
     }
   }
+  if (refusal)  // what load_latest_checkpoint would say
+    *refusal = all.empty() ? fmt::format("{}: no checkpoint to resume from (no checkpoints/ckpt_*.bin)", dir.string())
+                           : fmt::format("{}: no usable checkpoint:{}", dir.string(), why);
   return false;
 }
 

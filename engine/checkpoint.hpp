@@ -208,6 +208,8 @@ std::filesystem::path load_latest_checkpoint(const std::filesystem::path& dir, c
 // load_latest_checkpoint then restores the full state, and its checks and
 // warnings decide which checkpoint that is. The neighbour grid is sized from
 // the largest radius, which no checkpoint of a run changes.
-bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::string& scene_text, ParticleStore& out);
+// `refusal` (when given) gets, if none passes, the refusal load_latest_checkpoint would throw.
+bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::string& scene_text, ParticleStore& out,
+                                 std::string* refusal = nullptr);
 
 }  // namespace slugflow

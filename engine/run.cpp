@@ -104,10 +104,14 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   RunReport report;
   const auto t_setup = clock_type::now();
   // A resume starts from the checkpoint's particles (the state is restored below);
-  // the scene's insertion runs only for a new run, or when no checkpoint is readable
-  // (load_latest_checkpoint then refuses with every file's reason).
+  // the scene's insertion runs only for a new run.
   ParticleStore resumed;
-  report.particles_from_checkpoint = opt.resume && latest_checkpoint_particles(opt.out_dir, scene_text, resumed);
+  std::string refusal;
+  report.particles_from_checkpoint =
+      opt.resume && latest_checkpoint_particles(opt.out_dir, scene_text, resumed, &refusal);
+  // No checkpoint passes: refused now, before an insertion that would only
+  // delay the refusal (or end in an insertion error that hides it).
+  if (opt.resume && !report.particles_from_checkpoint) throw CheckpointError(refusal);
   DemSystem dem(scene, report.particles_from_checkpoint ? std::move(resumed) : insert_particles(scene));
   std::unique_ptr<CoupledSystem> coupled;
   if (scene.gas.enabled) coupled = std::make_unique<CoupledSystem>(dem, scene);

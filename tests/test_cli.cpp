@@ -557,6 +557,30 @@ TEST(Cli, ResumeWithoutTheSceneFileSkipsACorruptNewestCheckpoint) {
   EXPECT_CONTAINS(resumed.out, "completed: 300 steps");
 }
 
+// A resume that no checkpoint of DIR can serve is refused with the
+// checkpoints' reasons before any set-up (review finding: it ran the scene's
+// insertion first, whose own failure then hid the reason).
+TEST(Cli, AResumeNoCheckpointServesIsRefusedBeforeTheInsertion) {
+  TempDir d;
+  const fs::path out = d.path() / "out";
+  const Result first =
+      slugflow("run builtin:pile --out " + quote(out) + " --set 'insert[0].count=200' --set time.end=0.0005", d.path());
+  ASSERT_EQ(first.code, 0) << first.err;
+  std::string scene = slurp(out / "scene.resolved.toml");
+  for (const auto& [from, to] : {std::pair<std::string, std::string>{"count = 200\n", "count = 11000\n"},
+                                 {"max_attempts_per_particle = 2000\n", "max_attempts_per_particle = 1\n"}}) {
+    const auto at = scene.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    scene.replace(at, from.size(), to);
+  }
+  std::ofstream(out / "scene.resolved.toml", std::ios::trunc) << scene;
+  const Result r = slugflow("run --resume " + quote(out), d.path());
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_CONTAINS(r.err, "no usable checkpoint");
+  EXPECT_CONTAINS(r.err, "insert[0].count = 200 in the checkpoint, 11000 in this scene");
+  EXPECT_EQ(r.err.find("placed only"), std::string::npos) << r.err;
+}
+
 TEST(Cli, UncreatableOutputDirectoryExits2NamingThePath) {
   TempDir d;
   const fs::path file = d.path() / "plain_file";
