@@ -34,7 +34,14 @@ for v in THREADS:$threads ROUNDS:$rounds STEPS:$steps; do
 done
 
 base="$work/base"
-checkpoint() { ls "$base/checkpoints"/ckpt_*.bin 2>/dev/null | sort | tail -1; }
+# the base run's end checkpoint, at START (a cached base run of another START is run again)
+checkpoint() {
+  [[ -f $base/scene.resolved.toml ]] || return 0
+  local step
+  step=$(python3 -c "import sys, tomllib; s = tomllib.load(open(sys.argv[1], 'rb')); \
+print(round(float(sys.argv[2]) / s['time']['dt']))" "$base/scene.resolved.toml" "$start")
+  ls "$base/checkpoints/$(printf 'ckpt_%012d.bin' "$step")" 2>/dev/null || true
+}
 if [[ ! -f $base/summary.json ]] || ! grep -q '"status": "completed"' "$base/summary.json" || [[ -z $(checkpoint) ]]; then
   echo "== the base case to t = $start s, once ($threads threads; ~20 min for 1.0 s): $base" >&2
   rm -rf "$base"

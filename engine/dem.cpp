@@ -473,8 +473,8 @@ void DemSystem::step_after_drift(const Displacements& moved) {
 // Every step's overlaps against stability.max_overlap, not only the checked
 // steps': an impact near the critical time step can pass through a heavy overlap
 // and out again within the check interval (a particle dropped 55 m on the floor
-// at dt = 18.9 % of the Rayleigh step reached 0.66 r in a contact of ~8 steps,
-// and a run checking every 50 steps completed without a word). The test is a
+// at dt = 18.9 % of the Rayleigh step peaked at ~0.76 r in a contact of ~8
+// steps, and a run checking every 50 steps completed without a word). The test is a
 // vectorisable OR over the block, just written by the force kernels (~15 ns per
 // block of 256); the rare block that has one is scanned for its worst.
 void DemSystem::watch_overlaps(std::size_t begin, std::size_t end) {
@@ -497,9 +497,10 @@ void DemSystem::check_stability() const {
     if (e.ratio > 0)
       throw StabilityError(
           fmt::format("overlap {:.4g} r at step {} (t = {:.6g} s), particle id {}, exceeded "
-                      "stability.max_overlap = {:g} r between the checks (time step too large for "
-                      "the impact speeds)",
-                      e.ratio, e.step, static_cast<double>(e.step) * scene_.dt, e.id, scene_.max_overlap_over_radius));
+                      "stability.max_overlap = {:g} r{} (time step too large for the impact speeds, or a "
+                      "heavy initial overlap)",
+                      e.ratio, e.step, static_cast<double>(e.step) * scene_.dt, e.id, scene_.max_overlap_over_radius,
+                      e.step == steps_ ? "" : " between the checks"));
   const double vmax2 = scene_.max_speed * scene_.max_speed;
   for (std::size_t i = 0; i < p.size(); ++i) {
     const double pos[3] = {p.x[i], p.y[i], p.z[i]};

@@ -205,9 +205,9 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
     for (const auto& entry : std::filesystem::directory_iterator(opt.out_dir / "frames", ec)) {
       const std::string name = entry.path().filename().string();
       for (const char* prefix : {"particles_", "gas_"}) {
-        const std::size_t len = std::strlen(prefix);
-        if (name.rfind(prefix, 0) != 0 || name.size() < len + 6) continue;
-        const std::string digits = name.substr(len, 6);
+        const std::size_t len = std::strlen(prefix), dot = name.find('.', len);
+        if (name.rfind(prefix, 0) != 0 || dot == std::string::npos || dot == len || dot - len > 18) continue;
+        const std::string digits = name.substr(len, dot - len);  // ({:06d}: 7 digits past 999 999)
         if (digits.find_first_not_of("0123456789") == std::string::npos &&
             std::stoull(digits) >= static_cast<unsigned long long>(frames_written))
           std::filesystem::remove(entry.path(), ec);

@@ -583,8 +583,9 @@ Scene read_scene(toml::table& root, const std::string& source) {
       }
       if (g.cells[0] < 3) r.fail(fmt::format("gas.cells[0] = {} must be >= 3 for the periodic x axis", g.cells[0]));
       // Bounded by the shortest domain side: a larger sphere would reach cells
-      // through several periodic images (porosity.cpp takes the nearest only),
-      // and a huge one overflows its cell-index range.
+      // through more periodic images than the stencil sums (the nearest and
+      // the one beyond: kernels/measuring_stencil.hpp), and a huge one
+      // overflows its cell-index range.
       const double shortest = *std::min_element(s.domain_length.begin(), s.domain_length.end());
       if (!(g.measuring_diameter <= shortest))
         r.fail(fmt::format("gas.measuring_diameter = {:g} m is outside (0, {:g}] m (up to the shortest domain side)",

@@ -170,7 +170,9 @@ TEST(Porosity, CellSearchFindsEveryLensOfABruteForceSum) {
     std::mt19937_64 rng(17);
     std::uniform_real_distribution<double> u(0.0, 1.0);
     ParticleStore p;
-    const double r = 0.0015, rm = 0.006;
+    // r = 2.5 mm: the reach (8.5 mm) exceeds half of `small`'s 16 mm y period
+    // too, so a far image is summed on an axis of two cells as well as of one
+    const double r = 0.0025, rm = 0.006;
     for (int q = 0; q < 3001; ++q) {  // not a multiple of a batch: compute_porosity's tail
       double x[3];
       for (int a = 0; a < 3; ++a) {

@@ -175,7 +175,7 @@ double lane_test_coordinate(const LatticeAxis& ax, std::mt19937_64& rng, double 
 // length, on three lattices: the paper's (x periodic, y periodic with one cell,
 // the reach spanning it: a "whole" axis, and more than half of it, so both
 // y images of a particle near its ends count; z bounded), a fully periodic one with
-// two cells along y (whole, nearest images), and one with a bounded axis of 3
+// two cells along y (whole, and its far images count too), and one with a bounded axis of 3
 // cells that the reach over-spans (its stencil starts at cell 0). Positions:
 // on faces, on centres, just inside a centre's reach, just outside the extent
 // (drift between neighbour builds), and at random. The cells are the same
