@@ -225,11 +225,18 @@ std::filesystem::path write_checkpoint(const std::filesystem::path& dir, std::in
   return path;
 }
 
+namespace {
+// Why no checkpoint of DIR serves: none there, or each file's reason (`why`).
+std::string no_checkpoint_refusal(const std::filesystem::path& dir, bool none, const std::string& why) {
+  return none ? fmt::format("{}: no checkpoint to resume from (no checkpoints/ckpt_*.bin)", dir.string())
+              : fmt::format("{}: no usable checkpoint:{}", dir.string(), why);
+}
+}  // namespace
+
 std::filesystem::path load_latest_checkpoint(const std::filesystem::path& dir, const std::string& scene_text,
                                              const CheckpointParts& parts, std::vector<std::string>* warnings) {
   const auto all = list_checkpoints(dir);
-  if (all.empty())
-    throw CheckpointError(fmt::format("{}: no checkpoint to resume from (no checkpoints/ckpt_*.bin)", dir.string()));
+  if (all.empty()) throw CheckpointError(no_checkpoint_refusal(dir, true, ""));
   std::string why;
   for (const auto& p : all) {
     try {
@@ -240,7 +247,7 @@ std::filesystem::path load_latest_checkpoint(const std::filesystem::path& dir, c
       why += fmt::format("\n  {}", e.what());
     }
   }
-  throw CheckpointError(fmt::format("{}: no usable checkpoint:{}", dir.string(), why));
+  throw CheckpointError(no_checkpoint_refusal(dir, false, why));
 }
 
 bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::string& scene_text, ParticleStore& out,
@@ -259,9 +266,7 @@ bool latest_checkpoint_particles(const std::filesystem::path& dir, const std::st
       why += fmt::format("\n  {}", e.what());
     }
   }
-  if (refusal)  // what load_latest_checkpoint would say
-    *refusal = all.empty() ? fmt::format("{}: no checkpoint to resume from (no checkpoints/ckpt_*.bin)", dir.string())
-                           : fmt::format("{}: no usable checkpoint:{}", dir.string(), why);
+  if (refusal) *refusal = no_checkpoint_refusal(dir, all.empty(), why);  // what load_latest_checkpoint would say
   return false;
 }
 

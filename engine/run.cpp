@@ -63,6 +63,26 @@ nlohmann::json phases_json(const PhaseTimes& ph, double particle_steps) {
   return j;
 }
 
+// Removes DIR/frames' particles_N.vtp and gas_N.vti with N ≥ first (only our
+// own pattern): all of an earlier run's (first = 0), or those a resumed
+// checkpoint had not written yet (a killed run's later frames). N is every
+// digit up to the extension ({:06d} grows to 7 past 999 999).
+void remove_frames_from(const std::filesystem::path& frames, std::size_t first) {
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(frames, ec)) {
+    const std::string name = entry.path().filename().string();
+    for (const auto& [prefix, extension] : {std::pair{"particles_", ".vtp"}, std::pair{"gas_", ".vti"}}) {
+      const std::size_t len = std::strlen(prefix), dot = name.find('.', len);
+      if (name.rfind(prefix, 0) != 0 || dot == std::string::npos || dot == len || dot - len > 18 ||
+          name.substr(dot) != extension)
+        continue;
+      const std::string digits = name.substr(len, dot - len);
+      if (digits.find_first_not_of("0123456789") == std::string::npos && std::stoull(digits) >= first)
+        std::filesystem::remove(entry.path(), ec);
+    }
+  }
+}
+
 RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   std::error_code ec;
   std::filesystem::create_directories(opt.out_dir, ec);
@@ -151,12 +171,7 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   // A resumed run keeps them: its .pvd lists them, and it rewrites the later ones.
   // So are an earlier run's checkpoints: a resume must find this run's only.
   if (!opt.resume) {
-    for (const auto& entry : std::filesystem::directory_iterator(opt.out_dir / "frames", ec)) {
-      const std::string name = entry.path().filename().string();
-      if ((name.rfind("particles_", 0) == 0 && entry.path().extension() == ".vtp") ||
-          (name.rfind("gas_", 0) == 0 && entry.path().extension() == ".vti"))
-        std::filesystem::remove(entry.path(), ec);
-    }
+    remove_frames_from(opt.out_dir / "frames", 0);
     for (const auto& old : list_checkpoints(opt.out_dir)) std::filesystem::remove(old, ec);
     // and its summary and .pvd, which would describe that run beside this one's files until
     // this one writes its own (a run without frames writes no .pvd at all)
@@ -174,7 +189,7 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   if (opt.resume) {
     const auto path = load_latest_checkpoint(opt.out_dir, scene_text, parts, &report.warnings);
     report.resumed_from = path.string();
-    // A resume may move time.end (same_scene_but_end_time), but not to before
+    // A resume may move time.end (scene_difference_but_end_time), but not to before
     // the checkpoint; --until must move it past the checkpoint, by a step at least.
     const std::int64_t at = dem.step_count();
     if (at > total_steps || (opt.end_moved && at == total_steps))
@@ -202,17 +217,7 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
     // and series would otherwise list until the next frame and flush (and
     // forever, for a resume stopped before them). Frames are numbered in order:
     // those from frames_written on are the abandoned trajectory's.
-    for (const auto& entry : std::filesystem::directory_iterator(opt.out_dir / "frames", ec)) {
-      const std::string name = entry.path().filename().string();
-      for (const char* prefix : {"particles_", "gas_"}) {
-        const std::size_t len = std::strlen(prefix), dot = name.find('.', len);
-        if (name.rfind(prefix, 0) != 0 || dot == std::string::npos || dot == len || dot - len > 18) continue;
-        const std::string digits = name.substr(len, dot - len);  // ({:06d}: 7 digits past 999 999)
-        if (digits.find_first_not_of("0123456789") == std::string::npos &&
-            std::stoull(digits) >= static_cast<unsigned long long>(frames_written))
-          std::filesystem::remove(entry.path(), ec);
-      }
-    }
+    remove_frames_from(opt.out_dir / "frames", frames_written);
     if (pvd.size() > 0 || std::filesystem::exists(opt.out_dir / "particles.pvd", ec)) pvd.write();
     series.flush();
     if (run_progress.threads != threads)

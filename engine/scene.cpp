@@ -953,10 +953,6 @@ std::string scene_difference_but_end_time(const std::string& a, const std::strin
   return first_difference(ta, tb, "", SceneLabels{a_name, b_name});
 }
 
-bool same_scene_but_end_time(const std::string& a, const std::string& b) {
-  return scene_difference_but_end_time(a, b, "the first", "the second").empty();
-}
-
 Scene load_scene(const std::string& path, const std::vector<std::string>& overrides) {
   if (path.empty() || path.rfind("builtin:", 0) == 0) {
     const std::string name = path.empty() ? std::string(builtin_scenes[0].name) : path.substr(8);

@@ -194,14 +194,12 @@ Scene load_scene(const std::string& path, const std::vector<std::string>& overri
 Scene load_scene_from_string(const std::string& toml_text, const std::string& source,
                              const std::vector<std::string>& overrides = {});
 
-// Whether two resolved scene texts (Scene::resolved, printed) describe the same
-// run but for time.end: a run continued past its end (slugflow run --resume DIR
-// --until T) may resume a checkpoint of the same scene with another end time,
-// which no state depends on. False for text that does not parse.
-bool same_scene_but_end_time(const std::string& a, const std::string& b);
-// Where they differ, for a refusal's message: the first key and both values
-// ("insert[0].count = 600 in <a_name>, 599 in <b_name>"), "" if only time.end
-// (or nothing) does.
+// Where two resolved scene texts (Scene::resolved, printed) differ but for
+// time.end: a run continued past its end (slugflow run --resume DIR --until T)
+// may resume a checkpoint of the same scene with another end time, which no
+// state depends on. "" if only time.end (or nothing) differs; else, for a
+// refusal's message, the first key and both values ("insert[0].count = 600 in
+// <a_name>, 599 in <b_name>"), or the parse error of text that does not parse.
 std::string scene_difference_but_end_time(const std::string& a, const std::string& b, const std::string& a_name,
                                           const std::string& b_name);
 

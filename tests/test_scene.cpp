@@ -65,11 +65,14 @@ TEST(Scene, SameSceneButEndTimeComparesEverythingElse) {
     return os.str();
   };
   const std::string base = text({});
-  EXPECT_TRUE(same_scene_but_end_time(base, base));
-  EXPECT_TRUE(same_scene_but_end_time(base, text({"time.end=2.5"})));
-  EXPECT_FALSE(same_scene_but_end_time(base, text({"time.dt=2e-6"})));
-  EXPECT_FALSE(same_scene_but_end_time(base, text({"time.end=2.5", "gas.tolerance=1e-5"})));
-  EXPECT_FALSE(same_scene_but_end_time(base, "[time\nend = "));  // not TOML
+  auto same = [](const std::string& a, const std::string& b) {
+    return scene_difference_but_end_time(a, b, "A", "B").empty();
+  };
+  EXPECT_TRUE(same(base, base));
+  EXPECT_TRUE(same(base, text({"time.end=2.5"})));
+  EXPECT_FALSE(same(base, text({"time.dt=2e-6"})));
+  EXPECT_FALSE(same(base, text({"time.end=2.5", "gas.tolerance=1e-5"})));
+  EXPECT_FALSE(same(base, "[time\nend = "));  // not TOML
   // the refusal names the first difference, and a float's sign of zero is one
   EXPECT_EQ(scene_difference_but_end_time(base, text({"time.end=2.5", "gas.tolerance=1e-5"}), "A", "B"),
             "gas.tolerance = 1e-06 in A, 1e-05 in B");
