@@ -355,6 +355,8 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
     if (coupled) {  // the overlapped step's hand-over through streamed copies (engine/coupling/copy_tuner.hpp)
       j["streamed_copy_steps"] = coupled->streamed_copy_steps();
       j["copy_tuner_trials"] = coupled->copy_tuner().trials();
+      j["porosity_clamped_samples"] = coupled->stats().porosity_clamped_samples;
+      j["max_porosity_shift"] = coupled->stats().max_porosity_shift;
     }
     j["memory"] = memory_json(report.memory);
     if (report.status == "failed") {  // the state in memory failed its checks: do not report it
@@ -370,6 +372,13 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   };
   auto finish = [&](const char* status) {
     report.status = status;
+    if (coupled && coupled->stats().porosity_clamped_samples > 0)
+      report.warnings.push_back(fmt::format(
+          "{} particle samples of the interpolated porosity fell to gas.min_porosity = {:g} and were held there "
+          "(the drag used the bound; summary.json: porosity_clamped_samples). The least-squares extrapolation "
+          "goes below the cells' porosity next to steep gradients: gas.interpolation = \"nearest_cell\" or "
+          "coarser gas.cells avoid it",
+          coupled->stats().porosity_clamped_samples, scene.gas.min_porosity));
     report.steps = dem.step_count();
     report.simulated_time = dem.time();
     report.wall_time = seconds_since(t0);

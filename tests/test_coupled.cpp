@@ -103,6 +103,32 @@ TEST(CoupledGuards, PorosityBelowTheBoundStopsWithAClearError) {
   }
 }
 
+// The least-squares interpolation extrapolates ε to a particle from its cell's
+// value and gradient, which can fall below every cell's ε; the sampling clamps
+// it at gas.min_porosity, and the coupling counts those samples (the run warns
+// and summary.json reports them). On the slug's first coupling step the cells'
+// minimum is ≈ 0.3614 (the min_porosity column of series.csv): with the bound
+// at 0.36 no cell trips the guard but ~3.5 % of the samples extrapolate below it
+// (measured: 388 per step). Nearest-cell sampling takes the cell's own ε ≥ the
+// bound, so it never clamps; the scalar sampling counts as the SIMD one does.
+TEST(CoupledGuards, InterpolatedPorosityHeldAtTheBoundIsCounted) {
+  auto clamped_after_one_step = [](std::vector<std::string> extra) {
+    std::vector<std::string> keys = {"gas.min_porosity=0.36", "gas.start_time=0.0"};
+    keys.insert(keys.end(), extra.begin(), extra.end());
+    const Scene scene = load_scene(std::string(SLUGFLOW_SOURCE_DIR) + "/scenes/slug.toml", keys);
+    DemSystem dem(scene);
+    CoupledSystem coupled(dem, scene);
+    coupled.step();
+    EXPECT_GE(coupled.stats().min_porosity, 0.36);  // every cell passes the guard
+    return coupled.stats().porosity_clamped_samples;
+  };
+  const std::int64_t simd = clamped_after_one_step({});
+  EXPECT_GT(simd, 100);
+  EXPECT_LT(simd, 1100);  // a few per cent of the 11 000 samples
+  EXPECT_EQ(clamped_after_one_step({"kernels.simd=false"}), simd);
+  EXPECT_EQ(clamped_after_one_step({"gas.interpolation=\"nearest_cell\""}), 0);
+  EXPECT_EQ(clamped_after_one_step({"gas.min_porosity=0.2"}), 0);
+}
 
 // A single sphere settling in still gas held fixed (gas.solve = false, one-way),
 // centroid porosity and nearest-cell interpolation, so the porosity it sees is

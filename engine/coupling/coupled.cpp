@@ -304,6 +304,7 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
   if (by_rows) fields.rows = gas_rows_.data();
   const std::size_t blocks = (n + kBlock - 1) / kBlock;
   block_moved_.assign(blocks, Displacements{});
+  block_clamped_.assign(blocks, 0);
   unkicked_.assign(blocks, 0);
   const int this_thread = tbb::this_task_arena::current_thread_index();
   // Overlapped: every block samples from streamed copies of x and v (see
@@ -363,6 +364,10 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
           cell[l] = gs.cell, eps[l] = gs.eps, sx[l] = gs.slip.x, sy[l] = gs.slip.y, sz[l] = gs.slip.z;
         }
       }
+      // the samples the clamp held at the bound (counted, so that the run reports them)
+      std::int64_t at_bound = 0;
+      for (std::size_t l = 0; l < m; ++l) at_bound += eps[l] <= eps_min;
+      block_clamped_[b] = at_bound;
       // (2) |u − v| in a loop of its own, so that GCC vectorises the square roots, and β
       for (std::size_t l = 0; l < m; ++l) slip_speed[l] = std::sqrt(sx[l] * sx[l] + sy[l] * sy[l] + sz[l] * sz[l]);
       const double* radius = p.radius.data() + b0;
@@ -396,6 +401,7 @@ Displacements CoupledSystem::particle_forces(KickDrift kick_drift) {
         unkicked_[b] = 1;
     }
   });
+  for (const std::int64_t c : block_clamped_) stats_.porosity_clamped_samples += c;
   Displacements moved;
   if (kick_drift != KickDrift::none)
     for (const Displacements& d : block_moved_) moved = merge(moved, d);  // exact: any order (unkicked: zeros)
@@ -540,6 +546,7 @@ void CoupledSystem::update_porosity() {
   }
   ahead_step_ = -1;
   stats_.porosity_shift = u.shift;
+  stats_.max_porosity_shift = std::max(stats_.max_porosity_shift, std::abs(u.shift));
   stats_.min_porosity = u.min_porosity;
   if (!(u.min_porosity >= scene_.gas.min_porosity))
     throw StabilityError(

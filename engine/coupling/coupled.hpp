@@ -39,6 +39,12 @@ struct CouplingStats {
   gas::SimpleStats last{};
   double min_porosity = 1.0;
   double porosity_shift = 0;  // uniform ε correction that keeps the gas volume (see couple())
+  // Over all coupling steps (saved with a checkpoint): the particles' samples
+  // of the interpolated porosity held at gas.min_porosity (a least-squares
+  // extrapolation below it, in cells above it; the drag then uses the bound),
+  // and the largest |porosity_shift|.
+  std::int64_t porosity_clamped_samples = 0;
+  double max_porosity_shift = 0;
 };
 
 class CoupledSystem {
@@ -208,6 +214,7 @@ class CoupledSystem {
   // particle_forces: per block, the kick-drift's displacements since the builds,
   // and whether the block still waits for its kick-drift (KickDrift::on_this_thread)
   std::vector<Displacements> block_moved_;
+  std::vector<std::int64_t> block_clamped_;  // per block of the drag phase: its samples at gas.min_porosity
   // The overlapped step's streamed copies (kernels/stream_copy.hpp) of what
   // the gas task's thread reads of the particles, so that its core never holds
   // the lines this thread writes: x, y, z, vx, vy, vz for the drag phase's
