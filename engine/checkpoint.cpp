@@ -182,8 +182,10 @@ std::vector<std::filesystem::path> list_checkpoints(const std::filesystem::path&
   std::error_code ec;
   for (const auto& e : std::filesystem::directory_iterator(dir / "checkpoints", ec)) {
     const std::string name = e.path().filename().string();
-    if (name.size() == 5 + 12 + 4 && name.rfind("ckpt_", 0) == 0 && e.path().extension() == ".bin" &&
-        std::all_of(name.begin() + 5, name.begin() + 17, [](char c) { return c >= '0' && c <= '9'; }))
+    // ckpt_ and the step in 12 digits or more (write_checkpoint's {:012d}: 13 from step 1e12 on), .bin
+    if (name.size() >= 5 + 12 + 4 && name.size() <= 5 + 18 + 4 && name.rfind("ckpt_", 0) == 0 &&
+        e.path().extension() == ".bin" &&
+        std::all_of(name.begin() + 5, name.end() - 4, [](char c) { return c >= '0' && c <= '9'; }))
       out.push_back(e.path());
   }
   std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return step_of(a) > step_of(b); });
@@ -216,7 +218,7 @@ std::filesystem::path write_checkpoint(const std::filesystem::path& dir, std::in
   // beyond `keep`. (list_checkpoints: newest first.)
   std::vector<std::filesystem::path> all = list_checkpoints(dir);
   std::erase_if(all, [&](const std::filesystem::path& p) {
-    if (p.filename().string() <= path.filename().string()) return false;  // (fixed-width step numbers)
+    if (step_of(p) <= step) return false;
     std::filesystem::remove(p, ec);
     return true;
   });

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 
 namespace slugflow {
@@ -177,7 +178,14 @@ CsvSeries::CsvSeries(std::filesystem::path path, std::vector<std::string> column
 void CsvSeries::add_row(const std::vector<double>& values) {
   if (values.size() != columns_) throw std::logic_error("CsvSeries: row has the wrong number of columns");
   std::string row;
-  for (std::size_t i = 0; i < values.size(); ++i) row += fmt::format("{}{:.10g}", i ? "," : "", values[i]);
+  // 10 significant digits, but every digit of an integer (a step, a count):
+  // "{:.10g}" would write step 12 345 678 901 as 1.23456789e+10. Integers
+  // below 1e10 print the same either way.
+  for (std::size_t i = 0; i < values.size(); ++i) {
+    const double v = values[i];
+    const bool whole = std::abs(v) < 0x1p53 && v == std::trunc(v);
+    row += whole ? fmt::format("{}{:.0f}", i ? "," : "", v) : fmt::format("{}{:.10g}", i ? "," : "", v);
+  }
   row += '\n';
   rows_.push_back(std::move(row));
 }

@@ -484,6 +484,30 @@ TEST(Checkpoint, KeepsTheNewestN) {
   EXPECT_EQ(all[2].filename(), "ckpt_000000000080.bin");
 }
 
+// Past step 1e12 the names grow a 13th digit: they are still listed, in step
+// order (not name order), and a new checkpoint still removes the later ones
+// (review finding: the listing wanted exactly 12 digits and the pruning compared
+// names, so ckpt_1000000000000 was invisible and counted as earlier than
+// ckpt_999999999998).
+TEST(Checkpoint, StepsPast1e12AreListedAndPrunedByNumber) {
+  test::TempDir a("slugflow_ckpt_digits_run"), d("slugflow_ckpt_digits");
+  const Scene s = load_scene("builtin:pile", {"insert[0].count=20", "time.end=2.5e-5", "output.frames=false"});
+  ASSERT_EQ(run(s, a.path()).status, "completed");
+  test::RestoredRun state(s, list_checkpoints(a.path()).front());
+  const std::string text = test::scene_text(s);
+  for (const std::int64_t step : {5LL, 999'999'999'999LL, 1'000'000'000'000LL})
+    write_checkpoint(d.path(), step, text, state.parts(), 10);
+  auto names = [&] {
+    std::vector<std::string> out;
+    for (const auto& p : list_checkpoints(d.path())) out.push_back(p.filename().string());
+    return out;
+  };
+  EXPECT_EQ(names(),
+            (std::vector<std::string>{"ckpt_1000000000000.bin", "ckpt_999999999999.bin", "ckpt_000000000005.bin"}));
+  write_checkpoint(d.path(), 999'999'999'998LL, text, state.parts(), 10);
+  EXPECT_EQ(names(), (std::vector<std::string>{"ckpt_999999999998.bin", "ckpt_000000000005.bin"}));
+}
+
 // checkpoint.wall_interval: any positive interval shorter than a step gives a
 // checkpoint after every step (the wall clock is read once per step).
 TEST(Checkpoint, WallIntervalWritesCheckpoints) {

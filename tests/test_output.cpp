@@ -330,6 +330,22 @@ TEST(Output, CsvSeriesRewritesTheWholeFile) {
   EXPECT_TRUE(tmp_files(d.path()).empty());
 }
 
+// Integers keep every digit (a step past 1e10 is still the step), other values
+// 10 significant digits; an integer-valued double past 2^53 is not an exact
+// count any more and goes the general way.
+TEST(Output, CsvSeriesWritesIntegersWholeAndTheRestTo10Digits) {
+  TempDir d;
+  const fs::path f = d.path() / "series.csv";
+  CsvSeries csv(f, {"time", "step", "x"});
+  csv.add_row({25000.0125, 12345678901234.0, -3.0});
+  csv.add_row({1e20, 9999999999.0, -0.0});
+  csv.flush();
+  const auto lines = lines_of(slurp(f));
+  ASSERT_EQ(lines.size(), 3u);
+  EXPECT_EQ(lines[1], "25000.0125,12345678901234,-3");
+  EXPECT_EQ(lines[2], "1e+20,9999999999,-0");
+}
+
 TEST(Output, CsvSeriesRefusesARowWithTheWrongColumnCount) {
   TempDir d;
   const fs::path f = d.path() / "series.csv";
