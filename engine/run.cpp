@@ -31,6 +31,49 @@ namespace slugflow {
 
 namespace {
 
+// Text for a TOML comment, which must be UTF-8 without control characters
+// but tab (TOML 1.0): any other byte, as a path may hold (Linux allows all but
+// '/' and NUL), goes in as \xNN, so that scene.resolved.toml still parses. A
+// backslash stays: applied to its own output it changes nothing.
+std::string toml_comment_text(std::string_view s) {
+  std::string out;
+  auto is_continuation = [&](std::size_t at) {
+    return at < s.size() && (static_cast<unsigned char>(s[at]) & 0xC0) == 0x80;
+  };
+  for (std::size_t i = 0; i < s.size();) {
+    const auto b = static_cast<unsigned char>(s[i]);
+    // a well-formed sequence's length (0: not one): no overlong forms, no surrogates, ≤ U+10FFFF
+    std::size_t len = 0;
+    if (b >= 0x20 && b < 0x7F)
+      len = 1;
+    else if (b == '\t')
+      len = 1;
+    else if (b >= 0xC2 && b <= 0xDF)
+      len = is_continuation(i + 1) ? 2 : 0;
+    else if (b >= 0xE0 && b <= 0xEF) {
+      const auto c = i + 1 < s.size() ? static_cast<unsigned char>(s[i + 1]) : 0;
+      const bool second = b == 0xE0   ? c >= 0xA0 && c <= 0xBF
+                          : b == 0xED ? c >= 0x80 && c <= 0x9F
+                                      : is_continuation(i + 1);
+      len = second && is_continuation(i + 2) ? 3 : 0;
+    } else if (b >= 0xF0 && b <= 0xF4) {
+      const auto c = i + 1 < s.size() ? static_cast<unsigned char>(s[i + 1]) : 0;
+      const bool second = b == 0xF0   ? c >= 0x90 && c <= 0xBF
+                          : b == 0xF4 ? c >= 0x80 && c <= 0x8F
+                                      : is_continuation(i + 1);
+      len = second && is_continuation(i + 2) && is_continuation(i + 3) ? 4 : 0;
+    }
+    if (len == 0) {
+      out += fmt::format("\\x{:02X}", b);
+      ++i;
+    } else {
+      out.append(s, i, len);
+      i += len;
+    }
+  }
+  return out;
+}
+
 using clock_type = std::chrono::steady_clock;
 double seconds_since(clock_type::time_point t0) {
   return std::chrono::duration<double>(clock_type::now() - t0).count();
@@ -110,7 +153,7 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   auto write_resolved_scene = [&](const std::string& source) {
     std::ostringstream os;
     os << "# Resolved scene: the input with --set applied and every default filled in.\n"
-       << "# Source: " << source << "\n"
+       << "# Source: " << toml_comment_text(source) << "\n"
        << scene.resolved << "\n";
     write_atomic(opt.out_dir / "scene.resolved.toml", os.str());
   };

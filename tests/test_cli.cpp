@@ -479,6 +479,29 @@ TEST(Cli, SummaryOfASceneWhosePathIsNotUtf8) {
   EXPECT_CONTAINS(j["source"].get<std::string>(), "p\xef\xbf\xbd.toml");  // the byte as U+FFFD
 }
 
+// scene.resolved.toml names its source in a comment, which TOML wants UTF-8
+// without control characters (review finding: a newline in the scene's path
+// made the comment's tail a line of TOML, and a byte that is not UTF-8 made
+// the file invalid: the resume that reads DIR's scene then failed). Such bytes
+// go in as \xNN; the resume runs and the file loads.
+TEST(Cli, AResumeReadsTheSceneOfAPathWithANewlineOrANonUtf8Byte) {
+  for (const std::string name : {"a\nb = 1.toml", "p\xe9.toml", "t\tab.toml"}) {
+    TempDir d;
+    const fs::path scene = d.path() / name, out = d.path() / "out";
+    fs::copy_file(fs::path(SLUGFLOW_SOURCE_DIR) / "scenes" / "pile.toml", scene);
+    const Result first = slugflow(
+        "run " + quote(scene) + " --out " + quote(out) + " --set 'insert[0].count=10' --set time.end=0.0001", d.path());
+    ASSERT_EQ(first.code, 0) << first.err;
+    const Result more = slugflow("run --resume " + quote(out) + " --until 0.0002", d.path());
+    EXPECT_EQ(more.code, 0) << name << ": " << more.err;
+    EXPECT_EQ(load_scene((out / "scene.resolved.toml").string()).end_time, 0.0002) << name;
+    const std::string text = slurp(out / "scene.resolved.toml");
+    const std::string shown = name == "p\xe9.toml" ? "p\\xE9.toml" : name[0] == 'a' ? "a\\x0Ab = 1.toml" : name;
+    EXPECT_CONTAINS(text,
+                    "# Source: " + (d.path() / shown).string() + ", with time.end moved to 0.0002 s by --until\n");
+  }
+}
+
 // One run per directory (review finding: two runs into one DIR mixed their
 // outputs, both exiting 0): a run refuses a DIR whose .lock another process
 // holds, and runs once it is free.
