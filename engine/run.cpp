@@ -143,12 +143,24 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
   const std::filesystem::path lock_path = opt.out_dir / ".lock";
   lock.fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (lock.fd < 0) throw IoError(fmt::format("cannot open {}: {}", lock_path.string(), std::strerror(errno)));
-  if (::flock(lock.fd, LOCK_EX | LOCK_NB) != 0)
-    throw IoError(errno == EWOULDBLOCK
-                      ? fmt::format("{}: another slugflow run is writing into this directory ({} is locked); "
-                                    "wait for it, or give this run another --out",
-                                    opt.out_dir.string(), lock_path.string())
-                      : fmt::format("cannot lock {}: {}", lock_path.string(), std::strerror(errno)));
+  RunReport report;
+  if (::flock(lock.fd, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    // A file system without flock (NFS without its lock manager: ENOLCK; some
+    // FUSE ones: EOPNOTSUPP, ENOSYS) cannot keep two runs apart, but must not
+    // stop every run (review finding): the run goes on and says so.
+    if (err == ENOLCK || err == EOPNOTSUPP || err == ENOTSUP || err == ENOSYS)
+      report.warnings.push_back(
+          fmt::format("cannot lock {} ({}): the file system does not lock files, so nothing "
+                      "keeps a second run out of {}",
+                      lock_path.string(), std::strerror(err), opt.out_dir.string()));
+    else
+      throw IoError(err == EWOULDBLOCK
+                        ? fmt::format("{}: another slugflow run is writing into this directory ({} is locked); "
+                                      "wait for it, or give this run another --out",
+                                      opt.out_dir.string(), lock_path.string())
+                        : fmt::format("cannot lock {}: {}", lock_path.string(), std::strerror(err)));
+  }
   // DIR/scene.resolved.toml: the scene as resolved, under a line naming its source
   auto write_resolved_scene = [&](const std::string& source) {
     std::ostringstream os;
@@ -164,7 +176,6 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
     os << scene.resolved;
     return os.str();
   }();
-  RunReport report;
   const auto t_setup = clock_type::now();
   // A resume starts from the checkpoint's particles (the state is restored below);
   // the scene's insertion runs only for a new run.

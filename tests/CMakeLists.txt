@@ -49,8 +49,10 @@ endforeach()
 # Checkpoint / resume in process; signals and kill -9 with the real binary.
 slugflow_test(test_checkpoint)
 slugflow_test(test_signals)
-add_dependencies(test_signals slugflow)
-target_compile_definitions(test_signals PRIVATE SLUGFLOW_EXE="$<TARGET_FILE:slugflow>")
+add_library(flock_unsupported MODULE flock_unsupported.cpp)  # (LD_PRELOAD: a file system without flock)
+add_dependencies(test_signals slugflow flock_unsupported)
+target_compile_definitions(test_signals PRIVATE SLUGFLOW_EXE="$<TARGET_FILE:slugflow>"
+                                                FLOCK_UNSUPPORTED_SHIM="$<TARGET_FILE:flock_unsupported>")
 
 # Profiling view and the no-allocation check (issue 5). test_no_alloc replaces the
 # global operator new/delete with counting versions: its own binary, nothing else in it.

@@ -305,5 +305,21 @@ TEST_F(Signals, ResumeRefusesDamagedCheckpoints) {
   EXPECT_CONTAINS(err, "checksum");
 }
 
+// On a file system that does not lock files (flock: ENOLCK, here through an
+// LD_PRELOAD shim), the run goes on with a warning that nothing keeps a second
+// run out (review finding: every run there was refused, exit 2).
+TEST(DirectoryLock, AFileSystemWithoutFlockRunsWithAWarning) {
+  test::TempDir d("slugflow_flock");
+  const fs::path out = d.path() / "out", log = d.path() / "run";
+  ::setenv("LD_PRELOAD", FLOCK_UNSUPPORTED_SHIM, 1);
+  const pid_t pid = spawn(
+      {"run", "builtin:pile", "--out", out.string(), "--set", "insert[0].count=10", "--set", "time.end=0.0001"}, log);
+  ::unsetenv("LD_PRELOAD");
+  EXPECT_EQ(wait_for(pid), 0) << slurp(log.string() + ".err");
+  EXPECT_CONTAINS(slurp(log.string() + ".err"), "cannot lock " + (out / ".lock").string() +
+                                                    " (No locks available): the file system does not lock files");
+  EXPECT_EQ(nlohmann::json::parse(slurp(out / "summary.json"))["status"], "completed");
+}
+
 }  // namespace
 }  // namespace slugflow
