@@ -76,6 +76,15 @@ std::string_view checked_payload(std::string_view bytes, const std::filesystem::
   return payload;
 }
 
+// A slugflow checkpoint of another format version: another build's (its magic
+// and version readable, the version not this build's).
+bool of_another_format(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  Header h{};
+  if (!in.read(reinterpret_cast<char*>(&h), sizeof h)) return false;
+  return std::memcmp(h.magic, kMagic, sizeof kMagic) == 0 && h.version != kCheckpointVersion;
+}
+
 std::int64_t step_of(const std::filesystem::path& p) {
   const std::string s = p.stem().string();  // ckpt_000000001234
   return std::stoll(s.substr(5));
@@ -215,8 +224,11 @@ std::filesystem::path write_checkpoint(const std::filesystem::path& dir, std::in
   // (left by a trajectory this run abandoned: a resume that fell back past a
   // corrupt newest one; kept, they would count towards `keep` and push out the
   // good older ones, and be refused again at every resume), then the oldest
-  // beyond `keep`. (list_checkpoints: newest first.)
+  // beyond `keep`. (list_checkpoints: newest first.) Checkpoints of another
+  // format version are another build's (bisecting between builds in one DIR):
+  // neither removed nor counted.
   std::vector<std::filesystem::path> all = list_checkpoints(dir);
+  std::erase_if(all, [&](const std::filesystem::path& p) { return p != path && of_another_format(p); });
   std::erase_if(all, [&](const std::filesystem::path& p) {
     if (step_of(p) <= step) return false;
     std::filesystem::remove(p, ec);

@@ -508,6 +508,29 @@ TEST(Checkpoint, StepsPast1e12AreListedAndPrunedByNumber) {
   EXPECT_EQ(names(), (std::vector<std::string>{"ckpt_999999999998.bin", "ckpt_000000000005.bin"}));
 }
 
+// A checkpoint of another format version in DIR is another build's (review
+// finding: bisecting between builds in one DIR, a resume that refused a later
+// checkpoint of the other build removed it at its first checkpoint): a new
+// checkpoint neither removes it nor counts it towards checkpoint.keep; its own
+// later and older ones go as before.
+TEST(Checkpoint, AnotherFormatVersionsCheckpointIsLeftAlone) {
+  test::TempDir a("slugflow_ckpt_other_run"), d("slugflow_ckpt_other");
+  const Scene s = load_scene("builtin:pile", {"insert[0].count=20", "time.end=2.5e-5", "output.frames=false"});
+  ASSERT_EQ(run(s, a.path()).status, "completed");
+  test::RestoredRun state(s, list_checkpoints(a.path()).front());
+  const std::string text = test::scene_text(s);
+  for (const std::int64_t step : {100, 200, 300}) write_checkpoint(d.path(), step, text, state.parts(), 10);
+  const fs::path other = d.path() / "checkpoints" / "ckpt_000000000300.bin";
+  std::string b = slurp(other);
+  b[8] = static_cast<char>(kCheckpointVersion + 1);  // the version field, after the 8-byte magic
+  spit(other, b);
+  write_checkpoint(d.path(), 150, text, state.parts(), 1);
+  std::vector<std::string> names;
+  for (const auto& p : list_checkpoints(d.path())) names.push_back(p.filename().string());
+  EXPECT_EQ(names, (std::vector<std::string>{"ckpt_000000000300.bin", "ckpt_000000000150.bin"}))
+      << "200 (later, this build's) and 100 (beyond keep = 1) go; 300 (another version) stays, not counted";
+}
+
 // checkpoint.wall_interval: any positive interval shorter than a step gives a
 // checkpoint after every step (the wall clock is read once per step).
 TEST(Checkpoint, WallIntervalWritesCheckpoints) {
