@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <fstream>
+#include <memory>
 #include <nlohmann/json.hpp>
 
 #include "checkpoint_support.hpp"
@@ -489,22 +490,31 @@ TEST(Checkpoint, KeepsTheNewestN) {
 // (review finding: the listing wanted exactly 12 digits and the pruning compared
 // names, so ckpt_1000000000000 was invisible and counted as earlier than
 // ckpt_999999999998).
-TEST(Checkpoint, StepsPast1e12AreListedAndPrunedByNumber) {
-  test::TempDir a("slugflow_ckpt_digits_run"), d("slugflow_ckpt_digits");
-  const Scene s = load_scene("builtin:pile", {"insert[0].count=20", "time.end=2.5e-5", "output.frames=false"});
-  ASSERT_EQ(run(s, a.path()).status, "completed");
-  test::RestoredRun state(s, list_checkpoints(a.path()).front());
-  const std::string text = test::scene_text(s);
-  for (const std::int64_t step : {5LL, 999'999'999'999LL, 1'000'000'000'000LL})
-    write_checkpoint(d.path(), step, text, state.parts(), 10);
-  auto names = [&] {
+// Checkpoint files of one small state under chosen step numbers, in a DIR of their own.
+class CheckpointFiles : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_EQ(run(scene_, run_.path()).status, "completed");
+    state_ = std::make_unique<test::RestoredRun>(scene_, list_checkpoints(run_.path()).front());
+  }
+  void write(std::int64_t step, int keep) {
+    write_checkpoint(d_.path(), step, test::scene_text(scene_), state_->parts(), keep);
+  }
+  std::vector<std::string> names() const {
     std::vector<std::string> out;
-    for (const auto& p : list_checkpoints(d.path())) out.push_back(p.filename().string());
+    for (const auto& p : list_checkpoints(d_.path())) out.push_back(p.filename().string());
     return out;
-  };
+  }
+  const Scene scene_ = load_scene("builtin:pile", {"insert[0].count=20", "time.end=2.5e-5", "output.frames=false"});
+  test::TempDir run_{"slugflow_ckpt_files_run"}, d_{"slugflow_ckpt_files"};
+  std::unique_ptr<test::RestoredRun> state_;
+};
+
+TEST_F(CheckpointFiles, StepsPast1e12AreListedAndPrunedByNumber) {
+  for (const std::int64_t step : {5LL, 999'999'999'999LL, 1'000'000'000'000LL}) write(step, 10);
   EXPECT_EQ(names(),
             (std::vector<std::string>{"ckpt_1000000000000.bin", "ckpt_999999999999.bin", "ckpt_000000000005.bin"}));
-  write_checkpoint(d.path(), 999'999'999'998LL, text, state.parts(), 10);
+  write(999'999'999'998LL, 10);
   EXPECT_EQ(names(), (std::vector<std::string>{"ckpt_999999999998.bin", "ckpt_000000000005.bin"}));
 }
 
@@ -513,21 +523,14 @@ TEST(Checkpoint, StepsPast1e12AreListedAndPrunedByNumber) {
 // checkpoint of the other build removed it at its first checkpoint): a new
 // checkpoint neither removes it nor counts it towards checkpoint.keep; its own
 // later and older ones go as before.
-TEST(Checkpoint, AnotherFormatVersionsCheckpointIsLeftAlone) {
-  test::TempDir a("slugflow_ckpt_other_run"), d("slugflow_ckpt_other");
-  const Scene s = load_scene("builtin:pile", {"insert[0].count=20", "time.end=2.5e-5", "output.frames=false"});
-  ASSERT_EQ(run(s, a.path()).status, "completed");
-  test::RestoredRun state(s, list_checkpoints(a.path()).front());
-  const std::string text = test::scene_text(s);
-  for (const std::int64_t step : {100, 200, 300}) write_checkpoint(d.path(), step, text, state.parts(), 10);
-  const fs::path other = d.path() / "checkpoints" / "ckpt_000000000300.bin";
+TEST_F(CheckpointFiles, AnotherFormatVersionsCheckpointIsLeftAlone) {
+  for (const std::int64_t step : {100, 200, 300}) write(step, 10);
+  const fs::path other = d_.path() / "checkpoints" / "ckpt_000000000300.bin";
   std::string b = slurp(other);
   b[8] = static_cast<char>(kCheckpointVersion + 1);  // the version field, after the 8-byte magic
   spit(other, b);
-  write_checkpoint(d.path(), 150, text, state.parts(), 1);
-  std::vector<std::string> names;
-  for (const auto& p : list_checkpoints(d.path())) names.push_back(p.filename().string());
-  EXPECT_EQ(names, (std::vector<std::string>{"ckpt_000000000300.bin", "ckpt_000000000150.bin"}))
+  write(150, 1);
+  EXPECT_EQ(names(), (std::vector<std::string>{"ckpt_000000000300.bin", "ckpt_000000000150.bin"}))
       << "200 (later, this build's) and 100 (beyond keep = 1) go; 300 (another version) stays, not counted";
 }
 
