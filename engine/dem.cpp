@@ -532,6 +532,10 @@ DemSnapshot DemSystem::snapshot() const {
   DemSnapshot s;
   double max_ov = 0;
   for (std::size_t i = 0; i < p.size(); ++i) {
+    // contacts and overlaps at every particle (a fixed one's pairs are counted at both ends too)
+    s.pair_contacts += pair_contacts_[i];
+    s.wall_contacts += wall_contacts_[i];
+    max_ov = std::max({max_ov, pair_overlap_[i], wall_overlap_[i]});
     if (p.inv_mass[i] == 0.0) continue;  // fixed particles carry no energy
     const double v2 = p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i];
     const double w2 = p.wx[i] * p.wx[i] + p.wy[i] * p.wy[i] + p.wz[i] * p.wz[i];
@@ -542,9 +546,6 @@ DemSnapshot DemSystem::snapshot() const {
     s.momentum[0] += p.mass[i] * p.vx[i];
     s.momentum[1] += p.mass[i] * p.vy[i];
     s.momentum[2] += p.mass[i] * p.vz[i];
-    s.pair_contacts += pair_contacts_[i];
-    s.wall_contacts += wall_contacts_[i];
-    max_ov = std::max({max_ov, pair_overlap_[i], wall_overlap_[i]});
     s.max_speed = std::max(s.max_speed, std::sqrt(v2));
   }
   s.pair_contacts /= 2;  // each pair is counted at both of its particles

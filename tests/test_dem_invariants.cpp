@@ -248,6 +248,22 @@ TEST(DemInvariants, FluidForceEntersTheKickOnlyWhenEnabled) {
   EXPECT_NEAR(dem.particles().vz[0], -2e-4 / m * t, 1e-12);
 }
 
+// The snapshot's contact counts include fixed particles (review finding: their
+// contacts were skipped with their energy, so a fixed–free pair counted ½,
+// rounded to 0, and a fixed particle's wall contact not at all): a free sphere
+// resting on a fixed one, the fixed one pressed 1 µm into the floor.
+TEST(DemInvariants, ContactsOfFixedParticlesAreCounted) {
+  const Scene scene = test_scene({"domain.periodic=[true, true, false]", "time.dt=1e-7"}, test::z_walls);
+  const double r = 0.002, overlap = 1e-6;
+  ParticleStore p;
+  p.fix(p.add(0.05, 0.05, r - overlap, r, 922.0));
+  p.add(0.05, 0.05, 3 * r - 2 * overlap, r, 922.0);
+  DemSystem dem(scene, std::move(p));
+  const DemSnapshot s = dem.snapshot();
+  EXPECT_EQ(s.pair_contacts, 1);
+  EXPECT_EQ(s.wall_contacts, 1);
+  EXPECT_NEAR(s.max_overlap_over_d, overlap / (2 * r), 1e-9);
+}
 
 // The wall part of the contact force is kept apart for the slug force balance:
 // a sphere sliding on the floor (no partners) feels only the wall, whose axial
