@@ -103,6 +103,24 @@ TEST(CoupledGuards, PorosityBelowTheBoundStopsWithAClearError) {
   }
 }
 
+// A gas state gone non-finite stops the run naming it (not as "did not
+// converge" after max_iterations with a residual of nan): one cell's pressure
+// set to NaN between two coupling steps.
+TEST(CoupledGuards, ANonFiniteGasStateStopsWithAClearError) {
+  const Scene scene = load_scene(std::string(SLUGFLOW_SOURCE_DIR) + "/scenes/slug.toml", {"gas.start_time=0.0"});
+  DemSystem dem(scene);
+  CoupledSystem coupled(dem, scene);
+  coupled.step();
+  coupled.gas().state().p[100] = std::nan("");
+  try {
+    coupled.run_steps(2);
+    FAIL() << "no StabilityError";
+  } catch (const StabilityError& e) {
+    EXPECT_NE(std::string(e.what()).find("gas solve produced non-finite velocities at step "), std::string::npos)
+        << e.what();
+  }
+}
+
 // The least-squares interpolation extrapolates ε to a particle from its cell's
 // value and gradient, which can fall below every cell's ε; the sampling clamps
 // it at gas.min_porosity, and the coupling counts those samples (the run warns

@@ -491,6 +491,11 @@ void CoupledSystem::finish_gas(bool concurrent, bool after_dem_step) {
   }
   // the coupling step's own step and time (checked after the DEM step, but for couple())
   const std::int64_t step = dem_.step_count() - (after_dem_step ? 1 : 0);
+  if (!stats_.last.converged && !std::isfinite(stats_.last.momentum_residual))
+    throw StabilityError(
+        fmt::format("gas solve produced non-finite velocities at step {} (t = {:.6g} s), SIMPLE iteration {}: check "
+                    "the gas keys (gas.*) and time.dt",
+                    step, static_cast<double>(step) * scene_.dt, stats_.last.iterations));
   if (!stats_.last.converged)
     throw StabilityError(
         fmt::format("gas solve did not converge at step {} (t = {:.6g} s): {} SIMPLE iterations, "

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <sstream>
 #include <stdexcept>
@@ -725,6 +726,8 @@ double GasSolver::solve_pressure_correction(bool refactorize) {
     // (a restart with fresh factors starts from 0: the same stopping rule as the cold start)
     const SolveStats st1 = solve_guarded(sip_p_, pc_, b1_, pp1_, nullptr, warm, fresh);
     plin_ += st1.iterations;
+  } else {  // x-uniform coefficients: p'1 is a constant (s1 = 0), not an older step's solution
+    std::fill(pp1_.begin(), pp1_.end(), 0.0);
   }
   const double hx = g_.dx();
   double Qs = 0.0, s0 = 0.0, s1 = 0.0, sc = 0.0;
@@ -800,6 +803,11 @@ void GasSolver::correct(double Gp) {
 
 SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceField& fpf) {
   if (!(dt > 0) || !std::isfinite(dt)) fail("gas.dt", dt, "(0, inf) s");
+  // The SIP solvers point at their matrix; in a copy of this solver they
+  // still point at the source's (review finding: a copy stepped on kept
+  // factors computed its residuals from the other object's matrices).
+  for (SipSolver& sip : sip_mom_) sip.point_at(mom_);
+  sip_p_.point_at(pc_);
   const std::size_t n = g_.cells();
   if (eps.size() != n) fail("gas.eps.size", static_cast<double>(eps.size()), "{nx*ny*nz}");
   for (const auto& [name, f] : {std::pair{"gas.fpf.x.size", fpf.x}, std::pair{"gas.fpf.y.size", fpf.y},
@@ -860,15 +868,22 @@ SimpleStats GasSolver::step(double dt, std::span<const double> eps, const ForceF
     const double ref = prm_.rho * prm_.velocity_scale * g_.ly * g_.lz;
     const double Gp = solve_pressure_correction(refactorize);
     correct(Gp);
-    double dmax = 0.0;  // velocity change over the whole iteration, correction included
+    // The velocity change over the whole iteration, correction included; a
+    // NaN sticks (std::max would drop it: a state gone NaN in the correction,
+    // after a predictor that met the tolerance, was reported converged).
+    double dmax = std::isfinite(Gp) ? 0.0 : std::numeric_limits<double>::quiet_NaN();
     for (int a = 0; a < nactive_; ++a) {
       const int m = active_[a];
       const std::vector<double>& vel = m == 0 ? s_.u : m == 1 ? s_.v : s_.w;
-      for (std::size_t c = 0; c < n; ++c) dmax = std::max(dmax, std::abs(vel[c] - start_[m][c]));
+      for (std::size_t c = 0; c < n; ++c) {
+        const double d = std::abs(vel[c] - start_[m][c]);
+        dmax = d > dmax || d != d ? d : dmax;
+      }
     }
     st.iterations = it + 1;
     st.mass_residual = mres / ref;
     st.momentum_residual = dmax / prm_.velocity_scale;
+    if (!std::isfinite(st.momentum_residual)) break;  // (not converged; the caller names it)
     if (st.mass_residual < prm_.tolerance && st.momentum_residual < prm_.tolerance) {
       st.converged = true;
       break;

@@ -86,6 +86,13 @@ class SipSolver {
     ar(block_);
   }
   void relink(const StencilMatrix& A);  // needs fits(A)
+  // Points the factors (if any) at A, which must be the matrix they were made
+  // for or its copy (GasSolver::step: a copied solver's matrices); no checks.
+  void point_at(const StencilMatrix& A) {
+    if (n_ == 0) return;
+    A_ = &A;
+    if (use_block_) block_.relink(A);
+  }
   // Whether the factors (if any) are those of a matrix of A's grid: a read
   // checkpoint's must be before relink() (their sizes are the sweeps' bounds).
   [[nodiscard]] bool fits(const StencilMatrix& A) const;

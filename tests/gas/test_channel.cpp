@@ -319,6 +319,51 @@ TEST(PeriodicChannel, NonFiniteForceIsRefusedNamingTheCell) {
   EXPECT_THROW((void)s.step(1e-3, e, ForceField{fx, {}, {}, b}), std::invalid_argument);
 }
 
+// A state that goes non-finite is never reported converged, and ends the
+// step at once with a NaN momentum residual for the caller to name (review
+// finding: the velocity change was a std::max reduction, which drops NaN, so
+// a state gone NaN in the pressure correction after a predictor that met the
+// tolerance could pass; a NaN from the start ran SIMPLE to max_iterations).
+// Here one cell's pressure is NaN when the step begins.
+TEST(PeriodicChannel, ANonFiniteStateEndsTheStepUnconverged) {
+  const Grid g = paper_grid();
+  GasSolver s(g, Boundaries::periodic_channel(), slug_params());
+  std::vector<double> e(g.cells()), b(g.cells());
+  slug_field(g, 1.0, kLa, e, b);
+  s.state().eps = e;
+  ASSERT_TRUE(s.step(1e-3, e, ForceField{{}, {}, {}, b}).converged);
+  s.state().p[37] = std::nan("");
+  const SimpleStats st = s.step(1e-3, e, ForceField{{}, {}, {}, b});
+  EXPECT_FALSE(st.converged);
+  EXPECT_TRUE(std::isnan(st.momentum_residual));
+  EXPECT_EQ(st.iterations, 1) << "a non-finite state ends the step at once";
+}
+
+// A copy of a solver steps as the original does, also on factors kept across
+// steps (review finding: the copy's SIP solvers pointed at the source's
+// matrices, so its residuals came from the other object's last assembly). The
+// same slug field every step, so that the kept factors keep fitting.
+TEST(PeriodicChannel, ACopiedSolverStepsAsTheOriginal) {
+  const Grid g = paper_grid();
+  GasParams prm = slug_params();
+  prm.factorization = Factorization::PerStep;
+  prm.refactor_interval = 8;
+  GasSolver a(g, Boundaries::periodic_channel(), prm);
+  std::vector<double> e(g.cells()), b(g.cells());
+  slug_field(g, 1.0, kLa, e, b);
+  a.state().eps = e;
+  for (int n = 0; n < 3; ++n) {
+    ASSERT_TRUE(a.step(1e-3, e, ForceField{{}, {}, {}, b}).converged);
+  }
+  GasSolver copy = a;
+  const SimpleStats sc = copy.step(1e-3, e, ForceField{{}, {}, {}, b});
+  const SimpleStats sa = a.step(1e-3, e, ForceField{{}, {}, {}, b});
+  EXPECT_EQ(sa.factorizations, 0) << "the step must run on kept factors";
+  EXPECT_EQ(sc.iterations, sa.iterations);
+  EXPECT_EQ(copy.state().u, a.state().u);
+  EXPECT_EQ(copy.state().p, a.state().p);
+}
+
 TEST(GasParams, ErrorsNameKeyValueRange) {
   GasParams p;
   p.alpha_u = 1.5;
