@@ -591,7 +591,13 @@ void GasSolver::rhie_chow_fluxes() {
           const double sign = s ? 1.0 : -1.0;  // outward direction
           const double gface = sign * (outlet_pstar(d, s, q) - s_.p[c]) / (0.5 * h_[d]);
           const double uf = vel[c] - dc[c] * (gface - gp[c]);
-          s_.flux[d][fi] = rho * s_.eps[c] * A * uf;
+          double F = rho * s_.eps[c] * A * uf;
+          if (prm_.rhie_chow_history) {  // face_flux_offset's history terms, one-sided: the cell's values
+            const std::vector<double>& v0 = d == 0 ? s_.u_old : d == 1 ? s_.v_old : s_.w_old;
+            F += ratio0_[d][c] * (flux_n_[d][fi] - rho * A * s_.eps_old[c] * v0[c]) +
+                 (1.0 - prm_.alpha_u) * (s_.flux[d][fi] - rho * A * s_.eps[c] * start_[d][c]);
+          }
+          s_.flux[d][fi] = F;
           pcoef_[d][fi] = rho * s_.eps[c] * A * dc[c] / (0.5 * h_[d]);
         } else if (b.type == BcType::Inlet) {
           s_.flux[d][fi] = rho * s_.eps[c] * b.velocity[d] * A;

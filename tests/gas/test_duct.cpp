@@ -140,3 +140,51 @@ TEST(DuctInletOutlet3D, BlockedFlowConservesMassInEveryCellAndKeepsItsMirrorSymm
   EXPECT_LE(asym_uvw, 1e-9 * U) << "measured " << sci(asym_uvw / U) << " U";
   EXPECT_LE(asym_p, 1e-9 * (p_max - p_min)) << "measured " << sci(asym_p / (p_max - p_min)) << " of the range";
 }
+
+// Steady results of an inlet/outlet case do not depend on the momentum
+// under-relaxation (review finding: the outlet face's flux lacked the
+// Rhie–Chow history terms the interior faces have, so the last cell's
+// pressure scaled with α). A 2D channel (one y cell) with a porous block,
+// solved to 1e-10 at α_u = 0.5 and 0.8: the pressures agree to 1e-6 of the
+// drop across the block.
+TEST(DuctInletOutlet3D, SteadyPressureDoesNotDependOnTheUnderRelaxation) {
+  auto solve = [](double alpha) {
+    const Grid g{24, 1, 6, 0.12, 0.02, 0.03};
+    const double U = 0.05;
+    Boundaries b;
+    b.faces[0][0].type = BcType::Inlet;
+    b.faces[0][0].velocity = {U, 0.0, 0.0};
+    b.faces[0][1].type = BcType::Outlet;
+    b.faces[0][1].pressure = 0.0;
+    b.faces[1][0].type = b.faces[1][1].type = BcType::Symmetry;
+    b.faces[2][0].type = b.faces[2][1].type = BcType::Wall;
+    GasParams p;
+    p.rho = 1.205;
+    p.mu = 1.0e-5;
+    p.gravity = {0, 0, 0};
+    p.velocity_scale = U;
+    p.tolerance = 1e-10;
+    p.max_iterations = 20000;
+    p.alpha_u = alpha;
+    GasSolver s(g, b, p);
+    std::vector<double> eps(g.cells(), 1.0), beta(g.cells(), 0.0);
+    for (int k = 0; k < 4; ++k)
+      for (int i = 10; i < 14; ++i) {
+        eps[g.index(i, 0, k)] = 0.5;
+        beta[g.index(i, 0, k)] = 1.0e4;
+      }
+    s.state().eps = eps;
+    const SimpleStats st = s.step(1e12, eps, ForceField{{}, {}, {}, beta});
+    EXPECT_TRUE(st.converged) << alpha << ": " << st.iterations << " SIMPLE iterations";
+    return s.state().p;
+  };
+  const std::vector<double> a = solve(0.5), b = solve(0.8);
+  double drop = 0, worst = 0;
+  for (std::size_t c = 0; c < a.size(); ++c) {
+    drop = std::max(drop, std::abs(a[c]));
+    worst = std::max(worst, std::abs(a[c] - b[c]));
+  }
+  ASSERT_GT(drop, 0.0);
+  EXPECT_LE(worst, 1e-6 * drop) << "measured " << sci(worst / drop) << " of the largest pressure";
+  std::printf("alpha_u 0.5 vs 0.8: max |dp| = %s of the largest pressure\n", sci(worst / drop).c_str());
+}
