@@ -47,8 +47,9 @@ struct CheckpointError : std::runtime_error {
 // (in CouplingStats) count SIP factorisations; 6: the half list's partner
 // index is no longer stored (its crossing entries derive from the list); 7:
 // the gas solver's SIP factors and their age (gas.refactor_interval); 8: the
-// coupling's copy tuner and its count of streamed-copy steps
-inline constexpr std::uint32_t kCheckpointVersion = 8;
+// coupling's copy tuner and its count of streamed-copy steps; 9: CouplingStats
+// counts the porosity samples held at gas.min_porosity and the largest shift
+inline constexpr std::uint32_t kCheckpointVersion = 9;
 
 // FNV-1a, 64 bit (Fowler–Noll–Vo): one xor and one multiply per byte. Not
 // cryptographic; it catches torn writes and flipped bits, which is its job here.
