@@ -47,7 +47,9 @@ void print_check(const Scene& s) {
   const auto n = s.particle_count();
   const double cutoff = m.diameter + s.skin;
   int cells[3];
-  for (int a = 0; a < 3; ++a) cells[a] = std::max(1, static_cast<int>(std::floor(s.domain_length[a] / cutoff)));
+  // as the neighbour grid lays them out (engine/neighbor.cpp: at most 1024 per axis, the Morton code's 10 bits)
+  for (int a = 0; a < 3; ++a)
+    cells[a] = static_cast<int>(std::clamp(std::floor(s.domain_length[a] / cutoff), 1.0, 1024.0));
 
   fmt::print("scene            {} ({})\n", s.name, s.source);
   fmt::print("domain           {:g} x {:g} x {:g} m, periodic x:{} y:{} z:{}, {} wall(s)\n", s.domain_length[0],
@@ -67,7 +69,7 @@ void print_check(const Scene& s) {
              s.allow_unsafe_dt ? ", overridden" : "");
   fmt::print("steps            {} to t = {:g} s\n", std::llround(s.end_time / s.dt), s.end_time);
   fmt::print("neighbour cells  {} x {} x {} = {} (cutoff d + skin = {:g} m, skin {:g} m = {:.2f} d)\n", cells[0],
-             cells[1], cells[2], cells[0] * cells[1] * cells[2], cutoff, s.skin, s.skin / m.diameter);
+             cells[1], cells[2], std::int64_t{cells[0]} * cells[1] * cells[2], cutoff, s.skin, s.skin / m.diameter);
   fmt::print("physics          gravity:{} rolling_friction:{} tangential_history:{} gas:{}\n", s.gravity,
              s.rolling_friction, s.tangential_history, s.gas.enabled);
   fmt::print("pair kernel      {}\n", s.simd ? fmt::format("simd ({})", simd_architecture()) : std::string("scalar reference"));

@@ -446,7 +446,11 @@ Scene read_scene(toml::table& root, const std::string& source) {
     s.restitution = r.number("material.restitution", std::nullopt, Range{0.01, 1, false, false});
     m.damping = damping_from_restitution(s.restitution);
   } else {
-    m.damping = r.number("material.damping", std::nullopt, non_negative);
+    // Beyond γ ≈ 1.1 the paper's law is overdamped (restitution 0): larger
+    // values buy nothing and, ~30 at the paper's dt, make the explicit
+    // damping unstable (a review's estimate) and the restitution check's RK4 too.
+    m.damping = r.number("material.damping", std::nullopt, Range{0, 2, false, false},
+                         " (1.1 and above: overdamped, restitution 0)");
   }
 
   s.gravity = r.boolean("physics.gravity", true);
@@ -590,6 +594,12 @@ Scene read_scene(toml::table& root, const std::string& source) {
       if (!(g.measuring_diameter <= shortest))
         r.fail(fmt::format("gas.measuring_diameter = {:g} m is outside (0, {:g}] m (up to the shortest domain side)",
                            g.measuring_diameter, shortest));
+      // A measuring sphere smaller than a particle sees ε ≈ 1 or 0, not the bed (the paper's is 3 d).
+      if (g.porosity == "spherical_cell" && !(g.measuring_diameter >= m.diameter))
+        r.fail(
+            fmt::format("gas.measuring_diameter = {:g} m is below the particle diameter {:g} m: the measuring "
+                        "sphere would see one particle or none; allowed [{:g}, {:g}] m (the paper's is 3 d)",
+                        g.measuring_diameter, m.diameter, m.diameter, shortest));
       // The spherical-cell porosity keeps each particle's cell range per axis
       // in fixed scratch (engine/coupling/porosity.hpp): refuse what exceeds it.
       if (g.porosity == "spherical_cell")
@@ -633,6 +643,16 @@ Scene read_scene(toml::table& root, const std::string& source) {
     r.fail(fmt::format("time.dt = {:g} s is {:.1f} % of the Rayleigh time step {:.4g} s; allowed up to "
                        "time.max_rayleigh_fraction = {:g} (set time.allow_unsafe_dt = true to run anyway)",
                        s.dt, 100.0 * s.dt / t_ray, t_ray, s.max_rayleigh_fraction));
+  // Outputs come at most once per step (run.cpp rounds interval / dt, at least 1):
+  // a shorter interval silently meant every step (a review found 1e-12 s accepted).
+  for (const auto& [key, t] :
+       {std::pair{"output.frame_interval", s.frame_interval}, std::pair{"output.series_interval", s.series_interval},
+        std::pair{"checkpoint.interval", s.checkpoint.interval}})
+    if (t > 0 && t < s.dt)
+      r.fail(
+          fmt::format("{} = {:g} s is shorter than time.dt = {:g} s (outputs come at most once per step); "
+                      "allowed [{:g}, inf) s{}",
+                      key, t, s.dt, s.dt, std::string_view(key) == "checkpoint.interval" ? ", or 0 (off)" : ""));
   const double cutoff = m.diameter + s.skin;
   for (int a = 0; a < 3; ++a)
     if (s.periodic[a] && cutoff >= 0.5 * s.domain_length[a])
@@ -658,16 +678,48 @@ Scene read_scene(toml::table& root, const std::string& source) {
                            reg.hi[a] - reg.lo[a], "xyz"[a], m.diameter));
       centre_volume *= extent;
     }
-    const double phi = static_cast<double>(reg.count) * vp / centre_volume;
+    // The particles of earlier regions stay put as obstacles (engine/insertion.cpp):
+    // their share of this region (spread evenly over their own) counts against
+    // the same limits (a review found two identical layers accepted, whose
+    // second one would then spend its whole attempt budget).
+    const double region_volume = (reg.hi[0] - reg.lo[0]) * (reg.hi[1] - reg.lo[1]) * (reg.hi[2] - reg.lo[2]);
+    double earlier_solid = 0;
+    std::string overlapping;
+    for (std::size_t q = 0; q < k; ++q) {
+      const auto& o = s.inserts[q];
+      double shared = 1, own = 1;
+      for (int a = 0; a < 3; ++a) {
+        shared *= std::max(0.0, std::min(o.hi[a], reg.hi[a]) - std::max(o.lo[a], reg.lo[a]));
+        own *= o.hi[a] - o.lo[a];
+      }
+      if (shared > 0) {
+        earlier_solid += static_cast<double>(o.count) * vp * shared / own;
+        overlapping += fmt::format("{}insert[{}]", overlapping.empty() ? "" : ", ", q);
+      }
+    }
+    if (reg.lattice && earlier_solid > 0)
+      r.fail(
+          fmt::format("insert[{}] (fill = \"lattice\") overlaps {}: their particles would block the lattice's "
+                      "sites; give the regions disjoint volumes",
+                      k, overlapping));
+    auto earlier_note = [&](double volume) {
+      return earlier_solid > 0
+                 ? fmt::format(", {:.3f} of it from the particles of {} inside it", earlier_solid / volume, overlapping)
+                 : std::string();
+    };
+    auto allowed = [&](double limit, double volume) {
+      return static_cast<std::int64_t>(std::max(0.0, limit * volume - earlier_solid) / vp);
+    };
+    const double phi = (static_cast<double>(reg.count) * vp + earlier_solid) / centre_volume;
     if (reg.packed) {
       // Pushing random centres apart reaches random close packing (0.64) only
       // asymptotically; above 0.62 of the region it stalls.
-      const double region_volume = (reg.hi[0] - reg.lo[0]) * (reg.hi[1] - reg.lo[1]) * (reg.hi[2] - reg.lo[2]);
-      const double phi_region = static_cast<double>(reg.count) * vp / region_volume;
+      const double phi_region = (static_cast<double>(reg.count) * vp + earlier_solid) / region_volume;
       if (phi_region > 0.62)
-        r.fail(fmt::format("insert[{}].count = {} fills {:.3f} of the region; fill = \"packed\" reaches at most 0.62 "
-                           "(allowed count <= {})",
-                           k, reg.count, phi_region, static_cast<std::int64_t>(0.62 * region_volume / vp)));
+        r.fail(
+            fmt::format("insert[{}].count = {} fills {:.3f} of the region{}; fill = \"packed\" reaches at most "
+                        "0.62 (allowed count <= {})",
+                        k, reg.count, phi_region, earlier_note(region_volume), allowed(0.62, region_volume)));
       continue;
     }
     if (reg.lattice) {
@@ -689,9 +741,38 @@ Scene read_scene(toml::table& root, const std::string& source) {
                            k, reg.count, k, reg.lattice_gap, sites, sites));
     }
     if (!reg.lattice && phi > 0.38)
-      r.fail(fmt::format("insert[{}].count = {} is {:.3f} particle volumes per volume reachable by the centres; random "
-                         "insertion reaches at most 0.38 (allowed count <= {})",
-                         k, reg.count, phi, static_cast<std::int64_t>(0.38 * centre_volume / vp)));
+      r.fail(
+          fmt::format("insert[{}].count = {} is {:.3f} particle volumes per volume reachable by the centres{}; "
+                      "random insertion reaches at most 0.38 (allowed count <= {})",
+                      k, reg.count, phi, earlier_note(centre_volume), allowed(0.38, centre_volume)));
+  }
+  // Particle indices are 32-bit (the neighbour list, insertion, the gas CSR).
+  if (s.particle_count() > std::numeric_limits<std::int32_t>::max())
+    r.fail(fmt::format("the insert regions hold {} particles in all; allowed up to {} (particle indices are 32-bit)",
+                       s.particle_count(), std::numeric_limits<std::int32_t>::max()));
+  // Every wall faces into the domain, with the insert regions on its particles' side
+  // (a review found a wall facing out, or through a layer, accepted: the run then
+  // stopped on a heavy overlap blamed on the time step).
+  for (std::size_t w = 0; w < s.walls.size(); ++w) {
+    const Wall& wall = s.walls[w];
+    const int a = wall.axis;
+    const double lo = s.domain_lo[a], hi = lo + s.domain_length[a];
+    const double room = wall.normal > 0 ? hi - wall.position : wall.position - lo;
+    if (room < m.diameter)
+      r.fail(
+          fmt::format("walls[{}]: position = {:g} m, normal = {:+g} leaves {:g} m of the domain [{:g}, {:g}] m on "
+                      "the particles' side, less than one diameter {:g} m (the normal points to the particles' side)",
+                      w, wall.position, wall.normal, room, lo, hi, m.diameter));
+    for (std::size_t k = 0; k < s.inserts.size(); ++k) {
+      const auto& reg = s.inserts[k];
+      const bool beyond = wall.normal > 0 ? reg.lo[a] < wall.position : reg.hi[a] > wall.position;
+      if (beyond)
+        r.fail(
+            fmt::format("insert[{}] spans {} = [{:g}, {:g}] m, across walls[{}] at {:g} m, whose particles are at "
+                        "{} {} {:g} m (normal = {:+g})",
+                        k, "xyz"[a], reg.lo[a], reg.hi[a], w, wall.position, "xyz"[a],
+                        wall.normal > 0 ? ">=" : "<=", wall.position, wall.normal));
+    }
   }
   // Refused before anything is allocated (issue 6): the estimate against
   // memory.limit, by default the machine's physical memory.

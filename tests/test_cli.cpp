@@ -165,6 +165,16 @@ TEST(Cli, CheckDefaultPrintsDerivedNumbers) {
   EXPECT_CONTAINS(o, "steps            6000000 to t = 15 s");
 }
 
+// A wide domain: the grid as the neighbour builder lays it out, at most 1024
+// cells per axis (review finding: check printed 16666 x 16666 x 8 =
+// -2072922848, the product overflowing an int and the cap ignored).
+TEST(Cli, CheckPrintsTheNeighbourGridAsBuilt) {
+  TempDir d;
+  const Result r = slugflow("check builtin:pile --set 'domain.length=[100.0, 100.0, 0.05]'", d.path());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_CONTAINS(r.out, "neighbour cells  1024 x 1024 x 8 = 8388608");
+}
+
 TEST(Cli, CheckAppliesSet) {
   TempDir d;
   const Result r = slugflow("check builtin:pile --set time.dt=1e-6 --set 'insert[0].count=200'", d.path());

@@ -3,6 +3,7 @@
 // resolved table reads back to the same scene, restitution derives damping, and
 // every hostile input is refused once, at load, with a SceneError that names
 // the key, the value and the allowed range.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -399,12 +400,57 @@ TEST(Scene, NanAndInfAreRefused) {
   expect_refused({"walls[0].position=nan"}, {"walls[0].position = nan"});
 }
 
+// Keys valid alone that the run could not honour (a review's inputs, each
+// accepted before): regions overlapping beyond what insertion can fill (the
+// earlier region's particles are obstacles), walls facing out of the domain
+// or through an insert region, a damping far past the overdamped limit, a
+// measuring sphere smaller than a particle, output intervals below one step,
+// more particles than 32-bit indices hold.
+TEST(Scene, JointlyImpossibleKeysAreRefused) {
+  const std::string second_layer = kMini + "[[insert]]\nregion = \"layer\"\nheight = 0.04\ncount = 280\n";
+  expect_refused(second_layer, {},
+                 {"insert[1].count = 280 is 0.", "of it from the particles of insert[0] inside it",
+                  "random insertion reaches at most 0.38 (allowed count <= "});
+  // the same second layer with few enough particles is fine
+  EXPECT_EQ(load_scene_from_string(kMini + "[[insert]]\nregion = \"layer\"\nheight = 0.04\ncount = 40\n", "mini.toml")
+                .particle_count(),
+            90);
+  const std::string packed = edit(kMini, "count = 50", "count = 400\nfill = \"packed\"");
+  expect_refused(packed +
+                     "[[insert]]\nregion = \"block\"\nmin = [0.0, 0.0, 0.0]\nmax = [0.04, 0.02, 0.02]\n"
+                     "count = 200\nfill = \"packed\"\n",
+                 {}, {"insert[1].count = 200 fills ", "of it from the particles of insert[0] inside it", "0.62"});
+  expect_refused({"walls[0].normal=-1"}, {"walls[0]: position = 0 m, normal = -1 leaves 0 m", "particles' side"});
+  expect_refused({"walls[0].position=0.02"}, {"insert[0] spans z = [0, 0.04] m, across walls[0] at 0.02 m"});
+  expect_refused({"material.damping=1e6"}, {"material.damping = 1e+06", "[0, 2]", "overdamped"});
+  EXPECT_EQ(mini({"material.damping=2"}).material.damping, 2.0);
+  expect_refused({"output.frame_interval=1e-12"},
+                 {"output.frame_interval = 1e-12 s is shorter than time.dt = 2.5e-06 s", "allowed [2.5e-06, inf) s"});
+  expect_refused({"checkpoint.interval=1e-9"}, {"checkpoint.interval = 1e-09 s", "or 0 (off)"});
+  EXPECT_EQ(mini({"output.series_interval=2.5e-6"}).series_interval, 2.5e-6);  // one step is fine
+  expect_refused({"gas.enabled=true", "gas.cells=[4, 1, 4]", "gas.measuring_diameter=1e-6"},
+                 {"gas.measuring_diameter = 1e-06 m is below the particle diameter 0.004 m"});
+  // 43 disjoint blocks of 5e7 (a region's most) hold 2.15e9 > 2^31 - 1 particles
+  std::string many = edit(edit(kMini, "length = [0.04, 0.02, 0.04]", "length = [100.0, 100.0, 100.0]"),
+                          "periodic = [true, true, false]", "periodic = [false, false, false]");
+  many = edit(edit(edit(many, "region = \"layer\"", "region = \"block\"\nmin = [0.0, 0.0, 0.0]"), "height = 0.04",
+                   "max = [10.0, 10.0, 1.0]"),
+              "count = 50", "count = 50000000");
+  for (int b = 1; b < 43; ++b)
+    many += fmt::format(
+        "[[insert]]\nregion = \"block\"\nmin = [{0}.0, {1}.0, 2.0]\nmax = [{2}.0, {3}.0, 3.0]\n"
+        "count = 50000000\n",
+        10 * (b % 10), 10 * (b / 10), 10 * (b % 10) + 10, 10 * (b / 10) + 10);
+  many += "[memory]\nlimit = 1e300\n";
+  expect_refused(many, {}, {"the insert regions hold 2150000000 particles in all; allowed up to 2147483647"});
+}
+
 TEST(Scene, NegativeOrZeroWhereForbiddenIsRefused) {
   expect_refused({"material.diameter=0"}, {"material.diameter = 0", "(0, inf)"});
   expect_refused({"material.density=-922"}, {"material.density = -922", "(0, inf)"});
   expect_refused({"material.youngs_modulus=0"}, {"material.youngs_modulus = 0", "(0, inf)"});
   expect_refused({"material.sliding_friction=-0.1"}, {"material.sliding_friction = -0.1", "[0, inf)"});
-  expect_refused({"material.damping=-0.1"}, {"material.damping = -0.1", "[0, inf)"});
+  expect_refused({"material.damping=-0.1"}, {"material.damping = -0.1", "[0, 2]"});
   expect_refused({"time.dt=0"}, {"time.dt = 0", "(0, inf)"});
   expect_refused({"time.dt=-1e-6"}, {"time.dt = -1e-06", "(0, inf)"});
   expect_refused({"time.end=-1"}, {"time.end = -1", "[0, inf)"});
