@@ -5,7 +5,7 @@
 # base case's (PERFORMANCE.md, "The developed slug as a benchmark"). This script measures the real
 # thing and projects the base case from it:
 #   1. once: the built-in slug scene (the base case) run to START seconds, which writes a
-#      checkpoint at its end (~20 minutes for START = 1.0 s on the 2-core reference machine);
+#      checkpoint at its end (~4 minutes for START = 1.0 s on the 2-core reference machine: 215 s measured);
 #      kept in WORK_DIR/base and reused by later calls;
 #   2. ROUNDS times: that checkpoint continued by STEPS steps (`--resume DIR --until T`) with a
 #      per-step phase trace of every step;
@@ -43,7 +43,7 @@ print(round(float(sys.argv[2]) / s['time']['dt']))" "$base/scene.resolved.toml" 
   ls "$base/checkpoints/$(printf 'ckpt_%012d.bin' "$step")" 2>/dev/null || true
 }
 if [[ ! -f $base/summary.json ]] || ! grep -q '"status": "completed"' "$base/summary.json" || [[ -z $(checkpoint) ]]; then
-  echo "== the base case to t = $start s, once ($threads threads; ~20 min for 1.0 s): $base" >&2
+  echo "== the base case to t = $start s, once ($threads threads; ~4 min for 1.0 s): $base" >&2
   rm -rf "$base"
   "$slugflow" run --threads "$threads" --out "$base" --set time.end="$start" >&2
 fi

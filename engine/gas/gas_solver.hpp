@@ -45,7 +45,10 @@ struct GasParams {
   double mu = 1.0e-5;   // dynamic viscosity [Pa s] (SPEC table value)
   std::array<double, 3> gravity{0.0, 0.0, -9.81};
   PressureForm pressure_form = PressureForm::GradP;
-  // Periodic x only: gas mass flowrate through every x-plane [kg/s], held exactly.
+  // Periodic x only: gas mass flowrate [kg/s], held exactly through the x = 0
+  // plane (as the paper holds it at its inlet); through another plane it
+  // differs by the storage between them, ∂/∂t ∫ρε, which a moving slug makes
+  // 30–45 % of it (a review's estimate from the base case's series).
   double mass_flow = 0.0;
   double alpha_u = 0.7;  // momentum under-relaxation, (0, 1]
   double alpha_p = 0.3;  // pressure under-relaxation, (0, 1]
