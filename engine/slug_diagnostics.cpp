@@ -85,14 +85,16 @@ SlugSample SlugTracker::sample(const ParticleStore& p, double t) {
       k += n - 1;
     }
   }
-  // Particles inside each slug: mean axial velocity (eq. 16 takes its ratio to the slug velocity).
+  // Particles inside each slug: the mean of their speeds |v_p| (eq. 16, "the
+  // magnitude of particle velocity", whose ratio to the slug velocity the paper
+  // plots; a review found the axial velocity taken instead).
   for (Slug& s : out.slugs) {
     double vsum = 0;
     for (std::size_t i = 0; i < p.size(); ++i) {
       const double x = p.x[i] - lx_ * std::floor(p.x[i] / lx_);
       const double rel = std::fmod(x - s.tail + lx_, lx_);
       if (rel < s.length || s.length >= lx_) {
-        vsum += p.vx[i];
+        vsum += std::sqrt(p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i]);
         ++s.particles;
       }
     }

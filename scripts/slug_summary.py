@@ -7,7 +7,11 @@ Markdown table beside the paper's values:
 Averages are over the rows with t > T_STABLE (the paper's stable slug regime).
 The slug is the largest one found by the paper's rule (cross-sections with
 mean solid concentration > 0.4). The axial pressure difference P(1.00) − P(1.04)
-is split by whether both points lie inside that slug. The slug velocity is the
+is split by whether both points lie inside that slug, and also given on the
+plateau alone (the slug's front at least 5 cm past 1.04 m and its tail at least
+10 cm before 1.00 m: the paper's ~600 Pa is read off Fig. 5a's plateau, and the
+ends are ramps), with the overall pressure drop at those same rows (the gas
+flowrate is held through x = 0, so the drop depends on where the slug is). The slug velocity is the
 least-squares slope of its front's travel (unwrapped across the period).
 Standard library only.
 """
@@ -34,13 +38,16 @@ def main() -> int:
     front = [num(r, "slug_front_unwrapped") for r in stable]
     tm, fm = st.fmean(t), st.fmean(front)
     velocity = sum((a - tm) * (b - fm) for a, b in zip(t, front)) / sum((a - tm) ** 2 for a in t)
-    inside, outside = [], []
+    inside, outside, plateau, drop_inside = [], [], [], []
     for r in stable:
         dp = num(r, "dp_axial_1.00_1.04")
         if num(r, "slugs") >= 1:
             tail, length = num(r, "slug_tail"), num(r, "slug_length")
             if (1.0 - tail) % 1.8 < length and (1.04 - tail) % 1.8 < length:
                 inside.append(dp)
+                drop_inside.append(num(r, "pressure_drop"))
+                if (1.0 - tail) % 1.8 >= 0.10 and length - (1.04 - tail) % 1.8 >= 0.05:
+                    plateau.append(dp)
                 continue
         outside.append(dp)
     on = [r for r in rows if num(r, "gas_on") > 0]
@@ -57,6 +64,9 @@ def main() -> int:
     print(f"| slug length | {st.fmean(length):.3f} m (sd {st.pstdev(length):.3f}) | time average reported (Fig. 7) |")
     print(f"| slug velocity (front travel) | {velocity:.3f} m/s | Fig. 7 |")
     print(f"| axial ΔP(1.00–1.04 m), slug there | {st.fmean(inside):.0f} Pa (median {st.median(inside):.0f}, {len(inside)} rows) | ≈ 600 Pa |")
+    if plateau:
+        print(f"| axial ΔP(1.00–1.04 m), plateau (front ≥ 5 cm past, tail ≥ 10 cm before) | {st.fmean(plateau):.0f} Pa (median {st.median(plateau):.0f}, {len(plateau)} rows) | ≈ 600 Pa |")
+    print(f"| overall pressure drop at the rows with the slug there | {st.fmean(drop_inside):.0f} Pa | — |")
     print(f"| axial ΔP(1.00–1.04 m), no slug | {st.fmean(outside):.0f} Pa (median {st.median(outside):.0f}, {len(outside)} rows) | ≈ 0 |")
     print(f"| overall pressure drop | {st.fmean(dp):.0f} Pa (sd {st.pstdev(dp):.0f}) | fluctuates about a constant (Fig. 3) |")
     print(f"| radial ΔP at 1.00 m, mean abs | {st.fmean(abs(num(r, 'dp_radial_1.00')) for r in stable):.1f} Pa | significant only in a slug |")

@@ -52,6 +52,22 @@ TEST(SlugDiagnostics, FindsABlockAsOneSlugWithItsEndsAndConcentration) {
   EXPECT_GT(block_concentration(), 0.4);
 }
 
+// Eq. 16's mean particle velocity in a slug is the mean of the particles'
+// speeds |v| (the paper: "the magnitude of particle velocity"): here every
+// particle of the block moves at (3, 0, 4) or (3, 0, -4) m/s, speed 5, mean
+// axial velocity 3.
+TEST(SlugDiagnostics, MeanParticleVelocityIsTheMeanSpeed) {
+  SlugTracker tracker(lx, ly * lz, 180);
+  ParticleStore p = block(0.5, 0.42);
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    p.vx[i] = 3.0;
+    p.vz[i] = i % 2 ? 4.0 : -4.0;
+  }
+  const SlugSample s = tracker.sample(p, 0.0);
+  ASSERT_EQ(s.slugs.size(), 1u);
+  EXPECT_NEAR(s.slugs[0].mean_particle_velocity, 5.0, 1e-12);
+}
+
 TEST(SlugDiagnostics, ASlugAcrossThePeriodicSeamIsNotSplit) {
   SlugTracker tracker(lx, ly * lz, 180);
   const SlugSample s = tracker.sample(block(1.6, 0.42), 0.0);
