@@ -22,6 +22,14 @@ namespace {
 
 constexpr char kMagic[8] = {'S', 'L', 'U', 'G', 'C', 'K', 'P', 'T'};
 
+// CouplingStats (with the gas's SimpleStats and SolveStats inside) and
+// PhaseTimes are saved as raw bytes: a change of their layout reads an older
+// checkpoint as garbage ("damaged") unless kCheckpointVersion changes with it
+// (62125b3 grew CouplingStats without; 2e37016 bumped it). Their sizes at version 9:
+static_assert(kCheckpointVersion != 9 || (sizeof(CouplingStats) == 136 && sizeof(gas::SimpleStats) == 96 &&
+                                          sizeof(gas::SolveStats) == 32 && sizeof(PhaseTimes) == 72),
+              "a struct saved as raw bytes changed its layout: bump kCheckpointVersion and these sizes");
+
 struct Header {
   char magic[8];
   std::uint32_t version;
