@@ -175,6 +175,22 @@ TEST(Cli, CheckPrintsTheNeighbourGridAsBuilt) {
   EXPECT_CONTAINS(r.out, "neighbour cells  1024 x 1024 x 8 = 8388608");
 }
 
+// One key=value per --set: a scene path after a --set stays the scene path
+// (review finding: --set took every following argument, so `check --set
+// time.end=0.1 SCENE` refused "--set SCENE: expected key=value"); two values
+// after one --set are refused.
+TEST(Cli, SetTakesOneValueAndTheScenePathMayFollow) {
+  TempDir d;
+  const Result r = slugflow("check --set time.end=0.1 --set 'insert[0].count=200' builtin:pile", d.path());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_CONTAINS(r.out, "scene            pile (<built-in pile>)");
+  EXPECT_CONTAINS(r.out, "steps            40000 to t = 0.1 s");
+  EXPECT_EQ(number_after(r.out, "particles"), 200);
+  const Result two = slugflow("check builtin:pile --set time.end=0.1 'insert[0].count=200'", d.path());
+  EXPECT_NE(two.code, 0);
+  EXPECT_CONTAINS(two.err, "insert[0].count=200");
+}
+
 TEST(Cli, CheckAppliesSet) {
   TempDir d;
   const Result r = slugflow("check builtin:pile --set time.dt=1e-6 --set 'insert[0].count=200'", d.path());
