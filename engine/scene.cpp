@@ -727,14 +727,20 @@ Scene read_scene(toml::table& root, const std::string& source) {
       // shifted sites at a bounded x end): spacing d (1 + gap) in x and y,
       // √3/2 of it in z, a whole number of sites along a periodic axis spanned.
       const double s0 = m.diameter * (1 + reg.lattice_gap);
-      double sites = 1;
+      double n[3], span_x = 0;
+      bool x_wraps = false;
       for (int a = 0; a < 3; ++a) {
         const bool spans_periodic = s.periodic[a] && reg.lo[a] <= s.domain_lo[a] &&
                                     reg.hi[a] >= s.domain_lo[a] + s.domain_length[a];
         const double span = reg.hi[a] - reg.lo[a] - (spans_periodic ? 0.0 : m.diameter);
         const double want = a == 2 ? s0 * std::sqrt(3.0) / 2 : s0;
-        sites *= spans_periodic ? std::max(1.0, std::floor(span / want)) : std::floor(span / want) + 1;
+        n[a] = spans_periodic ? std::max(1.0, std::floor(span / want)) : std::floor(span / want) + 1;
+        if (a == 0) span_x = span, x_wraps = spans_periodic;
       }
+      // the shifted (odd) rows lose the sites past a bounded x end (a review
+      // found the bound 180 where insertion lays out 172)
+      const double odd_row = x_wraps ? n[0] : std::min(n[0], std::max(0.0, std::floor(span_x / s0 - 0.5) + 1));
+      const double sites = n[1] * (std::ceil(0.5 * n[2]) * n[0] + std::floor(0.5 * n[2]) * odd_row);
       if (static_cast<double>(reg.count) > sites)
         r.fail(fmt::format("insert[{}].count = {}: the lattice (spacing d (1 + insert[{}].lattice_gap = {:g})) has at "
                            "most {:.0f} sites in this region (allowed count <= {:.0f})",

@@ -82,5 +82,27 @@ TEST(PackedFill, RefusesMoreThanItCanPack) {
   }
 }
 
+// The loader's lattice bound is the number of sites insertion lays out
+// (review finding: a bounded x end drops the shifted rows' last sites, which
+// the bound counted: 180 against 172 here). A closed 0.09364 x 0.05 x 0.05 m
+// box of d = 1 cm: the bound's count is placed whole, one more is refused.
+TEST(LatticeFill, TheBoundIsTheSitesLaidOut) {
+  auto box = [](int count) {
+    return test::test_scene({"domain.length=[0.09364, 0.05, 0.05]", "domain.periodic=[false, false, false]",
+                             "material.diameter=0.01", "time.dt=1e-5"},
+                            test::z_walls_to("0.05") +
+                                "[[insert]]\nregion = \"block\"\nmin = [0.0, 0.0, 0.0]\n"
+                                "max = [0.09364, 0.05, 0.05]\nfill = \"lattice\"\ncount = " +
+                                std::to_string(count) + "\n");
+  };
+  EXPECT_EQ(insert_particles(box(172)).size(), 172u);
+  try {
+    box(173);
+    FAIL() << "a count above the lattice's sites was accepted";
+  } catch (const SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("has at most 172 sites"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace slugflow
