@@ -391,6 +391,14 @@ void apply_override(toml::table& root, const std::string& assignment, const std:
   if (segs.back().index >= 0)
     throw SceneError(fmt::format("{}: --set {}: '{}' indexes into a value; set a key inside it, e.g. {}[{}].count=...",
                                  source, assignment, key, segs.back().key, segs.back().index));
+  // A table (a section, or [[insert]]/[[walls]]) replaced by a value of another
+  // kind drops all its keys, and the error then blames a missing key the file
+  // has (a review found `--set time=5` reported as "missing required key 'time.dt'").
+  if (const toml::node* old = t.get(segs.back().key);
+      old && (old->is_table() || old->is_array_of_tables()) && old->type() != value.type())
+    throw SceneError(fmt::format("{}: --set {}: '{}' is a {}; set a key inside it, e.g. --set {}{}.KEY=...", source,
+                                 assignment, key, old->is_table() ? "section" : "list of sections", key,
+                                 old->is_table() ? "" : "[0]"));
   t.insert_or_assign(segs.back().key, std::move(value));
 }
 

@@ -445,6 +445,15 @@ TEST(Scene, JointlyImpossibleKeysAreRefused) {
   expect_refused(many, {}, {"the insert regions hold 2150000000 particles in all; allowed up to 2147483647"});
 }
 
+// A --set that replaces a section (or a list of them) with a plain value is
+// refused naming the --set (review finding: `--set time=5` dropped the file's
+// [time] and reported "missing required key 'time.dt'").
+TEST(Scene, SetReplacingASectionByAValueIsRefused) {
+  expect_refused({"time=5"}, {"--set time=5: 'time' is a section; set a key inside it, e.g. --set time.KEY="});
+  expect_refused({"insert=3"}, {"--set insert=3: 'insert' is a list of sections", "--set insert[0].KEY="});
+  EXPECT_EQ(mini({"time={dt=1e-6, end=0.02}"}).end_time, 0.02);  // a section for a section is fine
+}
+
 TEST(Scene, NegativeOrZeroWhereForbiddenIsRefused) {
   expect_refused({"material.diameter=0"}, {"material.diameter = 0", "(0, inf)"});
   expect_refused({"material.density=-922"}, {"material.density = -922", "(0, inf)"});
