@@ -122,9 +122,11 @@ int main(int argc, char** argv) {
                                              : fmt::format("{} is not a positive time; allowed (0, inf) s", text);
           },
           "SECONDS"));
-  run->add_option("--trace", trace_path, "write a per-step phase trace (Chrome trace-event JSON, ui.perfetto.dev)");
+  auto* trace_option =
+      run->add_option("--trace", trace_path, "write a per-step phase trace (Chrome trace-event JSON, ui.perfetto.dev)");
   run->add_option("--trace-steps", trace_steps, "steps the trace covers, from the start (default 2000)")
-      ->check(CLI::Range(std::int64_t{1}, std::int64_t{1000000}));
+      ->check(CLI::Range(std::int64_t{1}, std::int64_t{1000000}))
+      ->needs(trace_option);  // (without --trace it was ignored, silently)
 
   auto* check = app.add_subcommand("check", "validate a scene and print what it derives");
   check->add_option("scene", scene_path, "scene file (.toml) or builtin:NAME");

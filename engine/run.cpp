@@ -176,6 +176,12 @@ RunReport run_in_arena(const Scene& scene, const RunOptions& opt, int threads) {
     os << scene.resolved;
     return os.str();
   }();
+  // gas.enabled with the gas starting at or after the end: a run without any coupling step, said so
+  if (scene.gas.enabled && scene.gas.start_time >= scene.end_time)
+    report.warnings.push_back(
+        fmt::format("gas.start_time = {:g} s is not before time.end = {:g} s: this run has no "
+                    "gas (DEM only)",
+                    scene.gas.start_time, scene.end_time));
   const auto t_setup = clock_type::now();
   // A resume starts from the checkpoint's particles (the state is restored below);
   // the scene's insertion runs only for a new run.

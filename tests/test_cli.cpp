@@ -191,6 +191,22 @@ TEST(Cli, SetTakesOneValueAndTheScenePathMayFollow) {
   EXPECT_CONTAINS(two.err, "insert[0].count=200");
 }
 
+// Options and keys that would do nothing say so (a review's findings: they
+// were ignored silently): --trace-steps without --trace is refused; a gas that
+// starts at or after time.end is a warning.
+TEST(Cli, WhatWouldDoNothingIsSaid) {
+  TempDir d;
+  const Result steps = slugflow("run builtin:pile --out " + quote(d.path() / "a") + " --trace-steps 10", d.path());
+  EXPECT_EQ(steps.code, 1);
+  EXPECT_CONTAINS(steps.err, "--trace-steps requires --trace");
+  const Result gas = slugflow("run builtin:pile --out " + quote(d.path() / "b") +
+                                  " --set 'insert[0].count=10' --set time.end=0.0001 --set gas.enabled=true"
+                                  " --set 'gas.cells=[5, 1, 7]'",
+                              d.path());
+  EXPECT_EQ(gas.code, 0) << gas.err;
+  EXPECT_CONTAINS(gas.err, "gas.start_time = 0.4 s is not before time.end = 0.0001 s: this run has no gas");
+}
+
 TEST(Cli, CheckAppliesSet) {
   TempDir d;
   const Result r = slugflow("check builtin:pile --set time.dt=1e-6 --set 'insert[0].count=200'", d.path());
