@@ -248,20 +248,23 @@ TEST(Checkpoint, InconsistentNeighbourListIsRefused) {
 }
 
 // The gas solver's SIP factors (kept across steps with gas.refactor_interval)
-// bound the sweeps' loops, so factors of another grid are refused on reading.
+// bound the sweeps' loops, and its state the cell loops: those of another grid
+// are refused on reading.
 TEST(Checkpoint, GasFactorsOfAnotherGridAreRefused) {
-  auto solver = [](int nx) {
+  auto solver = [](int nx, int nz = 3) {
     gas::GasParams prm;
     prm.factorization = gas::Factorization::PerStep;
     prm.refactor_interval = 4;
     prm.mass_flow = 1.205 * 2.0 * 0.013 * 0.05;
-    return gas::GasSolver(gas::Grid{nx, 1, 3, 0.01 * nx, 0.013, 0.05}, gas::Boundaries::periodic_channel(), prm);
+    return gas::GasSolver(gas::Grid{nx, 1, nz, 0.01 * nx, 0.013, 0.05}, gas::Boundaries::periodic_channel(), prm);
   };
   gas::GasSolver written = solver(6);
   written.step(2.5e-6, std::vector<double>(18, 0.6), {});  // factorises
   EXPECT_EQ(read_back_into(written, solver(6), "gas.bin"), "accepted");
-  EXPECT_CONTAINS(read_back_into(written, solver(5), "gas.bin"),
-                  "gas.bin: damaged checkpoint: the gas solver's SIP factors do not fit its grid");
+  EXPECT_CONTAINS(read_back_into(written, solver(5), "gas.bin"), "gas.bin: damaged checkpoint: the gas solver's");
+  // the same nx ny, another nz (the factors' own test compared nx ny alone): the state does not fit
+  EXPECT_CONTAINS(read_back_into(written, solver(6, 4), "gas.bin"),
+                  "gas.bin: damaged checkpoint: the gas solver's state does not fit its grid");
 }
 
 // The same for the particle store: every field, wall history and the id map

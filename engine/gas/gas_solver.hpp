@@ -184,6 +184,17 @@ class GasSolver {
     for (auto& sip : sip_mom_) ar(sip);
     ar(sip_p_);
     if constexpr (requires { ar.fail(std::string()); }) {  // reading: the sizes bound the sweeps
+      // and every cell loop runs over g_.cells(): the state and the matrices must be this grid's (a
+      // review found a 180 x 1 x 7 state accepted into 180 x 1 x 8, the factors' test comparing the
+      // checkpoint's matrix with itself and nx ny alone)
+      GasState shape;
+      shape.resize(g_);
+      bool cells_fit = s_.flux[0].size() == shape.flux[0].size() && s_.flux[1].size() == shape.flux[1].size() &&
+                       s_.flux[2].size() == shape.flux[2].size();
+      for (const auto* f : {&s_.u, &s_.v, &s_.w, &s_.p, &s_.eps, &s_.u_old, &s_.v_old, &s_.w_old, &s_.eps_old, &mom_.aP,
+                            &pc_.aP, &mom_.b, &pc_.b})
+        cells_fit = cells_fit && f->size() == g_.cells();
+      if (!cells_fit) ar.fail("the gas solver's state does not fit its grid");
       bool fit = steps_on_factors_ >= 0 && sip_p_.fits(pc_);
       for (const auto& sip : sip_mom_) fit = fit && sip.fits(mom_);
       if (!fit) ar.fail("the gas solver's SIP factors do not fit its grid");
