@@ -728,6 +728,24 @@ Scene read_scene(toml::table& root, const std::string& source) {
             fmt::format("insert[{}].count = {} fills {:.3f} of the region{}; fill = \"packed\" reaches at most "
                         "0.62 (allowed count <= {})",
                         k, reg.count, phi_region, earlier_note(region_volume), allowed(0.62, region_volume)));
+      // A region under two diameters thick along a bounded axis holds about one
+      // buckled layer: centres that differ by at most f = t − d across it sit at
+      // least √(d² − f²) apart along it, at most 2 / (√3 (d² − f²)) per unit area
+      // (hexagonal at that spacing), whatever the volume fraction says (a review
+      // found 2011 accepted in a 1.2 d block that holds ~1750).
+      for (int a = 0; a < 3; ++a) {
+        const bool spans_periodic =
+            s.periodic[a] && reg.lo[a] <= s.domain_lo[a] && reg.hi[a] >= s.domain_lo[a] + s.domain_length[a];
+        const double f = reg.hi[a] - reg.lo[a] - m.diameter;
+        if (spans_periodic || f >= m.diameter) continue;
+        const double area = region_volume / (reg.hi[a] - reg.lo[a]);
+        const double layer = 2.0 * area / (std::sqrt(3.0) * (m.diameter * m.diameter - f * f));
+        if (static_cast<double>(reg.count) > layer)
+          r.fail(
+              fmt::format("insert[{}].count = {}: the region is {:g} m thick along {}, under two diameters, and "
+                          "holds one layer of at most {:.0f} particles (allowed count <= {:.0f})",
+                          k, reg.count, reg.hi[a] - reg.lo[a], "xyz"[a], layer, std::floor(layer)));
+      }
       continue;
     }
     if (reg.lattice) {

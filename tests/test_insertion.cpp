@@ -82,6 +82,24 @@ TEST(PackedFill, RefusesMoreThanItCanPack) {
   }
 }
 
+// A packed region under two diameters thick holds about one buckled layer,
+// whatever its volume fraction: centres within f = t − d of each other across
+// it sit √(d² − f²) apart along it, at most 2 / (√3 (d² − f²)) per unit area
+// (review finding: 2011 were accepted in a 1.2 d block that holds ~1750, and
+// the run failed after its 20 000 sweeps). Here 0.3 x 0.013 m at t = 1.2 d:
+// at most 293; 294 is refused (0.53 of the region: the volume bound passes
+// it), 200 are packed.
+TEST(PackedFill, AThinRegionHoldsOneLayer) {
+  try {
+    channel_scene(packed_block(0.0, 0.3, 0.0048, 294, 1));
+    FAIL() << "a count above one layer was accepted";
+  } catch (const SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("holds one layer of at most 293 particles"), std::string::npos) << e.what();
+  }
+  const ParticleStore p = insert_particles(channel_scene(packed_block(0.0, 0.3, 0.0048, 200, 1)));
+  EXPECT_EQ(p.size(), 200u);
+}
+
 // The loader's lattice bound is the number of sites insertion lays out
 // (review finding: a bounded x end drops the shifted rows' last sites, which
 // the bound counted: 180 against 172 here). A closed 0.09364 x 0.05 x 0.05 m
