@@ -93,10 +93,13 @@ int main(int argc, char** argv) {
   run->add_option("--out", out_dir, "output directory (default out/<scene name>)");
   run->add_option("--threads", threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   // one key=value per --set (repeat it), so that a scene path after it stays the scene path
-  run->add_option("--set", overrides, "override a scene key, e.g. --set time.dt=1e-5")
-      ->expected(1)
-      ->allow_extra_args(false)
-      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  auto add_set_option = [&](CLI::App* command) {
+    command->add_option("--set", overrides, "override a scene key, e.g. --set time.dt=1e-5")
+        ->expected(1)
+        ->allow_extra_args(false)
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  };
+  add_set_option(run);
   std::string resume_dir;
   auto* resume_option =
       run->add_option("--resume", resume_dir,
@@ -130,10 +133,7 @@ int main(int argc, char** argv) {
 
   auto* check = app.add_subcommand("check", "validate a scene and print what it derives");
   check->add_option("scene", scene_path, "scene file (.toml) or builtin:NAME");
-  check->add_option("--set", overrides, "override a scene key")
-      ->expected(1)
-      ->allow_extra_args(false)
-      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  add_set_option(check);
 
   auto* scenes = app.add_subcommand("scenes", "list the built-in scenes");
 

@@ -676,11 +676,14 @@ Scene read_scene(toml::table& root, const std::string& source) {
     // 2013) and runs out of attempts before; refuse what it cannot meet, before
     // spending the attempts, measured against that centre volume so that
     // `check` and `run` agree.
+    // per axis: whether the region spans a periodic axis whole (its centres
+    // wrap), and the extent its centres can reach
+    bool wraps[3];
+    double centre_extent[3];
     double centre_volume = 1;
     for (int a = 0; a < 3; ++a) {
-      const bool spans_periodic = s.periodic[a] && reg.lo[a] <= s.domain_lo[a] &&
-                                  reg.hi[a] >= s.domain_lo[a] + s.domain_length[a];
-      const double extent = reg.hi[a] - reg.lo[a] - (spans_periodic ? 0.0 : m.diameter);
+      wraps[a] = s.periodic[a] && reg.lo[a] <= s.domain_lo[a] && reg.hi[a] >= s.domain_lo[a] + s.domain_length[a];
+      const double extent = centre_extent[a] = reg.hi[a] - reg.lo[a] - (wraps[a] ? 0.0 : m.diameter);
       if (extent < 0)
         r.fail(fmt::format("insert[{}] is {:g} m thick along {}, thinner than one particle diameter {:g} m", k,
                            reg.hi[a] - reg.lo[a], "xyz"[a], m.diameter));
@@ -732,12 +735,10 @@ Scene read_scene(toml::table& root, const std::string& source) {
       // buckled layer: centres that differ by at most f = t − d across it sit at
       // least √(d² − f²) apart along it, at most 2 / (√3 (d² − f²)) per unit area
       // (hexagonal at that spacing), whatever the volume fraction says (a review
-      // found 2011 accepted in a 1.2 d block that holds ~1750).
+      // found 2011 accepted in a 1.2 d block this bound caps at 1759).
       for (int a = 0; a < 3; ++a) {
-        const bool spans_periodic =
-            s.periodic[a] && reg.lo[a] <= s.domain_lo[a] && reg.hi[a] >= s.domain_lo[a] + s.domain_length[a];
-        const double f = reg.hi[a] - reg.lo[a] - m.diameter;
-        if (spans_periodic || f >= m.diameter) continue;
+        const double f = centre_extent[a];
+        if (wraps[a] || f >= m.diameter) continue;
         const double area = region_volume / (reg.hi[a] - reg.lo[a]);
         const double layer = 2.0 * area / (std::sqrt(3.0) * (m.diameter * m.diameter - f * f));
         if (static_cast<double>(reg.count) > layer)
@@ -753,19 +754,15 @@ Scene read_scene(toml::table& root, const std::string& source) {
       // shifted sites at a bounded x end): spacing d (1 + gap) in x and y,
       // √3/2 of it in z, a whole number of sites along a periodic axis spanned.
       const double s0 = m.diameter * (1 + reg.lattice_gap);
-      double n[3], span_x = 0;
-      bool x_wraps = false;
+      double n[3];
       for (int a = 0; a < 3; ++a) {
-        const bool spans_periodic = s.periodic[a] && reg.lo[a] <= s.domain_lo[a] &&
-                                    reg.hi[a] >= s.domain_lo[a] + s.domain_length[a];
-        const double span = reg.hi[a] - reg.lo[a] - (spans_periodic ? 0.0 : m.diameter);
         const double want = a == 2 ? s0 * std::sqrt(3.0) / 2 : s0;
-        n[a] = spans_periodic ? std::max(1.0, std::floor(span / want)) : std::floor(span / want) + 1;
-        if (a == 0) span_x = span, x_wraps = spans_periodic;
+        n[a] = wraps[a] ? std::max(1.0, std::floor(centre_extent[a] / want)) : std::floor(centre_extent[a] / want) + 1;
       }
       // the shifted (odd) rows lose the sites past a bounded x end (a review
       // found the bound 180 where insertion lays out 172)
-      const double odd_row = x_wraps ? n[0] : std::min(n[0], std::max(0.0, std::floor(span_x / s0 - 0.5) + 1));
+      const double odd_row =
+          wraps[0] ? n[0] : std::min(n[0], std::max(0.0, std::floor(centre_extent[0] / s0 - 0.5) + 1));
       const double sites = n[1] * (std::ceil(0.5 * n[2]) * n[0] + std::floor(0.5 * n[2]) * odd_row);
       if (static_cast<double>(reg.count) > sites)
         r.fail(fmt::format("insert[{}].count = {}: the lattice (spacing d (1 + insert[{}].lattice_gap = {:g})) has at "
